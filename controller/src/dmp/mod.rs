@@ -1,0 +1,1 @@
+//! Rhythmic DMP core (Table I).

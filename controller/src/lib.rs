@@ -1,0 +1,2 @@
+//! dmpwalk: realtime biped walking with rhythmic dynamic movement primitives.
+pub mod dmp;
