@@ -302,6 +302,19 @@ wire_structs! {
 }
 
 wire_consts! {
+    /// The settings both sides open the sensor and command services with (iceoryx2 refuses a
+    /// peer whose settings are incompatible with the service's creator).
+    pub mod service_config {
+        /// Publishers per service: the regular one plus one for tools and fault-injection tests.
+        MAX_PUBLISHERS = 2;
+        /// Subscribers per service: the peer plus monitors.
+        MAX_SUBSCRIBERS = 4;
+        /// Samples a subscriber buffers; the oldest is overwritten when full (safe overflow).
+        SUBSCRIBER_BUFFER_SIZE = 4;
+        /// Nodes that may open a service.
+        MAX_NODES = 8;
+    }
+
     /// Values of [`CommandSample::mode`].
     pub mod command_mode {
         /// Joints damped only: `torque = −kd·qd` (kp and the setpoints are ignored).

@@ -25,6 +25,15 @@ LEFT = 0
 RIGHT = 1
 
 
+class ServiceConfig:
+    """Constants of ipc_schema::service_config."""
+
+    MAX_PUBLISHERS = 2
+    MAX_SUBSCRIBERS = 4
+    SUBSCRIBER_BUFFER_SIZE = 4
+    MAX_NODES = 8
+
+
 class CommandMode:
     """Constants of ipc_schema::command_mode."""
 

@@ -1,0 +1,89 @@
+//! Leg kinematics: one leg's IK (target: median ≤ 300 ns), both legs into a wire-order joint
+//! array, FK, and the joint velocities the controller sends as qd_des.
+//!
+//! Targets cycle through a walking-like set (feet swinging ±0.12 m about the hips at a 0.56 m hip
+//! height, with yaw) so that the numbers are not those of one lucky input.
+//!
+//! `cargo bench -p dmpwalk-benches --bench ik`
+
+use std::hint::black_box;
+use std::path::Path;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use dmpwalk::ik::{FootTarget, FootVelocity, LegKinematics, Side};
+use dmpwalk::robot::RobotModel;
+
+const N: usize = 64;
+
+fn kinematics() -> LegKinematics {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/robot.toml");
+    LegKinematics::new(&RobotModel::load(path).expect("configs/robot.toml loads"))
+}
+
+/// One foot's targets over a gait cycle, in the pelvis frame.
+fn targets(side: Side) -> [FootTarget; N] {
+    core::array::from_fn(|i| {
+        let phase = i as f64 / N as f64 * std::f64::consts::TAU;
+        FootTarget {
+            position: [
+                0.12 * phase.sin(),
+                side.sign() * 0.09 - 0.03 * phase.cos(),
+                -0.56 + 0.04 * phase.cos().max(0.0),
+            ],
+            yaw: 0.1 * phase.sin(),
+        }
+    })
+}
+
+fn bench(c: &mut Criterion) {
+    let kin = kinematics();
+    let left = targets(Side::Left);
+    let right = targets(Side::Right);
+    let mut g = c.benchmark_group("ik");
+
+    let mut i = 0;
+    g.bench_function("one_leg", |b| {
+        b.iter(|| {
+            i = (i + 1) % N;
+            kin.ik(black_box(Side::Left), black_box(&left[i]))
+        })
+    });
+
+    let mut q = [0.0; ipc_schema::JOINT_COUNT];
+    g.bench_function("both_legs", |b| {
+        b.iter(|| {
+            i = (i + 1) % N;
+            let flags = kin.ik_both(black_box(&[left[i], right[i]]), &mut q);
+            black_box(&q);
+            flags
+        })
+    });
+
+    let joints: Vec<[f64; 6]> = left.iter().map(|t| kin.ik(Side::Left, t).q).collect();
+    g.bench_function("fk_one_leg", |b| {
+        b.iter(|| {
+            i = (i + 1) % N;
+            kin.fk(black_box(Side::Left), black_box(&joints[i]))
+        })
+    });
+
+    let v = FootVelocity {
+        linear: [0.4, 0.05, -0.1],
+        yaw_rate: 0.2,
+    };
+    g.bench_function("joint_velocities_one_leg", |b| {
+        b.iter(|| {
+            i = (i + 1) % N;
+            kin.joint_velocities(
+                black_box(Side::Left),
+                black_box(&left[i]),
+                black_box(&v),
+                1e-3,
+            )
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,349 @@
+//! The controller's configuration: a TOML file parsed into typed structs that reject unknown
+//! fields, then validated once into values the loop can trust.
+//!
+//! Every error names the file, the field (as a dotted path) and, for a value out of range, the
+//! allowed range. Paths inside the file are relative to the file's own directory.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use ipc_schema::{services::ServiceNames, LEG_JOINTS};
+
+/// Why a configuration was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("{file}: cannot read the config: {source}")]
+    Read {
+        /// The config file.
+        file: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed, a field is unknown or missing, or a value has the wrong type.
+    #[error("{file}: {message}")]
+    Parse {
+        /// The config file.
+        file: PathBuf,
+        /// toml's message, which names the field and the line.
+        message: String,
+    },
+    /// A value is outside its allowed range.
+    #[error("{file}: `{field}` = {value} is out of range (allowed: {allowed})")]
+    OutOfRange {
+        /// The config file.
+        file: PathBuf,
+        /// Dotted path of the field.
+        field: String,
+        /// The value found.
+        value: String,
+        /// The allowed range, in words.
+        allowed: String,
+    },
+    /// A referenced file does not exist.
+    #[error("{file}: `{field}` names {path}, which does not exist")]
+    MissingFile {
+        /// The config file.
+        file: PathBuf,
+        /// Dotted path of the field.
+        field: String,
+        /// The resolved path.
+        path: PathBuf,
+    },
+}
+
+/// How the loop is paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pacing {
+    /// Tick on each sensor sample (the sim host steps only when the command arrived):
+    /// deterministic and faster than real time.
+    Lockstep,
+    /// Tick on the wall clock at `rate_hz` with absolute deadlines, as on a robot.
+    Realtime,
+}
+
+/// `[loop]`: the control loop.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoopConfig {
+    /// Control rate (Hz); the period is 1/rate.
+    pub rate_hz: f64,
+    /// Lockstep or realtime.
+    pub pacing: Pacing,
+    /// A sensor link with no fresh sample for this long is lost (ms).
+    pub link_timeout_ms: f64,
+    /// How long to wait for the first sensor sample before giving up (s).
+    pub connect_timeout_s: f64,
+}
+
+/// `[ipc]`
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IpcConfig {
+    /// Prefix of every iceoryx2 service name.
+    pub service_prefix: String,
+}
+
+/// `[stance]`: the standing pose.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StanceConfig {
+    /// Height of the pelvis origin above the soles (m).
+    pub hip_height: f64,
+    /// Lateral distance between the two feet's reference points (m).
+    pub step_width: f64,
+    /// Forward offset of both feet in the hip frame (m).
+    pub foot_x: f64,
+    /// Time to move from the initial pose into the stance (s).
+    pub stand_up_time: f64,
+}
+
+/// `[gains]`: joint servo gains per leg joint (hip yaw, roll, pitch, knee, ankle pitch, roll),
+/// the same for both legs.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GainsConfig {
+    /// Position gains (N·m/rad).
+    pub kp: [f64; LEG_JOINTS],
+    /// Velocity gains (N·m·s/rad).
+    pub kd: [f64; LEG_JOINTS],
+}
+
+/// `[sim]`: how `dmpwalk hil` starts the sim host.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// The sim host's own config file.
+    pub config: PathBuf,
+    /// The Python interpreter of the sim host's environment.
+    pub python: PathBuf,
+}
+
+/// `[realtime]`: operating-system set-up for the realtime loop.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeConfig {
+    /// SCHED_FIFO priority of the control thread (1–99), or 0 to leave the scheduler alone.
+    pub fifo_priority: i32,
+    /// Lock all memory (mlockall) so the loop never page-faults.
+    pub lock_memory: bool,
+    /// CPU to pin the control thread to, or -1 for none.
+    pub cpu: i32,
+}
+
+/// The file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawConfig {
+    robot: PathBuf,
+    #[serde(rename = "loop")]
+    loop_: LoopConfig,
+    ipc: IpcConfig,
+    stance: StanceConfig,
+    gains: GainsConfig,
+    sim: SimConfig,
+    realtime: RealtimeConfig,
+}
+
+/// A validated controller configuration.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// The file it came from.
+    pub file: PathBuf,
+    /// The robot model file (resolved).
+    pub robot: PathBuf,
+    /// `[loop]`
+    pub loop_: LoopConfig,
+    /// `[ipc]`
+    pub ipc: IpcConfig,
+    /// `[stance]`
+    pub stance: StanceConfig,
+    /// `[gains]`
+    pub gains: GainsConfig,
+    /// `[sim]` (paths resolved)
+    pub sim: SimConfig,
+    /// `[realtime]`
+    pub realtime: RealtimeConfig,
+}
+
+struct Checker<'a> {
+    file: &'a Path,
+}
+
+impl Checker<'_> {
+    fn range(&self, field: &str, value: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
+        if value.is_finite() && value >= lo && value <= hi {
+            Ok(())
+        } else {
+            Err(ConfigError::OutOfRange {
+                file: self.file.to_path_buf(),
+                field: field.to_string(),
+                value: value.to_string(),
+                allowed: format!("{lo} to {hi}"),
+            })
+        }
+    }
+
+    fn int_range(&self, field: &str, value: i64, lo: i64, hi: i64) -> Result<(), ConfigError> {
+        if value >= lo && value <= hi {
+            Ok(())
+        } else {
+            Err(ConfigError::OutOfRange {
+                file: self.file.to_path_buf(),
+                field: field.to_string(),
+                value: value.to_string(),
+                allowed: format!("{lo} to {hi}"),
+            })
+        }
+    }
+
+    fn existing(&self, field: &str, rel: &Path) -> Result<PathBuf, ConfigError> {
+        let base = self.file.parent().unwrap_or(Path::new("."));
+        let path = base.join(rel);
+        if path.exists() {
+            Ok(path)
+        } else {
+            Err(ConfigError::MissingFile {
+                file: self.file.to_path_buf(),
+                field: field.to_string(),
+                path,
+            })
+        }
+    }
+}
+
+impl Config {
+    /// Reads and validates a config file.
+    pub fn load(file: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
+            file: file.to_path_buf(),
+            source,
+        })?;
+        Self::from_toml_str(&text, file)
+    }
+
+    /// Parses and validates config text; `file` names it in errors and anchors relative paths.
+    pub fn from_toml_str(text: &str, file: &Path) -> Result<Self, ConfigError> {
+        let raw: RawConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            file: file.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        let c = Checker { file };
+        let l = &raw.loop_;
+        c.range("loop.rate_hz", l.rate_hz, 50.0, 10_000.0)?;
+        c.range("loop.link_timeout_ms", l.link_timeout_ms, 1.0, 10_000.0)?;
+        c.range("loop.connect_timeout_s", l.connect_timeout_s, 0.1, 3600.0)?;
+        ServiceNames::new(&raw.ipc.service_prefix).map_err(|e| ConfigError::OutOfRange {
+            file: file.to_path_buf(),
+            field: "ipc.service_prefix".into(),
+            value: format!("{:?}", raw.ipc.service_prefix),
+            allowed: e.to_string(),
+        })?;
+        let s = &raw.stance;
+        c.range("stance.hip_height", s.hip_height, 0.3, 0.7)?;
+        c.range("stance.step_width", s.step_width, 0.05, 0.4)?;
+        c.range("stance.foot_x", s.foot_x, -0.15, 0.15)?;
+        c.range("stance.stand_up_time", s.stand_up_time, 0.1, 30.0)?;
+        for (i, (&kp, &kd)) in raw.gains.kp.iter().zip(&raw.gains.kd).enumerate() {
+            c.range(&format!("gains.kp[{i}]"), kp, 0.0, 100_000.0)?;
+            c.range(&format!("gains.kd[{i}]"), kd, 0.0, 10_000.0)?;
+        }
+        let r = &raw.realtime;
+        c.int_range("realtime.fifo_priority", r.fifo_priority.into(), 0, 99)?;
+        c.int_range("realtime.cpu", r.cpu.into(), -1, 1023)?;
+        let robot = c.existing("robot", &raw.robot)?;
+        let sim = SimConfig {
+            config: c.existing("sim.config", &raw.sim.config)?,
+            python: {
+                let base = file.parent().unwrap_or(Path::new("."));
+                let p = &raw.sim.python;
+                // A bare name ("python3") is looked up on PATH when the sim host starts.
+                if p.components().count() == 1 {
+                    p.clone()
+                } else {
+                    base.join(p)
+                }
+            },
+        };
+        Ok(Config {
+            file: file.to_path_buf(),
+            robot,
+            loop_: raw.loop_,
+            ipc: raw.ipc,
+            stance: raw.stance,
+            gains: raw.gains,
+            sim,
+            realtime: raw.realtime,
+        })
+    }
+
+    /// The control period (s).
+    pub fn period(&self) -> f64 {
+        1.0 / self.loop_.rate_hz
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn committed() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/stand.toml")
+    }
+
+    fn with(edit: impl Fn(String) -> String) -> Result<Config, ConfigError> {
+        let f = committed();
+        let text = std::fs::read_to_string(&f).unwrap();
+        Config::from_toml_str(&edit(text), &f)
+    }
+
+    #[test]
+    fn committed_config_loads() {
+        let c = Config::load(&committed()).unwrap();
+        assert_eq!(c.loop_.pacing, Pacing::Lockstep);
+        assert!((c.period() - 1e-3).abs() < 1e-15);
+    }
+
+    #[test]
+    fn unknown_field_is_named() {
+        let e = with(|t| t.replace("[stance]", "[stance]\nhip_heigth = 0.5")).unwrap_err();
+        let m = e.to_string();
+        assert!(m.contains("stand.toml") && m.contains("hip_heigth"), "{m}");
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let e = with(|t| t.replace("rate_hz = 1000.0", "rate_hz = \"fast\"")).unwrap_err();
+        let m = e.to_string();
+        assert!(m.contains("rate_hz") && m.contains("stand.toml"), "{m}");
+    }
+
+    #[test]
+    fn out_of_range_names_field_and_range() {
+        let e = with(|t| t.replace("hip_height = 0.58", "hip_height = 1.58")).unwrap_err();
+        let m = e.to_string();
+        assert!(
+            m.contains("stance.hip_height") && m.contains("1.58") && m.contains("0.3 to 0.7"),
+            "{m}"
+        );
+        let e = with(|t| t.replace("fifo_priority = 0", "fifo_priority = 120")).unwrap_err();
+        assert!(e.to_string().contains("realtime.fifo_priority"), "{e}");
+    }
+
+    #[test]
+    fn missing_file_is_named() {
+        let e = with(|t| t.replace("robot = \"robot.toml\"", "robot = \"nope.toml\"")).unwrap_err();
+        assert!(matches!(e, ConfigError::MissingFile { .. }), "{e}");
+        let e = Config::load(Path::new("/nonexistent/x.toml")).unwrap_err();
+        assert!(e.to_string().contains("/nonexistent/x.toml"), "{e}");
+    }
+
+    #[test]
+    fn bad_prefix_is_refused() {
+        let e = with(|t| t.replace("service_prefix = \"dmpwalk\"", "service_prefix = \"a/b\""))
+            .unwrap_err();
+        assert!(e.to_string().contains("ipc.service_prefix"), "{e}");
+    }
+}

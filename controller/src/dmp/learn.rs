@@ -1,0 +1,795 @@
+//! Learning rhythmic DMPs from one demonstration.
+//!
+//! # Procedure
+//! 1. **Check** the input: time stamps finite and strictly increasing,
+//!    values finite, every channel as long as the time stamps.
+//! 2. **Period** T: given ([`PeriodSpec::Known`]), the whole record
+//!    ([`PeriodSpec::SinglePeriod`]: the last sample closes the period, so
+//!    T = t_last − t_0 and each channel's last value must meet its first within
+//!    `closure_tolerance` of its range), or estimated ([`PeriodSpec::Estimate`],
+//!    see [`estimate_period`]). ω = 2π/T.
+//! 3. **One period** [t_0, t_0 + T) of every channel is interpolated by a
+//!    periodic cubic spline through its samples (C², so ÿ exists; periodic,
+//!    so the wrap from the last sample back to the first is as smooth as the
+//!    rest), and **resampled** onto a uniform grid of M phase points
+//!    (M = the smallest multiple of N that is ≥ max(1024, 8N)).
+//! 4. **Circular differentiation**: ẏ and ÿ by fourth-order central
+//!    differences with indices taken modulo M, so there are no edge effects.
+//! 5. **g and r**: g = (min + max)/2, r = (max − min)/2 over the period, so g
+//!    is the middle of the oscillation and r its half range, both in the
+//!    demonstration's units.
+//! 6. **Target**: f_target = ÿ/ω² − α_z(β_z(g − y) − ẏ/ω), divided by r, so the
+//!    weights describe the shape of amplitude 1: replay with the learned r
+//!    reproduces the demonstration, and a new r scales it linearly.
+//! 7. **Weights** by ridge-regularised least squares on the normalised basis,
+//!    min_w Σ_j (Σ_i ψ̄_i(φ_j) w_i − f̂_j)² + λ‖w‖², λ = `regularisation`·tr(ΦᵀΦ)/N.
+//!    Neighbouring kernels overlap strongly (ψ = 0.37 one centre away for
+//!    h = 2.5N), so the kernel-weighted average of locally weighted
+//!    regression blurs the target by about one kernel width; the global fit
+//!    accounts for the overlap and reproduces the target far better (see the
+//!    RMSE table in the module docs). The small ridge only keeps the normal
+//!    equations well conditioned; it does not change the fit measurably.
+//!
+//! A **flat** channel (range ≤ 1e-12·max(1, max|y|)) learns r = 0 and w = 0:
+//! replay gives y ≡ g, and changing r has no effect since there is no shape.
+//!
+//! # Phase origin
+//! Phase 0 is the first sample, t_0 = `times[0]`. A channel's
+//! `phase_offset` is added to the phase its samples are learned at: use 0
+//! for the left foot and π for the right foot ([`DemoChannel::for_leg`]) of
+//! the same time-aligned demonstration, and the right-foot DMPs run at
+//! φ + π on the shared oscillator exactly as [`Leg::Right`] does.
+
+use std::f64::consts::TAU;
+
+use nalgebra::{DMatrix, DVector};
+
+use super::canonical::Leg;
+use super::model_file::{LearnedModel, LearnedPrimitive, ModelError, Provenance};
+use super::params::Formulation;
+
+/// One coordinate of a demonstration, sampled at the shared time stamps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DemoChannel<'a> {
+    /// Name of the DMP to learn (e.g. `"left_x"`).
+    pub name: &'a str,
+    /// Samples, one per time stamp.
+    pub values: &'a [f64],
+    /// Phase (rad) of the first sample on the channel's oscillator.
+    pub phase_offset: f64,
+}
+
+impl<'a> DemoChannel<'a> {
+    /// A channel learned with phase 0 at the first sample.
+    pub fn new(name: &'a str, values: &'a [f64]) -> Self {
+        Self {
+            name,
+            values,
+            phase_offset: 0.0,
+        }
+    }
+
+    /// A channel of `leg`'s foot: phase offset 0 (left) or π (right).
+    pub fn for_leg(name: &'a str, values: &'a [f64], leg: Leg) -> Self {
+        Self {
+            name,
+            values,
+            phase_offset: leg.phase_offset(),
+        }
+    }
+}
+
+/// How the period of the demonstration is known.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PeriodSpec {
+    /// The record is exactly one period and its last sample is the first
+    /// sample of the next period: T = t_last − t_0.
+    SinglePeriod,
+    /// The period in seconds; the record must span at least T.
+    Known(f64),
+    /// Estimate it from a record of at least two periods ([`estimate_period`]).
+    Estimate,
+}
+
+/// Tuning of the learning procedure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LearnOptions {
+    /// Ridge factor λ/(tr(ΦᵀΦ)/N), ≥ 0. Default 1e-9.
+    pub regularisation: f64,
+    /// For [`PeriodSpec::SinglePeriod`]: largest allowed |y_last − y_first| as
+    /// a fraction of the channel's range. Default 0.01 (1 %).
+    pub closure_tolerance: f64,
+}
+
+impl Default for LearnOptions {
+    fn default() -> Self {
+        Self {
+            regularisation: 1e-9,
+            closure_tolerance: 0.01,
+        }
+    }
+}
+
+/// A demonstration that cannot be learned. Sample indices are 0-based
+/// positions in `times` and the channels' values.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DemoError {
+    /// No channel was given.
+    #[error("the demonstration has no channels")]
+    NoChannels,
+    /// A channel has another number of samples than there are time stamps.
+    #[error("channel '{channel}' has {found} samples but there are {expected} time stamps")]
+    LengthMismatch {
+        /// Channel name.
+        channel: String,
+        /// Number of time stamps.
+        expected: usize,
+        /// Number of values in the channel.
+        found: usize,
+    },
+    /// A time stamp is NaN or infinite.
+    #[error("time stamp of sample {sample} is not finite ({value})")]
+    NonFiniteTime {
+        /// Sample index.
+        sample: usize,
+        /// The value.
+        value: f64,
+    },
+    /// A time stamp is not later than the previous one.
+    #[error("time stamps must increase: sample {sample} at {value} s follows {previous} s")]
+    NonIncreasingTime {
+        /// Index of the offending sample.
+        sample: usize,
+        /// Time of sample − 1.
+        previous: f64,
+        /// Time of the sample.
+        value: f64,
+    },
+    /// A value is NaN or infinite.
+    #[error("channel '{channel}', sample {sample}: value is not finite ({value})")]
+    NonFiniteValue {
+        /// Channel name.
+        channel: String,
+        /// Sample index.
+        sample: usize,
+        /// The value.
+        value: f64,
+    },
+    /// A channel's phase offset is NaN or infinite.
+    #[error("channel '{channel}': phase offset is not finite ({value})")]
+    NonFinitePhaseOffset {
+        /// Channel name.
+        channel: String,
+        /// The value.
+        value: f64,
+    },
+    /// A learning option is out of range.
+    #[error("learning option {name} must be finite and >= 0, got {value}")]
+    InvalidOption {
+        /// Field of [`LearnOptions`].
+        name: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// A given period is NaN, infinite, zero or negative.
+    #[error("period must be finite and > 0 s, got {period}")]
+    InvalidPeriod {
+        /// The value in seconds.
+        period: f64,
+    },
+    /// The given period is longer than the record.
+    #[error("period {period} s is longer than the demonstration ({duration} s, samples 0..={last_sample})")]
+    PeriodLongerThanData {
+        /// Period in seconds.
+        period: f64,
+        /// t_last − t_0 in seconds.
+        duration: f64,
+        /// Index of the last sample.
+        last_sample: usize,
+    },
+    /// Too few samples fall in the period used for learning.
+    #[error("{found} samples in the period (samples {first_sample}..{end_sample}), need at least {needed} for {basis_count} basis functions")]
+    TooFewSamples {
+        /// Minimum: max(N, 4).
+        needed: usize,
+        /// Samples in [t_0, t_0 + T).
+        found: usize,
+        /// N.
+        basis_count: usize,
+        /// First sample index of the period.
+        first_sample: usize,
+        /// One past the last sample index of the period.
+        end_sample: usize,
+    },
+    /// For a declared single period, a channel's last sample does not return
+    /// to its first.
+    #[error("channel '{channel}': a single period must end where it starts, but sample {last_sample} is {last} and sample 0 is {first} (gap {gap} > tolerance {tolerance})")]
+    EndsDoNotMeet {
+        /// Channel name.
+        channel: String,
+        /// Value of sample 0.
+        first: f64,
+        /// Value of the last sample.
+        last: f64,
+        /// Index of the last sample.
+        last_sample: usize,
+        /// |last − first|.
+        gap: f64,
+        /// closure_tolerance × range.
+        tolerance: f64,
+    },
+    /// No period could be estimated.
+    #[error("period estimation failed: {reason}")]
+    PeriodEstimationFailed {
+        /// Why.
+        reason: &'static str,
+    },
+    /// The learned numbers do not form a valid model (they overflowed).
+    #[error("the learned model is invalid: {0}")]
+    InvalidModel(#[source] ModelError),
+    /// The least-squares problem could not be solved (only possible with
+    /// `regularisation` = 0).
+    #[error("least-squares fit of channel '{channel}' is singular; use a regularisation > 0")]
+    SingularFit {
+        /// Channel name.
+        channel: String,
+    },
+}
+
+/// Learns one DMP per channel from a demonstration sampled at `times`
+/// (seconds, any rate, strictly increasing), all sharing one period and
+/// the phase origin t_0 = `times[0]`. The model gets an empty provenance;
+/// set it with [`LearnedModel::set_provenance`].
+pub fn learn(
+    formulation: &Formulation,
+    times: &[f64],
+    channels: &[DemoChannel<'_>],
+    period: PeriodSpec,
+    options: &LearnOptions,
+) -> Result<LearnedModel, DemoError> {
+    check_options(options)?;
+    check_demonstration(times, channels)?;
+    let last = times.len() - 1;
+    let duration = times[last] - times[0];
+    let period = match period {
+        PeriodSpec::SinglePeriod => {
+            for c in channels {
+                check_closure(c, options.closure_tolerance)?;
+            }
+            duration
+        }
+        PeriodSpec::Known(t) => {
+            if !(t.is_finite() && t > 0.0) {
+                return Err(DemoError::InvalidPeriod { period: t });
+            }
+            // One part in 1e9 of slack for a period computed from the stamps.
+            if t > duration * (1.0 + 1e-9) {
+                return Err(DemoError::PeriodLongerThanData {
+                    period: t,
+                    duration,
+                    last_sample: last,
+                });
+            }
+            t
+        }
+        PeriodSpec::Estimate => {
+            let values: Vec<&[f64]> = channels.iter().map(|c| c.values).collect();
+            estimate_period(times, &values)?
+        }
+    };
+    if !(period > 0.0) {
+        return Err(DemoError::InvalidPeriod { period });
+    }
+    let window = PeriodWindow::new(times, period);
+    let n = formulation.basis_count();
+    let needed = n.max(4);
+    if window.knots.len() < needed {
+        return Err(DemoError::TooFewSamples {
+            needed,
+            found: window.knots.len(),
+            basis_count: n,
+            first_sample: 0,
+            end_sample: window.knots.len(),
+        });
+    }
+
+    let grid = phase_grid_len(n);
+    let omega = TAU / period;
+    let mut primitives = Vec::with_capacity(channels.len());
+    for c in channels {
+        let y = window.resample(c.values, grid);
+        primitives.push(fit_channel(formulation, c, &y, omega, options.regularisation)?);
+    }
+    // Fails only when the numbers overflow (values near f64::MAX).
+    LearnedModel::new(*formulation.params(), period, Provenance::default(), primitives).map_err(DemoError::InvalidModel)
+}
+
+fn check_options(options: &LearnOptions) -> Result<(), DemoError> {
+    for (name, value) in [
+        ("regularisation", options.regularisation),
+        ("closure_tolerance", options.closure_tolerance),
+    ] {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(DemoError::InvalidOption { name, value });
+        }
+    }
+    Ok(())
+}
+
+/// Checks lengths, time stamps and values (step 1 of the procedure).
+pub(crate) fn check_demonstration(times: &[f64], channels: &[DemoChannel<'_>]) -> Result<(), DemoError> {
+    if channels.is_empty() {
+        return Err(DemoError::NoChannels);
+    }
+    for c in channels {
+        if c.values.len() != times.len() {
+            return Err(DemoError::LengthMismatch {
+                channel: c.name.to_owned(),
+                expected: times.len(),
+                found: c.values.len(),
+            });
+        }
+        if !c.phase_offset.is_finite() {
+            return Err(DemoError::NonFinitePhaseOffset {
+                channel: c.name.to_owned(),
+                value: c.phase_offset,
+            });
+        }
+    }
+    for (sample, &value) in times.iter().enumerate() {
+        if !value.is_finite() {
+            return Err(DemoError::NonFiniteTime { sample, value });
+        }
+        if sample > 0 && value <= times[sample - 1] {
+            return Err(DemoError::NonIncreasingTime {
+                sample,
+                previous: times[sample - 1],
+                value,
+            });
+        }
+    }
+    for c in channels {
+        if let Some((sample, &value)) = c.values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(DemoError::NonFiniteValue {
+                channel: c.name.to_owned(),
+                sample,
+                value,
+            });
+        }
+    }
+    // A period needs at least two samples to have a duration at all; the
+    // count needed for N is checked once the period is known.
+    if times.len() < 2 {
+        return Err(DemoError::TooFewSamples {
+            needed: 2,
+            found: times.len(),
+            basis_count: 0,
+            first_sample: 0,
+            end_sample: times.len(),
+        });
+    }
+    Ok(())
+}
+
+fn check_closure(c: &DemoChannel<'_>, tolerance: f64) -> Result<(), DemoError> {
+    let (min, max) = min_max(c.values);
+    let first = c.values[0];
+    let last_sample = c.values.len() - 1;
+    let last = c.values[last_sample];
+    let gap = (last - first).abs();
+    let allowed = tolerance * (max - min);
+    if gap > allowed {
+        return Err(DemoError::EndsDoNotMeet {
+            channel: c.name.to_owned(),
+            first,
+            last,
+            last_sample,
+            gap,
+            tolerance: allowed,
+        });
+    }
+    Ok(())
+}
+
+fn min_max(values: &[f64]) -> (f64, f64) {
+    values
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)))
+}
+
+/// M: the smallest multiple of N that is ≥ max(1024, 8N).
+fn phase_grid_len(n: usize) -> usize {
+    let at_least = 1024usize.max(8 * n);
+    at_least.div_ceil(n) * n
+}
+
+/// The samples of one period [t_0, t_0 + T) and the spline system on them.
+struct PeriodWindow {
+    period: f64,
+    /// Sample times relative to t_0, the spline's knots.
+    knots: Vec<f64>,
+    /// Index of a sample that lies at t_0 + T (within 1e-9·T), if any: it
+    /// closes the period and is averaged into knot 0.
+    closing: Option<usize>,
+}
+
+impl PeriodWindow {
+    fn new(times: &[f64], period: f64) -> Self {
+        let t0 = times[0];
+        let slack = 1e-9 * period;
+        let knots: Vec<f64> = times
+            .iter()
+            .map(|t| t - t0)
+            .take_while(|&t| t < period - slack)
+            .collect();
+        let closing = times
+            .get(knots.len())
+            .filter(|&&t| (t - t0 - period).abs() <= slack)
+            .map(|_| knots.len());
+        Self {
+            period,
+            knots,
+            closing,
+        }
+    }
+
+    /// The channel's period on a uniform grid of `m` points t_j = jT/m.
+    fn resample(&self, values: &[f64], m: usize) -> Vec<f64> {
+        let n = self.knots.len();
+        let mut y = values[..n].to_vec();
+        if let Some(i) = self.closing {
+            y[0] = 0.5 * (y[0] + values[i]);
+        }
+        let spline = PeriodicSpline::new(&self.knots, y, self.period);
+        let step = self.period / m as f64;
+        let mut out = Vec::with_capacity(m);
+        let mut interval = 0;
+        for j in 0..m {
+            let t = j as f64 * step;
+            while interval + 1 < n && self.knots[interval + 1] <= t {
+                interval += 1;
+            }
+            out.push(spline.eval(interval, t));
+        }
+        out
+    }
+}
+
+/// Periodic cubic spline through (t_i, y_i), i < n, with period T.
+struct PeriodicSpline<'a> {
+    knots: &'a [f64],
+    values: Vec<f64>,
+    /// Second derivatives at the knots.
+    second: Vec<f64>,
+    period: f64,
+}
+
+impl<'a> PeriodicSpline<'a> {
+    fn new(knots: &'a [f64], values: Vec<f64>, period: f64) -> Self {
+        let n = knots.len();
+        let h = |i: usize| {
+            if i + 1 < n {
+                knots[i + 1] - knots[i]
+            } else {
+                period - knots[n - 1] + knots[0]
+            }
+        };
+        let mut sub = vec![0.0; n];
+        let mut diag = vec![0.0; n];
+        let mut sup = vec![0.0; n];
+        let mut rhs = vec![0.0; n];
+        for i in 0..n {
+            let prev = (i + n - 1) % n;
+            let next = (i + 1) % n;
+            let (hp, hi) = (h(prev), h(i));
+            sub[i] = hp;
+            diag[i] = 2.0 * (hp + hi);
+            sup[i] = hi;
+            rhs[i] = 6.0 * ((values[next] - values[i]) / hi - (values[i] - values[prev]) / hp);
+        }
+        let corner = h(n - 1);
+        let second = solve_cyclic(&sub, &diag, &sup, corner, corner, &rhs);
+        Self {
+            knots,
+            values,
+            second,
+            period,
+        }
+    }
+
+    /// Value at `t` in [knots[i], knots[i+1]) (or the wrap interval for the
+    /// last knot).
+    fn eval(&self, i: usize, t: f64) -> f64 {
+        let n = self.knots.len();
+        let (t1, j) = if i + 1 < n {
+            (self.knots[i + 1], i + 1)
+        } else {
+            (self.period + self.knots[0], 0)
+        };
+        let t0 = self.knots[i];
+        let h = t1 - t0;
+        let (a, b) = ((t1 - t) / h, (t - t0) / h);
+        let (m0, m1) = (self.second[i], self.second[j]);
+        a * self.values[i] + b * self.values[j] + ((a * a * a - a) * m0 + (b * b * b - b) * m1) * h * h / 6.0
+    }
+}
+
+/// Solves a cyclic tridiagonal system (diagonally dominant) by the Thomas
+/// algorithm and a Sherman–Morrison correction. `beta` is the top-right
+/// corner (row 0, column n−1), `alpha` the bottom-left one.
+fn solve_cyclic(sub: &[f64], diag: &[f64], sup: &[f64], alpha: f64, beta: f64, rhs: &[f64]) -> Vec<f64> {
+    let n = diag.len();
+    let gamma = -diag[0];
+    let mut d = diag.to_vec();
+    d[0] -= gamma;
+    d[n - 1] -= alpha * beta / gamma;
+    let x = solve_tridiagonal(sub, &d, sup, rhs);
+    let mut u = vec![0.0; n];
+    u[0] = gamma;
+    u[n - 1] = alpha;
+    let z = solve_tridiagonal(sub, &d, sup, &u);
+    let fact = (x[0] + beta * x[n - 1] / gamma) / (1.0 + z[0] + beta * z[n - 1] / gamma);
+    x.iter().zip(&z).map(|(x, z)| x - fact * z).collect()
+}
+
+fn solve_tridiagonal(sub: &[f64], diag: &[f64], sup: &[f64], rhs: &[f64]) -> Vec<f64> {
+    let n = diag.len();
+    let mut c = vec![0.0; n];
+    let mut x = vec![0.0; n];
+    let mut beta = diag[0];
+    x[0] = rhs[0] / beta;
+    for i in 1..n {
+        c[i] = sup[i - 1] / beta;
+        beta = diag[i] - sub[i] * c[i];
+        x[i] = (rhs[i] - sub[i] * x[i - 1]) / beta;
+    }
+    for i in (0..n - 1).rev() {
+        x[i] -= c[i + 1] * x[i + 1];
+    }
+    x
+}
+
+/// Steps 4–7 for one channel resampled onto the phase grid `y`.
+fn fit_channel(
+    formulation: &Formulation,
+    channel: &DemoChannel<'_>,
+    y: &[f64],
+    omega: f64,
+    regularisation: f64,
+) -> Result<LearnedPrimitive, DemoError> {
+    let m = y.len();
+    let p = formulation.params();
+    let n = p.basis_count;
+    let (min, max) = min_max(y);
+    let goal = 0.5 * (min + max);
+    let half_range = 0.5 * (max - min);
+    let scale = 1.0f64.max(min.abs()).max(max.abs());
+    let (amplitude, weights) = if half_range <= 0.5e-12 * scale {
+        (0.0, vec![0.0; n])
+    } else {
+        let dt = TAU / (omega * m as f64);
+        let target: Vec<f64> = (0..m)
+            .map(|j| {
+                let at = |o: isize| y[(j as isize + o).rem_euclid(m as isize) as usize];
+                let yd = (-at(2) + 8.0 * at(1) - 8.0 * at(-1) + at(-2)) / (12.0 * dt);
+                let ydd = (-at(2) + 16.0 * at(1) - 30.0 * y[j] + 16.0 * at(-1) - at(-2)) / (12.0 * dt * dt);
+                let f = ydd / (omega * omega) - p.alpha_z * (p.beta_z * (goal - y[j]) - yd / omega);
+                f / half_range
+            })
+            .collect();
+        let weights = fit_weights(formulation, channel, &target, regularisation)?;
+        (half_range, weights)
+    };
+    Ok(LearnedPrimitive {
+        name: channel.name.to_owned(),
+        goal,
+        amplitude,
+        phase_offset: channel.phase_offset,
+        weights,
+    })
+}
+
+/// Ridge least squares of `target` (on the uniform phase grid, shifted by
+/// the channel's offset) on the normalised basis.
+fn fit_weights(
+    formulation: &Formulation,
+    channel: &DemoChannel<'_>,
+    target: &[f64],
+    regularisation: f64,
+) -> Result<Vec<f64>, DemoError> {
+    let n = formulation.basis_count();
+    let m = target.len();
+    let basis = formulation.basis();
+    let mut design = DMatrix::<f64>::zeros(m, n);
+    let mut row = vec![0.0; n];
+    for j in 0..m {
+        basis.evaluate_all(TAU * j as f64 / m as f64 + channel.phase_offset, &mut row);
+        for (i, v) in row.iter().enumerate() {
+            design[(j, i)] = *v;
+        }
+    }
+    let mut normal = design.tr_mul(&design);
+    let lambda = regularisation * normal.trace() / n as f64;
+    for i in 0..n {
+        normal[(i, i)] += lambda;
+    }
+    let rhs = design.tr_mul(&DVector::from_column_slice(target));
+    let singular = || DemoError::SingularFit {
+        channel: channel.name.to_owned(),
+    };
+    let w = normal.cholesky().ok_or_else(singular)?.solve(&rhs);
+    if w.iter().any(|v| !v.is_finite()) {
+        return Err(singular());
+    }
+    Ok(w.iter().copied().collect())
+}
+
+/// Estimates the period (s) shared by `channels`, sampled at `times`, from
+/// a record of at least two periods.
+///
+/// The record is resampled uniformly (linear interpolation, at most 4096
+/// points), each non-flat channel's mean is removed, and the normalised
+/// autocorrelation over the overlap, ρ(ℓ) = Σx_i x_{i+ℓ}/√(Σx_i² Σx_{i+ℓ}²),
+/// is averaged over the channels for lags up to half the record. The period
+/// is the first local maximum of ρ after its first negative value that
+/// reaches 90 % of the highest maximum there (so a strong harmonic does not
+/// win over the fundamental), refined by a parabola through its
+/// neighbours, then refined again at the highest multiple k·T that fits in
+/// half the record (dividing the lag by k gives k times the resolution).
+/// Fails when ρ never goes negative, when the best maximum is below 0.5,
+/// or when the record holds fewer than two periods.
+pub fn estimate_period(times: &[f64], channels: &[&[f64]]) -> Result<f64, DemoError> {
+    let named: Vec<DemoChannel<'_>> = channels.iter().map(|v| DemoChannel::new("", v)).collect();
+    check_demonstration(times, &named)?;
+    let fail = |reason| DemoError::PeriodEstimationFailed { reason };
+    let n = times.len();
+    if n < 16 {
+        return Err(fail("fewer than 16 samples"));
+    }
+    let len = n.min(4096);
+    let t0 = times[0];
+    let dt = (times[n - 1] - t0) / (len - 1) as f64;
+    let max_lag = len / 2;
+    let mut acf = vec![0.0; max_lag + 1];
+    let mut used = 0usize;
+    for values in channels {
+        let mut x = resample_linear(times, values, len, dt);
+        let mean = x.iter().sum::<f64>() / len as f64;
+        x.iter_mut().for_each(|v| *v -= mean);
+        let energy: f64 = x.iter().map(|v| v * v).sum();
+        let (lo, hi) = min_max(values);
+        let scale = 1.0f64.max(lo.abs()).max(hi.abs());
+        if hi - lo <= 1e-12 * scale || energy <= 0.0 {
+            continue;
+        }
+        used += 1;
+        // prefix[i] = Σ_{j<i} x_j²
+        let mut prefix = vec![0.0; len + 1];
+        for i in 0..len {
+            prefix[i + 1] = prefix[i] + x[i] * x[i];
+        }
+        for (lag, a) in acf.iter_mut().enumerate() {
+            let overlap = len - lag;
+            let dot: f64 = x[..overlap].iter().zip(&x[lag..]).map(|(p, q)| p * q).sum();
+            let e1 = prefix[overlap];
+            let e2 = prefix[len] - prefix[lag];
+            let denom = (e1 * e2).sqrt();
+            if denom > 0.0 {
+                *a += dot / denom;
+            }
+        }
+    }
+    if used == 0 {
+        return Err(fail("every channel is flat"));
+    }
+    acf.iter_mut().for_each(|a| *a /= used as f64);
+
+    let first_negative = acf
+        .iter()
+        .position(|&a| a < 0.0)
+        .ok_or_else(|| fail("the autocorrelation never becomes negative (no oscillation within half the record)"))?;
+    let is_peak = |l: usize| l > 0 && l < max_lag && acf[l] >= acf[l - 1] && acf[l] >= acf[l + 1];
+    let best = (first_negative..max_lag)
+        .filter(|&l| is_peak(l))
+        .max_by(|&a, &b| acf[a].total_cmp(&acf[b]))
+        .ok_or_else(|| fail("no autocorrelation peak within half the record (fewer than two periods?)"))?;
+    if acf[best] < 0.5 {
+        return Err(fail("the best autocorrelation peak is below 0.5 (signal not periodic enough)"));
+    }
+    let fundamental = (first_negative..=best)
+        .find(|&l| is_peak(l) && acf[l] >= 0.9 * acf[best])
+        .unwrap_or(best);
+    let rough = refine_peak(&acf, fundamental) * dt;
+
+    // Refine at the highest multiple of the period within the lag range.
+    let cycles = ((max_lag - 1) as f64 * dt / rough).floor();
+    let mut period = rough;
+    if cycles >= 2.0 {
+        let centre = cycles * rough / dt;
+        let lo = ((centre - 0.25 * rough / dt).floor() as usize).max(1);
+        let hi = ((centre + 0.25 * rough / dt).ceil() as usize).min(max_lag - 1);
+        if let Some(peak) = (lo..=hi).max_by(|&a, &b| acf[a].total_cmp(&acf[b])) {
+            if is_peak(peak) {
+                period = refine_peak(&acf, peak) * dt / cycles;
+            }
+        }
+    }
+    if times[n - 1] - t0 < 2.0 * period * (1.0 - 1e-9) {
+        return Err(fail("the record holds fewer than two periods"));
+    }
+    Ok(period)
+}
+
+/// Lag of the parabola's vertex through acf[l−1], acf[l], acf[l+1].
+fn refine_peak(acf: &[f64], l: usize) -> f64 {
+    let (a, b, c) = (acf[l - 1], acf[l], acf[l + 1]);
+    let denom = a - 2.0 * b + c;
+    let shift = if denom < 0.0 { 0.5 * (a - c) / denom } else { 0.0 };
+    l as f64 + shift.clamp(-0.5, 0.5)
+}
+
+/// `values` at t_0 + i·dt, i < len, by linear interpolation.
+fn resample_linear(times: &[f64], values: &[f64], len: usize, dt: f64) -> Vec<f64> {
+    let t0 = times[0];
+    let last = times.len() - 1;
+    let mut k = 0;
+    (0..len)
+        .map(|i| {
+            let t = (t0 + i as f64 * dt).min(times[last]);
+            while k + 1 < last && times[k + 1] <= t {
+                k += 1;
+            }
+            let s = ((t - times[k]) / (times[k + 1] - times[k])).clamp(0.0, 1.0);
+            values[k] + s * (values[k + 1] - values[k])
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn periodic_spline_reproduces_a_trigonometric_signal() {
+        // Non-uniform knots over one period of sin + cos(2·): a C∞ periodic
+        // function, so the spline's error is O(h⁴) ≈ (2π/60)⁴·|y''''| ≈ 2e-3·…;
+        // with 60 knots we allow 1e-4.
+        let period = 2.0;
+        let knots: Vec<f64> = (0..60).map(|i| period * (i as f64 + 0.3 * ((i % 3) as f64 - 1.0) * 0.3) / 60.0).collect();
+        let f = |t: f64| (TAU * t / period).sin() + 0.5 * (2.0 * TAU * t / period).cos();
+        let values = knots.iter().map(|&t| f(t)).collect();
+        let spline = PeriodicSpline::new(&knots, values, period);
+        let mut i = 0;
+        for j in 0..400 {
+            let t = knots[0] + (period - 1e-9) * j as f64 / 400.0;
+            while i + 1 < knots.len() && knots[i + 1] <= t {
+                i += 1;
+            }
+            assert!((spline.eval(i, t) - f(t)).abs() < 1e-4, "t={t}");
+        }
+    }
+
+    #[test]
+    fn cyclic_solver_solves() {
+        let n = 7;
+        let sub: Vec<f64> = (0..n).map(|i| 1.0 + 0.1 * i as f64).collect();
+        let sup: Vec<f64> = (0..n).map(|i| 0.5 + 0.05 * i as f64).collect();
+        let diag: Vec<f64> = (0..n).map(|i| 4.0 + i as f64).collect();
+        let (alpha, beta) = (sup[n - 1], sub[0]);
+        let rhs: Vec<f64> = (0..n).map(|i| (i as f64).sin()).collect();
+        let x = solve_cyclic(&sub, &diag, &sup, alpha, beta, &rhs);
+        for i in 0..n {
+            let prev = x[(i + n - 1) % n];
+            let next = x[(i + 1) % n];
+            let lhs = sub[i] * prev + diag[i] * x[i] + sup[i] * next;
+            assert!((lhs - rhs[i]).abs() < 1e-13);
+        }
+    }
+
+    #[test]
+    fn grid_length_is_a_multiple_of_n() {
+        assert_eq!(phase_grid_len(50), 1050);
+        assert_eq!(phase_grid_len(200), 1600);
+        assert_eq!(phase_grid_len(1), 1024);
+    }
+}

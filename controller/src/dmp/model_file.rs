@@ -1,0 +1,527 @@
+//! A learned model (named DMPs sharing one formulation and period) and its
+//! human-readable TOML file.
+//!
+//! # File format (version 1)
+//! ```toml
+//! format_version = 1
+//!
+//! [formulation]        # the formulation's constants, as in DmpParams
+//! alpha_z = 25.0
+//! beta_z = 6.25
+//! basis_count = 50
+//! basis_width = 125.0
+//! alpha_g = 12.5
+//! alpha_r = 12.5
+//!
+//! [provenance]
+//! source = "walk_demo.csv, feet in the hip frame"   # free text from the caller
+//! created = "2026-12-13T10:00:00Z by dmpwalk-learn" # free text from the caller
+//! period = 1.4                 # s, period of the demonstration
+//! omega = 4.487989505128276    # rad/s, must equal 2π/period (1e-9 relative)
+//!
+//! [[primitive]]
+//! name = "left_x"
+//! goal = 0.0123          # g, m
+//! amplitude = 0.116      # r, m
+//! phase_offset = 0.0     # rad; π for the right foot
+//! weights = [ ... ]      # N numbers, w_i
+//! ```
+//! Every table rejects unknown fields; loading checks the version first,
+//! then the shape (with the line and column of the problem), then the
+//! values (finite numbers, N weights, unique names).
+
+use std::f64::consts::TAU;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::params::{DmpParams, Formulation, ParamsError};
+use super::transform::{DmpError, RhythmicDmp};
+
+/// The model file version this code writes and reads.
+pub const FORMAT_VERSION: i64 = 1;
+
+/// One learned DMP: a coordinate's g, r, phase offset and weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LearnedPrimitive {
+    /// Name, unique within a model (e.g. `"right_z"`).
+    pub name: String,
+    /// g, the middle of the demonstrated oscillation.
+    pub goal: f64,
+    /// r, half the demonstrated range.
+    pub amplitude: f64,
+    /// Phase (rad) the demonstration's first sample was learned at.
+    pub phase_offset: f64,
+    /// w_i, N of them.
+    pub weights: Vec<f64>,
+}
+
+/// Where a model came from; both strings are free text given by the caller.
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Provenance {
+    /// What was learned (file, take, frame).
+    pub source: String,
+    /// When and by whom or what.
+    pub created: String,
+}
+
+/// A model whose values do not make sense.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ModelError {
+    /// The formulation's constants are invalid.
+    #[error("formulation: {0}")]
+    Params(#[from] ParamsError),
+    /// The period is NaN, infinite, zero or negative.
+    #[error("period must be finite and > 0 s, got {period}")]
+    InvalidPeriod {
+        /// Seconds.
+        period: f64,
+    },
+    /// The model has no primitive.
+    #[error("the model has no primitive")]
+    NoPrimitives,
+    /// Two primitives have the same name.
+    #[error("primitive name '{name}' appears more than once")]
+    DuplicateName {
+        /// The name.
+        name: String,
+    },
+    /// A primitive has another number of weights than N.
+    #[error("primitive '{primitive}' has {found} weights, basis_count is {expected}")]
+    WeightCount {
+        /// Primitive name.
+        primitive: String,
+        /// N.
+        expected: usize,
+        /// Weights found.
+        found: usize,
+    },
+    /// A weight is NaN or infinite.
+    #[error("primitive '{primitive}': weight {index} is not finite ({value})")]
+    NonFiniteWeight {
+        /// Primitive name.
+        primitive: String,
+        /// Index i.
+        index: usize,
+        /// The value.
+        value: f64,
+    },
+    /// g, r or the phase offset is NaN or infinite.
+    #[error("primitive '{primitive}': {field} is not finite ({value})")]
+    NonFinite {
+        /// Primitive name.
+        primitive: String,
+        /// `goal`, `amplitude` or `phase_offset`.
+        field: &'static str,
+        /// The value.
+        value: f64,
+    },
+}
+
+/// Where in a file text a problem is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TextLocation {
+    /// 1-based line.
+    pub line: usize,
+    /// 1-based column (in characters).
+    pub column: usize,
+}
+
+impl TextLocation {
+    fn of_offset(text: &str, offset: usize) -> Self {
+        let before = &text[..offset.min(text.len())];
+        let line = before.matches('\n').count() + 1;
+        let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+        Self { line, column }
+    }
+}
+
+impl fmt::Display for TextLocation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "line {}, column {}", self.line, self.column)
+    }
+}
+
+/// A model file could not be read, parsed, or accepted.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelFileError {
+    /// Reading or writing the file failed.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Not valid TOML, or not the expected shape (missing, unknown or
+    /// mistyped field).
+    #[error("malformed model file{}: {message}", location.map(|l| format!(" at {l}")).unwrap_or_default())]
+    Malformed {
+        /// Where, when the parser knows.
+        location: Option<TextLocation>,
+        /// The parser's message.
+        message: String,
+    },
+    /// There is no top-level `format_version`.
+    #[error("model file has no format_version (this build reads version {FORMAT_VERSION})")]
+    MissingVersion,
+    /// The file's version is not the one this build reads.
+    #[error("model file format_version {found} is not supported (this build reads version {supported})")]
+    UnsupportedVersion {
+        /// The value found, as written.
+        found: String,
+        /// [`FORMAT_VERSION`].
+        supported: i64,
+    },
+    /// `omega` does not match 2π/`period`.
+    #[error("provenance.omega = {omega} rad/s does not match 2π/period = {expected} rad/s")]
+    InconsistentOmega {
+        /// The value in the file.
+        omega: f64,
+        /// 2π/period.
+        expected: f64,
+    },
+    /// The values are invalid.
+    #[error("invalid model: {0}")]
+    Invalid(#[from] ModelError),
+    /// Serialising failed (should not happen for a valid model).
+    #[error("cannot write the model as TOML: {0}")]
+    Serialize(String),
+}
+
+/// A set of named DMPs sharing one formulation and one period, as learned
+/// from a demonstration or loaded from a model file. Always valid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnedModel {
+    params: DmpParams,
+    period: f64,
+    provenance: Provenance,
+    primitives: Vec<LearnedPrimitive>,
+}
+
+impl LearnedModel {
+    /// Validates and assembles a model.
+    pub fn new(
+        params: DmpParams,
+        period: f64,
+        provenance: Provenance,
+        primitives: Vec<LearnedPrimitive>,
+    ) -> Result<Self, ModelError> {
+        params.validate()?;
+        if !(period.is_finite() && period > 0.0) {
+            return Err(ModelError::InvalidPeriod { period });
+        }
+        if primitives.is_empty() {
+            return Err(ModelError::NoPrimitives);
+        }
+        for (k, p) in primitives.iter().enumerate() {
+            if primitives[..k].iter().any(|q| q.name == p.name) {
+                return Err(ModelError::DuplicateName { name: p.name.clone() });
+            }
+            for (field, value) in [
+                ("goal", p.goal),
+                ("amplitude", p.amplitude),
+                ("phase_offset", p.phase_offset),
+            ] {
+                if !value.is_finite() {
+                    return Err(ModelError::NonFinite {
+                        primitive: p.name.clone(),
+                        field,
+                        value,
+                    });
+                }
+            }
+            if p.weights.len() != params.basis_count {
+                return Err(ModelError::WeightCount {
+                    primitive: p.name.clone(),
+                    expected: params.basis_count,
+                    found: p.weights.len(),
+                });
+            }
+            if let Some((index, &value)) = p.weights.iter().enumerate().find(|(_, w)| !w.is_finite()) {
+                return Err(ModelError::NonFiniteWeight {
+                    primitive: p.name.clone(),
+                    index,
+                    value,
+                });
+            }
+        }
+        Ok(Self {
+            params,
+            period,
+            provenance,
+            primitives,
+        })
+    }
+
+    /// The formulation's constants.
+    pub fn params(&self) -> &DmpParams {
+        &self.params
+    }
+
+    /// Builds the formulation (basis tables) of this model.
+    pub fn formulation(&self) -> Result<Formulation, ParamsError> {
+        Formulation::new(self.params)
+    }
+
+    /// Period T of the demonstration, s.
+    pub fn period(&self) -> f64 {
+        self.period
+    }
+
+    /// ω = 2π/T of the demonstration, rad/s.
+    pub fn omega(&self) -> f64 {
+        TAU / self.period
+    }
+
+    /// Where the model came from.
+    pub fn provenance(&self) -> &Provenance {
+        &self.provenance
+    }
+
+    /// Replaces the provenance.
+    pub fn set_provenance(&mut self, provenance: Provenance) {
+        self.provenance = provenance;
+    }
+
+    /// All primitives, in the order they were learned or written.
+    pub fn primitives(&self) -> &[LearnedPrimitive] {
+        &self.primitives
+    }
+
+    /// The primitive called `name`.
+    pub fn primitive(&self, name: &str) -> Option<&LearnedPrimitive> {
+        self.primitives.iter().find(|p| p.name == name)
+    }
+
+    /// A runnable DMP for the primitive called `name`, with its learned g
+    /// and r, at rest at y = g. `None` if there is no such primitive.
+    pub fn dmp(&self, formulation: &Formulation, name: &str) -> Option<Result<RhythmicDmp, DmpError>> {
+        self.primitive(name)
+            .map(|p| RhythmicDmp::new(formulation, p.weights.clone(), p.goal, p.amplitude))
+    }
+
+    /// The model as a version-1 TOML document.
+    pub fn to_toml_string(&self) -> Result<String, ModelFileError> {
+        let file = ModelFile {
+            format_version: FORMAT_VERSION,
+            formulation: self.params,
+            provenance: FileProvenance {
+                source: self.provenance.source.clone(),
+                created: self.provenance.created.clone(),
+                period: self.period,
+                omega: self.omega(),
+            },
+            primitive: self.primitives.clone(),
+        };
+        toml::to_string_pretty(&file).map_err(|e| ModelFileError::Serialize(e.to_string()))
+    }
+
+    /// Parses and validates a model file's text (see module docs).
+    pub fn from_toml_str(text: &str) -> Result<Self, ModelFileError> {
+        let malformed = |e: toml::de::Error| ModelFileError::Malformed {
+            location: e.span().map(|s| TextLocation::of_offset(text, s.start)),
+            message: e.message().to_owned(),
+        };
+        // The version first, so that a future format is reported as such
+        // rather than as a list of unknown fields.
+        let table: toml::Table = toml::from_str(text).map_err(malformed)?;
+        match table.get("format_version") {
+            None => return Err(ModelFileError::MissingVersion),
+            Some(toml::Value::Integer(v)) if *v == FORMAT_VERSION => {}
+            Some(other) => {
+                return Err(ModelFileError::UnsupportedVersion {
+                    found: other.to_string(),
+                    supported: FORMAT_VERSION,
+                })
+            }
+        }
+        let file: ModelFile = toml::from_str(text).map_err(malformed)?;
+        let p = &file.provenance;
+        let model = Self::new(
+            file.formulation,
+            p.period,
+            Provenance {
+                source: p.source.clone(),
+                created: p.created.clone(),
+            },
+            file.primitive,
+        )?;
+        let expected = model.omega();
+        if !((p.omega - expected).abs() <= 1e-9 * expected) {
+            return Err(ModelFileError::InconsistentOmega {
+                omega: p.omega,
+                expected,
+            });
+        }
+        Ok(model)
+    }
+
+    /// Writes the model to `path` as TOML.
+    pub fn save(&self, path: &Path) -> Result<(), ModelFileError> {
+        let text = self.to_toml_string()?;
+        std::fs::write(path, text).map_err(|source| ModelFileError::Io {
+            path: path.to_owned(),
+            source,
+        })
+    }
+
+    /// Reads and validates a model file.
+    pub fn load(path: &Path) -> Result<Self, ModelFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelFileError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_toml_str(&text)
+    }
+}
+
+/// The file's layout; see the module docs.
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelFile {
+    format_version: i64,
+    formulation: DmpParams,
+    provenance: FileProvenance,
+    primitive: Vec<LearnedPrimitive>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileProvenance {
+    source: String,
+    created: String,
+    period: f64,
+    omega: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> LearnedModel {
+        let params = DmpParams::with_basis_count(5);
+        let prim = |name: &str, offset: f64| LearnedPrimitive {
+            name: name.to_owned(),
+            goal: -0.56,
+            amplitude: 0.02,
+            phase_offset: offset,
+            weights: vec![0.1, -0.2, 1.0 / 3.0, 1e-17, -4.5e3],
+        };
+        LearnedModel::new(
+            params,
+            1.4,
+            Provenance {
+                source: "synthetic gait".into(),
+                created: "test \"quoted\"".into(),
+            },
+            vec![prim("left_z", 0.0), prim("right_z", std::f64::consts::PI)],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn round_trip_is_exact() {
+        let m = model();
+        let text = m.to_toml_string().unwrap();
+        assert!(text.starts_with("format_version = 1"), "{text}");
+        let back = LearnedModel::from_toml_str(&text).unwrap();
+        // toml writes the shortest representation that reads back to the
+        // same f64, so equality is bitwise.
+        assert_eq!(back, m);
+        let path = std::env::temp_dir().join(format!("dmpwalk-model-{}.toml", std::process::id()));
+        m.save(&path).unwrap();
+        assert_eq!(LearnedModel::load(&path).unwrap(), m);
+        std::fs::remove_file(&path).unwrap();
+    }
+
+    #[test]
+    fn version_is_checked_first() {
+        let text = model().to_toml_string().unwrap();
+        let v2 = text.replacen("format_version = 1", "format_version = 2\nfuture_field = true", 1);
+        assert!(matches!(
+            LearnedModel::from_toml_str(&v2),
+            Err(ModelFileError::UnsupportedVersion { ref found, supported: 1 }) if found == "2"
+        ));
+        let quoted = text.replacen("format_version = 1", "format_version = \"1\"", 1);
+        assert!(matches!(
+            LearnedModel::from_toml_str(&quoted),
+            Err(ModelFileError::UnsupportedVersion { .. })
+        ));
+        let missing = text.replacen("format_version = 1", "", 1);
+        assert!(matches!(
+            LearnedModel::from_toml_str(&missing),
+            Err(ModelFileError::MissingVersion)
+        ));
+    }
+
+    #[test]
+    fn malformed_files_say_where() {
+        let text = model().to_toml_string().unwrap();
+        // A syntax error on line 3.
+        let mut lines: Vec<&str> = text.lines().collect();
+        lines[2] = "alpha_z = = 25.0";
+        let broken = lines.join("\n");
+        match LearnedModel::from_toml_str(&broken) {
+            Err(ModelFileError::Malformed {
+                location: Some(l), ..
+            }) => assert_eq!(l.line, 3),
+            other => panic!("{other:?}"),
+        }
+        // Unknown and missing fields are shape errors.
+        let unknown = text.replacen("alpha_z = 25.0", "alpha_z = 25.0\nalpha_x = 1.0", 1);
+        let err = LearnedModel::from_toml_str(&unknown).unwrap_err();
+        assert!(
+            matches!(&err, ModelFileError::Malformed { location: Some(_), message } if message.contains("alpha_x")),
+            "{err}"
+        );
+        let missing = text.replacen("beta_z = 6.25", "", 1);
+        let err = LearnedModel::from_toml_str(&missing).unwrap_err();
+        assert!(
+            matches!(&err, ModelFileError::Malformed { message, .. } if message.contains("beta_z")),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn invalid_values_are_rejected() {
+        let text = model().to_toml_string().unwrap();
+        let cases: Vec<(String, fn(&ModelFileError) -> bool)> = vec![
+            (
+                text.replacen("0.3333333333333333", "nan", 1),
+                |e| matches!(e, ModelFileError::Invalid(ModelError::NonFiniteWeight { index: 2, .. })),
+            ),
+            (
+                text.replacen("-4500.0,", "", 1),
+                |e| matches!(e, ModelFileError::Invalid(ModelError::WeightCount { expected: 5, found: 4, .. })),
+            ),
+            (text.replacen("\"right_z\"", "\"left_z\"", 1), |e| {
+                matches!(e, ModelFileError::Invalid(ModelError::DuplicateName { .. }))
+            }),
+            (text.replacen("basis_count = 5", "basis_count = 0", 1), |e| {
+                matches!(e, ModelFileError::Invalid(ModelError::Params(ParamsError::NoBasis)))
+            }),
+            (text.replacen("goal = -0.56", "goal = inf", 1), |e| {
+                matches!(e, ModelFileError::Invalid(ModelError::NonFinite { field: "goal", .. }))
+            }),
+            (text.replacen("period = 1.4", "period = 1.5", 1), |e| {
+                matches!(e, ModelFileError::InconsistentOmega { .. })
+            }),
+            (text.replacen("period = 1.4", "period = -1.4", 1), |e| {
+                matches!(e, ModelFileError::Invalid(ModelError::InvalidPeriod { .. }))
+            }),
+        ];
+        for (broken, check) in cases {
+            assert_ne!(broken, text, "the test edit did not apply");
+            let err = LearnedModel::from_toml_str(&broken).unwrap_err();
+            assert!(check(&err), "unexpected error {err:?}");
+        }
+        assert!(matches!(
+            LearnedModel::load(Path::new("/nonexistent/dmpwalk/model.toml")),
+            Err(ModelFileError::Io { .. })
+        ));
+    }
+}

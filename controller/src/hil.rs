@@ -1,0 +1,243 @@
+//! `dmpwalk hil`: start the sim host and the controller as two processes, run for a simulated
+//! duration (lockstep) or a wall-clock duration (realtime), stop both cleanly, and summarise.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use crate::config::{Config, Pacing};
+use crate::control::Controller;
+use crate::ipc::ControllerPorts;
+use crate::robot::RobotModel;
+use crate::run::{run, RunOptions, RunSummary};
+
+/// Why a HIL run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum HilError {
+    /// The sim host could not be started.
+    #[error("cannot start the sim host ({python} -m sim_host): {source}")]
+    Spawn {
+        /// The interpreter.
+        python: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The sim host exited before the run ended (exit code 2: it refused its config).
+    #[error("the sim host exited before the run ended ({how}); its log above says why")]
+    SimHostExited {
+        /// The exit status, in words.
+        how: String,
+        /// The exit code, if it exited rather than being killed.
+        code: Option<i32>,
+    },
+    /// The robot model could not be loaded.
+    #[error(transparent)]
+    Robot(#[from] crate::robot::RobotModelError),
+    /// The controller's ports could not be opened.
+    #[error(transparent)]
+    Ipc(#[from] crate::ipc::IpcError),
+    /// The loop ended early.
+    #[error(transparent)]
+    Run(#[from] crate::run::RunError),
+    /// The controller could not be built.
+    #[error(transparent)]
+    Controller(#[from] crate::control::ControllerError),
+    /// Writing the output failed.
+    #[error("cannot write {path}: {source}")]
+    Output {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+/// A HIL run's parameters beyond the config.
+#[derive(Debug, Clone)]
+pub struct HilOptions {
+    /// Duration (s): simulated in lockstep, wall-clock in realtime.
+    pub duration: f64,
+    /// Override the config's pacing.
+    pub pacing: Pacing,
+    /// Override the config's service prefix.
+    pub service_prefix: Option<String>,
+    /// Write `summary.json` (and later telemetry) here.
+    pub out: Option<PathBuf>,
+    /// Extra arguments for the sim host.
+    pub sim_args: Vec<String>,
+}
+
+/// The sim host child; killed on drop if still running, so no run leaves an orphan.
+pub struct SimHost {
+    child: Child,
+}
+
+impl SimHost {
+    /// Starts `python -m sim_host` for `config` with the given prefix and pacing.
+    pub fn start(
+        config: &Config,
+        prefix: &str,
+        pacing: Pacing,
+        extra: &[String],
+    ) -> Result<Self, HilError> {
+        let mut cmd = Command::new(&config.sim.python);
+        cmd.arg("-m")
+            .arg("sim_host")
+            .arg("--config")
+            .arg(&config.sim.config)
+            .arg("--robot")
+            .arg(&config.robot)
+            .arg("--service-prefix")
+            .arg(prefix)
+            .args(extra)
+            .stdin(Stdio::null());
+        if pacing == Pacing::Realtime {
+            cmd.arg("--realtime");
+        }
+        // The sim host belongs to this run: if we die (even by SIGKILL), it gets SIGTERM.
+        // SAFETY: prctl is async-signal-safe and touches no memory of the parent.
+        unsafe {
+            use std::os::unix::process::CommandExt;
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let child = cmd.spawn().map_err(|source| HilError::Spawn {
+            python: config.sim.python.clone(),
+            source,
+        })?;
+        Ok(Self { child })
+    }
+
+    /// The child's pid.
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// The child, for the loop to watch.
+    pub fn child_mut(&mut self) -> &mut Child {
+        &mut self.child
+    }
+
+    /// Asks the sim host to stop (SIGTERM) and waits up to `grace`, then kills it. Returns the
+    /// exit description.
+    pub fn stop(mut self, grace: Duration) -> String {
+        // SAFETY: sending a signal to our own child's pid.
+        unsafe { libc::kill(self.child.id() as i32, libc::SIGTERM) };
+        let start = Instant::now();
+        loop {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                return status.to_string();
+            }
+            if start.elapsed() > grace {
+                let _ = self.child.kill();
+                let status = self.child.wait().map(|s| s.to_string()).unwrap_or_default();
+                return format!("{status} (killed after {} ms)", grace.as_millis());
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+}
+
+impl Drop for SimHost {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+    }
+}
+
+/// Runs sim host + controller for `opts.duration`.
+pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilError> {
+    let robot = RobotModel::load(&config.robot)?;
+    let prefix = opts
+        .service_prefix
+        .clone()
+        .unwrap_or_else(|| config.ipc.service_prefix.clone());
+    let mut controller = Controller::new(config, &robot)?;
+    // Open our ports first, so the sim host finds the services ready and nothing is lost.
+    let ports = ControllerPorts::open(&prefix)?;
+    if ports.cleaned_dead_nodes > 0 {
+        tracing::info!("cleaned the resources of {} dead node(s)", ports.cleaned_dead_nodes);
+    }
+    let mut sim = SimHost::start(config, &prefix, opts.pacing, &opts.sim_args)?;
+    tracing::info!("sim host started (pid {}), service prefix {prefix:?}", sim.pid());
+    let stop = crate::signals::termination_flag();
+    let run_opts = RunOptions {
+        pacing: opts.pacing,
+        period: config.period(),
+        duration: Some(opts.duration),
+        link_timeout: config.loop_.link_timeout_ms * 1e-3,
+        connect_timeout: config.loop_.connect_timeout_s,
+    };
+    let result = run(&ports, &mut controller, &run_opts, &stop, Some(sim.child_mut()));
+    if let Err(crate::run::RunError::PeerExited(how)) = &result {
+        let code = sim.child_mut().try_wait().ok().flatten().and_then(|s| s.code());
+        return Err(HilError::SimHostExited {
+            how: how.clone(),
+            code,
+        });
+    }
+    let exit = sim.stop(Duration::from_secs(3));
+    let summary = result?;
+    tracing::info!("sim host stopped: {exit}");
+    if let Some(dir) = &opts.out {
+        write_summary(dir, &summary)?;
+    }
+    Ok(summary)
+}
+
+/// Writes `summary.json` into `dir` (created if needed).
+pub fn write_summary(dir: &Path, summary: &RunSummary) -> Result<(), HilError> {
+    std::fs::create_dir_all(dir).map_err(|source| HilError::Output {
+        path: dir.to_path_buf(),
+        source,
+    })?;
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(summary).expect("summary serialises");
+    std::fs::write(&path, text + "\n").map_err(|source| HilError::Output { path, source })
+}
+
+/// A human-readable summary.
+pub fn format_summary(s: &RunSummary, hip_height: f64) -> String {
+    format!(
+        "run ({pacing}): {ticks} ticks, {missed} missed, {sim:.3} s simulated in {wall:.3} s wall \
+         ({rtf:.1}x real time)\n\
+         samples: {fresh} fresh, {dup} resent, {rej} rejected; commands sent: {sent} \
+         (non-finite replaced: {nf}); link losses: {ll}\n\
+         lateness p50/p99/p99.9/max: {lp50:.1}/{lp99:.1}/{lp999:.1}/{lmax:.1} us; \
+         compute p50/max: {cp50:.1}/{cmax:.1} us\n\
+         pelvis height: final {hf:.4} m (target {hip_height:.3}), min {hmin:.4}, max {hmax:.4}; \
+         tilt: final {tf:.2} deg, max {tm:.2} deg\n\
+         final state: {state}; trajectory digest {digest}",
+        pacing = s.pacing,
+        ticks = s.ticks,
+        missed = s.missed_ticks,
+        sim = s.sim_time,
+        wall = s.wall_time,
+        rtf = s.real_time_factor,
+        fresh = s.samples_fresh,
+        dup = s.samples_duplicate,
+        rej = s.samples_rejected,
+        sent = s.commands_sent,
+        nf = s.nonfinite_commands_replaced,
+        ll = s.link_losses,
+        lp50 = s.lateness_ns.p50 as f64 * 1e-3,
+        lp99 = s.lateness_ns.p99 as f64 * 1e-3,
+        lp999 = s.lateness_ns.p999 as f64 * 1e-3,
+        lmax = s.lateness_ns.max as f64 * 1e-3,
+        cp50 = s.compute_ns.p50 as f64 * 1e-3,
+        cmax = s.compute_ns.max as f64 * 1e-3,
+        hf = s.pelvis.height_final,
+        hmin = s.pelvis.height_min,
+        hmax = s.pelvis.height_max,
+        tf = s.pelvis.tilt_final_deg,
+        tm = s.pelvis.tilt_max_deg,
+        state = s.final_state,
+        digest = s.trajectory_digest,
+    )
+}

@@ -1,0 +1,391 @@
+//! The controller's iceoryx2 ports: sensor samples in, joint commands out, the operator's gait
+//! requests (request-response) and the controller's status (publish-subscribe with history).
+//!
+//! Every service is opened with the settings of `ipc_schema::service_config`, which the Python
+//! sim host uses too; the versioned type names make a peer built against another schema fail
+//! here, at open, with both type names in the message.
+//!
+//! Ports of `ipc::Service` are single-threaded: create them on the thread that uses them.
+
+use iceoryx2::config::Config as IoxConfig;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::server::Server;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+
+use ipc_schema::services::ServiceNames;
+use ipc_schema::{
+    service_config, CommandSample, ControllerStatus, GaitReply, GaitRequest, SensorSample,
+};
+
+/// Why an IPC operation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    /// The service-name prefix is invalid.
+    #[error("invalid service prefix: {0}")]
+    Prefix(#[from] ipc_schema::services::PrefixError),
+    /// The iceoryx2 node could not be created.
+    #[error("cannot create the iceoryx2 node: {0:?}")]
+    Node(iceoryx2::node::NodeCreationFailure),
+    /// The service exists with another payload type: the peer was built against another schema.
+    #[error(
+        "service {service}: schema mismatch: this process speaks {ours}, the service was created \
+         with {theirs}; rebuild both sides from the same ipc_schema"
+    )]
+    SchemaMismatch {
+        /// The service name.
+        service: String,
+        /// Our payload type name.
+        ours: &'static str,
+        /// The existing service's payload type name.
+        theirs: String,
+    },
+    /// The service could not be opened or created for another reason.
+    #[error("service {service}: cannot open or create: {reason}")]
+    Service {
+        /// The service name.
+        service: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// A port could not be created.
+    #[error("service {service}: cannot create a port: {reason}")]
+    Port {
+        /// The service name.
+        service: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// The service does not exist (no peer has created it).
+    #[error("service {service} does not exist: is a controller running with this prefix?")]
+    Absent {
+        /// The service name.
+        service: String,
+    },
+}
+
+/// Creates an iceoryx2 node with iceoryx2's own signal handling disabled (the daemon owns
+/// SIGTERM/SIGINT), after removing what dead nodes (peers killed with SIGKILL) left behind.
+/// Returns the node and the number of dead nodes cleaned.
+pub fn create_node(name: &str) -> Result<(Node<ipc::Service>, usize), IpcError> {
+    quiet_iceoryx_log();
+    let cleaned = cleanup_dead_nodes();
+    let node_name = NodeName::new(name).map_err(|e| IpcError::Service {
+        service: name.to_string(),
+        reason: format!("bad node name: {e:?}"),
+    })?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(IpcError::Node)?;
+    Ok((node, cleaned))
+}
+
+/// iceoryx2 logs at warning level by default (including "no config file was loaded", which is
+/// the normal case here); keep it to errors unless `IOX2_LOG_LEVEL` asks for more.
+pub fn quiet_iceoryx_log() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
+}
+
+/// Removes the stale resources of every dead node; returns how many were cleaned.
+pub fn cleanup_dead_nodes() -> usize {
+    let mut cleaned = 0;
+    let _ = Node::<ipc::Service>::list(IoxConfig::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|e| IpcError::Service {
+        service: name.to_string(),
+        reason: format!("bad service name: {e:?}"),
+    })
+}
+
+fn existing_payload_type(name: &ServiceName) -> Option<String> {
+    let details = ipc::Service::details(
+        name,
+        IoxConfig::global_config(),
+        MessagingPattern::PublishSubscribe,
+    )
+    .ok()??;
+    Some(
+        details
+            .static_details
+            .publish_subscribe()
+            .message_type_details()
+            .payload
+            .type_name()
+            .to_string(),
+    )
+}
+
+type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+
+/// Opens (or creates) one of the sensor/command services with the shared settings.
+pub fn open_stream<T>(node: &Node<ipc::Service>, name: &str, type_name: &'static str) -> Result<PubSub<T>, IpcError>
+where
+    T: core::fmt::Debug + ZeroCopySend + 'static,
+{
+    let sname = service_name(name)?;
+    node.service_builder(&sname)
+        .publish_subscribe::<T>()
+        .max_publishers(service_config::MAX_PUBLISHERS as usize)
+        .max_subscribers(service_config::MAX_SUBSCRIBERS as usize)
+        .subscriber_max_buffer_size(service_config::SUBSCRIBER_BUFFER_SIZE as usize)
+        .max_nodes(service_config::MAX_NODES as usize)
+        .history_size(0)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| open_error(e, name, &sname, type_name))
+}
+
+fn open_error(
+    e: PublishSubscribeOpenOrCreateError,
+    name: &str,
+    sname: &ServiceName,
+    ours: &'static str,
+) -> IpcError {
+    let text = format!("{e:?}");
+    if text.contains("IncompatibleTypes") {
+        if let Some(theirs) = existing_payload_type(sname) {
+            return IpcError::SchemaMismatch {
+                service: name.to_string(),
+                ours,
+                theirs,
+            };
+        }
+    }
+    IpcError::Service {
+        service: name.to_string(),
+        reason: text,
+    }
+}
+
+const STATUS_MAX_SUBSCRIBERS: usize = 8;
+
+fn open_status(node: &Node<ipc::Service>, name: &str, create: bool) -> Result<PubSub<ControllerStatus>, IpcError> {
+    let sname = service_name(name)?;
+    let b = node
+        .service_builder(&sname)
+        .publish_subscribe::<ControllerStatus>()
+        .max_publishers(1)
+        .max_subscribers(STATUS_MAX_SUBSCRIBERS)
+        .history_size(1)
+        .subscriber_max_buffer_size(1)
+        .enable_safe_overflow(true);
+    if create {
+        b.open_or_create()
+            .map_err(|e| open_error(e, name, &sname, ControllerStatus::TYPE_NAME))
+    } else {
+        b.open().map_err(|e| {
+            let text = format!("{e:?}");
+            if text.contains("DoesNotExist") {
+                IpcError::Absent {
+                    service: name.to_string(),
+                }
+            } else {
+                IpcError::Service {
+                    service: name.to_string(),
+                    reason: text,
+                }
+            }
+        })
+    }
+}
+
+type GaitServer = Server<ipc::Service, GaitRequest, (), GaitReply, ()>;
+
+/// The controller's ports.
+pub struct ControllerPorts {
+    sensor: Subscriber<ipc::Service, SensorSample, ()>,
+    command: Publisher<ipc::Service, CommandSample, ()>,
+    status: Publisher<ipc::Service, ControllerStatus, ()>,
+    gait: GaitServer,
+    // Keep the services and the node alive as long as the ports.
+    _services: (PubSub<SensorSample>, PubSub<CommandSample>, PubSub<ControllerStatus>),
+    node: Node<ipc::Service>,
+    /// Dead nodes cleaned at start.
+    pub cleaned_dead_nodes: usize,
+}
+
+impl ControllerPorts {
+    /// Opens every port of the controller under `prefix`.
+    pub fn open(prefix: &str) -> Result<Self, IpcError> {
+        let names = ServiceNames::new(prefix)?;
+        let (node, cleaned) = create_node("dmpwalk-controller")?;
+        let sensor_svc = open_stream::<SensorSample>(&node, &names.sensor(), SensorSample::TYPE_NAME)?;
+        let command_svc =
+            open_stream::<CommandSample>(&node, &names.command(), CommandSample::TYPE_NAME)?;
+        let status_svc = open_status(&node, &names.status(), true)?;
+        let port_err = |service: String| move |e: &dyn core::fmt::Debug| IpcError::Port {
+            service,
+            reason: format!("{e:?}"),
+        };
+        let sensor = sensor_svc
+            .subscriber_builder()
+            .create()
+            .map_err(|e| port_err(names.sensor())(&e))?;
+        let command = command_svc
+            .publisher_builder()
+            .create()
+            .map_err(|e| port_err(names.command())(&e))?;
+        let status = status_svc
+            .publisher_builder()
+            .create()
+            .map_err(|e| port_err(names.status())(&e))?;
+        let gait_name = service_name(&names.gait())?;
+        let gait_svc = node
+            .service_builder(&gait_name)
+            .request_response::<GaitRequest, GaitReply>()
+            .max_clients(4)
+            .max_servers(1)
+            .open_or_create()
+            .map_err(|e| IpcError::Service {
+                service: names.gait(),
+                reason: format!("{e:?}"),
+            })?;
+        let gait = gait_svc
+            .server_builder()
+            .create()
+            .map_err(|e| port_err(names.gait())(&e))?;
+        Ok(Self {
+            sensor,
+            command,
+            status,
+            gait,
+            _services: (sensor_svc, command_svc, status_svc),
+            node,
+            cleaned_dead_nodes: cleaned,
+        })
+    }
+
+    /// Drains the sensor subscriber, copying the newest sample into `latest`. Returns how many
+    /// samples arrived (0: nothing new; `latest` is untouched). Allocation-free.
+    #[inline]
+    pub fn receive_latest(&self, latest: &mut SensorSample) -> usize {
+        let mut n = 0;
+        while let Ok(Some(s)) = self.sensor.receive() {
+            *latest = *s;
+            n += 1;
+        }
+        n
+    }
+
+    /// Publishes a command (copied into shared memory). Returns false if iceoryx2 refused.
+    #[inline]
+    pub fn send_command(&self, cmd: &CommandSample) -> bool {
+        self.command.send_copy(*cmd).is_ok()
+    }
+
+    /// Publishes the status.
+    pub fn publish_status(&self, status: &ControllerStatus) -> bool {
+        self.status.send_copy(*status).is_ok()
+    }
+
+    /// Answers every pending gait request with `handle`. Returns how many were answered.
+    pub fn serve_gait_requests(&self, mut handle: impl FnMut(&GaitRequest) -> GaitReply) -> usize {
+        let mut n = 0;
+        while let Ok(Some(active)) = self.gait.receive() {
+            let reply = handle(active.payload());
+            let _ = active.send_copy(reply);
+            n += 1;
+        }
+        n
+    }
+
+    /// The node, e.g. to list or clean peers.
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+}
+
+/// An operator's client: sends gait requests to a running controller and reads its status.
+pub struct OperatorClient {
+    node: Node<ipc::Service>,
+    names: ServiceNames,
+}
+
+impl OperatorClient {
+    /// A client for the controller under `prefix`.
+    pub fn new(prefix: &str) -> Result<Self, IpcError> {
+        let names = ServiceNames::new(prefix)?;
+        let (node, _) = create_node("dmpwalk-operator")?;
+        Ok(Self { node, names })
+    }
+
+    /// Sends `request` and waits up to `timeout` for the reply.
+    pub fn request(&self, request: GaitRequest, timeout: std::time::Duration) -> Result<GaitReply, IpcError> {
+        let name = self.names.gait();
+        let sname = service_name(&name)?;
+        let svc = self
+            .node
+            .service_builder(&sname)
+            .request_response::<GaitRequest, GaitReply>()
+            .max_clients(4)
+            .max_servers(1)
+            .open()
+            .map_err(|e| {
+                let text = format!("{e:?}");
+                if text.contains("DoesNotExist") {
+                    IpcError::Absent { service: name.clone() }
+                } else {
+                    IpcError::Service { service: name.clone(), reason: text }
+                }
+            })?;
+        let client = svc.client_builder().create().map_err(|e| IpcError::Port {
+            service: name.clone(),
+            reason: format!("{e:?}"),
+        })?;
+        let start = std::time::Instant::now();
+        let pending = client.send_copy(request).map_err(|e| IpcError::Port {
+            service: name.clone(),
+            reason: format!("{e:?}"),
+        })?;
+        loop {
+            if let Ok(Some(r)) = pending.receive() {
+                return Ok(*r.payload());
+            }
+            if start.elapsed() > timeout {
+                return Err(IpcError::Service {
+                    service: name,
+                    reason: format!("no reply within {} ms: is the controller's loop running?", timeout.as_millis()),
+                });
+            }
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+    }
+
+    /// Reads the controller's latest status, waiting up to `timeout` for one.
+    pub fn status(&self, timeout: std::time::Duration) -> Result<ControllerStatus, IpcError> {
+        let name = self.names.status();
+        let svc = open_status(&self.node, &name, false)?;
+        let sub = svc.subscriber_builder().create().map_err(|e| IpcError::Port {
+            service: name.clone(),
+            reason: format!("{e:?}"),
+        })?;
+        let start = std::time::Instant::now();
+        loop {
+            let mut last = None;
+            while let Ok(Some(s)) = sub.receive() {
+                last = Some(*s);
+            }
+            if let Some(s) = last {
+                return Ok(s);
+            }
+            if start.elapsed() > timeout {
+                return Err(IpcError::Absent { service: name });
+            }
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+    }
+}

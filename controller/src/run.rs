@@ -1,0 +1,499 @@
+//! The control loop: receive the newest sensor sample, tick the controller, send the command,
+//! keep statistics. Lockstep mode ticks on each sensor sample; realtime mode ticks on absolute
+//! 1 kHz deadlines and answers the newest sample it has.
+//!
+//! Inside a tick there is no allocation, lock, logging or syscall other than the iceoryx2 calls
+//! and the deadline sleep. Waiting for a sample in lockstep is a bounded spin followed by short
+//! sleeps, never an unbounded busy loop (the sim host and the controller share two cores).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use ipc_schema::{command_mode, controller_state, CommandSample, ControllerStatus, SensorSample};
+
+use crate::config::Pacing;
+use crate::control::Controller;
+use crate::ipc::ControllerPorts;
+use crate::rt::{now_ns, LoopStats, Pacer, Percentiles};
+use crate::sample_check::{SampleChecker, SampleVerdict};
+
+/// How long a lockstep wait spins before it starts sleeping (ns).
+const SPIN_NS: u64 = 50_000;
+/// The longest single sleep of a lockstep wait (ns).
+const MAX_NAP_NS: u64 = 1_000_000;
+/// Status is published every this many ticks (50 Hz at 1 kHz).
+const STATUS_EVERY: u64 = 20;
+/// Operator requests are polled every this many ticks.
+const REQUESTS_EVERY: u64 = 10;
+
+/// What the loop is asked to do.
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Lockstep or realtime.
+    pub pacing: Pacing,
+    /// Control period (s).
+    pub period: f64,
+    /// Stop after this much sensor time (lockstep) or wall time (realtime) since the first
+    /// sample, if given (s).
+    pub duration: Option<f64>,
+    /// A link with no fresh sample for this long is lost (s).
+    pub link_timeout: f64,
+    /// Give up if no first sample arrives within this (s).
+    pub connect_timeout: f64,
+}
+
+/// Why the loop ended early.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// No sensor sample ever arrived.
+    #[error("no sensor sample within {0} s: is the sim host (or robot) running with the same service prefix?")]
+    NoPeer(f64),
+    /// A watched child process (the sim host) exited.
+    #[error("the sim host exited ({0}) before the run ended")]
+    PeerExited(String),
+}
+
+/// Extremes of the pelvis over a run.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct PelvisSummary {
+    /// Lowest pelvis height (m).
+    pub height_min: f64,
+    /// Highest pelvis height (m).
+    pub height_max: f64,
+    /// Pelvis height at the end (m).
+    pub height_final: f64,
+    /// Largest torso tilt from vertical (deg).
+    pub tilt_max_deg: f64,
+    /// Tilt at the end (deg).
+    pub tilt_final_deg: f64,
+    /// Pelvis position at the end (m).
+    pub position_final: [f64; 3],
+}
+
+/// What a run did, printed by `dmpwalk hil` and written to `summary.json`.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct RunSummary {
+    /// "lockstep" or "realtime".
+    pub pacing: String,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Ticks missed (slots skipped after overruns; realtime only).
+    pub missed_ticks: u64,
+    /// Realtime: the 1 kHz slots from the first deadline to the last, inclusive; every slot is
+    /// either a tick or a missed tick, so `ticks + missed_ticks == slots`.
+    pub slots: u64,
+    /// Realtime: wall time from the first deadline to the last (s).
+    pub slots_span: f64,
+    /// Sensor time covered (s).
+    pub sim_time: f64,
+    /// Wall time of the loop (s).
+    pub wall_time: f64,
+    /// sim_time / wall_time.
+    pub real_time_factor: f64,
+    /// Wake-up lateness (ns), realtime only.
+    pub lateness_ns: Percentiles,
+    /// Compute time per tick (ns).
+    pub compute_ns: Percentiles,
+    /// Fresh samples accepted.
+    pub samples_fresh: u64,
+    /// Duplicate samples (resends) answered again.
+    pub samples_duplicate: u64,
+    /// Samples rejected as corrupt or out of sequence.
+    pub samples_rejected: u64,
+    /// Ticks without a new sample (realtime).
+    pub stale_ticks: u64,
+    /// Commands sent.
+    pub commands_sent: u64,
+    /// Commands with a non-finite value that the final guard replaced by a damping command
+    /// (never sent as such).
+    pub nonfinite_commands_replaced: u64,
+    /// Times the sensor link was lost.
+    pub link_losses: u64,
+    /// Pelvis extremes.
+    pub pelvis: PelvisSummary,
+    /// The controller's state at the end.
+    pub final_state: String,
+    /// FNV-1a digest of every accepted sample's joint and pelvis state: equal digests mean
+    /// bit-identical trajectories.
+    pub trajectory_digest: String,
+}
+
+/// FNV-1a over 64-bit words (the bit patterns of the floats).
+#[derive(Debug, Clone, Copy)]
+struct Digest(u64);
+
+impl Digest {
+    fn new() -> Self {
+        Digest(0xcbf2_9ce4_8422_2325)
+    }
+    #[inline]
+    fn words(&mut self, values: &[f64]) {
+        for v in values {
+            self.0 ^= v.to_bits();
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+}
+
+/// Torso tilt from vertical (rad) from the pelvis orientation (w, x, y, z).
+#[inline]
+pub fn tilt_from_quaternion(q: &[f64; 4]) -> f64 {
+    let c = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]);
+    c.clamp(-1.0, 1.0).acos()
+}
+
+fn all_finite(c: &CommandSample) -> bool {
+    c.q_des
+        .iter()
+        .chain(&c.qd_des)
+        .chain(&c.kp)
+        .chain(&c.kd)
+        .all(|v| v.is_finite())
+}
+
+/// The final guard before the wire: a command with any non-finite value becomes a pure
+/// damping command with finite values. Returns whether it had to.
+#[inline]
+pub fn guard_command(c: &mut CommandSample, damping: f64) -> bool {
+    if all_finite(c) {
+        return false;
+    }
+    c.mode = command_mode::DAMP;
+    c.q_des = [0.0; 12];
+    c.qd_des = [0.0; 12];
+    c.kp = [0.0; 12];
+    c.kd = [damping; 12];
+    true
+}
+
+/// A child process the loop watches (the sim host, under `dmpwalk hil`).
+pub trait Watched {
+    /// `Some(description)` once the process has exited.
+    fn exited(&mut self) -> Option<String>;
+}
+
+impl Watched for std::process::Child {
+    fn exited(&mut self) -> Option<String> {
+        match self.try_wait() {
+            Ok(Some(status)) => Some(status.to_string()),
+            _ => None,
+        }
+    }
+}
+
+struct Tracker {
+    summary: RunSummary,
+    digest: Digest,
+    first_time: Option<f64>,
+    last_time: f64,
+    tilt_max: f64,
+    hmin: f64,
+    hmax: f64,
+}
+
+impl Tracker {
+    fn new(pacing: Pacing) -> Self {
+        Self {
+            summary: RunSummary {
+                pacing: match pacing {
+                    Pacing::Lockstep => "lockstep".into(),
+                    Pacing::Realtime => "realtime".into(),
+                },
+                ..RunSummary::default()
+            },
+            digest: Digest::new(),
+            first_time: None,
+            last_time: 0.0,
+            tilt_max: 0.0,
+            hmin: f64::INFINITY,
+            hmax: f64::NEG_INFINITY,
+        }
+    }
+
+    #[inline]
+    fn observe(&mut self, s: &SensorSample) {
+        self.digest.words(&s.q);
+        self.digest.words(&s.qd);
+        self.digest.words(&s.pelvis_position);
+        self.digest.words(&s.pelvis_orientation);
+        if self.first_time.is_none() {
+            self.first_time = Some(s.time);
+        }
+        self.last_time = s.time;
+        let h = s.pelvis_position[2];
+        self.hmin = self.hmin.min(h);
+        self.hmax = self.hmax.max(h);
+        let tilt = tilt_from_quaternion(&s.pelvis_orientation);
+        self.tilt_max = self.tilt_max.max(tilt);
+        self.summary.pelvis.height_final = h;
+        self.summary.pelvis.tilt_final_deg = tilt.to_degrees();
+        self.summary.pelvis.position_final = s.pelvis_position;
+    }
+
+    fn elapsed_sensor_time(&self) -> f64 {
+        self.first_time.map_or(0.0, |t0| self.last_time - t0)
+    }
+}
+
+/// Runs the loop until `stop` is set, `duration` is reached, or the link cannot be made.
+pub fn run(
+    ports: &ControllerPorts,
+    controller: &mut Controller,
+    opts: &RunOptions,
+    stop: &AtomicBool,
+    mut watched: Option<&mut dyn Watched>,
+) -> Result<RunSummary, RunError> {
+    let mut stats = LoopStats::new();
+    let mut checker = SampleChecker::new(match opts.pacing {
+        Pacing::Lockstep => 1,
+        Pacing::Realtime => 0,
+    });
+    let mut tracker = Tracker::new(opts.pacing);
+    let mut latest = SensorSample::zeroed();
+    let mut cmd = CommandSample::zeroed();
+    let mut status = ControllerStatus::zeroed();
+    let link_timeout_ns = (opts.link_timeout * 1e9) as u64;
+    let connect_timeout_ns = (opts.connect_timeout * 1e9) as u64;
+    let started = now_ns();
+    let mut last_fresh_ns = started;
+    let mut linked = false;
+    let mut said_waiting = false;
+    let mut last_fresh_time = 0.0;
+    let mut have_command = false;
+    let mut first_wall_ns: Option<u64> = None;
+
+    tracing::info!(
+        "waiting for sensor samples ({:?} pacing, connect timeout {} s)",
+        opts.pacing,
+        opts.connect_timeout
+    );
+
+    let mut pacer = Pacer::new((opts.period * 1e9) as u64);
+    let mut last_wake_ns = 0u64;
+    let mut deadlines: Option<(u64, u64)> = None;
+
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        // 1. Get the newest sample: lockstep waits for one; realtime sleeps to its deadline.
+        let (arrived, tick_start, lateness, missed) = match opts.pacing {
+            Pacing::Lockstep => {
+                let wait_start = now_ns();
+                let mut nap = 10_000u64;
+                let mut n = ports.receive_latest(&mut latest);
+                while n == 0 {
+                    let now = now_ns();
+                    if now - wait_start > SPIN_NS {
+                        if stop.load(Ordering::Relaxed) {
+                            break;
+                        }
+                        if let Some(w) = watched.as_deref_mut() {
+                            if let Some(how) = w.exited() {
+                                return Err(RunError::PeerExited(how));
+                            }
+                        }
+                        if !linked && !said_waiting && now - started > 1_000_000_000 {
+                            tracing::info!("still waiting for the first sensor sample...");
+                            said_waiting = true;
+                        }
+                        if !linked && tracker.first_time.is_none() && now - started > connect_timeout_ns {
+                            return Err(RunError::NoPeer(opts.connect_timeout));
+                        }
+                        if linked && now - last_fresh_ns > link_timeout_ns {
+                            linked = false;
+                            tracker.summary.link_losses += 1;
+                            controller.link_lost();
+                            tracing::warn!(
+                                "sensor link lost: no sample for {:.0} ms; motion targets stopped",
+                                opts.link_timeout * 1e3
+                            );
+                        }
+                        crate::rt::sleep_until_ns(now + nap);
+                        nap = (nap * 2).min(MAX_NAP_NS);
+                    } else {
+                        core::hint::spin_loop();
+                    }
+                    n = ports.receive_latest(&mut latest);
+                }
+                if n == 0 {
+                    continue;
+                }
+                (n, now_ns(), 0, 0)
+            }
+            Pacing::Realtime => {
+                let wake = pacer.wait();
+                let first = deadlines.map_or(wake.deadline_ns, |d| d.0);
+                deadlines = Some((first, wake.deadline_ns));
+                let n = ports.receive_latest(&mut latest);
+                (n, wake.woke_ns, wake.lateness_ns(), wake.missed)
+            }
+        };
+
+        // 2. Validate and tick.
+        let mut fresh = false;
+        if arrived > 0 {
+            match checker.check(&latest) {
+                SampleVerdict::Fresh => fresh = true,
+                SampleVerdict::Duplicate => {}
+                SampleVerdict::Rejected(_) => {}
+            }
+        }
+        if fresh {
+            if !linked {
+                linked = true;
+                if tracker.first_time.is_some() {
+                    tracing::info!("sensor link back at t = {:.3} s", latest.time);
+                } else {
+                    tracing::info!("first sensor sample at t = {:.3} s (seq {})", latest.time, latest.seq);
+                }
+            }
+            last_fresh_ns = tick_start;
+            first_wall_ns.get_or_insert(tick_start);
+            tracker.observe(&latest);
+        } else if opts.pacing == Pacing::Realtime {
+            tracker.summary.stale_ticks += 1;
+            if linked && tick_start - last_fresh_ns > link_timeout_ns {
+                linked = false;
+                tracker.summary.link_losses += 1;
+                controller.link_lost();
+            }
+        }
+
+        let send = if fresh {
+            let dt = match opts.pacing {
+                Pacing::Lockstep => {
+                    if have_command {
+                        latest.time - last_fresh_time
+                    } else {
+                        opts.period
+                    }
+                }
+                Pacing::Realtime => {
+                    if last_wake_ns == 0 {
+                        opts.period
+                    } else {
+                        (tick_start - last_wake_ns) as f64 * 1e-9
+                    }
+                }
+            };
+            last_fresh_time = latest.time;
+            controller.tick(&latest, dt, &mut cmd);
+            have_command = true;
+            true
+        } else if linked && have_command {
+            // Lockstep duplicate (the peer resends while it waits): answer it again, unchanged.
+            // Realtime without a new sample: keep integrating on our clock.
+            if opts.pacing == Pacing::Realtime {
+                let dt = (tick_start - last_wake_ns) as f64 * 1e-9;
+                controller.tick(&latest, dt, &mut cmd);
+            }
+            true
+        } else {
+            false
+        };
+        last_wake_ns = tick_start;
+
+        if send {
+            if guard_command(&mut cmd, controller.damping()) {
+                tracker.summary.nonfinite_commands_replaced += 1;
+            }
+            if ports.send_command(&cmd) {
+                tracker.summary.commands_sent += 1;
+            }
+        }
+
+        let compute = now_ns() - tick_start;
+        match opts.pacing {
+            Pacing::Lockstep => stats.record_compute(compute),
+            Pacing::Realtime => stats.record(lateness, compute, missed),
+        }
+
+        // 3. Operator requests and status, at a lower rate.
+        if stats.ticks % REQUESTS_EVERY == 0 {
+            ports.serve_gait_requests(|req| controller.handle_request(req));
+        }
+        if stats.ticks % STATUS_EVERY == 0 {
+            controller.fill_status(&mut status);
+            status.ticks = stats.ticks;
+            status.missed_ticks = stats.missed;
+            status.rejected_samples = checker.rejected;
+            status.time = latest.time;
+            status.sim_link = linked as u32;
+            if !linked && tracker.first_time.is_some() {
+                status.state = controller_state::LINK_LOST;
+            }
+            status.lateness_ns = stats.lateness().as_array();
+            status.compute_ns = stats.compute().as_array();
+            status.pelvis_height = latest.pelvis_position[2];
+            status.tilt = tilt_from_quaternion(&latest.pelvis_orientation);
+            ports.publish_status(&status);
+        }
+
+        // 4. Duration.
+        if let Some(d) = opts.duration {
+            let done = match opts.pacing {
+                Pacing::Lockstep => tracker.elapsed_sensor_time() >= d - 0.5 * opts.period,
+                Pacing::Realtime => {
+                    first_wall_ns.is_some_and(|t0| (tick_start - t0) as f64 * 1e-9 >= d)
+                }
+            };
+            if done {
+                break;
+            }
+        }
+    }
+
+    // Wall time from the first sample on: waiting for the peer to appear is not loop time.
+    let wall = (now_ns() - first_wall_ns.unwrap_or(started)) as f64 * 1e-9;
+    let mut s = tracker.summary;
+    s.ticks = stats.ticks;
+    s.missed_ticks = stats.missed;
+    if let Some((first, last)) = deadlines {
+        s.slots = (last - first) / pacer.period_ns() + 1;
+        s.slots_span = (last - first) as f64 * 1e-9;
+    }
+    s.sim_time = tracker.first_time.map_or(0.0, |t0| tracker.last_time - t0);
+    s.wall_time = wall;
+    s.real_time_factor = if wall > 0.0 { s.sim_time / wall } else { 0.0 };
+    s.lateness_ns = stats.lateness();
+    s.compute_ns = stats.compute();
+    s.samples_fresh = checker.fresh;
+    s.samples_duplicate = checker.duplicates;
+    s.samples_rejected = checker.rejected;
+    s.pelvis.height_min = if tracker.hmin.is_finite() { tracker.hmin } else { 0.0 };
+    s.pelvis.height_max = if tracker.hmax.is_finite() { tracker.hmax } else { 0.0 };
+    s.pelvis.tilt_max_deg = tracker.tilt_max.to_degrees();
+    s.final_state = ipc_schema::controller_state_name(controller.state()).to_string();
+    s.trajectory_digest = format!("{:016x}", tracker.digest.0);
+    Ok(s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn guard_replaces_non_finite_commands() {
+        let mut c = CommandSample::zeroed();
+        c.mode = command_mode::ACTIVE;
+        c.kp = [100.0; 12];
+        assert!(!guard_command(&mut c, 5.0));
+        assert_eq!(c.mode, command_mode::ACTIVE);
+        c.qd_des[4] = f64::NAN;
+        assert!(guard_command(&mut c, 5.0));
+        assert_eq!(c.mode, command_mode::DAMP);
+        assert!(all_finite(&c));
+        assert_eq!(c.kd, [5.0; 12]);
+    }
+
+    #[test]
+    fn tilt_of_known_rotations() {
+        assert!(tilt_from_quaternion(&[1.0, 0.0, 0.0, 0.0]).abs() < 1e-12);
+        let a: f64 = 0.3;
+        let q = [(a / 2.0).cos(), (a / 2.0).sin(), 0.0, 0.0];
+        assert!((tilt_from_quaternion(&q) - a).abs() < 1e-12);
+        // Yaw is not tilt.
+        let q = [(a / 2.0).cos(), 0.0, 0.0, (a / 2.0).sin()];
+        assert!(tilt_from_quaternion(&q).abs() < 1e-7);
+    }
+}
