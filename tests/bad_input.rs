@@ -12,7 +12,9 @@ use iceoryx2::prelude::*;
 fn write_variant(name: &str, edit: impl Fn(String) -> String) -> std::path::PathBuf {
     // Keep the variant beside the committed configs so its relative paths resolve.
     let text = std::fs::read_to_string(config("stand.toml")).unwrap();
-    let path = repo_root().join("configs").join(format!(".test-{}-{name}.toml", std::process::id()));
+    let path = repo_root()
+        .join("configs")
+        .join(format!(".test-{}-{name}.toml", std::process::id()));
     std::fs::write(&path, edit(text)).unwrap();
     path
 }
@@ -66,7 +68,12 @@ fn config_errors_name_file_field_and_range() {
             ),
         ] {
             assert_eq!(o.code(), 2, "{name}: {}", o.stderr);
-            assert!(o.stderr.contains(path.file_name().unwrap().to_str().unwrap()), "{name}: {}", o.stderr);
+            assert!(
+                o.stderr
+                    .contains(path.file_name().unwrap().to_str().unwrap()),
+                "{name}: {}",
+                o.stderr
+            );
             for n in &needles {
                 assert!(o.stderr.contains(n), "{name}: {n:?} not in {}", o.stderr);
             }
@@ -76,7 +83,11 @@ fn config_errors_name_file_field_and_range() {
     }
     let o = check_config(std::path::Path::new("/nonexistent/dmpwalk.toml"));
     assert_eq!(o.code(), 2);
-    assert!(o.stderr.contains("/nonexistent/dmpwalk.toml"), "{}", o.stderr);
+    assert!(
+        o.stderr.contains("/nonexistent/dmpwalk.toml"),
+        "{}",
+        o.stderr
+    );
     let o = check_config(&config("stand.toml"));
     assert_eq!(o.code(), 0, "{}", o.stderr);
 }
@@ -92,7 +103,10 @@ fn bad_sim_config_stops_hil_with_exit_code_2() {
     let ctl = write_variant("simcfg", |t| {
         t.replace(
             "config = \"sim/flat.toml\"",
-            &format!("config = \"sim/{}\"", sim_cfg.file_name().unwrap().to_str().unwrap()),
+            &format!(
+                "config = \"sim/{}\"",
+                sim_cfg.file_name().unwrap().to_str().unwrap()
+            ),
         )
     });
     let _c2 = Cleanup(ctl.clone());
@@ -114,8 +128,16 @@ fn missing_sim_host_is_waited_for_then_given_up() {
         .arg(unique_prefix("nopeer"));
     let o = run_bounded(cmd, Duration::from_secs(30));
     assert_ne!(o.code(), 0);
-    assert!(o.stderr.contains("waiting for sensor samples"), "{}", o.stderr);
-    assert!(o.stderr.contains("no sensor sample within 1.5 s"), "{}", o.stderr);
+    assert!(
+        o.stderr.contains("waiting for sensor samples"),
+        "{}",
+        o.stderr
+    );
+    assert!(
+        o.stderr.contains("no sensor sample within 1.5 s"),
+        "{}",
+        o.stderr
+    );
     assert!(o.elapsed >= Duration::from_millis(1400), "{:?}", o.elapsed);
 }
 

@@ -82,9 +82,15 @@ fn realtime_mode_stands_and_accounts_for_every_slot() {
     let ticks = f(&s, "ticks");
     let missed = f(&s, "missed_ticks");
     let slots = f(&s, "slots");
-    assert!((ticks + missed - slots).abs() <= 1.0, "ticks {ticks} + missed {missed} vs slots {slots}");
+    assert!(
+        (ticks + missed - slots).abs() <= 1.0,
+        "ticks {ticks} + missed {missed} vs slots {slots}"
+    );
     let span = f(&s, "slots_span");
-    assert!((slots - 1.0 - span * 1000.0).abs() < 1.0, "slots {slots} over {span} s");
+    assert!(
+        (slots - 1.0 - span * 1000.0).abs() < 1.0,
+        "slots {slots} over {span} s"
+    );
     assert!(span >= 5.0, "{s}");
     // Lateness depends on the machine: printed, not asserted.
     println!(
@@ -123,5 +129,8 @@ fn lockstep_is_deterministic_bit_for_bit() {
             f(&s, "ticks"),
         ));
     }
-    assert_eq!(digests[0], digests[1], "two lockstep runs of one config differ");
+    assert_eq!(
+        digests[0], digests[1],
+        "two lockstep runs of one config differ"
+    );
 }

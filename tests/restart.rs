@@ -121,11 +121,17 @@ fn sim_host_killed_controller_notices_then_restart() {
         if let Some(st) = run.child.try_wait().unwrap() {
             break st;
         }
-        assert!(start.elapsed() < Duration::from_secs(10), "hil did not notice");
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "hil did not notice"
+        );
         std::thread::sleep(Duration::from_millis(10));
     };
     assert!(!status.success());
-    run.wait_for("sim host exited before the run ended", Duration::from_secs(2));
+    run.wait_for(
+        "sim host exited before the run ended",
+        Duration::from_secs(2),
+    );
     stands_again(&prefix);
 }
 

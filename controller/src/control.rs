@@ -59,6 +59,7 @@ pub struct Controller {
     t_state: f64,
     from: [[f64; 3]; 2],
     last_q_des: [f64; JOINT_COUNT],
+    last_feet: [[f64; 3]; 2],
     /// IK flags of the last tick, per leg.
     pub ik_flags: [IkFlags; 2],
     period: f64,
@@ -105,6 +106,7 @@ impl Controller {
             t_state: 0.0,
             from: stance,
             last_q_des: [0.0; JOINT_COUNT],
+            last_feet: stance,
             ik_flags: [IkFlags::NONE; 2],
             period: config.period(),
             ik_clamped_ticks: 0,
@@ -159,7 +161,11 @@ impl Controller {
 
     /// One control tick: `dt` is the true time since the previous tick (s).
     pub fn tick(&mut self, s: &SensorSample, dt: f64, out: &mut CommandSample) {
-        let dt = if dt.is_finite() && dt > 0.0 { dt.min(0.1) } else { 0.0 };
+        let dt = if dt.is_finite() && dt > 0.0 {
+            dt.min(0.1)
+        } else {
+            0.0
+        };
         match self.state {
             controller_state::WAITING | controller_state::LINK_LOST => self.begin_stand_up(s),
             controller_state::STAND_UP => {
@@ -172,6 +178,7 @@ impl Controller {
             _ => self.t_state += dt,
         }
         let (feet, vel) = self.feet();
+        self.last_feet = feet;
         out.seq = s.seq;
         out.schema_version = SCHEMA_VERSION;
         out.mode = if self.state == controller_state::STAND {
@@ -191,7 +198,9 @@ impl Controller {
                 linear: vel[i],
                 yaw_rate: 0.0,
             };
-            let (qd, _) = self.kin.joint_velocities(side, &target, &velocity, self.period);
+            let (qd, _) = self
+                .kin
+                .joint_velocities(side, &target, &velocity, self.period);
             self.ik_flags[i] = sol.flags;
             clamped |= !sol.flags.is_empty();
             out.q_des[o..o + LEG_JOINTS].copy_from_slice(&sol.q);
@@ -216,6 +225,13 @@ impl Controller {
             _ => reply.reason = refusal::UNKNOWN_KIND,
         }
         reply
+    }
+
+    /// Fills the controller's part of a telemetry record.
+    pub fn fill_record(&self, r: &mut crate::telemetry::TickRecord) {
+        r.state = self.state;
+        r.foot_target = self.last_feet;
+        r.ik_flags = [self.ik_flags[0].bits(), self.ik_flags[1].bits()];
     }
 
     /// Fills the controller's part of the status sample.

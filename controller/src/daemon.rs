@@ -48,7 +48,10 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
     let stop = crate::signals::termination_flag();
     let ports = ControllerPorts::open(&prefix)?;
     if ports.cleaned_dead_nodes > 0 {
-        tracing::info!("cleaned the resources of {} dead node(s)", ports.cleaned_dead_nodes);
+        tracing::info!(
+            "cleaned the resources of {} dead node(s)",
+            ports.cleaned_dead_nodes
+        );
     }
     tracing::info!("controller up on service prefix {prefix:?}");
     let run_opts = RunOptions {
@@ -56,7 +59,9 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
         period: config.period(),
         duration: opts.duration,
         link_timeout: config.loop_.link_timeout_ms * 1e-3,
-        connect_timeout: opts.connect_timeout.unwrap_or(config.loop_.connect_timeout_s),
+        connect_timeout: opts
+            .connect_timeout
+            .unwrap_or(config.loop_.connect_timeout_s),
     };
-    Ok(run(&ports, &mut controller, &run_opts, &stop, None)?)
+    Ok(run(&ports, &mut controller, &run_opts, &stop, None, None)?)
 }

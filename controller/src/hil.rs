@@ -42,6 +42,9 @@ pub enum HilError {
     /// The controller could not be built.
     #[error(transparent)]
     Controller(#[from] crate::control::ControllerError),
+    /// Telemetry could not be written.
+    #[error(transparent)]
+    Telemetry(#[from] crate::telemetry::TelemetryError),
     /// Writing the output failed.
     #[error("cannot write {path}: {source}")]
     Output {
@@ -51,6 +54,9 @@ pub enum HilError {
         source: std::io::Error,
     },
 }
+
+/// Telemetry ring capacity: 8 s of records at 1 kHz.
+const TELEMETRY_RING: usize = 8192;
 
 /// A HIL run's parameters beyond the config.
 #[derive(Debug, Clone)]
@@ -162,11 +168,25 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
     // Open our ports first, so the sim host finds the services ready and nothing is lost.
     let ports = ControllerPorts::open(&prefix)?;
     if ports.cleaned_dead_nodes > 0 {
-        tracing::info!("cleaned the resources of {} dead node(s)", ports.cleaned_dead_nodes);
+        tracing::info!(
+            "cleaned the resources of {} dead node(s)",
+            ports.cleaned_dead_nodes
+        );
     }
     let mut sim = SimHost::start(config, &prefix, opts.pacing, &opts.sim_args)?;
-    tracing::info!("sim host started (pid {}), service prefix {prefix:?}", sim.pid());
+    tracing::info!(
+        "sim host started (pid {}), service prefix {prefix:?}",
+        sim.pid()
+    );
     let stop = crate::signals::termination_flag();
+    let mut telemetry = match &opts.out {
+        Some(dir) => Some(crate::telemetry::start(
+            dir,
+            crate::ik::LegKinematics::new(&robot),
+            TELEMETRY_RING,
+        )?),
+        None => None,
+    };
     let run_opts = RunOptions {
         pacing: opts.pacing,
         period: config.period(),
@@ -174,15 +194,31 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
         link_timeout: config.loop_.link_timeout_ms * 1e-3,
         connect_timeout: config.loop_.connect_timeout_s,
     };
-    let result = run(&ports, &mut controller, &run_opts, &stop, Some(sim.child_mut()));
+    let result = run(
+        &ports,
+        &mut controller,
+        &run_opts,
+        &stop,
+        Some(sim.child_mut()),
+        telemetry.as_mut().map(|t| &mut t.0),
+    );
     if let Err(crate::run::RunError::PeerExited(how)) = &result {
-        let code = sim.child_mut().try_wait().ok().flatten().and_then(|s| s.code());
+        let code = sim
+            .child_mut()
+            .try_wait()
+            .ok()
+            .flatten()
+            .and_then(|s| s.code());
         return Err(HilError::SimHostExited {
             how: how.clone(),
             code,
         });
     }
     let exit = sim.stop(Duration::from_secs(3));
+    if let Some((sink, writer)) = telemetry.take() {
+        drop(sink);
+        writer.finish()?;
+    }
     let summary = result?;
     tracing::info!("sim host stopped: {exit}");
     if let Some(dir) = &opts.out {

@@ -652,15 +652,17 @@ mod tests {
     fn assert_flat(pose: &FootPose, yaw: f64) {
         let (s, c) = yaw.sin_cos();
         let expected = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
-        for i in 0..3 {
-            for j in 0..3 {
-                assert!(
-                    (pose.rotation[i][j] - expected[i][j]).abs() < TOL,
-                    "rotation {:?} is not flat at yaw {yaw}",
-                    pose.rotation
-                );
-            }
-        }
+        let flat = pose
+            .rotation
+            .iter()
+            .flatten()
+            .zip(expected.iter().flatten())
+            .all(|(a, b)| (a - b).abs() < TOL);
+        assert!(
+            flat,
+            "rotation {:?} is not flat at yaw {yaw}",
+            pose.rotation
+        );
     }
 
     #[test]

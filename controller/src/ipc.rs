@@ -129,10 +129,15 @@ fn existing_payload_type(name: &ServiceName) -> Option<String> {
     )
 }
 
-type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
+type PubSub<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 
 /// Opens (or creates) one of the sensor/command services with the shared settings.
-pub fn open_stream<T>(node: &Node<ipc::Service>, name: &str, type_name: &'static str) -> Result<PubSub<T>, IpcError>
+pub fn open_stream<T>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    type_name: &'static str,
+) -> Result<PubSub<T>, IpcError>
 where
     T: core::fmt::Debug + ZeroCopySend + 'static,
 {
@@ -173,7 +178,11 @@ fn open_error(
 
 const STATUS_MAX_SUBSCRIBERS: usize = 8;
 
-fn open_status(node: &Node<ipc::Service>, name: &str, create: bool) -> Result<PubSub<ControllerStatus>, IpcError> {
+fn open_status(
+    node: &Node<ipc::Service>,
+    name: &str,
+    create: bool,
+) -> Result<PubSub<ControllerStatus>, IpcError> {
     let sname = service_name(name)?;
     let b = node
         .service_builder(&sname)
@@ -212,7 +221,11 @@ pub struct ControllerPorts {
     status: Publisher<ipc::Service, ControllerStatus, ()>,
     gait: GaitServer,
     // Keep the services and the node alive as long as the ports.
-    _services: (PubSub<SensorSample>, PubSub<CommandSample>, PubSub<ControllerStatus>),
+    _services: (
+        PubSub<SensorSample>,
+        PubSub<CommandSample>,
+        PubSub<ControllerStatus>,
+    ),
     node: Node<ipc::Service>,
     /// Dead nodes cleaned at start.
     pub cleaned_dead_nodes: usize,
@@ -223,13 +236,16 @@ impl ControllerPorts {
     pub fn open(prefix: &str) -> Result<Self, IpcError> {
         let names = ServiceNames::new(prefix)?;
         let (node, cleaned) = create_node("dmpwalk-controller")?;
-        let sensor_svc = open_stream::<SensorSample>(&node, &names.sensor(), SensorSample::TYPE_NAME)?;
+        let sensor_svc =
+            open_stream::<SensorSample>(&node, &names.sensor(), SensorSample::TYPE_NAME)?;
         let command_svc =
             open_stream::<CommandSample>(&node, &names.command(), CommandSample::TYPE_NAME)?;
         let status_svc = open_status(&node, &names.status(), true)?;
-        let port_err = |service: String| move |e: &dyn core::fmt::Debug| IpcError::Port {
-            service,
-            reason: format!("{e:?}"),
+        let port_err = |service: String| {
+            move |e: &dyn core::fmt::Debug| IpcError::Port {
+                service,
+                reason: format!("{e:?}"),
+            }
         };
         let sensor = sensor_svc
             .subscriber_builder()
@@ -324,7 +340,11 @@ impl OperatorClient {
     }
 
     /// Sends `request` and waits up to `timeout` for the reply.
-    pub fn request(&self, request: GaitRequest, timeout: std::time::Duration) -> Result<GaitReply, IpcError> {
+    pub fn request(
+        &self,
+        request: GaitRequest,
+        timeout: std::time::Duration,
+    ) -> Result<GaitReply, IpcError> {
         let name = self.names.gait();
         let sname = service_name(&name)?;
         let svc = self
@@ -337,9 +357,14 @@ impl OperatorClient {
             .map_err(|e| {
                 let text = format!("{e:?}");
                 if text.contains("DoesNotExist") {
-                    IpcError::Absent { service: name.clone() }
+                    IpcError::Absent {
+                        service: name.clone(),
+                    }
                 } else {
-                    IpcError::Service { service: name.clone(), reason: text }
+                    IpcError::Service {
+                        service: name.clone(),
+                        reason: text,
+                    }
                 }
             })?;
         let client = svc.client_builder().create().map_err(|e| IpcError::Port {
@@ -358,7 +383,10 @@ impl OperatorClient {
             if start.elapsed() > timeout {
                 return Err(IpcError::Service {
                     service: name,
-                    reason: format!("no reply within {} ms: is the controller's loop running?", timeout.as_millis()),
+                    reason: format!(
+                        "no reply within {} ms: is the controller's loop running?",
+                        timeout.as_millis()
+                    ),
                 });
             }
             std::thread::sleep(std::time::Duration::from_millis(1));
@@ -369,10 +397,13 @@ impl OperatorClient {
     pub fn status(&self, timeout: std::time::Duration) -> Result<ControllerStatus, IpcError> {
         let name = self.names.status();
         let svc = open_status(&self.node, &name, false)?;
-        let sub = svc.subscriber_builder().create().map_err(|e| IpcError::Port {
-            service: name.clone(),
-            reason: format!("{e:?}"),
-        })?;
+        let sub = svc
+            .subscriber_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                service: name.clone(),
+                reason: format!("{e:?}"),
+            })?;
         let start = std::time::Instant::now();
         loop {
             let mut last = None;

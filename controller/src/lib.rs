@@ -12,3 +12,4 @@ pub mod run;
 pub mod hil;
 pub mod daemon;
 pub mod gait;
+pub mod telemetry;

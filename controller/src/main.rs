@@ -12,7 +12,11 @@ use dmpwalk::hil::{format_summary, run_hil, HilOptions};
 const EXIT_CONFIG: u8 = 2;
 
 #[derive(Parser)]
-#[command(name = "dmpwalk", version, about = "Realtime biped walking with rhythmic DMPs learned in task space")]
+#[command(
+    name = "dmpwalk",
+    version,
+    about = "Realtime biped walking with rhythmic DMPs learned in task space"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
@@ -109,7 +113,9 @@ fn main() -> ExitCode {
                 Err(code) => return code,
             };
             if !(duration.is_finite() && duration > 0.0) {
-                eprintln!("dmpwalk: --duration must be a positive number of seconds, got {duration}");
+                eprintln!(
+                    "dmpwalk: --duration must be a positive number of seconds, got {duration}"
+                );
                 return ExitCode::from(EXIT_CONFIG);
             }
             if let Some(p) = &service_prefix {
@@ -118,7 +124,11 @@ fn main() -> ExitCode {
                     return ExitCode::from(EXIT_CONFIG);
                 }
             }
-            let pacing = if realtime { Pacing::Realtime } else { cfg.loop_.pacing };
+            let pacing = if realtime {
+                Pacing::Realtime
+            } else {
+                cfg.loop_.pacing
+            };
             let opts = HilOptions {
                 duration,
                 pacing,
@@ -157,7 +167,10 @@ fn main() -> ExitCode {
                 Ok(c) => c,
                 Err(code) => return code,
             };
-            for (name, v) in [("--connect-timeout", connect_timeout), ("--duration", duration)] {
+            for (name, v) in [
+                ("--connect-timeout", connect_timeout),
+                ("--duration", duration),
+            ] {
                 if let Some(v) = v {
                     if !(v.is_finite() && v > 0.0) {
                         eprintln!("dmpwalk: {name} must be a positive number of seconds, got {v}");

@@ -264,7 +264,8 @@ pub fn apply_realtime_setup(fifo_priority: i32, lock_memory: bool, cpu: i32) -> 
             sched_priority: fifo_priority,
         };
         // SAFETY: `param` is a valid sched_param; pthread_self is the calling thread.
-        let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        let rc =
+            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
         if rc == 0 {
             out.fifo_priority = Some(fifo_priority);
         } else {
@@ -328,7 +329,10 @@ mod tests {
         s.record(5, 5, 2);
         let l = s.lateness();
         assert!((l.p50 as f64 - 500_000.0).abs() < 0.01 * 500_000.0, "{l:?}");
-        assert!((l.max as f64 - 1_000_000.0).abs() < 0.01 * 1_000_000.0, "{l:?}");
+        assert!(
+            (l.max as f64 - 1_000_000.0).abs() < 0.01 * 1_000_000.0,
+            "{l:?}"
+        );
         assert_eq!(s.ticks, 1001);
         assert_eq!(s.missed, 2);
     }

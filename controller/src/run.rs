@@ -15,6 +15,7 @@ use crate::control::Controller;
 use crate::ipc::ControllerPorts;
 use crate::rt::{now_ns, LoopStats, Pacer, Percentiles};
 use crate::sample_check::{SampleChecker, SampleVerdict};
+use crate::telemetry::{TelemetrySink, TickRecord};
 
 /// How long a lockstep wait spins before it starts sleeping (ns).
 const SPIN_NS: u64 = 50_000;
@@ -110,6 +111,10 @@ pub struct RunSummary {
     pub link_losses: u64,
     /// Pelvis extremes.
     pub pelvis: PelvisSummary,
+    /// Telemetry records handed to the writer.
+    pub telemetry_records: u64,
+    /// Telemetry records dropped because the writer fell behind.
+    pub telemetry_dropped: u64,
     /// The controller's state at the end.
     pub final_state: String,
     /// FNV-1a digest of every accepted sample's joint and pelvis state: equal digests mean
@@ -241,7 +246,10 @@ pub fn run(
     opts: &RunOptions,
     stop: &AtomicBool,
     mut watched: Option<&mut dyn Watched>,
+    mut telemetry: Option<&mut TelemetrySink>,
 ) -> Result<RunSummary, RunError> {
+    let mut record = TickRecord::zeroed();
+    let mut last_compute = 0u64;
     let mut stats = LoopStats::new();
     let mut checker = SampleChecker::new(match opts.pacing {
         Pacing::Lockstep => 1,
@@ -296,7 +304,10 @@ pub fn run(
                             tracing::info!("still waiting for the first sensor sample...");
                             said_waiting = true;
                         }
-                        if !linked && tracker.first_time.is_none() && now - started > connect_timeout_ns {
+                        if !linked
+                            && tracker.first_time.is_none()
+                            && now - started > connect_timeout_ns
+                        {
                             return Err(RunError::NoPeer(opts.connect_timeout));
                         }
                         if linked && now - last_fresh_ns > link_timeout_ns {
@@ -344,7 +355,11 @@ pub fn run(
                 if tracker.first_time.is_some() {
                     tracing::info!("sensor link back at t = {:.3} s", latest.time);
                 } else {
-                    tracing::info!("first sensor sample at t = {:.3} s (seq {})", latest.time, latest.seq);
+                    tracing::info!(
+                        "first sensor sample at t = {:.3} s (seq {})",
+                        latest.time,
+                        latest.seq
+                    );
                 }
             }
             last_fresh_ns = tick_start;
@@ -400,19 +415,34 @@ pub fn run(
             if ports.send_command(&cmd) {
                 tracker.summary.commands_sent += 1;
             }
+            if let Some(sink) = telemetry.as_deref_mut() {
+                controller.fill_record(&mut record);
+                record.seq = latest.seq;
+                record.time = latest.time;
+                record.q_des = cmd.q_des;
+                record.q = latest.q;
+                record.contact = latest.foot_contact;
+                record.foot_force = latest.foot_force;
+                record.pelvis = latest.pelvis_position;
+                record.tilt = tilt_from_quaternion(&latest.pelvis_orientation);
+                record.lateness_ns = lateness;
+                record.compute_ns = last_compute;
+                sink.push(&record);
+            }
         }
 
         let compute = now_ns() - tick_start;
+        last_compute = compute;
         match opts.pacing {
             Pacing::Lockstep => stats.record_compute(compute),
             Pacing::Realtime => stats.record(lateness, compute, missed),
         }
 
         // 3. Operator requests and status, at a lower rate.
-        if stats.ticks % REQUESTS_EVERY == 0 {
+        if stats.ticks.is_multiple_of(REQUESTS_EVERY) {
             ports.serve_gait_requests(|req| controller.handle_request(req));
         }
-        if stats.ticks % STATUS_EVERY == 0 {
+        if stats.ticks.is_multiple_of(STATUS_EVERY) {
             controller.fill_status(&mut status);
             status.ticks = stats.ticks;
             status.missed_ticks = stats.missed;
@@ -460,11 +490,23 @@ pub fn run(
     s.samples_fresh = checker.fresh;
     s.samples_duplicate = checker.duplicates;
     s.samples_rejected = checker.rejected;
-    s.pelvis.height_min = if tracker.hmin.is_finite() { tracker.hmin } else { 0.0 };
-    s.pelvis.height_max = if tracker.hmax.is_finite() { tracker.hmax } else { 0.0 };
+    s.pelvis.height_min = if tracker.hmin.is_finite() {
+        tracker.hmin
+    } else {
+        0.0
+    };
+    s.pelvis.height_max = if tracker.hmax.is_finite() {
+        tracker.hmax
+    } else {
+        0.0
+    };
     s.pelvis.tilt_max_deg = tracker.tilt_max.to_degrees();
     s.final_state = ipc_schema::controller_state_name(controller.state()).to_string();
     s.trajectory_digest = format!("{:016x}", tracker.digest.0);
+    if let Some(sink) = telemetry {
+        s.telemetry_records = sink.pushed;
+        s.telemetry_dropped = sink.dropped;
+    }
     Ok(s)
 }
 

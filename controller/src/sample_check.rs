@@ -167,19 +167,29 @@ mod tests {
         assert_eq!(c.check(&good(0)), SampleVerdict::Fresh);
         assert_eq!(c.check(&good(1)), SampleVerdict::Fresh);
         assert_eq!(c.check(&good(1)), SampleVerdict::Duplicate);
-        assert_eq!(c.check(&good(0)), SampleVerdict::Rejected(RejectReason::SeqBackwards));
-        assert_eq!(c.check(&good(5)), SampleVerdict::Rejected(RejectReason::SeqJump));
+        assert_eq!(
+            c.check(&good(0)),
+            SampleVerdict::Rejected(RejectReason::SeqBackwards)
+        );
+        assert_eq!(
+            c.check(&good(5)),
+            SampleVerdict::Rejected(RejectReason::SeqJump)
+        );
         assert_eq!(c.check(&good(2)), SampleVerdict::Fresh);
         assert_eq!((c.fresh, c.duplicates, c.rejected), (3, 1, 2));
     }
 
     #[test]
     fn corrupt_values_are_rejected() {
-        let cases: [(fn(&mut SensorSample), RejectReason); 7] = [
+        type Corruption = fn(&mut SensorSample);
+        let cases: [(Corruption, RejectReason); 7] = [
             (|s| s.q[3] = f64::NAN, RejectReason::NonFinite),
             (|s| s.qd[0] = f64::INFINITY, RejectReason::NonFinite),
             (|s| s.q[7] = 40.0, RejectReason::OutOfRange),
-            (|s| s.pelvis_orientation = [0.5, 0.0, 0.0, 0.0], RejectReason::OutOfRange),
+            (
+                |s| s.pelvis_orientation = [0.5, 0.0, 0.0, 0.0],
+                RejectReason::OutOfRange,
+            ),
             (|s| s.foot_force[1] = -3.0, RejectReason::OutOfRange),
             (|s| s.time = f64::NEG_INFINITY, RejectReason::NonFinite),
             (|s| s.schema_version = 99, RejectReason::SchemaVersion),

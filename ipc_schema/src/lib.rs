@@ -410,7 +410,13 @@ pub fn controller_state_name(state: u32) -> &'static str {
     }
 }
 
-const _: () = assert!(task_field::ALL == task_field::STEP_LENGTH | task_field::SPEED | task_field::CLEARANCE | task_field::HIP_HEIGHT);
+const _: () = assert!(
+    task_field::ALL
+        == task_field::STEP_LENGTH
+            | task_field::SPEED
+            | task_field::CLEARANCE
+            | task_field::HIP_HEIGHT
+);
 
 const _: () = assert!(core::mem::size_of::<SensorSample>() == 496);
 const _: () = assert!(core::mem::size_of::<CommandSample>() == 400);

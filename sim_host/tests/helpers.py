@@ -1,4 +1,4 @@
-"""Paths and small helpers shared by the tests (imported as a plain module: tests/ is on sys.path)."""
+"""Paths shared by the tests (a plain module: pytest puts tests/ on sys.path)."""
 
 from __future__ import annotations
 

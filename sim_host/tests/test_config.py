@@ -6,13 +6,12 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from helpers import PYTHON, ROBOT, SIM_CONFIGS
 
 from sim_host.__main__ import main
 from sim_host.config import load_config
 from sim_host.robot import load_robot
 from sim_host.strict_toml import ConfigError
-
-from helpers import PYTHON, ROBOT, SIM_CONFIGS
 
 
 @pytest.mark.parametrize("name", ["flat.toml", "platform_3cm.toml", "drop_3cm.toml"])

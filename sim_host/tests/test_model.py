@@ -59,7 +59,9 @@ def test_joint_order_axes_ranges_limits(robot, built):
     m, _ = built
     axes = {"hip_yaw": (0, 0, 1), "hip_roll": (1, 0, 0), "hip_pitch": (0, 1, 0)}
     axes |= {"knee": (0, 1, 0), "ankle_pitch": (0, 1, 0), "ankle_roll": (1, 0, 0)}
-    hinges = [m.joint(i).name for i in range(m.njnt) if m.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE]
+    hinges = [
+        m.joint(i).name for i in range(m.njnt) if m.jnt_type[i] == mujoco.mjtJoint.mjJNT_HINGE
+    ]
     assert tuple(hinges) == wire.JOINT_NAMES
     assert m.nu == 12
     for i, jt in enumerate(robot.joints):
@@ -187,8 +189,8 @@ def test_stairs_add_up(write_config):
 
 def test_model_cli_writes_xml(tmp_path):
     out = tmp_path / "biped.xml"
-    assert mdl.main(["--robot", str(ROBOT), "--config", str(SIM_CONFIGS / "platform_3cm.toml"),
-                     "--out", str(out)]) == 0
+    platform = SIM_CONFIGS / "platform_3cm.toml"
+    assert mdl.main(["--robot", str(ROBOT), "--config", str(platform), "--out", str(out)]) == 0
     text = out.read_text()
     assert '<compiler angle="radian"' in text
     m = mujoco.MjModel.from_xml_path(str(out))

@@ -13,8 +13,6 @@ from sim_host.config import load_config
 from sim_host.contact import NEVER
 from sim_host.sim import Simulation
 
-LIMITS = None
-
 
 @pytest.fixture
 def sim():

@@ -44,6 +44,7 @@ def test_field_names_order_and_offsets(name):
 def test_joint_names():
     assert len(wire.JOINT_NAMES) == wire.JOINT_COUNT == 12
     assert wire.JOINT_NAMES[:6] == tuple(
-        "left_" + j for j in ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
+        "left_" + j
+        for j in ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle_pitch", "ankle_roll")
     )
     assert wire.JOINT_NAMES[6:] == tuple(n.replace("left_", "right_") for n in wire.JOINT_NAMES[:6])

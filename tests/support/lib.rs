@@ -12,7 +12,10 @@ use std::time::{Duration, Instant};
 
 /// The repository root.
 pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// The `dmpwalk` binary of the same build profile as the running test.
@@ -151,7 +154,10 @@ pub fn kill_tree(child: &mut Child) {
 /// `dmpwalk hil` with `args` (a service prefix of its own is added), bounded by `timeout`.
 pub fn hil(args: &[&str], prefix: &str, timeout: Duration) -> Output {
     let mut cmd = Command::new(dmpwalk_bin());
-    cmd.arg("hil").args(args).arg("--service-prefix").arg(prefix);
+    cmd.arg("hil")
+        .args(args)
+        .arg("--service-prefix")
+        .arg(prefix);
     cmd.current_dir(repo_root());
     run_bounded(cmd, timeout)
 }

@@ -126,7 +126,13 @@ impl VonMisesBasis {
         out.first = first;
         out.len = self.window_len;
         out.phase = phase;
-        self.fill(sin_phi, cos_phi, nearest, first, &mut out.values[..self.window_len]);
+        self.fill(
+            sin_phi,
+            cos_phi,
+            nearest,
+            first,
+            &mut out.values[..self.window_len],
+        );
         Ok(())
     }
 
@@ -148,7 +154,10 @@ impl VonMisesBasis {
         let head = values.len().min(n - first);
         let (values_head, values_tail) = values.split_at_mut(head);
         let mut sum = 0.0;
-        for (range, out) in [(first..first + head, values_head), (0..values_tail.len(), values_tail)] {
+        for (range, out) in [
+            (first..first + head, values_head),
+            (0..values_tail.len(), values_tail),
+        ] {
             for ((v, c), s) in out
                 .iter_mut()
                 .zip(&self.cos_centre[range.clone()])
@@ -285,7 +294,13 @@ mod tests {
 
     #[test]
     fn windowed_forcing_matches_the_definition_within_the_bound() {
-        for &(n, h) in &[(50usize, 125.0), (10, 25.0), (25, 62.5), (200, 500.0), (7, 3.0)] {
+        for &(n, h) in &[
+            (50usize, 125.0),
+            (10, 25.0),
+            (25, 62.5),
+            (200, 500.0),
+            (7, 3.0),
+        ] {
             let basis = VonMisesBasis::new(n, h);
             let weights: Vec<f64> = (0..n).map(|i| ((i * 7919) % 13) as f64 - 6.0).collect();
             let max_w = weights.iter().fold(0.0f64, |m, w| m.max(w.abs()));
@@ -302,7 +317,10 @@ mod tests {
                     .sum();
                 // Truncation bound plus summation rounding (a few ulps of max|w|).
                 let tol = basis.truncation_bound(max_w) + 1e-13 * max_w;
-                assert!((got - want).abs() <= tol, "n={n} h={h} phase={phase}: {got} vs {want}");
+                assert!(
+                    (got - want).abs() <= tol,
+                    "n={n} h={h} phase={phase}: {got} vs {want}"
+                );
             }
         }
     }
@@ -330,7 +348,9 @@ mod tests {
         let basis = VonMisesBasis::new(8, 1e12);
         let mut act = BasisActivation::new();
         basis.evaluate(0.3, &mut act).unwrap();
-        let f = act.forcing(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0]).unwrap();
+        let f = act
+            .forcing(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0])
+            .unwrap();
         // Nearest centre to 0.3 rad is c_0 = 0 → w_0.
         assert_eq!(f, 1.0);
     }

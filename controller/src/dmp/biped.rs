@@ -126,7 +126,11 @@ impl BipedPrimitives {
     pub fn from_model(model: &LearnedModel, names: [[&str; 3]; 2]) -> Result<Self, BipedError> {
         let formulation = model.formulation()?;
         let build = |leg: Leg, name: &str| -> Result<RhythmicDmp, BipedError> {
-            let p = model.primitive(name).ok_or_else(|| BipedError::MissingPrimitive { name: name.to_owned() })?;
+            let p = model
+                .primitive(name)
+                .ok_or_else(|| BipedError::MissingPrimitive {
+                    name: name.to_owned(),
+                })?;
             let expected = leg.phase_offset();
             let diff = (p.phase_offset - expected).rem_euclid(2.0 * PI);
             if diff.min(2.0 * PI - diff) > 1e-9 {
@@ -137,14 +141,24 @@ impl BipedPrimitives {
                     found: p.phase_offset,
                 });
             }
-            Ok(RhythmicDmp::new(&formulation, p.weights.clone(), p.goal, p.amplitude)?)
+            Ok(RhythmicDmp::new(
+                &formulation,
+                p.weights.clone(),
+                p.goal,
+                p.amplitude,
+            )?)
         };
         let leg = |leg: Leg| -> Result<[RhythmicDmp; 3], BipedError> {
             let n = &names[leg.index()];
             Ok([build(leg, n[0])?, build(leg, n[1])?, build(leg, n[2])?])
         };
         let oscillator = GaitOscillator::new(&formulation, model.omega(), 0.0)?;
-        Ok(Self::new(&formulation, oscillator, leg(Leg::Left)?, leg(Leg::Right)?)?)
+        Ok(Self::new(
+            &formulation,
+            oscillator,
+            leg(Leg::Left)?,
+            leg(Leg::Right)?,
+        )?)
     }
 
     /// One tick of length `dt` (the true time since the last tick).
@@ -187,7 +201,10 @@ impl BipedPrimitives {
     pub fn settle_on_limit_cycle(&mut self, dt: f64) -> Result<(), StepError> {
         let (oscillator, steps) = rewound(&self.oscillator, dt)?;
         let current = std::mem::replace(&mut self.oscillator, oscillator);
-        self.dmps.iter_mut().flatten().for_each(RhythmicDmp::restart_at_rest);
+        self.dmps
+            .iter_mut()
+            .flatten()
+            .for_each(RhythmicDmp::restart_at_rest);
         let result = (0..steps).try_for_each(|_| self.tick(dt).map(|_| ()));
         self.oscillator = current;
         result

@@ -226,7 +226,16 @@ mod tests {
 
     #[test]
     fn wrap_phase_lands_in_range() {
-        for &p in &[0.0, TAU, -TAU, -1e-18, TAU - 1e-16, 3.0 * TAU + 0.5, -100.0, 1e9] {
+        for &p in &[
+            0.0,
+            TAU,
+            -TAU,
+            -1e-18,
+            TAU - 1e-16,
+            3.0 * TAU + 0.5,
+            -100.0,
+            1e9,
+        ] {
             let (w, _) = wrap_phase(p);
             assert!((0.0..TAU).contains(&w), "{p} -> {w}");
         }
@@ -270,10 +279,16 @@ mod tests {
         o.advance(0.01).unwrap();
         let before = (o.phase(), o.omega());
         for dt in [-0.001, f64::NAN, f64::INFINITY] {
-            assert!(matches!(o.advance(dt), Err(StepError::InvalidTimeStep { .. })));
+            assert!(matches!(
+                o.advance(dt),
+                Err(StepError::InvalidTimeStep { .. })
+            ));
         }
         for w in [0.0, -1.0, f64::NAN] {
-            assert!(matches!(o.set_omega(w), Err(ModulationError::InvalidOmega { .. })));
+            assert!(matches!(
+                o.set_omega(w),
+                Err(ModulationError::InvalidOmega { .. })
+            ));
         }
         assert!(o.set_phase(f64::INFINITY).is_err());
         assert_eq!(before, (o.phase(), o.omega()));

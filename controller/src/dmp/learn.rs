@@ -298,10 +298,22 @@ pub fn learn(
     let mut primitives = Vec::with_capacity(channels.len());
     for c in channels {
         let y = window.resample(c.values, grid);
-        primitives.push(fit_channel(formulation, c, &y, omega, options.regularisation)?);
+        primitives.push(fit_channel(
+            formulation,
+            c,
+            &y,
+            omega,
+            options.regularisation,
+        )?);
     }
     // Fails only when the numbers overflow (values near f64::MAX).
-    LearnedModel::new(*formulation.params(), period, Provenance::default(), primitives).map_err(DemoError::InvalidModel)
+    LearnedModel::new(
+        *formulation.params(),
+        period,
+        Provenance::default(),
+        primitives,
+    )
+    .map_err(DemoError::InvalidModel)
 }
 
 fn check_options(options: &LearnOptions) -> Result<(), DemoError> {
@@ -317,7 +329,10 @@ fn check_options(options: &LearnOptions) -> Result<(), DemoError> {
 }
 
 /// Checks lengths, time stamps and values (step 1 of the procedure).
-pub(crate) fn check_demonstration(times: &[f64], channels: &[DemoChannel<'_>]) -> Result<(), DemoError> {
+pub(crate) fn check_demonstration(
+    times: &[f64],
+    channels: &[DemoChannel<'_>],
+) -> Result<(), DemoError> {
     if channels.is_empty() {
         return Err(DemoError::NoChannels);
     }
@@ -394,7 +409,9 @@ fn check_closure(c: &DemoChannel<'_>, tolerance: f64) -> Result<(), DemoError> {
 fn min_max(values: &[f64]) -> (f64, f64) {
     values
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(v), hi.max(v)))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+            (lo.min(v), hi.max(v))
+        })
 }
 
 /// M: the smallest multiple of N that is ≥ max(1024, 8N).
@@ -510,14 +527,23 @@ impl<'a> PeriodicSpline<'a> {
         let h = t1 - t0;
         let (a, b) = ((t1 - t) / h, (t - t0) / h);
         let (m0, m1) = (self.second[i], self.second[j]);
-        a * self.values[i] + b * self.values[j] + ((a * a * a - a) * m0 + (b * b * b - b) * m1) * h * h / 6.0
+        a * self.values[i]
+            + b * self.values[j]
+            + ((a * a * a - a) * m0 + (b * b * b - b) * m1) * h * h / 6.0
     }
 }
 
 /// Solves a cyclic tridiagonal system (diagonally dominant) by the Thomas
 /// algorithm and a Sherman–Morrison correction. `beta` is the top-right
 /// corner (row 0, column n−1), `alpha` the bottom-left one.
-fn solve_cyclic(sub: &[f64], diag: &[f64], sup: &[f64], alpha: f64, beta: f64, rhs: &[f64]) -> Vec<f64> {
+fn solve_cyclic(
+    sub: &[f64],
+    diag: &[f64],
+    sup: &[f64],
+    alpha: f64,
+    beta: f64,
+    rhs: &[f64],
+) -> Vec<f64> {
     let n = diag.len();
     let gamma = -diag[0];
     let mut d = diag.to_vec();
@@ -572,7 +598,8 @@ fn fit_channel(
             .map(|j| {
                 let at = |o: isize| y[(j as isize + o).rem_euclid(m as isize) as usize];
                 let yd = (-at(2) + 8.0 * at(1) - 8.0 * at(-1) + at(-2)) / (12.0 * dt);
-                let ydd = (-at(2) + 16.0 * at(1) - 30.0 * y[j] + 16.0 * at(-1) - at(-2)) / (12.0 * dt * dt);
+                let ydd = (-at(2) + 16.0 * at(1) - 30.0 * y[j] + 16.0 * at(-1) - at(-2))
+                    / (12.0 * dt * dt);
                 let f = ydd / (omega * omega) - p.alpha_z * (p.beta_z * (goal - y[j]) - yd / omega);
                 f / half_range
             })
@@ -684,17 +711,20 @@ pub fn estimate_period(times: &[f64], channels: &[&[f64]]) -> Result<f64, DemoEr
     }
     acf.iter_mut().for_each(|a| *a /= used as f64);
 
-    let first_negative = acf
-        .iter()
-        .position(|&a| a < 0.0)
-        .ok_or_else(|| fail("the autocorrelation never becomes negative (no oscillation within half the record)"))?;
+    let first_negative = acf.iter().position(|&a| a < 0.0).ok_or_else(|| {
+        fail("the autocorrelation never becomes negative (no oscillation within half the record)")
+    })?;
     let is_peak = |l: usize| l > 0 && l < max_lag && acf[l] >= acf[l - 1] && acf[l] >= acf[l + 1];
     let best = (first_negative..max_lag)
         .filter(|&l| is_peak(l))
         .max_by(|&a, &b| acf[a].total_cmp(&acf[b]))
-        .ok_or_else(|| fail("no autocorrelation peak within half the record (fewer than two periods?)"))?;
+        .ok_or_else(|| {
+            fail("no autocorrelation peak within half the record (fewer than two periods?)")
+        })?;
     if acf[best] < 0.5 {
-        return Err(fail("the best autocorrelation peak is below 0.5 (signal not periodic enough)"));
+        return Err(fail(
+            "the best autocorrelation peak is below 0.5 (signal not periodic enough)",
+        ));
     }
     let fundamental = (first_negative..=best)
         .find(|&l| is_peak(l) && acf[l] >= 0.9 * acf[best])
@@ -724,7 +754,11 @@ pub fn estimate_period(times: &[f64], channels: &[&[f64]]) -> Result<f64, DemoEr
 fn refine_peak(acf: &[f64], l: usize) -> f64 {
     let (a, b, c) = (acf[l - 1], acf[l], acf[l + 1]);
     let denom = a - 2.0 * b + c;
-    let shift = if denom < 0.0 { 0.5 * (a - c) / denom } else { 0.0 };
+    let shift = if denom < 0.0 {
+        0.5 * (a - c) / denom
+    } else {
+        0.0
+    };
     l as f64 + shift.clamp(-0.5, 0.5)
 }
 
@@ -755,7 +789,9 @@ mod tests {
         // function, so the spline's error is O(h⁴) ≈ (2π/60)⁴·|y''''| ≈ 2e-3·…;
         // with 60 knots we allow 1e-4.
         let period = 2.0;
-        let knots: Vec<f64> = (0..60).map(|i| period * (i as f64 + 0.3 * ((i % 3) as f64 - 1.0) * 0.3) / 60.0).collect();
+        let knots: Vec<f64> = (0..60)
+            .map(|i| period * (i as f64 + 0.3 * ((i % 3) as f64 - 1.0) * 0.3) / 60.0)
+            .collect();
         let f = |t: f64| (TAU * t / period).sin() + 0.5 * (2.0 * TAU * t / period).cos();
         let values = knots.iter().map(|&t| f(t)).collect();
         let spline = PeriodicSpline::new(&knots, values, period);

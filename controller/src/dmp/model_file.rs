@@ -169,7 +169,9 @@ pub enum ModelFileError {
     #[error("model file has no format_version (this build reads version {FORMAT_VERSION})")]
     MissingVersion,
     /// The file's version is not the one this build reads.
-    #[error("model file format_version {found} is not supported (this build reads version {supported})")]
+    #[error(
+        "model file format_version {found} is not supported (this build reads version {supported})"
+    )]
     UnsupportedVersion {
         /// The value found, as written.
         found: String,
@@ -219,7 +221,9 @@ impl LearnedModel {
         }
         for (k, p) in primitives.iter().enumerate() {
             if primitives[..k].iter().any(|q| q.name == p.name) {
-                return Err(ModelError::DuplicateName { name: p.name.clone() });
+                return Err(ModelError::DuplicateName {
+                    name: p.name.clone(),
+                });
             }
             for (field, value) in [
                 ("goal", p.goal),
@@ -241,7 +245,9 @@ impl LearnedModel {
                     found: p.weights.len(),
                 });
             }
-            if let Some((index, &value)) = p.weights.iter().enumerate().find(|(_, w)| !w.is_finite()) {
+            if let Some((index, &value)) =
+                p.weights.iter().enumerate().find(|(_, w)| !w.is_finite())
+            {
                 return Err(ModelError::NonFiniteWeight {
                     primitive: p.name.clone(),
                     index,
@@ -299,7 +305,11 @@ impl LearnedModel {
 
     /// A runnable DMP for the primitive called `name`, with its learned g
     /// and r, at rest at y = g. `None` if there is no such primitive.
-    pub fn dmp(&self, formulation: &Formulation, name: &str) -> Option<Result<RhythmicDmp, DmpError>> {
+    pub fn dmp(
+        &self,
+        formulation: &Formulation,
+        name: &str,
+    ) -> Option<Result<RhythmicDmp, DmpError>> {
         self.primitive(name)
             .map(|p| RhythmicDmp::new(formulation, p.weights.clone(), p.goal, p.amplitude))
     }
@@ -441,7 +451,11 @@ mod tests {
     #[test]
     fn version_is_checked_first() {
         let text = model().to_toml_string().unwrap();
-        let v2 = text.replacen("format_version = 1", "format_version = 2\nfuture_field = true", 1);
+        let v2 = text.replacen(
+            "format_version = 1",
+            "format_version = 2\nfuture_field = true",
+            1,
+        );
         assert!(matches!(
             LearnedModel::from_toml_str(&v2),
             Err(ModelFileError::UnsupportedVersion { ref found, supported: 1 }) if found == "2"
@@ -490,22 +504,39 @@ mod tests {
     fn invalid_values_are_rejected() {
         let text = model().to_toml_string().unwrap();
         let cases: Vec<(String, fn(&ModelFileError) -> bool)> = vec![
-            (
-                text.replacen("0.3333333333333333", "nan", 1),
-                |e| matches!(e, ModelFileError::Invalid(ModelError::NonFiniteWeight { index: 2, .. })),
-            ),
-            (
-                text.replacen("-4500.0,", "", 1),
-                |e| matches!(e, ModelFileError::Invalid(ModelError::WeightCount { expected: 5, found: 4, .. })),
-            ),
+            (text.replacen("0.3333333333333333", "nan", 1), |e| {
+                matches!(
+                    e,
+                    ModelFileError::Invalid(ModelError::NonFiniteWeight { index: 2, .. })
+                )
+            }),
+            (text.replacen("-4500.0,", "", 1), |e| {
+                matches!(
+                    e,
+                    ModelFileError::Invalid(ModelError::WeightCount {
+                        expected: 5,
+                        found: 4,
+                        ..
+                    })
+                )
+            }),
             (text.replacen("\"right_z\"", "\"left_z\"", 1), |e| {
                 matches!(e, ModelFileError::Invalid(ModelError::DuplicateName { .. }))
             }),
-            (text.replacen("basis_count = 5", "basis_count = 0", 1), |e| {
-                matches!(e, ModelFileError::Invalid(ModelError::Params(ParamsError::NoBasis)))
-            }),
+            (
+                text.replacen("basis_count = 5", "basis_count = 0", 1),
+                |e| {
+                    matches!(
+                        e,
+                        ModelFileError::Invalid(ModelError::Params(ParamsError::NoBasis))
+                    )
+                },
+            ),
             (text.replacen("goal = -0.56", "goal = inf", 1), |e| {
-                matches!(e, ModelFileError::Invalid(ModelError::NonFinite { field: "goal", .. }))
+                matches!(
+                    e,
+                    ModelFileError::Invalid(ModelError::NonFinite { field: "goal", .. })
+                )
             }),
             (text.replacen("period = 1.4", "period = 1.5", 1), |e| {
                 matches!(e, ModelFileError::InconsistentOmega { .. })

@@ -129,9 +129,12 @@ fn closed_form(a: f64, k: f64, sigma: f64) -> (Matrix, [f64; 2], [f64; 2]) {
     let (ec, es) = if x.abs() < 1e-2 {
         // cosh(√x) and sinh(√x)/√x by their series in x; the next terms are
         // below x⁶/12! < 2e-21.
-        let ch = 1.0 + x * (1.0 / 2.0 + x * (1.0 / 24.0 + x * (1.0 / 720.0 + x * (1.0 / 40320.0 + x / 3628800.0))));
+        let ch = 1.0
+            + x * (1.0 / 2.0
+                + x * (1.0 / 24.0 + x * (1.0 / 720.0 + x * (1.0 / 40320.0 + x / 3628800.0))));
         let sh = 1.0
-            + x * (1.0 / 6.0 + x * (1.0 / 120.0 + x * (1.0 / 5040.0 + x * (1.0 / 362880.0 + x / 39916800.0))));
+            + x * (1.0 / 6.0
+                + x * (1.0 / 120.0 + x * (1.0 / 5040.0 + x * (1.0 / 362880.0 + x / 39916800.0))));
         let e = (-half * sigma).exp();
         (e * ch, e * sigma * sh)
     } else if d > 0.0 {
@@ -209,7 +212,12 @@ pub struct RhythmicDmp {
 impl RhythmicDmp {
     /// A DMP with `weights` (length N of `formulation`), offset `goal` (g)
     /// and amplitude `amplitude` (r), at rest at y = g.
-    pub fn new(formulation: &Formulation, weights: Vec<f64>, goal: f64, amplitude: f64) -> Result<Self, DmpError> {
+    pub fn new(
+        formulation: &Formulation,
+        weights: Vec<f64>,
+        goal: f64,
+        amplitude: f64,
+    ) -> Result<Self, DmpError> {
         let expected = formulation.basis_count();
         if weights.len() != expected {
             return Err(DmpError::WeightCount {
@@ -240,15 +248,24 @@ impl RhythmicDmp {
 
     /// Advances by `step`, with the basis evaluated at this DMP's leg phase
     /// at the end of the step. No allocation; on error nothing changes.
-    pub fn step(&mut self, step: &PhaseStep, activation: &BasisActivation) -> Result<DmpOutput, StepError> {
+    pub fn step(
+        &mut self,
+        step: &PhaseStep,
+        activation: &BasisActivation,
+    ) -> Result<DmpOutput, StepError> {
         let forcing_end = activation.forcing(&self.weights)?;
-        let forcing_start = if self.primed { self.forcing } else { forcing_end };
+        let forcing_start = if self.primed {
+            self.forcing
+        } else {
+            forcing_end
+        };
         let c = &step.coefficients;
         let k = c.stiffness;
         let omega = step.omega();
 
         let goal = self.goal_target + (self.goal - self.goal_target) * c.goal_decay;
-        let amplitude = self.amplitude_target + (self.amplitude - self.amplitude_target) * c.amplitude_decay;
+        let amplitude =
+            self.amplitude_target + (self.amplitude - self.amplitude_target) * c.amplitude_decay;
         let u0 = k * self.goal + self.amplitude * forcing_start;
         let u1 = k * goal + amplitude * forcing_end;
 
@@ -333,7 +350,11 @@ impl RhythmicDmp {
     pub fn reset_state(&mut self, y: f64, y_dot: f64) -> Result<(), ModulationError> {
         let y = finite("y", y)?;
         let y_dot = finite("y_dot", y_dot)?;
-        self.output = DmpOutput { y, y_dot, y_ddot: 0.0 };
+        self.output = DmpOutput {
+            y,
+            y_dot,
+            y_ddot: 0.0,
+        };
         Ok(())
     }
 
@@ -379,7 +400,10 @@ pub const MAX_SETTLE_STEPS: usize = 1_000_000;
 /// A copy of `oscillator` moved back by the phase that a transient needs to
 /// decay (e^{−λs}(1 + λs) < 1e-18 for λs = 45), and the number of steps of
 /// length `dt` that bring it back to the current phase.
-pub(crate) fn rewound(oscillator: &GaitOscillator, dt: f64) -> Result<(GaitOscillator, usize), StepError> {
+pub(crate) fn rewound(
+    oscillator: &GaitOscillator,
+    dt: f64,
+) -> Result<(GaitOscillator, usize), StepError> {
     let sigma = oscillator.omega() * dt;
     if !(dt > 0.0 && sigma.is_finite()) {
         return Err(StepError::InvalidTimeStep { dt });
@@ -423,8 +447,14 @@ mod tests {
             for i in 0..n {
                 let s = i as f64 * h;
                 let k1 = f(x, s);
-                let k2 = f([x[0] + 0.5 * h * k1[0], x[1] + 0.5 * h * k1[1]], s + 0.5 * h);
-                let k3 = f([x[0] + 0.5 * h * k2[0], x[1] + 0.5 * h * k2[1]], s + 0.5 * h);
+                let k2 = f(
+                    [x[0] + 0.5 * h * k1[0], x[1] + 0.5 * h * k1[1]],
+                    s + 0.5 * h,
+                );
+                let k3 = f(
+                    [x[0] + 0.5 * h * k2[0], x[1] + 0.5 * h * k2[1]],
+                    s + 0.5 * h,
+                );
                 let k4 = f([x[0] + h * k3[0], x[1] + h * k3[1]], s + h);
                 for j in 0..2 {
                     x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
@@ -457,10 +487,23 @@ mod tests {
                 let close = |x: f64, y: f64| (x - y).abs() <= 1e-11 + 1e-9 * y.abs();
                 for i in 0..2 {
                     for j in 0..2 {
-                        assert!(close(c.transition[i][j], phi[i][j]), "Φ a={a} b={b} σ={sigma}");
+                        assert!(
+                            close(c.transition[i][j], phi[i][j]),
+                            "Φ a={a} b={b} σ={sigma}"
+                        );
                     }
-                    assert!(close(c.input_start[i], s[i]), "Γ0 a={a} b={b} σ={sigma}: {:?} {:?}", c.input_start, s);
-                    assert!(close(c.input_end[i], e[i]), "Γ1 a={a} b={b} σ={sigma}: {:?} {:?}", c.input_end, e);
+                    assert!(
+                        close(c.input_start[i], s[i]),
+                        "Γ0 a={a} b={b} σ={sigma}: {:?} {:?}",
+                        c.input_start,
+                        s
+                    );
+                    assert!(
+                        close(c.input_end[i], e[i]),
+                        "Γ1 a={a} b={b} σ={sigma}: {:?} {:?}",
+                        c.input_end,
+                        e
+                    );
                 }
                 assert!((c.goal_decay - (-3.0 * sigma).exp()).abs() < 1e-15);
             }
@@ -488,7 +531,12 @@ mod tests {
         for &(a, b) in &[(1e6, 1e-6), (1e-3, 1e-3), (1e4, 1e4)] {
             for &sigma in &[1e-6, 0.01, 10.0, 1e3] {
                 let c = StepCoefficients::new(&gains(a, b), sigma);
-                let all = c.transition.iter().flatten().chain(&c.input_start).chain(&c.input_end);
+                let all = c
+                    .transition
+                    .iter()
+                    .flatten()
+                    .chain(&c.input_start)
+                    .chain(&c.input_end);
                 for v in all {
                     assert!(v.is_finite(), "a={a} b={b} σ={sigma}: {c:?}");
                 }
@@ -501,7 +549,10 @@ mod tests {
         let f = Formulation::new(DmpParams::with_basis_count(4)).unwrap();
         assert_eq!(
             RhythmicDmp::new(&f, vec![0.0; 3], 0.0, 1.0).unwrap_err(),
-            DmpError::WeightCount { expected: 4, found: 3 }
+            DmpError::WeightCount {
+                expected: 4,
+                found: 3
+            }
         );
         assert!(matches!(
             RhythmicDmp::new(&f, vec![0.0, f64::NAN, 0.0, 0.0], 0.0, 1.0),
@@ -509,7 +560,10 @@ mod tests {
         ));
         assert!(matches!(
             RhythmicDmp::new(&f, vec![0.0; 4], f64::INFINITY, 1.0),
-            Err(DmpError::Modulation(ModulationError::NonFinite { quantity: "goal", .. }))
+            Err(DmpError::Modulation(ModulationError::NonFinite {
+                quantity: "goal",
+                ..
+            }))
         ));
         let mut d = RhythmicDmp::new(&f, vec![0.0; 4], 0.0, 1.0).unwrap();
         assert!(d.set_goal(f64::NAN).is_err());

@@ -16,8 +16,11 @@
 //! Reading is by header name, so the column order is free. **Extra columns are ignored** (a
 //! motion-capture export may carry frame numbers or markers); a misspelt required column is
 //! still caught, as missing. A required column given twice is refused. Whitespace around names
-//! and values is trimmed. Blank lines and comments are refused, so a data line's number is
-//! always its sample index + 2 ([`line_of_sample`]); that is how the index-based
+//! and values is trimmed, as is one pair of double quotes around a field (quoted fields
+//! containing commas are not supported: the data is numbers). Lines end with `\n` or `\r\n`; a
+//! UTF-8 byte-order mark is skipped. Blank lines between samples and comments are refused, so a
+//! data line's number is always its sample index + 2 ([`line_of_sample`]); that is how the
+//! index-based
 //! [`DemonstrationError`] (shared with in-memory demonstrations) becomes the line-based
 //! [`DemoFormatError`].
 //!
@@ -26,7 +29,7 @@
 
 use std::fmt;
 use std::fs::File;
-use std::io::{self, BufWriter, Read, Write};
+use std::io::{self, BufRead, BufReader, BufWriter, Read, Write};
 use std::path::{Path, PathBuf};
 
 use super::pattern::{Feet, Leg};
@@ -194,7 +197,11 @@ pub enum DemoFormatError {
     #[error("line 1: column {column} appears more than once")]
     DuplicateColumn { column: &'static str },
     #[error("line {line}: {found} fields, but the header has {expected}")]
-    FieldCount { line: u64, expected: u64, found: u64 },
+    FieldCount {
+        line: u64,
+        expected: u64,
+        found: u64,
+    },
     #[error("line {line}: blank line; a demonstration has exactly one sample per line")]
     BlankLine { line: u64 },
     #[error("line {line}, column {column}: cannot read {text:?} as a number")]
@@ -436,8 +443,11 @@ fn check_sample(
     t: f64,
     feet: &Feet,
 ) -> Result<(), DemonstrationError> {
-    let values = std::iter::once((TIME_COLUMN, t))
-        .chain(FootCoordinate::ALL.iter().map(|&c| (c.column(), feet.get(c))));
+    let values = std::iter::once((TIME_COLUMN, t)).chain(
+        FootCoordinate::ALL
+            .iter()
+            .map(|&c| (c.column(), feet.get(c))),
+    );
     for (column, value) in values {
         if !value.is_finite() {
             return Err(DemonstrationError::NonFinite {
@@ -502,20 +512,20 @@ pub fn read_demo<R: Read>(
     reader: R,
     requirements: &DemoRequirements,
 ) -> Result<Demonstration, DemoFormatError> {
-    let mut csv = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .trim(csv::Trim::All)
-        .flexible(false)
-        .from_reader(reader);
-    let header = csv.headers().map_err(|e| malformed(&e, 1))?.clone();
-    if header.iter().all(str::is_empty) {
+    let mut lines = Lines::new(reader);
+    let Some(header) = lines.next_line()? else {
+        return Err(DemoFormatError::Empty);
+    };
+    let header = header.strip_prefix('\u{feff}').unwrap_or(&header);
+    if header.trim().is_empty() {
         return Err(DemoFormatError::Empty);
     }
+    let names: Vec<&str> = header.split(',').map(field).collect();
     // Field position of each of the seven required columns.
     let mut positions = [0usize; 7];
     let mut missing = Vec::new();
     for (slot, &name) in positions.iter_mut().zip(&DEMO_HEADER) {
-        let mut found = header.iter().enumerate().filter(|(_, h)| *h == name);
+        let mut found = names.iter().enumerate().filter(|(_, h)| **h == name);
         match (found.next(), found.next()) {
             (Some((i, _)), None) => *slot = i,
             (Some(_), Some(_)) => return Err(DemoFormatError::DuplicateColumn { column: name }),
@@ -528,22 +538,28 @@ pub fn read_demo<R: Read>(
 
     let mut time = Vec::new();
     let mut feet = Vec::new();
-    let mut record = csv::StringRecord::new();
-    loop {
-        let index = time.len();
-        let line = line_of_sample(index);
-        match csv.read_record(&mut record) {
-            Ok(false) => break,
-            Ok(true) => {}
-            Err(e) => return Err(csv_error(&e, line)),
+    let mut blank_since = None;
+    while let Some(text) = lines.next_line()? {
+        let line = lines.number;
+        if text.trim().is_empty() {
+            blank_since.get_or_insert(line);
+            continue;
         }
-        let found_line = record.position().map_or(line, |p| p.line());
-        if found_line != line {
-            return Err(DemoFormatError::BlankLine { line });
+        if let Some(blank) = blank_since {
+            // Only trailing blank lines are harmless; inner ones would shift the line numbers.
+            return Err(DemoFormatError::BlankLine { line: blank });
+        }
+        let fields: Vec<&str> = text.split(',').map(field).collect();
+        if fields.len() != names.len() {
+            return Err(DemoFormatError::FieldCount {
+                line,
+                expected: names.len() as u64,
+                found: fields.len() as u64,
+            });
         }
         let mut values = [0.0; 7];
-        for ((value, &field), &name) in values.iter_mut().zip(&positions).zip(&DEMO_HEADER) {
-            let text = record.get(field).unwrap_or("");
+        for ((value, &position), &name) in values.iter_mut().zip(&positions).zip(&DEMO_HEADER) {
+            let text = fields[position];
             *value = text.parse().map_err(|_| DemoFormatError::Unparsable {
                 line,
                 column: name,
@@ -554,6 +570,8 @@ pub fn read_demo<R: Read>(
             left: [values[1], values[2], values[3]],
             right: [values[4], values[5], values[6]],
         };
+        let index = time.len();
+        debug_assert_eq!(line_of_sample(index), line);
         check_sample(index, time.last().copied(), values[0], &sample)?;
         time.push(values[0]);
         feet.push(sample);
@@ -586,25 +604,462 @@ pub fn read_demo_file(
     })
 }
 
-fn csv_error(error: &csv::Error, line: u64) -> DemoFormatError {
-    match error.kind() {
-        csv::ErrorKind::UnequalLengths {
-            pos,
-            expected_len,
-            len,
-        } => DemoFormatError::FieldCount {
-            line: pos.as_ref().map_or(line, |p| p.line()),
-            expected: *expected_len,
-            found: *len,
-        },
-        _ => malformed(error, line),
+/// A field without surrounding whitespace and one pair of surrounding double quotes.
+fn field(raw: &str) -> &str {
+    let trimmed = raw.trim();
+    trimmed
+        .strip_prefix('"')
+        .and_then(|f| f.strip_suffix('"'))
+        .map_or(trimmed, str::trim)
+}
+
+/// Lines of a text stream with their 1-based numbers; `\n` or `\r\n` endings.
+struct Lines<R> {
+    reader: BufReader<R>,
+    buffer: Vec<u8>,
+    number: u64,
+}
+
+impl<R: Read> Lines<R> {
+    fn new(reader: R) -> Self {
+        Lines {
+            reader: BufReader::new(reader),
+            buffer: Vec::new(),
+            number: 0,
+        }
+    }
+
+    /// The next line without its ending, or `None` at the end of the stream.
+    fn next_line(&mut self) -> Result<Option<String>, DemoFormatError> {
+        self.buffer.clear();
+        let line = self.number + 1;
+        let read = self
+            .reader
+            .read_until(b'\n', &mut self.buffer)
+            .map_err(|e| DemoFormatError::Malformed {
+                line,
+                message: format!("read error: {e}"),
+            })?;
+        if read == 0 {
+            return Ok(None);
+        }
+        self.number = line;
+        if self.buffer.last() == Some(&b'\n') {
+            self.buffer.pop();
+            if self.buffer.last() == Some(&b'\r') {
+                self.buffer.pop();
+            }
+        }
+        match std::str::from_utf8(&self.buffer) {
+            Ok(text) => Ok(Some(text.to_owned())),
+            Err(_) => Err(DemoFormatError::Malformed {
+                line,
+                message: "not UTF-8 text".into(),
+            }),
+        }
     }
 }
 
-fn malformed(error: &csv::Error, line: u64) -> DemoFormatError {
-    let line = error.position().map_or(line, |p| p.line());
-    DemoFormatError::Malformed {
-        line,
-        message: error.to_string(),
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gait::pattern::{GaitParameters, ReferencePattern};
+
+    const HEADER: &str = "t,left_x,left_y,left_z,right_x,right_y,right_z";
+
+    /// A valid file body of `n` samples, one line each, after the header.
+    fn rows(n: usize) -> Vec<String> {
+        (0..n)
+            .map(|i| {
+                let t = i as f64 * 0.01;
+                format!("{t},{},0.09,-0.56,{},-0.09,-0.56", 0.1 * t, -0.1 * t)
+            })
+            .collect()
+    }
+
+    fn file(header: &str, rows: &[String]) -> String {
+        let mut text = String::from(header);
+        text.push('\n');
+        for row in rows {
+            text.push_str(row);
+            text.push('\n');
+        }
+        text
+    }
+
+    fn lenient() -> DemoRequirements {
+        DemoRequirements {
+            min_samples: 2,
+            period: PeriodClaim::Unknown,
+        }
+    }
+
+    fn read(text: &str, requirements: &DemoRequirements) -> Result<Demonstration, DemoFormatError> {
+        read_demo(text.as_bytes(), requirements)
+    }
+
+    fn one_period(tolerance: f64) -> DemoRequirements {
+        DemoRequirements {
+            period: PeriodClaim::ExactlyOne { tolerance },
+            ..DemoRequirements::default()
+        }
+    }
+
+    #[test]
+    fn a_generated_demonstration_round_trips_bit_for_bit() {
+        let pattern = ReferencePattern::new(GaitParameters::PROTOTYPE).unwrap();
+        let demo = pattern.sample(200.0, 1).unwrap();
+        let mut bytes = Vec::new();
+        write_demo(&mut bytes, &demo).unwrap();
+        let text = String::from_utf8(bytes).unwrap();
+        assert!(text.starts_with("t,left_x,left_y,left_z,right_x,right_y,right_z\n"));
+        assert_eq!(text.lines().count(), demo.len() + 1);
+        let back = read(&text, &one_period(1e-9)).unwrap();
+        assert_eq!(back, demo);
+        // Tiny and huge values keep their bits too.
+        let odd = Demonstration::new(
+            vec![0.0, 1e-300, 1.0],
+            vec![
+                Feet {
+                    left: [1e-17, -3.3e20, 0.1],
+                    right: [f64::MIN_POSITIVE, 0.0, -0.0],
+                };
+                3
+            ],
+        )
+        .unwrap();
+        let mut bytes = Vec::new();
+        write_demo(&mut bytes, &odd).unwrap();
+        assert_eq!(read_demo(bytes.as_slice(), &lenient()).unwrap(), odd);
+    }
+
+    #[test]
+    fn files_round_trip_through_the_file_system() {
+        let dir = std::env::temp_dir().join(format!("dmpwalk-gait-demo-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("demo.csv");
+        let demo = ReferencePattern::new(GaitParameters::PROTOTYPE)
+            .unwrap()
+            .sample(100.0, 2)
+            .unwrap();
+        write_demo_file(&path, &demo).unwrap();
+        let requirements = DemoRequirements {
+            period: PeriodClaim::AtLeast { period: 1.4 },
+            ..DemoRequirements::default()
+        };
+        assert_eq!(read_demo_file(&path, &requirements).unwrap(), demo);
+        let missing = dir.join("absent.csv");
+        let error = read_demo_file(&missing, &requirements).unwrap_err();
+        assert!(matches!(&error, DemoFileError::Io { path, .. } if *path == missing));
+        assert!(error.to_string().contains("absent.csv"));
+        std::fs::write(&path, "t,left_x\n0,1\n").unwrap();
+        let error = read_demo_file(&path, &requirements).unwrap_err();
+        assert!(matches!(error, DemoFileError::Format { .. }));
+        assert!(error
+            .to_string()
+            .contains("demo.csv: line 1: missing column(s) left_y"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn an_external_file_loads_by_header_in_any_order_with_extra_columns() {
+        let text = "frame, right_z ,right_y,right_x,marker,left_z,left_y,left_x,t\n\
+                    0,-0.56,-0.09,0.10,a,-0.56,0.09,-0.10,0.0\n\
+                    1,-0.55,-0.08,0.05,b,-0.54,0.08,-0.05,0.01\r\n\
+                    2,-0.56,-0.09,0.00,c,-0.56,0.09,0.00,0.02\n";
+        let demo = read(text, &lenient()).unwrap();
+        assert_eq!(demo.time(), &[0.0, 0.01, 0.02]);
+        assert_eq!(demo.feet()[1].left, [-0.05, 0.08, -0.54]);
+        assert_eq!(demo.feet()[1].right, [0.05, -0.08, -0.55]);
+        let right_x: Vec<f64> = demo.coordinate(FootCoordinate::RightX).collect();
+        assert_eq!(right_x, [0.10, 0.05, 0.00]);
+    }
+
+    #[test]
+    fn missing_columns_are_named() {
+        let text = file("t,left_x,left_y,right_y,right_z", &[]);
+        let error = read(&text, &lenient()).unwrap_err();
+        assert_eq!(
+            error,
+            DemoFormatError::MissingColumns {
+                missing: vec!["left_z", "right_x"]
+            }
+        );
+        assert!(error
+            .to_string()
+            .starts_with("line 1: missing column(s) left_z, right_x"));
+        // Case matters: a mis-cased column is missing, not silently matched.
+        let text = file(&HEADER.replace("left_x", "Left_X"), &rows(3));
+        assert!(matches!(
+            read(&text, &lenient()),
+            Err(DemoFormatError::MissingColumns { missing }) if missing == ["left_x"]
+        ));
+        assert_eq!(read("", &lenient()), Err(DemoFormatError::Empty));
+        let duplicated = file(&format!("{HEADER},left_y"), &[]);
+        assert_eq!(
+            read(&duplicated, &lenient()),
+            Err(DemoFormatError::DuplicateColumn { column: "left_y" })
+        );
+    }
+
+    #[test]
+    fn an_unparsable_number_names_line_and_column() {
+        let mut body = rows(5);
+        body[2] = "0.02,0.002,abc,-0.56,-0.002,-0.09,-0.56".into();
+        let error = read(&file(HEADER, &body), &lenient()).unwrap_err();
+        assert_eq!(
+            error,
+            DemoFormatError::Unparsable {
+                line: 4,
+                column: "left_y",
+                text: "abc".into()
+            }
+        );
+        assert_eq!(
+            error.to_string(),
+            "line 4, column left_y: cannot read \"abc\" as a number"
+        );
+        body[2] = "0.02,0.002,0.09,,-0.002,-0.09,-0.56".into();
+        assert!(matches!(
+            read(&file(HEADER, &body), &lenient()),
+            Err(DemoFormatError::Unparsable {
+                line: 4,
+                column: "left_z",
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn nan_and_infinity_name_line_and_column() {
+        for (text, column) in [
+            ("NaN", "right_z"),
+            ("inf", "right_z"),
+            ("-infinity", "right_z"),
+        ] {
+            let mut body = rows(4);
+            body[1] = format!("0.01,0.001,0.09,-0.56,-0.001,-0.09,{text}");
+            match read(&file(HEADER, &body), &lenient()) {
+                Err(DemoFormatError::NonFinite {
+                    line: 3,
+                    column: c,
+                    value,
+                }) => {
+                    assert_eq!(c, column);
+                    assert!(!value.is_finite());
+                }
+                other => panic!("{text}: {other:?}"),
+            }
+        }
+        let mut body = rows(4);
+        body[3] = "nan,0,0.09,-0.56,0,-0.09,-0.56".into();
+        assert!(matches!(
+            read(&file(HEADER, &body), &lenient()),
+            Err(DemoFormatError::NonFinite {
+                line: 5,
+                column: "t",
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn time_must_increase_strictly() {
+        let mut body = rows(6);
+        body.swap(2, 3);
+        let error = read(&file(HEADER, &body), &lenient()).unwrap_err();
+        assert_eq!(
+            error,
+            DemoFormatError::NonIncreasingTime {
+                line: 5,
+                previous: 0.03,
+                current: 0.02
+            }
+        );
+        assert!(error
+            .to_string()
+            .starts_with("line 5: time 0.02 s does not increase (line 4"));
+        let mut body = rows(6);
+        body[4] = body[3].clone();
+        assert!(matches!(
+            read(&file(HEADER, &body), &lenient()),
+            Err(DemoFormatError::NonIncreasingTime { line: 6, .. })
+        ));
+    }
+
+    #[test]
+    fn short_recordings_are_refused() {
+        let text = file(HEADER, &rows(10));
+        assert_eq!(
+            read(&text, &DemoRequirements::default()),
+            Err(DemoFormatError::TooFewSamples {
+                found: 10,
+                minimum: DEFAULT_MIN_SAMPLES
+            })
+        );
+        assert!(matches!(
+            read(&file(HEADER, &rows(1)), &lenient()),
+            Err(DemoFormatError::TooFewSamples {
+                found: 1,
+                minimum: 2
+            })
+        ));
+        assert!(matches!(
+            read(&file(HEADER, &[]), &lenient()),
+            Err(DemoFormatError::TooFewSamples { found: 0, .. })
+        ));
+        // 30 samples at 10 ms last 0.29 s: not a 1.4 s gait cycle.
+        let requirements = DemoRequirements {
+            period: PeriodClaim::AtLeast { period: 1.4 },
+            ..DemoRequirements::default()
+        };
+        match read(&file(HEADER, &rows(30)), &requirements) {
+            Err(DemoFormatError::ShorterThanPeriod { duration, period }) => {
+                assert!((duration - 0.29).abs() < 1e-12 && period == 1.4);
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(read(&file(HEADER, &rows(30)), &DemoRequirements::default()).is_ok());
+    }
+
+    #[test]
+    fn a_declared_single_period_must_close() {
+        let pattern = ReferencePattern::new(GaitParameters::PROTOTYPE).unwrap();
+        let demo = pattern.sample(100.0, 1).unwrap();
+        assert!(demo.check(&one_period(1e-9)).is_ok());
+        // Drop the closing sample: the curve stops one interval short, and X moves most.
+        let open = Demonstration::new(
+            demo.time()[..demo.len() - 1].to_vec(),
+            demo.feet()[..demo.len() - 1].to_vec(),
+        )
+        .unwrap();
+        let mut bytes = Vec::new();
+        write_demo(&mut bytes, &open).unwrap();
+        let error = read_demo(bytes.as_slice(), &one_period(1e-3)).unwrap_err();
+        match &error {
+            DemoFormatError::NotPeriodic {
+                column,
+                first,
+                last,
+                gap,
+                tolerance,
+                last_line,
+            } => {
+                assert!(column.ends_with("_x"), "{column}");
+                assert!((gap - (first - last).abs()).abs() < 1e-15 && *gap > 1e-3);
+                assert_eq!(
+                    (*tolerance, *last_line),
+                    (1e-3, line_of_sample(open.len() - 1))
+                );
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(error.to_string().contains("a gap of"));
+        assert!(read_demo(bytes.as_slice(), &one_period(0.1)).is_ok());
+        assert!(matches!(
+            open.check(&one_period(f64::NAN)),
+            Err(DemonstrationError::InvalidRequirement { .. })
+        ));
+    }
+
+    #[test]
+    fn malformed_rows_name_their_line() {
+        let mut body = rows(5);
+        body[3] = "0.03,0,0.09,-0.56,0,-0.09".into();
+        assert_eq!(
+            read(&file(HEADER, &body), &lenient()),
+            Err(DemoFormatError::FieldCount {
+                line: 5,
+                expected: 7,
+                found: 6
+            })
+        );
+        let mut text = file(HEADER, &rows(3));
+        text.insert(HEADER.len() + 1, '\n');
+        assert_eq!(
+            read(&text, &lenient()),
+            Err(DemoFormatError::BlankLine { line: 2 })
+        );
+        let mut text = file(HEADER, &rows(4));
+        let third = text.match_indices('\n').nth(2).unwrap().0;
+        text.insert_str(third + 1, "  \n");
+        assert_eq!(
+            read(&text, &lenient()),
+            Err(DemoFormatError::BlankLine { line: 4 })
+        );
+        // A trailing blank line shifts no sample and is accepted.
+        let text = file(HEADER, &rows(3)) + "\n";
+        assert_eq!(read(&text, &lenient()).unwrap().len(), 3);
+        // Windows line endings, a byte-order mark and a quoted header count lines the same way.
+        let quoted = HEADER
+            .split(',')
+            .map(|h| format!("\"{h}\""))
+            .collect::<Vec<_>>()
+            .join(",");
+        let mut body = rows(5);
+        body[3] = "0.03,x,0.09,-0.56,0,-0.09,-0.56".into();
+        let text = format!("\u{feff}{}", file(&quoted, &body).replace('\n', "\r\n"));
+        assert!(matches!(
+            read(&text, &lenient()),
+            Err(DemoFormatError::Unparsable {
+                line: 5,
+                column: "left_x",
+                ..
+            })
+        ));
+        let mut bytes = file(HEADER, &rows(3)).into_bytes();
+        let second_row = HEADER.len() + 1 + rows(3)[0].len() + 1;
+        bytes[second_row] = 0xff;
+        assert!(matches!(
+            read_demo(bytes.as_slice(), &lenient()),
+            Err(DemoFormatError::Malformed { line: 3, .. })
+        ));
+    }
+
+    #[test]
+    fn sample_errors_map_to_lines() {
+        assert_eq!(line_of_sample(0), 2);
+        let error = Demonstration::new(vec![0.0, 0.1, 0.1], vec![Feet::default(); 3]).unwrap_err();
+        assert_eq!(
+            error,
+            DemonstrationError::NonIncreasingTime {
+                index: 2,
+                previous: 0.1,
+                current: 0.1
+            }
+        );
+        assert!(matches!(
+            DemoFormatError::from(error),
+            DemoFormatError::NonIncreasingTime { line: 4, .. }
+        ));
+        let mut feet = vec![Feet::default(); 3];
+        feet[1].right[1] = f64::NAN;
+        assert!(matches!(
+            Demonstration::new(vec![0.0, 0.1, 0.2], feet),
+            Err(DemonstrationError::NonFinite {
+                index: 1,
+                column: "right_y",
+                ..
+            })
+        ));
+        assert_eq!(
+            Demonstration::new(vec![0.0], vec![Feet::default(); 2]),
+            Err(DemonstrationError::LengthMismatch { time: 1, feet: 2 })
+        );
+    }
+
+    #[test]
+    fn coordinates_name_their_columns() {
+        let names: Vec<&str> = FootCoordinate::ALL.iter().map(|c| c.column()).collect();
+        assert_eq!(names, DEMO_HEADER[1..]);
+        for (i, c) in FootCoordinate::ALL.iter().enumerate() {
+            assert_eq!(c.index(), i);
+        }
+        let feet = Feet {
+            left: [1.0, 2.0, 3.0],
+            right: [4.0, 5.0, 6.0],
+        };
+        let values: Vec<f64> = FootCoordinate::ALL.iter().map(|&c| feet.get(c)).collect();
+        assert_eq!(values, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
     }
 }

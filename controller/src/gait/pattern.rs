@@ -195,8 +195,9 @@ impl GaitParameter {
         }
     }
 
-    /// The allowed range, inclusive. The lengths bound what a leg of about 0.6 m can do; the
-    /// timing keeps ω₀T below about 14, where the closed forms stay well conditioned.
+    /// The allowed range, inclusive. The lengths bound what a leg of about 0.6 m can do (and
+    /// keep the swing sole below the hip: clearance ≤ 0.2 ≤ hip height); the timing keeps ω₀T
+    /// below about 14, where the closed forms stay well conditioned.
     pub const fn allowed_range(self) -> (f64, f64) {
         match self {
             GaitParameter::StepLength => (0.0, 0.6),
@@ -457,6 +458,17 @@ fn sinh_minus_identity(u: f64) -> f64 {
     }
 }
 
+/// One piece of the piecewise-linear ZMP within a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct ZmpPiece {
+    /// Start, s from the beginning of the step.
+    start: f64,
+    /// ZMP at `start`, m.
+    zmp: f64,
+    /// ZMP velocity, m/s.
+    rate: f64,
+}
+
 /// One piece of the ZMP trajectory within a step, with the CoM state at its start.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 struct Segment {
@@ -503,8 +515,8 @@ impl AxisMotion {
     }
 
     /// Solves for the initial state such that state(T) = sign·state(0) + (shift, 0), given the
-    /// ZMP pieces `(start, zmp, zmp_rate)` covering [0, T).
-    fn periodic(rate: f64, step_period: f64, zmp: &[(f64, f64, f64)], sign: f64, shift: f64) -> Self {
+    /// ZMP pieces covering [0, T).
+    fn periodic(rate: f64, step_period: f64, zmp: &[ZmpPiece], sign: f64, shift: f64) -> Self {
         let mut motion = AxisMotion {
             rate,
             segments: [Segment::default(); 2],
@@ -523,18 +535,18 @@ impl AxisMotion {
     }
 
     /// Fills the segments from the initial state and returns the state at the end of the step.
-    fn fill(&mut self, zmp: &[(f64, f64, f64)], step_period: f64, x0: f64, v0: f64) -> (f64, f64) {
+    fn fill(&mut self, zmp: &[ZmpPiece], step_period: f64, x0: f64, v0: f64) -> (f64, f64) {
         let (mut x, mut v) = (x0, v0);
-        for (i, &(start, p, rate_p)) in zmp.iter().take(2).enumerate() {
+        for (i, piece) in zmp.iter().take(2).enumerate() {
             self.segments[i] = Segment {
-                start,
-                zmp: p,
-                zmp_rate: rate_p,
+                start: piece.start,
+                zmp: piece.zmp,
+                zmp_rate: piece.rate,
                 com: x,
                 com_rate: v,
             };
-            let end = zmp.get(i + 1).map_or(step_period, |next| next.0);
-            (x, v) = Self::propagate(self.rate, p, rate_p, x, v, end - start);
+            let end = zmp.get(i + 1).map_or(step_period, |next| next.start);
+            (x, v) = Self::propagate(self.rate, piece.zmp, piece.rate, x, v, end - piece.start);
         }
         (x, v)
     }
@@ -610,23 +622,28 @@ impl ReferencePattern {
         let single_support = step - double_support;
         let half_width = 0.5 * params.step_width;
         // Step 0 in step-local coordinates: the right foot (stance) at x = 0, y = −w/2.
-        let (forward_zmp, lateral_zmp): (&[(f64, f64, f64)], &[(f64, f64, f64)]) =
+        let piece = |start, zmp, rate| ZmpPiece { start, zmp, rate };
+        // The ZMP crosses the step length (x) and the step width (y) during double support;
+        // without double support the second piece is not used.
+        let pieces = if double_support > 0.0 { 2 } else { 1 };
+        let crossing = |distance: f64| {
             if double_support > 0.0 {
-                (
-                    &[
-                        (0.0, 0.0, 0.0),
-                        (single_support, 0.0, params.step_length / double_support),
-                    ],
-                    &[
-                        (0.0, -half_width, 0.0),
-                        (single_support, -half_width, params.step_width / double_support),
-                    ],
-                )
+                distance / double_support
             } else {
-                (&[(0.0, 0.0, 0.0)], &[(0.0, -half_width, 0.0)])
-            };
-        let forward = AxisMotion::periodic(rate, step, forward_zmp, 1.0, params.step_length);
-        let lateral = AxisMotion::periodic(rate, step, lateral_zmp, -1.0, 0.0);
+                0.0
+            }
+        };
+        let forward_zmp = [
+            piece(0.0, 0.0, 0.0),
+            piece(single_support, 0.0, crossing(params.step_length)),
+        ];
+        let lateral_zmp = [
+            piece(0.0, -half_width, 0.0),
+            piece(single_support, -half_width, crossing(params.step_width)),
+        ];
+        let forward =
+            AxisMotion::periodic(rate, step, &forward_zmp[..pieces], 1.0, params.step_length);
+        let lateral = AxisMotion::periodic(rate, step, &lateral_zmp[..pieces], -1.0, 0.0);
         let mut pattern = ReferencePattern {
             params,
             rate,
@@ -694,13 +711,23 @@ impl ReferencePattern {
     /// [`lipm_sway_amplitude`]). Each foot's hip-frame y spans ±step_width/2 ± this.
     pub fn sway_amplitude(&self) -> f64 {
         let p = &self.params;
-        lipm_sway_amplitude(p.step_width, p.step_period, p.double_support_fraction, p.com_height)
+        lipm_sway_amplitude(
+            p.step_width,
+            p.step_period,
+            p.double_support_fraction,
+            p.com_height,
+        )
     }
 
     /// Stance-foot excursion in the hip frame, m (closed form, [`lipm_stance_excursion`]).
     pub fn stance_excursion(&self) -> f64 {
         let p = &self.params;
-        lipm_stance_excursion(p.step_length, p.step_period, p.double_support_fraction, p.com_height)
+        lipm_stance_excursion(
+            p.step_length,
+            p.step_period,
+            p.double_support_fraction,
+            p.com_height,
+        )
     }
 
     /// [min, max] of each foot's hip-frame x over a cycle, m (symmetric about 0). Wider than the
@@ -767,7 +794,11 @@ impl ReferencePattern {
             (p.step_length, 0.0, 0.0, 0.0, 0.0, 0.0)
         };
         let swing = (
-            [world_x - fwd.x, sign * (half_width - lat.x), -p.hip_height + lift],
+            [
+                world_x - fwd.x,
+                sign * (half_width - lat.x),
+                -p.hip_height + lift,
+            ],
             [world_v - fwd.v, -sign * lat.v, lift_v],
             [world_a - fwd.a, -sign * lat.a, lift_a],
         );
@@ -920,8 +951,14 @@ mod tests {
                 let now = p.feet_motion_at(t);
                 for later in [t + p.cycle_period(), t - 3.0 * p.cycle_period()] {
                     let then = p.feet_motion_at(later);
-                    assert!(max_diff(&now.position, &then.position) < 1e-12, "ds {ds} t {t}");
-                    assert!(max_diff(&now.velocity, &then.velocity) < 1e-10, "ds {ds} t {t}");
+                    assert!(
+                        max_diff(&now.position, &then.position) < 1e-12,
+                        "ds {ds} t {t}"
+                    );
+                    assert!(
+                        max_diff(&now.velocity, &then.velocity) < 1e-10,
+                        "ds {ds} t {t}"
+                    );
                 }
             }
         }
@@ -950,12 +987,18 @@ mod tests {
                 for event in p.swing_interval(leg) {
                     let m = p.feet_motion_at(event);
                     let (v, a) = (m.velocity.leg(leg)[2], m.acceleration.leg(leg)[2]);
-                    assert!(v.abs() < 1e-12 && a.abs() < 1e-9, "{leg:?} at {event}: {v} {a}");
+                    assert!(
+                        v.abs() < 1e-12 && a.abs() < 1e-9,
+                        "{leg:?} at {event}: {v} {a}"
+                    );
                     // And from the positions alone: z − z_ground = O(Δt³) on both sides.
                     let h = 1e-3;
                     for side in [-h, h] {
                         let dz = p.feet_at(event + side).leg(leg)[2] + p.parameters().hip_height;
-                        assert!(dz.abs() < 1e-6, "{leg:?} {axis} z rises by {dz} within 1 ms");
+                        assert!(
+                            dz.abs() < 1e-6,
+                            "{leg:?} {axis} z rises by {dz} within 1 ms"
+                        );
                     }
                 }
             }
@@ -970,7 +1013,10 @@ mod tests {
                 let before = p.feet_motion_at(event - 1e-9);
                 let after = p.feet_motion_at(event + 1e-9);
                 assert!(max_diff(&before.position, &after.position) < 1e-8);
-                assert!(max_diff(&before.velocity, &after.velocity) < 1e-7, "ds {ds} at {event}");
+                assert!(
+                    max_diff(&before.velocity, &after.velocity) < 1e-7,
+                    "ds {ds} at {event}"
+                );
             }
         }
     }
@@ -991,7 +1037,10 @@ mod tests {
                     .map(|i| lift_off + (touchdown - lift_off) * i as f64 / 10_000.0)
                     .map(|t| p.feet_at(t).left[2] + h)
                     .fold(f64::MIN, f64::max);
-                assert!((peak - clearance).abs() < 1e-9, "peak {peak} vs {clearance}");
+                assert!(
+                    (peak - clearance).abs() < 1e-9,
+                    "peak {peak} vs {clearance}"
+                );
                 assert_eq!(p.z_range(), [-h, -h + clearance]);
             }
         }
@@ -1041,10 +1090,13 @@ mod tests {
                 }
                 let (a, b, c) = (p.com_at(t - h), p.com_at(t), p.com_at(t + h));
                 for axis in 0..2 {
-                    let numeric = (a.position[axis] - 2.0 * b.position[axis] + c.position[axis])
-                        / (h * h);
+                    let numeric =
+                        (a.position[axis] - 2.0 * b.position[axis] + c.position[axis]) / (h * h);
                     let lipm = w2 * (b.position[axis] - b.zmp[axis]);
-                    assert!((numeric - lipm).abs() < 1e-6, "ds {ds} t {t}: {numeric} {lipm}");
+                    assert!(
+                        (numeric - lipm).abs() < 1e-6,
+                        "ds {ds} t {t}: {numeric} {lipm}"
+                    );
                     assert!((b.acceleration[axis] - lipm).abs() < 1e-12);
                 }
                 checked += 1;
@@ -1069,7 +1121,9 @@ mod tests {
                     let u = (tau - p.single_support_time()) / p.double_support_time();
                     [k * s + u * s, side * half_w * (1.0 - 2.0 * u)]
                 };
-                assert!((zmp[0] - expected[0]).abs() < 1e-12 && (zmp[1] - expected[1]).abs() < 1e-12);
+                assert!(
+                    (zmp[0] - expected[0]).abs() < 1e-12 && (zmp[1] - expected[1]).abs() < 1e-12
+                );
             }
         }
     }
@@ -1110,8 +1164,16 @@ mod tests {
         // Lateral CoM state at t = 0 from RK4 shooting in Python (dt = 0.1 ms, prototype with
         // 10 % double support): y = −0.0106391, ẏ = −0.287779.
         let c = pattern(0.1).com_at(0.0);
-        assert!((c.position[1] - -0.010_639_14).abs() < 1e-7, "{}", c.position[1]);
-        assert!((c.velocity[1] - -0.287_779_25).abs() < 1e-6, "{}", c.velocity[1]);
+        assert!(
+            (c.position[1] - -0.010_639_14).abs() < 1e-7,
+            "{}",
+            c.position[1]
+        );
+        assert!(
+            (c.velocity[1] - -0.287_779_25).abs() < 1e-6,
+            "{}",
+            c.velocity[1]
+        );
         // Without double support, Kajita's primitive: y(0) = 0, ẏ(0) = −(w/2)ω₀·tanh(ω₀T/2).
         let p = pattern(0.0);
         let c = p.com_at(0.0);
@@ -1159,7 +1221,10 @@ mod tests {
         for (com_height, sways) in table {
             for (step_period, expected) in [0.5, 0.6, 0.8].into_iter().zip(sways) {
                 let sway = lipm_sway_amplitude(0.17, step_period, 0.0, com_height);
-                assert!((sway - expected).abs() <= 0.0005 + 1e-12, "{sway} vs {expected}");
+                assert!(
+                    (sway - expected).abs() <= 0.0005 + 1e-12,
+                    "{sway} vs {expected}"
+                );
             }
         }
     }
@@ -1180,7 +1245,10 @@ mod tests {
             // Sampling misses the extremum by at most ½·|ẍ|·(Δt/2)² < 1e-9 m.
             assert!(seen_lo >= lo - 1e-12 && seen_hi <= hi + 1e-12);
             assert!(seen_lo - lo < 1e-8 && hi - seen_hi < 1e-8, "{lo} {seen_lo}");
-            assert!(hi - lo > p.stance_excursion(), "the swing drifts past the stance range");
+            assert!(
+                hi - lo > p.stance_excursion(),
+                "the swing drifts past the stance range"
+            );
             for k in [0.5, 1.25] {
                 let scaled = pattern_with(|g| {
                     g.double_support_fraction = ds;
@@ -1243,8 +1311,10 @@ mod tests {
                 let m = p.feet_motion_at(t);
                 for leg in [Leg::Left, Leg::Right] {
                     for axis in 0..3 {
-                        let dv = (b.position.leg(leg)[axis] - a.position.leg(leg)[axis]) / (2.0 * h);
-                        let da = (b.velocity.leg(leg)[axis] - a.velocity.leg(leg)[axis]) / (2.0 * h);
+                        let dv =
+                            (b.position.leg(leg)[axis] - a.position.leg(leg)[axis]) / (2.0 * h);
+                        let da =
+                            (b.velocity.leg(leg)[axis] - a.velocity.leg(leg)[axis]) / (2.0 * h);
                         assert!((dv - m.velocity.leg(leg)[axis]).abs() < 1e-7, "t {t}");
                         assert!((da - m.acceleration.leg(leg)[axis]).abs() < 1e-5, "t {t}");
                     }
@@ -1301,15 +1371,28 @@ mod tests {
 
     #[test]
     fn invalid_parameters_are_refused_by_name() {
-        let cases: [(GaitParameter, fn(&mut GaitParameters), f64); 8] = [
+        type Case = (GaitParameter, fn(&mut GaitParameters), f64);
+        let cases: [Case; 8] = [
             (GaitParameter::StepLength, |g| g.step_length = -0.1, -0.1),
             (GaitParameter::StepWidth, |g| g.step_width = 0.9, 0.9),
             (GaitParameter::HipHeight, |g| g.hip_height = 0.0, 0.0),
             (GaitParameter::Clearance, |g| g.clearance = 0.5, 0.5),
             (GaitParameter::StepPeriod, |g| g.step_period = 0.05, 0.05),
-            (GaitParameter::DoubleSupportFraction, |g| g.double_support_fraction = 0.6, 0.6),
-            (GaitParameter::ComHeight, |g| g.com_height = f64::INFINITY, f64::INFINITY),
-            (GaitParameter::StepLength, |g| g.step_length = f64::NAN, f64::NAN),
+            (
+                GaitParameter::DoubleSupportFraction,
+                |g| g.double_support_fraction = 0.6,
+                0.6,
+            ),
+            (
+                GaitParameter::ComHeight,
+                |g| g.com_height = f64::INFINITY,
+                f64::INFINITY,
+            ),
+            (
+                GaitParameter::StepLength,
+                |g| g.step_length = f64::NAN,
+                f64::NAN,
+            ),
         ];
         for (parameter, change, bad) in cases {
             let mut g = GaitParameters::PROTOTYPE;
@@ -1378,9 +1461,15 @@ mod tests {
         let odd = p.sample(7.0, 1).unwrap();
         assert_eq!(odd.len(), 11);
         assert!((odd.duration() - 1.4).abs() < 1e-12);
-        assert_eq!(p.sample(0.0, 1), Err(SamplingError::InvalidRate { rate_hz: 0.0 }));
+        assert_eq!(
+            p.sample(0.0, 1),
+            Err(SamplingError::InvalidRate { rate_hz: 0.0 })
+        );
         assert!(p.sample(f64::NAN, 1).is_err());
         assert_eq!(p.sample(100.0, 0), Err(SamplingError::NoPeriods));
-        assert!(matches!(p.sample(1e9, 100), Err(SamplingError::TooManySamples { .. })));
+        assert!(matches!(
+            p.sample(1e9, 100),
+            Err(SamplingError::TooManySamples { .. })
+        ));
     }
 }

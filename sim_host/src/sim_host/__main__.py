@@ -159,7 +159,7 @@ def main(argv: list[str] | None = None) -> int:
     code = EXIT_OK
     try:
         host.run()
-    except simulation.NoController as e:
+    except simulation.NoControllerError as e:
         log.error("%s", e)
         code = EXIT_NO_CONTROLLER
     finally:
@@ -210,7 +210,7 @@ def _echo(prefix: str, setup, duration: float | None, stop) -> int:
             connect_timeout=setup.config.pacing.connect_timeout,
             stop=stop,
         )
-    except simulation.NoController as e:
+    except simulation.NoControllerError as e:
         log.error("%s", e)
         code = EXIT_NO_CONTROLLER
     finally:

@@ -162,8 +162,9 @@ class Terrain:
     def level_changes(self) -> list[tuple[float, float, float]]:
         """Every step and the platform as (x_start, x_end, height), clipped to the extent."""
         x1 = self.extent[1]
-        out = [(s.x, x1 if s.length is None else min(s.x + s.length, x1), s.height)
-               for s in self.steps]
+        out = [
+            (s.x, x1 if s.length is None else min(s.x + s.length, x1), s.height) for s in self.steps
+        ]
         if self.platform is not None:
             p = self.platform
             out.append((p.x, min(p.x + p.length, x1), p.height))

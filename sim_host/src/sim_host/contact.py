@@ -32,7 +32,9 @@ class TouchdownDetector:
 
     def __init__(self, on_force: float, off_force: float, debounce: int, feet: int = 2) -> None:
         if not 0.0 <= off_force < on_force:
-            raise ValueError(f"need 0 <= release force ({off_force}) < touchdown force ({on_force})")
+            raise ValueError(
+                f"need 0 <= release force ({off_force}) < touchdown force ({on_force})"
+            )
         if debounce < 1:
             raise ValueError(f"debounce must be at least 1 step, got {debounce}")
         self.on_force = on_force

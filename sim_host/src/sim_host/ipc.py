@@ -46,7 +46,7 @@ def check_prefix(prefix: str) -> str:
 
 
 _PEER_PAYLOAD_RE = re.compile(
-    r'payload: TypeDetail \{\s*variant: \w+,\s*type_name: StaticString<\d+> '
+    r"payload: TypeDetail \{\s*variant: \w+,\s*type_name: StaticString<\d+> "
     r'\{ len: \d+, data: "([^"]*)" \},\s*size: (\d+),\s*alignment: (\d+)'
 )
 
@@ -62,7 +62,7 @@ def _peer_payload(name: str) -> str | None:
         )
     except Exception:  # noqa: BLE001 - best effort, only for the error message
         return None
-    m = _PEER_PAYLOAD_RE.search(repr(details))
+    m = _PEER_PAYLOAD_RE.search(str(details))  # its Debug text is the only way to the types
     if m is None:
         return None
     return f"{m.group(1)} ({m.group(2)} bytes, align {m.group(3)})"
@@ -73,6 +73,7 @@ def create_node(name: str) -> Any:
     # iceoryx2's own log (stderr) is kept to errors unless IOX2_LOG_LEVEL says otherwise: its
     # notices ("No config file was loaded ...") would drown the sim host's log lines.
     iox2.set_log_level_from_env_or(iox2.LogLevel.Error)
+    dead = _count_dead_nodes()
     try:
         node = (
             iox2.NodeBuilder.new()
@@ -82,17 +83,33 @@ def create_node(name: str) -> Any:
         )
     except Exception as e:  # noqa: BLE001 - any failure here is fatal and reported as such
         raise IpcError(f"cannot create the iceoryx2 node {name!r}: {e!r}") from e
+    # Creating a node already removes what dead nodes left behind (iceoryx2's default
+    # cleanup_dead_nodes_on_creation); this call makes it explicit and reports failures.
     try:
         state = node.try_cleanup_dead_nodes()
-        if state.cleanups or state.failed_cleanups:
-            log.info(
-                "removed the resources of %d dead iceoryx2 node(s)%s",
-                state.cleanups,
-                f", {state.failed_cleanups} could not be removed" if state.failed_cleanups else "",
+        if state.failed_cleanups:
+            log.warning(
+                "%d dead iceoryx2 node(s) could not be cleaned up (another user's?)",
+                state.failed_cleanups,
             )
     except Exception as e:  # noqa: BLE001 - cleanup is best effort; open reports what matters
         log.warning("dead-node cleanup failed: %r", e)
+    if dead:
+        left = _count_dead_nodes()
+        log.info(
+            "found %d dead iceoryx2 node(s) (a process killed without cleanup); removed %d",
+            dead,
+            dead - left,
+        )
     return node
+
+
+def _count_dead_nodes() -> int:
+    try:
+        states = iox2.Node.list(iox2.ServiceType.Ipc, iox2.config.global_config())
+    except Exception:  # noqa: BLE001 - only for the log line
+        return 0
+    return sum(1 for st in states if isinstance(st, iox2.NodeState.Dead))
 
 
 def open_service(node: Any, name: str, payload: type[ctypes.Structure]) -> Any:

@@ -77,7 +77,7 @@ def terrain_boxes(terrain: Terrain) -> tuple[float, list[tuple[str, float, float
     floor = min(0.0, *(z for _, _, z in profile))
     boxes = [
         (f"terrain_{i}", a, b, z)
-        for i, (a, b, z) in enumerate((s for s in profile if s[2] > floor + 1e-12))
+        for i, (a, b, z) in enumerate(s for s in profile if s[2] > floor + 1e-12)
     ]
     return floor, boxes
 
@@ -89,10 +89,7 @@ def _leg(robot: Robot, side: str) -> str:
 
     def joint(suffix: str, axis: str) -> str:
         jt = j[f"{side}_{suffix}"]
-        return (
-            f'<joint name="{jt.name}" type="hinge" axis="{axis}" '
-            f'range="{_v(*jt.range)}"/>'
-        )
+        return f'<joint name="{jt.name}" type="hinge" axis="{axis}" range="{_v(*jt.range)}"/>'
 
     foot_z = -g.ankle_height + g.foot_thickness / 2
     touch_half = (

@@ -326,7 +326,7 @@ def install_stop_handlers() -> Callable[[], bool]:
     return lambda: flag["stop"]
 
 
-class NoController(Exception):
+class NoControllerError(Exception):
     """No command arrived within connect_timeout."""
 
 
@@ -361,6 +361,7 @@ class SimHost:
         self._last_reject_log = -math.inf
         self._rejects_since_log = 0
         self._next_view = 0.0
+        self._hold_since = 0.0
 
     # ---- commands --------------------------------------------------------------------------
 
@@ -396,14 +397,15 @@ class SimHost:
     def _publish(self) -> None:
         self.link.publish(self.sim.sample_addr)
 
-    def _await(self, seq: int, deadline: float) -> int | None:
-        """Wait for the command answering ``seq`` until ``deadline`` (wall); republish while
-        waiting. Returns the outcome (Accepted.*) or None on timeout or stop."""
+    def _await(self, seq: int, deadline: float, spin: float = SPIN) -> int | None:
+        """Wait for the command answering ``seq`` until ``deadline`` (wall): poll for ``spin``
+        seconds, then between short sleeps; republish the sample every 10 ms while waiting.
+        Returns the outcome (Accepted.*) or None on timeout or stop."""
         receive = self.link.receive_into
         addr = self.sim.command_addr
         clock = self.clock
         now = clock()
-        spin_end = now + SPIN
+        spin_end = now + spin
         next_republish = now + REPUBLISH_INTERVAL
         while True:
             while receive(addr):
@@ -469,16 +471,23 @@ class SimHost:
         self.n.steps += 1
         self.n.t_physics += t1 - t0
         self.n.t_host += self.clock() - t1
-        if self.viewer is not None and t1 >= self._next_view:
+        if self.viewer is not None:
+            self._view(t1)
+
+    def _view(self, now: float) -> None:
+        """Refresh the viewer at about 60 Hz of wall time."""
+        if now >= self._next_view:
             self.viewer.sync()
-            self._next_view = t1 + 1 / 60
+            self._next_view = now + 1 / 60
 
     def _wait_first(self) -> None:
         """Publish sample 0 and wait, without stepping, for the first valid command."""
         start = self.clock()
         deadline = start + self.connect_timeout
         self._publish()
-        log.info("waiting for the controller (sample 0 published; up to %g s)", self.connect_timeout)
+        log.info(
+            "waiting for the controller (sample 0 published; up to %g s)", self.connect_timeout
+        )
         if self.realtime:
             ok = self._wait_first_realtime(deadline)
         else:
@@ -488,7 +497,7 @@ class SimHost:
             if ok:
                 self.sim.apply_command(0)
         if not ok and not self.stop():
-            raise NoController(
+            raise NoControllerError(
                 f"no command from a controller within {self.connect_timeout:g} s "
                 f"(on {self.link.in_name}); giving up"
             )
@@ -513,7 +522,7 @@ class SimHost:
         return False
 
     def run(self) -> Counters:
-        """Run until the duration is reached or a stop is asked; raises NoController."""
+        """Run until the duration is reached or a stop is asked; raises NoControllerError."""
         sim = self.sim
         if self.realtime:
             sim.status |= wire.SensorStatus.REALTIME
@@ -533,20 +542,58 @@ class SimHost:
         return self.n
 
     def _lockstep_loop(self) -> None:
-        clock = self.clock
-        while not self._done():
-            self._step()
-            t = clock()
-            r = self._await(self.sim.seq, t + self.timeout)
-            t_wait_end = clock()
-            self.n.t_wait += t_wait_end - t
-            if r == Accepted.OK:
-                self.sim.apply_command(self.sim.seq)
-                self.n.t_host += clock() - t_wait_end
+        """Step, publish, wait for the answer, apply: the hot path of the HIL benchmarks.
+
+        The usual case, the answer arriving while we spin, runs on local names only (each
+        attribute lookup saved is ~50 ns of a per-step budget of a few µs); anything else (a
+        stale or refused command, a late controller, a stop) goes through :meth:`_await`.
+        """
+        sim, n = self.sim, self.n
+        clock, stop, timeout = self.clock, self.stop, self.timeout
+        advance, fill = sim.advance, sim.fill
+        check, apply = sim.check_command, sim.apply_command
+        publish, receive = self.link.publish, self.link.receive_into
+        sample_addr, cmd_addr, cmd = sim.sample_addr, sim.command_addr, sim.command
+        viewer = self.viewer
+        max_steps = -1 if self.max_steps is None else self.max_steps
+        ok = Accepted.OK
+        while n.steps != max_steps and not stop():
+            t0 = clock()
+            advance()
+            t1 = clock()
+            fill()
+            publish(sample_addr)
+            n.steps += 1
+            seq = sim.seq
+            if viewer is not None:
+                self._view(t1)
+            t2 = clock()
+            n.t_physics += t1 - t0
+            n.t_host += t2 - t1
+            spin_end = t2 + SPIN
+            while True:
+                if receive(cmd_addr):
+                    if cmd.seq == seq:
+                        why = check()
+                        if why is None:
+                            r = ok
+                        else:
+                            self._reject(why)
+                            r = Accepted.REJECTED
+                        break
+                    n.stale += 1
+                elif clock() >= spin_end:
+                    r = self._await(seq, t2 + timeout, spin=0.0)
+                    break
+            t3 = clock()
+            n.t_wait += t3 - t2
+            if r == ok:
+                apply(seq)
+                n.t_host += clock() - t3
             elif r is None:
-                if self.stop():
+                if stop():
                     return
-                self._hold_lockstep(t)
+                self._hold_lockstep(t2)
 
     def _hold_lockstep(self, since: float) -> None:
         """Damping hold at realtime pace until a command answers the latest sample."""
@@ -631,7 +678,7 @@ def run_echo(
     """Benchmark mode: answer every CommandSample at once with a SensorSample of the same seq.
 
     Same IPC path as the simulation (receive_into, publish), no physics. Returns (echoes,
-    wall time from the first echo). Raises NoController if nothing arrives in connect_timeout.
+    wall time from the first echo). Raises NoControllerError if nothing arrives in connect_timeout.
     """
     cmd = wire.CommandSample()
     cmd_addr = ctypes.addressof(cmd)
@@ -660,7 +707,7 @@ def run_echo(
             if idle_since is None:
                 idle_since = now
             if t_first is None and now - start >= connect_timeout:
-                raise NoController(
+                raise NoControllerError(
                     f"no command within {connect_timeout:g} s (on {link.in_name}); giving up"
                 )
             if now - idle_since >= SPIN:

@@ -94,7 +94,10 @@ def main(argv: list[str] | None = None) -> int:
                 time.sleep(50e-6)
     finally:
         s.close()
-    print(f"standin: answered {s.answered} samples in {time.perf_counter() - t0:.3f} s", file=sys.stderr)
+    print(
+        f"standin: answered {s.answered} samples in {time.perf_counter() - t0:.3f} s",
+        file=sys.stderr,
+    )
     return 0
 
 

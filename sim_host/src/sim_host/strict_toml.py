@@ -125,9 +125,7 @@ def _parse_table(table: Any, cls: type, file: str, path: str) -> Any:
     unknown = sorted(set(table) - set(fields))
     if unknown:
         allowed = ", ".join(fields)
-        raise ConfigError(
-            file, _join(path, unknown[0]), f"unknown field (allowed here: {allowed})"
-        )
+        raise ConfigError(file, _join(path, unknown[0]), f"unknown field (allowed here: {allowed})")
     values: dict[str, Any] = {}
     for name, f in fields.items():
         fpath = _join(path, name)
