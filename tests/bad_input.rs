@@ -34,7 +34,8 @@ fn check_config(path: &std::path::Path) -> dmpwalk_tests::Output {
 
 #[test]
 fn config_errors_name_file_field_and_range() {
-    let cases: Vec<(&str, Box<dyn Fn(String) -> String>, Vec<&str>)> = vec![
+    type Edit = Box<dyn Fn(String) -> String>;
+    let cases: Vec<(&str, Edit, Vec<&str>)> = vec![
         (
             "unknown",
             Box::new(|t: String| t.replace("[stance]", "[stance]\nhip_heigth = 0.5")),

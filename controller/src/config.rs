@@ -133,6 +133,97 @@ pub struct RealtimeConfig {
     pub cpu: i32,
 }
 
+/// `[gait]`: the single demonstration, the walk's ramps and initial targets, and the ranges an
+/// operator may ask for.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GaitConfig {
+    /// A learned model file to walk with; if absent, the DMPs are learned at start-up from the
+    /// reference pattern with the `demo_*` parameters (hip height and step width of `[stance]`).
+    #[serde(default)]
+    pub model: Option<PathBuf>,
+    /// Demonstration: step length (m).
+    pub demo_step_length: f64,
+    /// Demonstration: step period (s).
+    pub demo_step_period: f64,
+    /// Demonstration: swing clearance (m).
+    pub demo_clearance: f64,
+    /// Demonstration: double-support fraction of a step.
+    pub demo_double_support: f64,
+    /// Steps over which the amplitudes ramp up at start.
+    pub start_steps: f64,
+    /// Steps over which they ramp down at stop.
+    pub stop_steps: f64,
+    /// Time constant of the frequency filter (s).
+    pub omega_time_constant: f64,
+    /// The walk's targets at start-up.
+    pub target: GaitTarget,
+    /// What an operator may ask for.
+    pub limits: GaitLimits,
+}
+
+/// `[gait.target]`
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GaitTarget {
+    /// Step length (m).
+    pub step_length: f64,
+    /// Forward speed (m/s).
+    pub speed: f64,
+    /// Swing clearance (m).
+    pub clearance: f64,
+}
+
+/// `[gait.limits]`: allowed ranges `[lo, hi]` of the task variables.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GaitLimits {
+    /// Step length (m).
+    pub step_length: [f64; 2],
+    /// Forward speed (m/s).
+    pub speed: [f64; 2],
+    /// Swing clearance (m).
+    pub clearance: [f64; 2],
+    /// Hip height (m).
+    pub hip_height: [f64; 2],
+    /// Step period s/v (s).
+    pub step_period: [f64; 2],
+}
+
+/// One timed operator action of a scripted run (`[[script]]`), at sensor time `at`.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ScriptEvent {
+    /// Sensor time since the first sample (s).
+    pub at: f64,
+    /// What to do.
+    pub action: ScriptAction,
+    /// New step length (m), for `set`.
+    #[serde(default)]
+    pub step_length: Option<f64>,
+    /// New speed (m/s), for `set`.
+    #[serde(default)]
+    pub speed: Option<f64>,
+    /// New clearance (m), for `set`.
+    #[serde(default)]
+    pub clearance: Option<f64>,
+    /// New hip height (m), for `set`.
+    #[serde(default)]
+    pub hip_height: Option<f64>,
+}
+
+/// A scripted action.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ScriptAction {
+    /// Start walking.
+    Start,
+    /// Stop walking.
+    Stop,
+    /// Change targets.
+    Set,
+}
+
 /// The file as written.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -145,6 +236,9 @@ struct RawConfig {
     gains: GainsConfig,
     sim: SimConfig,
     realtime: RealtimeConfig,
+    gait: GaitConfig,
+    #[serde(default)]
+    script: Vec<ScriptEvent>,
 }
 
 /// A validated controller configuration.
@@ -166,6 +260,10 @@ pub struct Config {
     pub sim: SimConfig,
     /// `[realtime]`
     pub realtime: RealtimeConfig,
+    /// `[gait]` (model path resolved)
+    pub gait: GaitConfig,
+    /// `[[script]]`, sorted by time.
+    pub script: Vec<ScriptEvent>,
 }
 
 struct Checker<'a> {
@@ -253,6 +351,75 @@ impl Config {
         let r = &raw.realtime;
         c.int_range("realtime.fifo_priority", r.fifo_priority.into(), 0, 99)?;
         c.int_range("realtime.cpu", r.cpu.into(), -1, 1023)?;
+        let g = &raw.gait;
+        c.range("gait.demo_step_length", g.demo_step_length, 0.02, 0.5)?;
+        c.range("gait.demo_step_period", g.demo_step_period, 0.2, 3.0)?;
+        c.range("gait.demo_clearance", g.demo_clearance, 0.005, 0.15)?;
+        c.range("gait.demo_double_support", g.demo_double_support, 0.0, 0.5)?;
+        c.range("gait.start_steps", g.start_steps, 0.5, 20.0)?;
+        c.range("gait.stop_steps", g.stop_steps, 0.5, 20.0)?;
+        c.range(
+            "gait.omega_time_constant",
+            g.omega_time_constant,
+            0.001,
+            10.0,
+        )?;
+        let lim = &g.limits;
+        for (name, [lo, hi], min, max) in [
+            ("step_length", lim.step_length, 0.0, 0.5),
+            ("speed", lim.speed, 0.0, 2.0),
+            ("clearance", lim.clearance, 0.0, 0.2),
+            ("hip_height", lim.hip_height, 0.3, 0.7),
+            ("step_period", lim.step_period, 0.1, 5.0),
+        ] {
+            c.range(&format!("gait.limits.{name}[0]"), lo, min, max)?;
+            c.range(&format!("gait.limits.{name}[1]"), hi, lo, max)?;
+        }
+        let t = &g.target;
+        c.range(
+            "gait.target.step_length",
+            t.step_length,
+            lim.step_length[0],
+            lim.step_length[1],
+        )?;
+        c.range("gait.target.speed", t.speed, lim.speed[0], lim.speed[1])?;
+        c.range(
+            "gait.target.clearance",
+            t.clearance,
+            lim.clearance[0],
+            lim.clearance[1],
+        )?;
+        c.range(
+            "stance.hip_height",
+            s.hip_height,
+            lim.hip_height[0],
+            lim.hip_height[1],
+        )?;
+        c.range(
+            "gait.target (step_length / speed)",
+            t.step_length / t.speed,
+            lim.step_period[0],
+            lim.step_period[1],
+        )?;
+        for (i, e) in raw.script.iter().enumerate() {
+            c.range(&format!("script[{i}].at"), e.at, 0.0, 1e6)?;
+            for (name, v) in [
+                ("step_length", e.step_length),
+                ("speed", e.speed),
+                ("clearance", e.clearance),
+                ("hip_height", e.hip_height),
+            ] {
+                if let Some(v) = v {
+                    c.range(&format!("script[{i}].{name}"), v, f64::MIN, f64::MAX)?;
+                }
+            }
+        }
+        let mut script = raw.script.clone();
+        script.sort_by(|a, b| a.at.total_cmp(&b.at));
+        let mut gait = raw.gait.clone();
+        if let Some(m) = &raw.gait.model {
+            gait.model = Some(c.existing("gait.model", m)?);
+        }
         let robot = c.existing("robot", &raw.robot)?;
         let sim = SimConfig {
             config: c.existing("sim.config", &raw.sim.config)?,
@@ -276,6 +443,8 @@ impl Config {
             gains: raw.gains,
             sim,
             realtime: raw.realtime,
+            gait,
+            script,
         })
     }
 

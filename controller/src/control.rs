@@ -1,27 +1,40 @@
 //! The control law of one tick: from a validated sensor sample to a joint command.
 //!
-//! States (`ipc_schema::controller_state`): WAITING for the first sample → STAND_UP (the feet
-//! move in the hip frame from where the measured joints put them to the stance, on a
-//! minimum-jerk profile, through the leg IK) → STAND (hold). A lost sensor link stops the
-//! motion targets (LINK_LOST); when samples return the robot stands up again from where it is.
+//! States (`ipc_schema::controller_state`):
+//! - WAITING for the first sample → STAND_UP: the feet move in the hip frame from where the
+//!   measured joints put them to the standing pose, on a minimum-jerk profile, through the IK;
+//! - STAND: hold the standing pose (the walk's pose at rest, λ = 0);
+//! - START → WALK → STOP → STAND on operator command: the six DMPs on their shared
+//!   oscillator give the feet's targets every tick (see [`crate::walk`]);
+//! - LINK_LOST: no motion targets; when samples return the robot stands up again from where it
+//!   is.
+//!
+//! The walk is the paper's open-loop setting: DMP targets, leg IK and joint PD only; there is no
+//! balance feedback.
 //!
 //! `tick` is allocation-free and never panics; the command it writes is finite whatever the
 //! sample held (the loop's final guard checks once more).
 
 use ipc_schema::{
-    command_mode, controller_state, gait_request_kind, refusal, CommandSample, ControllerStatus,
-    GaitReply, GaitRequest, SensorSample, JOINT_COUNT, LEG_JOINTS, SCHEMA_VERSION,
+    command_mode, controller_state, gait_request_kind, refusal, task_field, CommandSample,
+    ControllerStatus, GaitReply, GaitRequest, SensorSample, TaskVariables, JOINT_COUNT, LEG_JOINTS,
+    SCHEMA_VERSION,
 };
 
-use crate::config::Config;
+use crate::config::{Config, GaitLimits, ScriptAction, ScriptEvent};
+use crate::dmp::{DmpParams, PeriodSpec, Provenance};
+use crate::gait::model::{learn_gait, GaitModel, GaitModelError};
+use crate::gait::pattern::{GaitParameters, ReferencePattern};
+use crate::gait::task::TaskRequest;
 use crate::ik::{FootTarget, FootVelocity, IkFlags, LegKinematics, Side};
 use crate::robot::RobotModel;
+use crate::walk::{FeetTargets, WalkPhase, WalkTiming, Walker};
 
 /// Why a controller could not be built.
 #[derive(Debug, thiserror::Error)]
 pub enum ControllerError {
     /// The stance is not reachable by the legs.
-    #[error("{file}: the stance (hip height {hip_height} m, step width {step_width} m) is not reachable: {why}")]
+    #[error("{file}: the standing pose (hip height {hip_height} m, step width {step_width} m) is not reachable: {why}")]
     UnreachableStance {
         /// The config file.
         file: String,
@@ -31,6 +44,30 @@ pub enum ControllerError {
         step_width: f64,
         /// What the IK reported.
         why: String,
+    },
+    /// The demonstration's parameters are invalid.
+    #[error("{file}: [gait] demonstration: {source}")]
+    Demonstration {
+        /// The config file.
+        file: String,
+        /// Why.
+        source: crate::gait::pattern::GaitParameterError,
+    },
+    /// The gait could not be learned or loaded.
+    #[error("{file}: [gait]: {source}")]
+    Gait {
+        /// The config file.
+        file: String,
+        /// Why.
+        source: GaitModelError,
+    },
+    /// The model file could not be loaded.
+    #[error("{file}: gait.model: {source}")]
+    ModelFile {
+        /// The config file.
+        file: String,
+        /// Why.
+        source: crate::dmp::ModelFileError,
     },
 }
 
@@ -47,6 +84,56 @@ pub fn min_jerk(x: f64) -> (f64, f64) {
 /// Joint damping of the controller's damping commands (N·m·s/rad).
 const DAMPING: f64 = 20.0;
 
+/// Builds the gait model a config asks for: a learned model file, or the DMPs learned now from
+/// the reference pattern's demonstration.
+pub fn gait_model(config: &Config, robot: &RobotModel) -> Result<GaitModel, ControllerError> {
+    let file = config.file.display().to_string();
+    let hip = config.stance.hip_height;
+    let com_above_hip = robot.com_height_above_hip(hip);
+    let learned = match &config.gait.model {
+        Some(path) => {
+            crate::dmp::LearnedModel::load(path).map_err(|source| ControllerError::ModelFile {
+                file: file.clone(),
+                source,
+            })?
+        }
+        None => {
+            let g = &config.gait;
+            let params = GaitParameters {
+                step_length: g.demo_step_length,
+                step_width: config.stance.step_width,
+                hip_height: hip,
+                clearance: g.demo_clearance,
+                step_period: g.demo_step_period,
+                double_support_fraction: g.demo_double_support,
+                com_height: hip + com_above_hip,
+            };
+            let pattern =
+                ReferencePattern::new(params).map_err(|source| ControllerError::Demonstration {
+                    file: file.clone(),
+                    source,
+                })?;
+            let demo = pattern
+                .sample(1000.0, 1)
+                .expect("a validated pattern samples at 1 kHz");
+            learn_gait(
+                &demo,
+                &DmpParams::default(),
+                PeriodSpec::SinglePeriod,
+                Provenance {
+                    source: format!("reference pattern {params:?}"),
+                    created: "dmpwalk controller start-up".into(),
+                },
+            )
+            .map_err(|source| ControllerError::Gait {
+                file: file.clone(),
+                source,
+            })?
+        }
+    };
+    GaitModel::new(learned, com_above_hip).map_err(|source| ControllerError::Gait { file, source })
+}
+
 /// The controller of one robot.
 pub struct Controller {
     kin: LegKinematics,
@@ -54,22 +141,47 @@ pub struct Controller {
     kd: [f64; JOINT_COUNT],
     stance: [[f64; 3]; 2],
     stand_up_time: f64,
-    hip_height: f64,
     state: u32,
     t_state: f64,
+    t_run: f64,
     from: [[f64; 3]; 2],
     last_q_des: [f64; JOINT_COUNT],
     last_feet: [[f64; 3]; 2],
+    walker: Walker,
+    limits: GaitLimits,
+    script: Vec<ScriptEvent>,
+    next_event: usize,
     /// IK flags of the last tick, per leg.
     pub ik_flags: [IkFlags; 2],
     period: f64,
     /// Ticks whose IK clamped a target.
     pub ik_clamped_ticks: u64,
+    /// Operator requests refused.
+    pub refused_requests: u64,
+}
+
+fn to_wire(t: &TaskRequest) -> TaskVariables {
+    TaskVariables {
+        step_length: t.step_length,
+        speed: t.speed,
+        clearance: t.clearance,
+        hip_height: t.hip_height,
+    }
 }
 
 impl Controller {
     /// A controller for `robot` configured by `config`.
     pub fn new(config: &Config, robot: &RobotModel) -> Result<Self, ControllerError> {
+        let model = gait_model(config, robot)?;
+        Self::with_model(config, robot, &model)
+    }
+
+    /// As [`Controller::new`] with a gait model built by the caller.
+    pub fn with_model(
+        config: &Config,
+        robot: &RobotModel,
+        model: &GaitModel,
+    ) -> Result<Self, ControllerError> {
         let kin = LegKinematics::new(robot);
         let mut kp = [0.0; JOINT_COUNT];
         let mut kd = [0.0; JOINT_COUNT];
@@ -80,10 +192,26 @@ impl Controller {
             }
         }
         let s = &config.stance;
-        let stance = [
-            [s.foot_x, 0.5 * s.step_width, -s.hip_height],
-            [s.foot_x, -0.5 * s.step_width, -s.hip_height],
-        ];
+        let g = &config.gait;
+        let initial = TaskRequest {
+            step_length: g.target.step_length,
+            speed: g.target.speed,
+            clearance: g.target.clearance,
+            hip_height: s.hip_height,
+            step_width: s.step_width,
+        };
+        let timing = WalkTiming {
+            start_steps: g.start_steps,
+            stop_steps: g.stop_steps,
+            omega_time_constant: g.omega_time_constant,
+        };
+        let walker = Walker::new(model, timing, initial, s.foot_x).map_err(|source| {
+            ControllerError::Gait {
+                file: config.file.display().to_string(),
+                source,
+            }
+        })?;
+        let stance = walker.standing_feet();
         for side in Side::BOTH {
             let sol = kin.ik(side, &FootTarget::flat(stance[side.index()]));
             if !sol.flags.is_empty() {
@@ -101,21 +229,31 @@ impl Controller {
             kd,
             stance,
             stand_up_time: s.stand_up_time,
-            hip_height: s.hip_height,
             state: controller_state::WAITING,
             t_state: 0.0,
+            t_run: 0.0,
             from: stance,
             last_q_des: [0.0; JOINT_COUNT],
             last_feet: stance,
+            walker,
+            limits: g.limits,
+            script: config.script.clone(),
+            next_event: 0,
             ik_flags: [IkFlags::NONE; 2],
             period: config.period(),
             ik_clamped_ticks: 0,
+            refused_requests: 0,
         })
     }
 
     /// The current state (`ipc_schema::controller_state`).
     pub fn state(&self) -> u32 {
         self.state
+    }
+
+    /// The walking pattern.
+    pub fn walker(&self) -> &Walker {
+        &self.walker
     }
 
     /// The damping gain of damping commands.
@@ -126,6 +264,7 @@ impl Controller {
     /// The sensor link was lost: stop sending motion targets until samples return.
     pub fn link_lost(&mut self) {
         self.state = controller_state::LINK_LOST;
+        self.walker.stop();
     }
 
     fn begin_stand_up(&mut self, s: &SensorSample) {
@@ -138,24 +277,52 @@ impl Controller {
         self.t_state = 0.0;
     }
 
-    /// Foot targets and velocities in the hip frame at the current state time.
-    fn feet(&self) -> ([[f64; 3]; 2], [[f64; 3]; 2]) {
-        match self.state {
-            controller_state::STAND_UP => {
-                let (s, ds) = min_jerk(self.t_state / self.stand_up_time);
-                let rate = ds / self.stand_up_time;
-                let mut p = [[0.0; 3]; 2];
-                let mut v = [[0.0; 3]; 2];
-                for side in 0..2 {
-                    for k in 0..3 {
-                        let d = self.stance[side][k] - self.from[side][k];
-                        p[side][k] = self.from[side][k] + d * s;
-                        v[side][k] = d * rate;
+    fn stand_up_feet(&self) -> FeetTargets {
+        let (s, ds) = min_jerk(self.t_state / self.stand_up_time);
+        let rate = ds / self.stand_up_time;
+        let mut f = FeetTargets::default();
+        for side in 0..2 {
+            for k in 0..3 {
+                let d = self.stance[side][k] - self.from[side][k];
+                f.position[side][k] = self.from[side][k] + d * s;
+                f.velocity[side][k] = d * rate;
+            }
+        }
+        f
+    }
+
+    fn run_script(&mut self) {
+        while let Some(e) = self.script.get(self.next_event).copied() {
+            if e.at > self.t_run + 1e-9 {
+                break;
+            }
+            self.next_event += 1;
+            let mut req = GaitRequest::zeroed();
+            req.id = self.next_event as u64;
+            req.kind = match e.action {
+                ScriptAction::Start => gait_request_kind::START,
+                ScriptAction::Stop => gait_request_kind::STOP,
+                ScriptAction::Set => gait_request_kind::SET,
+            };
+            let t = self.walker.target();
+            req.targets = to_wire(t);
+            for (bit, v) in [
+                (task_field::STEP_LENGTH, e.step_length),
+                (task_field::SPEED, e.speed),
+                (task_field::CLEARANCE, e.clearance),
+                (task_field::HIP_HEIGHT, e.hip_height),
+            ] {
+                if let Some(v) = v {
+                    req.fields |= bit;
+                    match bit {
+                        task_field::STEP_LENGTH => req.targets.step_length = v,
+                        task_field::SPEED => req.targets.speed = v,
+                        task_field::CLEARANCE => req.targets.clearance = v,
+                        _ => req.targets.hip_height = v,
                     }
                 }
-                (p, v)
             }
-            _ => (self.stance, [[0.0; 3]; 2]),
+            self.handle_request(&req);
         }
     }
 
@@ -166,19 +333,56 @@ impl Controller {
         } else {
             0.0
         };
-        match self.state {
-            controller_state::WAITING | controller_state::LINK_LOST => self.begin_stand_up(s),
+        if self.state != controller_state::WAITING {
+            self.t_run += dt;
+        }
+        self.run_script();
+        let feet = match self.state {
+            controller_state::WAITING | controller_state::LINK_LOST => {
+                self.begin_stand_up(s);
+                self.stand_up_feet()
+            }
             controller_state::STAND_UP => {
                 self.t_state += dt;
                 if self.t_state >= self.stand_up_time {
                     self.state = controller_state::STAND;
                     self.t_state = 0.0;
                 }
+                self.stand_up_feet()
             }
-            _ => self.t_state += dt,
-        }
-        let (feet, vel) = self.feet();
-        self.last_feet = feet;
+            controller_state::START | controller_state::WALK | controller_state::STOP => {
+                match self.walker.tick(dt) {
+                    Ok(f) => {
+                        match self.walker.phase() {
+                            WalkPhase::Walking => self.state = controller_state::WALK,
+                            WalkPhase::Stopped => {
+                                self.state = controller_state::STAND;
+                                self.stance = f.position;
+                            }
+                            _ => {}
+                        }
+                        f
+                    }
+                    Err(_) => {
+                        // The DMPs refused the step (non-finite dt or state): hold where we are.
+                        self.state = controller_state::STAND;
+                        self.stance = self.last_feet;
+                        FeetTargets {
+                            position: self.stance,
+                            velocity: [[0.0; 3]; 2],
+                        }
+                    }
+                }
+            }
+            _ => {
+                self.t_state += dt;
+                FeetTargets {
+                    position: self.stance,
+                    velocity: [[0.0; 3]; 2],
+                }
+            }
+        };
+        self.last_feet = feet.position;
         out.seq = s.seq;
         out.schema_version = SCHEMA_VERSION;
         out.mode = if self.state == controller_state::STAND {
@@ -192,10 +396,10 @@ impl Controller {
             let o = side.joint_offset();
             let mut last = [0.0; LEG_JOINTS];
             last.copy_from_slice(&self.last_q_des[o..o + LEG_JOINTS]);
-            let target = FootTarget::flat(feet[i]);
+            let target = FootTarget::flat(feet.position[i]);
             let sol = self.kin.ik_or(side, &target, &last);
             let velocity = FootVelocity {
-                linear: vel[i],
+                linear: feet.velocity[i],
                 yaw_rate: 0.0,
             };
             let (qd, _) = self
@@ -214,17 +418,119 @@ impl Controller {
         self.last_q_des = out.q_des;
     }
 
-    /// Answers an operator's gait request (walking arrives with the gait controller).
+    fn check(&self, req: &GaitRequest) -> Result<TaskRequest, GaitReply> {
+        let mut reply = GaitReply::zeroed();
+        reply.id = req.id;
+        let mut t = *self.walker.target();
+        let lim = &self.limits;
+        for (bit, [lo, hi]) in [
+            (task_field::STEP_LENGTH, lim.step_length),
+            (task_field::SPEED, lim.speed),
+            (task_field::CLEARANCE, lim.clearance),
+            (task_field::HIP_HEIGHT, lim.hip_height),
+        ] {
+            if req.fields & bit == 0 {
+                continue;
+            }
+            let v = req.targets.get(bit).unwrap_or(f64::NAN);
+            reply.field = bit;
+            reply.value = v;
+            reply.lo = lo;
+            reply.hi = hi;
+            if !v.is_finite() {
+                reply.reason = refusal::NOT_FINITE;
+                return Err(reply);
+            }
+            if v < lo || v > hi {
+                reply.reason = refusal::OUT_OF_RANGE;
+                return Err(reply);
+            }
+            match bit {
+                task_field::STEP_LENGTH => t.step_length = v,
+                task_field::SPEED => t.speed = v,
+                task_field::CLEARANCE => t.clearance = v,
+                _ => t.hip_height = v,
+            }
+        }
+        let period = t.step_period();
+        let [lo, hi] = lim.step_period;
+        if !(period >= lo && period <= hi) {
+            reply.reason = refusal::INFEASIBLE;
+            reply.field = task_field::STEP_LENGTH | task_field::SPEED;
+            reply.value = period;
+            reply.lo = lo;
+            reply.hi = hi;
+            return Err(reply);
+        }
+        Ok(t)
+    }
+
+    /// Answers an operator's gait request. A refusal leaves the walk untouched.
     pub fn handle_request(&mut self, req: &GaitRequest) -> GaitReply {
         let mut reply = GaitReply::zeroed();
         reply.id = req.id;
-        match req.kind {
-            gait_request_kind::START | gait_request_kind::STOP | gait_request_kind::SET => {
-                reply.reason = refusal::WRONG_STATE;
+        let walking = matches!(
+            self.state,
+            controller_state::START | controller_state::WALK | controller_state::STOP
+        );
+        let result = match req.kind {
+            gait_request_kind::SET => match self.check(req) {
+                Ok(t) => {
+                    // Hip height changes the standing pose too.
+                    self.walker.set_target(t);
+                    if self.state == controller_state::STAND {
+                        self.stance = self.walker.standing_feet();
+                        self.from = self.last_feet;
+                        self.state = controller_state::STAND_UP;
+                        self.t_state = 0.0;
+                    }
+                    Ok(())
+                }
+                Err(r) => Err(r),
+            },
+            gait_request_kind::START => {
+                if self.state == controller_state::STAND || self.state == controller_state::STOP {
+                    if self.walker.start().is_ok() {
+                        self.state = controller_state::START;
+                        Ok(())
+                    } else {
+                        reply.reason = refusal::WRONG_STATE;
+                        Err(reply)
+                    }
+                } else if walking {
+                    Ok(())
+                } else {
+                    reply.reason = refusal::WRONG_STATE;
+                    Err(reply)
+                }
             }
-            _ => reply.reason = refusal::UNKNOWN_KIND,
+            gait_request_kind::STOP => {
+                if walking {
+                    self.walker.stop();
+                    self.state = controller_state::STOP;
+                    Ok(())
+                } else if self.state == controller_state::STAND {
+                    Ok(())
+                } else {
+                    reply.reason = refusal::WRONG_STATE;
+                    Err(reply)
+                }
+            }
+            _ => {
+                reply.reason = refusal::UNKNOWN_KIND;
+                Err(reply)
+            }
+        };
+        match result {
+            Ok(()) => {
+                reply.accepted = 1;
+                reply
+            }
+            Err(r) => {
+                self.refused_requests += 1;
+                r
+            }
         }
-        reply
     }
 
     /// Fills the controller's part of a telemetry record.
@@ -232,15 +538,36 @@ impl Controller {
         r.state = self.state;
         r.foot_target = self.last_feet;
         r.ik_flags = [self.ik_flags[0].bits(), self.ik_flags[1].bits()];
+        let (phase, omega) = self.walker.phase_and_omega();
+        r.phase = phase;
+        r.omega = omega;
+        let (g, rr) = self.walker.parameters_now();
+        let f = self.walker.feet();
+        for leg in 0..2 {
+            for k in 0..3 {
+                r.dmp_g[3 * leg + k] = g[leg][k];
+                r.dmp_r[3 * leg + k] = rr[leg][k];
+                r.dmp_y[3 * leg + k] = f.position[leg][k];
+            }
+        }
     }
 
     /// Fills the controller's part of the status sample.
     pub fn fill_status(&self, st: &mut ControllerStatus) {
         st.state = self.state;
-        st.phase = 0.0;
-        st.omega = 0.0;
-        st.current.hip_height = self.hip_height;
-        st.target.hip_height = self.hip_height;
+        let (phase, omega) = self.walker.phase_and_omega();
+        st.phase = phase;
+        st.omega = omega;
+        let target = self.walker.target();
+        st.target = to_wire(target);
+        // In effect now: the walk's amplitude ramp scales step length and clearance.
+        let lambda = self.walker.lambda();
+        st.current = TaskVariables {
+            step_length: lambda * target.step_length,
+            speed: lambda * target.speed,
+            clearance: lambda * target.clearance,
+            hip_height: target.hip_height,
+        };
     }
 }
 

@@ -13,3 +13,5 @@ pub mod hil;
 pub mod daemon;
 pub mod gait;
 pub mod telemetry;
+pub mod walk;
+pub mod tools;

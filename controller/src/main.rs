@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 use dmpwalk::config::{Config, Pacing};
 use dmpwalk::hil::{format_summary, run_hil, HilOptions};
+use dmpwalk::tools::TaskOverrides;
 
 /// Exit code of a refused configuration or command line (nothing was started).
 const EXIT_CONFIG: u8 = 2;
@@ -68,6 +69,96 @@ enum Cmd {
         /// Controller config (TOML).
         file: PathBuf,
     },
+    /// Write a demonstration (both feet in the hip frame) from the reference walking pattern.
+    Demo {
+        #[command(flatten)]
+        task: TaskArgs,
+        /// Lateral distance between the feet (m).
+        #[arg(long, default_value_t = 0.18)]
+        step_width: f64,
+        /// Double-support fraction of a step.
+        #[arg(long, default_value_t = 0.0)]
+        double_support: f64,
+        /// Gait cycles to write.
+        #[arg(long, default_value_t = 1)]
+        periods: u32,
+        /// Sample rate (Hz).
+        #[arg(long, default_value_t = 1000.0)]
+        rate: f64,
+        /// Robot model (for the centre-of-mass height of the pendulum).
+        #[arg(long, default_value = "configs/robot.toml")]
+        robot: PathBuf,
+        /// Output CSV.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Learn the six DMPs from one demonstration CSV.
+    Learn {
+        /// Demonstration CSV (t,left_x,left_y,left_z,right_x,right_y,right_z).
+        #[arg(long)]
+        demo: PathBuf,
+        /// The gait cycle's period (s); default: the file is one closed period, or the period
+        /// is estimated from several cycles.
+        #[arg(long)]
+        period: Option<f64>,
+        /// Number of basis functions N.
+        #[arg(long, default_value_t = 50)]
+        basis: usize,
+        /// Output model (TOML).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Generalise a learned model to other task variables and roll it out.
+    Rollout {
+        /// Learned model (TOML).
+        #[arg(long)]
+        model: PathBuf,
+        #[command(flatten)]
+        task: TaskArgs,
+        /// Gait cycles to roll out.
+        #[arg(long, default_value_t = 2)]
+        periods: u32,
+        /// Robot model (for the pendulum's sway).
+        #[arg(long, default_value = "configs/robot.toml")]
+        robot: PathBuf,
+        /// Output CSV.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Draw a demonstration against a DMP rollout over one period (the paper's Fig. 1 and 2).
+    Plot {
+        /// Demonstration CSV.
+        #[arg(long)]
+        demo: PathBuf,
+        /// Rollout CSV.
+        #[arg(long)]
+        traj: PathBuf,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Start walking (a running controller).
+    Start {
+        #[command(flatten)]
+        ipc: IpcArgs,
+    },
+    /// Stop walking and stand (a running controller).
+    Stop {
+        #[command(flatten)]
+        ipc: IpcArgs,
+    },
+    /// Change target task variables of a running controller.
+    Set {
+        #[command(flatten)]
+        task: TaskArgs,
+        #[command(flatten)]
+        ipc: IpcArgs,
+    },
+    /// Show a running controller's state at a glance.
+    Status {
+        #[command(flatten)]
+        ipc: IpcArgs,
+    },
     /// Print the wire schema: the generated Python mirror or a JSON layout summary.
     Schema {
         /// Print the Python ctypes module (sim_host/src/sim_host/wire.py).
@@ -77,6 +168,54 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Task variables on the command line.
+#[derive(clap::Args, Clone, Copy)]
+struct TaskArgs {
+    /// Step length (m).
+    #[arg(long)]
+    step_length: Option<f64>,
+    /// Forward speed (m/s).
+    #[arg(long)]
+    speed: Option<f64>,
+    /// Swing foot clearance (m).
+    #[arg(long)]
+    clearance: Option<f64>,
+    /// Hip height (m).
+    #[arg(long)]
+    hip_height: Option<f64>,
+}
+
+impl TaskArgs {
+    fn overrides(&self) -> Result<TaskOverrides, String> {
+        for (name, v) in [
+            ("--step-length", self.step_length),
+            ("--speed", self.speed),
+            ("--clearance", self.clearance),
+            ("--hip-height", self.hip_height),
+        ] {
+            if let Some(v) = v {
+                if !v.is_finite() {
+                    return Err(format!("{name} must be a finite number, got {v}"));
+                }
+            }
+        }
+        Ok(TaskOverrides {
+            step_length: self.step_length,
+            speed: self.speed,
+            clearance: self.clearance,
+            hip_height: self.hip_height,
+        })
+    }
+}
+
+/// Where the running controller is.
+#[derive(clap::Args, Clone)]
+struct IpcArgs {
+    /// Service-name prefix of the controller.
+    #[arg(long, default_value = ipc_schema::services::DEFAULT_PREFIX)]
+    service_prefix: String,
 }
 
 fn init_logging() {
@@ -220,6 +359,154 @@ fn main() -> ExitCode {
             },
             Err(code) => code,
         },
+        Cmd::Demo {
+            task,
+            step_width,
+            double_support,
+            periods,
+            rate,
+            robot,
+            out,
+        } => {
+            let over = match task.overrides() {
+                Ok(o) => o,
+                Err(e) => return usage(&e),
+            };
+            let robot = match dmpwalk::robot::RobotModel::load(&robot) {
+                Ok(r) => r,
+                Err(e) => return usage(&e.to_string()),
+            };
+            let params =
+                match dmpwalk::tools::pattern_parameters(&robot, &over, step_width, double_support)
+                {
+                    Ok(p) => p,
+                    Err(e) => return usage(&e.to_string()),
+                };
+            match dmpwalk::tools::write_demonstration(params, periods, rate, &out) {
+                Ok(demo) => {
+                    println!(
+                        "wrote {} samples ({} cycles of {:.4} s) to {}",
+                        demo.len(),
+                        periods,
+                        params.cycle_period(),
+                        out.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(&e.to_string()),
+            }
+        }
+        Cmd::Learn {
+            demo,
+            period,
+            basis,
+            out,
+        } => {
+            let params = dmpwalk::dmp::DmpParams::with_basis_count(basis);
+            if let Err(e) = params.validate() {
+                return usage(&format!("--basis {basis}: {e}"));
+            }
+            match dmpwalk::tools::learn_file(&demo, period, &params) {
+                Ok(report) => {
+                    if let Err(e) = report.model.save(&out) {
+                        return fail(&e.to_string());
+                    }
+                    println!(
+                        "learned 6 DMPs (N = {basis}) from {}: period {:.4} s ({}); model written to {}",
+                        demo.display(),
+                        report.model.period(),
+                        report.period_source,
+                        out.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => usage(&e.to_string()),
+            }
+        }
+        Cmd::Rollout {
+            model,
+            task,
+            periods,
+            robot,
+            out,
+        } => {
+            let over = match task.overrides() {
+                Ok(o) => o,
+                Err(e) => return usage(&e),
+            };
+            let robot = match dmpwalk::robot::RobotModel::load(&robot) {
+                Ok(r) => r,
+                Err(e) => return usage(&e.to_string()),
+            };
+            let learned = match dmpwalk::dmp::LearnedModel::load(&model) {
+                Ok(m) => m,
+                Err(e) => return usage(&e.to_string()),
+            };
+            let base_hip = learned
+                .primitive("left_z")
+                .map(|p| -(p.goal - p.amplitude))
+                .unwrap_or(0.56);
+            let gait = match dmpwalk::gait::model::GaitModel::new(
+                learned,
+                robot.com_height_above_hip(base_hip),
+            ) {
+                Ok(g) => g,
+                Err(e) => return usage(&format!("{}: {e}", model.display())),
+            };
+            match dmpwalk::tools::rollout_file(&gait, &over, periods, &out) {
+                Ok((req, traj)) => {
+                    let b = gait.base();
+                    println!(
+                        "demonstration: step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m\n\
+                         rollout:       step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m\n\
+                         wrote {} samples to {}",
+                        b.step_length, b.speed, b.clearance, b.hip_height,
+                        req.step_length, req.speed, req.clearance, req.hip_height,
+                        traj.len(),
+                        out.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(&e.to_string()),
+            }
+        }
+        Cmd::Plot { demo, traj, out } => {
+            let period = dmpwalk::gait::demo_csv::read_demo_file(
+                &demo,
+                &dmpwalk::gait::demo_csv::DemoRequirements::default(),
+            )
+            .map(|d| d.duration());
+            let period = match period {
+                Ok(p) => p,
+                Err(e) => return usage(&e.to_string()),
+            };
+            let p = period.to_string();
+            let args: Vec<&std::ffi::OsStr> = vec![
+                "feet".as_ref(),
+                "--demo".as_ref(),
+                demo.as_os_str(),
+                "--traj".as_ref(),
+                traj.as_os_str(),
+                "--out".as_ref(),
+                out.as_os_str(),
+                "--period".as_ref(),
+                p.as_ref(),
+            ];
+            match dmpwalk::tools::draw(&args, &out) {
+                Ok(()) => {
+                    println!("figure written to {}", out.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(&e.to_string()),
+            }
+        }
+        Cmd::Start { ipc } => operator(&ipc, ipc_schema::gait_request_kind::START, None),
+        Cmd::Stop { ipc } => operator(&ipc, ipc_schema::gait_request_kind::STOP, None),
+        Cmd::Set { task, ipc } => match task.overrides() {
+            Ok(o) => operator(&ipc, ipc_schema::gait_request_kind::SET, Some(o)),
+            Err(e) => usage(&e),
+        },
+        Cmd::Status { ipc } => status(&ipc),
         Cmd::Schema { python, json } => {
             if python {
                 print!("{}", ipc_schema::python_module());
@@ -231,5 +518,120 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
+    }
+}
+
+fn usage(message: &str) -> ExitCode {
+    eprintln!("dmpwalk: {message}");
+    ExitCode::from(EXIT_CONFIG)
+}
+
+fn fail(message: &str) -> ExitCode {
+    eprintln!("dmpwalk: {message}");
+    ExitCode::FAILURE
+}
+
+fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
+    use ipc_schema::{refusal, task_field, GaitRequest, TaskVariables};
+    let client = match dmpwalk::ipc::OperatorClient::new(&ipc.service_prefix) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let mut req = GaitRequest::zeroed();
+    req.id = std::process::id() as u64;
+    req.kind = kind;
+    if let Some(t) = task {
+        let mut v = TaskVariables::zeroed();
+        for (bit, value, slot) in [
+            (task_field::STEP_LENGTH, t.step_length, &mut v.step_length),
+            (task_field::SPEED, t.speed, &mut v.speed),
+            (task_field::CLEARANCE, t.clearance, &mut v.clearance),
+            (task_field::HIP_HEIGHT, t.hip_height, &mut v.hip_height),
+        ] {
+            if let Some(x) = value {
+                req.fields |= bit;
+                *slot = x;
+            }
+        }
+        if req.fields == 0 {
+            return usage(
+                "set: give at least one of --step-length, --speed, --clearance, --hip-height",
+            );
+        }
+        req.targets = v;
+    }
+    match client.request(req, std::time::Duration::from_secs(2)) {
+        Ok(reply) if reply.accepted == 1 => {
+            println!("accepted");
+            ExitCode::SUCCESS
+        }
+        Ok(reply) => {
+            let field = TaskVariables::field_name(reply.field);
+            let why = match reply.reason {
+                refusal::NOT_FINITE => format!("{field} is not a finite number"),
+                refusal::OUT_OF_RANGE => format!(
+                    "{field} = {} is out of range (allowed {} to {})",
+                    reply.value, reply.lo, reply.hi
+                ),
+                refusal::INFEASIBLE => format!(
+                    "step length / speed = {:.3} s per step is outside {} to {} s",
+                    reply.value, reply.lo, reply.hi
+                ),
+                refusal::WRONG_STATE => {
+                    "not possible in the controller's current state".to_string()
+                }
+                _ => "unknown request".to_string(),
+            };
+            eprintln!("dmpwalk: refused: {why}; the walk goes on unchanged");
+            ExitCode::from(EXIT_CONFIG)
+        }
+        Err(e) => fail(&e.to_string()),
+    }
+}
+
+fn status(ipc: &IpcArgs) -> ExitCode {
+    let client = match dmpwalk::ipc::OperatorClient::new(&ipc.service_prefix) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    match client.status(std::time::Duration::from_secs(2)) {
+        Ok(s) => {
+            let us = |ns: u64| ns as f64 * 1e-3;
+            println!(
+                "state {} | sim link {} | t = {:.3} s | phase {:.2} rad, omega {:.3} rad/s\n\
+                 task now:    step {:.3} m, speed {:.3} m/s, clearance {:.3} m, hip {:.3} m\n\
+                 task target: step {:.3} m, speed {:.3} m/s, clearance {:.3} m, hip {:.3} m\n\
+                 loop: {} ticks, {} missed; lateness p50/p99/p99.9/max {:.1}/{:.1}/{:.1}/{:.1} us; \
+                 compute p50/max {:.1}/{:.1} us\n\
+                 rejected samples {}; telemetry dropped {}; pelvis {:.3} m, tilt {:.1} deg",
+                ipc_schema::controller_state_name(s.state),
+                if s.sim_link == 1 { "up" } else { "LOST" },
+                s.time,
+                s.phase,
+                s.omega,
+                s.current.step_length,
+                s.current.speed,
+                s.current.clearance,
+                s.current.hip_height,
+                s.target.step_length,
+                s.target.speed,
+                s.target.clearance,
+                s.target.hip_height,
+                s.ticks,
+                s.missed_ticks,
+                us(s.lateness_ns[0]),
+                us(s.lateness_ns[1]),
+                us(s.lateness_ns[2]),
+                us(s.lateness_ns[3]),
+                us(s.compute_ns[0]),
+                us(s.compute_ns[3]),
+                s.rejected_samples,
+                s.telemetry_dropped,
+                s.pelvis_height,
+                s.tilt.to_degrees()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(&e.to_string()),
     }
 }

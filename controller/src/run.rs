@@ -425,6 +425,7 @@ pub fn run(
                 record.foot_force = latest.foot_force;
                 record.pelvis = latest.pelvis_position;
                 record.tilt = tilt_from_quaternion(&latest.pelvis_orientation);
+                record.orientation = latest.pelvis_orientation;
                 record.lateness_ns = lateness;
                 record.compute_ns = last_compute;
                 sink.push(&record);

@@ -58,6 +58,9 @@ pub struct TickRecord {
     pub pelvis: [f64; 3],
     /// Torso tilt (rad).
     pub tilt: f64,
+    /// Pelvis orientation, world from pelvis (w, x, y, z); the writer turns it into roll,
+    /// pitch and yaw.
+    pub orientation: [f64; 4],
     /// IK flags per leg (bits of `crate::ik::IkFlags`).
     pub ik_flags: [u16; 2],
     /// Wake-up lateness (ns; 0 in lockstep).
@@ -85,6 +88,7 @@ impl TickRecord {
             foot_force: [0.0; 2],
             pelvis: [0.0; 3],
             tilt: 0.0,
+            orientation: [1.0, 0.0, 0.0, 0.0],
             ik_flags: [0; 2],
             lateness_ns: 0,
             compute_ns: 0,
@@ -196,6 +200,7 @@ fn all_header() -> String {
     h.push_str(
         ",contact_left,contact_right,force_left,force_right,pelvis_x,pelvis_y,pelvis_z,tilt",
     );
+    h.push_str(",roll,pitch,yaw");
     h.push_str(",ik_flags_left,ik_flags_right,lateness_ns,compute_ns");
     h
 }
@@ -237,9 +242,13 @@ impl Files {
         for v in r.q_des.iter().chain(&r.q) {
             write!(w, ",{v}").map_err(&e)?;
         }
+        let [qw, qx, qy, qz] = r.orientation;
+        let roll = (2.0 * (qw * qx + qy * qz)).atan2(1.0 - 2.0 * (qx * qx + qy * qy));
+        let pitch = (2.0 * (qw * qy - qz * qx)).clamp(-1.0, 1.0).asin();
+        let yaw = (2.0 * (qw * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
         writeln!(
             w,
-            ",{},{},{},{},{},{},{},{},{},{},{},{}",
+            ",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.contact[0],
             r.contact[1],
             r.foot_force[0],
@@ -248,6 +257,9 @@ impl Files {
             r.pelvis[1],
             r.pelvis[2],
             r.tilt,
+            roll,
+            pitch,
+            yaw,
             r.ik_flags[0],
             r.ik_flags[1],
             r.lateness_ns,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import mujoco
+import numpy as np
 from helpers import SIM_CONFIGS
 
 from sim_host import wire
@@ -44,3 +46,49 @@ def test_reset_restores_sample_zero():
         sim.step()
     sim.reset()
     assert bytes(sim.sample) == first
+
+
+def test_fast_gather_fills_the_same_sample_as_slice_copies():
+    sim = Simulation(load_config(SIM_CONFIGS / "flat.toml"))
+    assert sim._gather is not None  # the fast path is in use on this MuJoCo
+    sim.servo_damp(2.0)
+    for _ in range(3):
+        for _ in range(40):
+            sim.step()
+        fast = bytes(sim.sample)
+        gather, sim._gather = sim._gather, None
+        sim.fill()  # the same state again, by the six slice copies
+        slow = bytes(sim.sample)
+        sim._gather = gather
+        f, s = wire.SensorSample.from_buffer_copy(fast), wire.SensorSample.from_buffer_copy(slow)
+        for name in (
+            "q",
+            "qd",
+            "tau",
+            "pelvis_position",
+            "pelvis_orientation",
+            "pelvis_velocity",
+            "imu_angular_velocity",
+            "imu_acceleration",
+            "foot_force",
+        ):
+            assert list(getattr(f, name)) == list(getattr(s, name)), name
+        assert any(v != 0.0 for v in f.qd)
+
+
+def test_split_step_equals_mj_step_bit_for_bit():
+    """advance() + prepare() (mj_step2, mj_step1) is exactly MuJoCo's mj_step."""
+    a = Simulation(load_config(SIM_CONFIGS / "flat.toml"))
+    b = Simulation(load_config(SIM_CONFIGS / "flat.toml"))
+    for sim in (a, b):
+        sim.servo_hold(np.zeros(12), 3000.0, 60.0)
+    for k in range(1500):
+        q = np.full(12, 0.05 * math.sin(k * 0.01))
+        for sim in (a, b):
+            sim.servo_hold(q, 3000.0, 60.0)
+        mujoco.mj_step(a.model, a.data)
+        b.step()
+    assert a.data.ncon > 0  # standing on its feet: contacts were part of it
+    assert np.array_equal(a.data.qpos, b.data.qpos)
+    assert np.array_equal(a.data.qvel, b.data.qvel)
+    assert np.array_equal(a.data.actuator_force, b.data.actuator_force)

@@ -35,6 +35,7 @@ def test_one_step_from_rest_gives_the_servo_torque(sim):
     qd = np.zeros(12)
     qd[3] = 0.5  # a knee moving at the start of the step
     sim.data.qvel[6:18] = qd
+    sim.prepare()  # the state was changed by hand
     q_des = q0 + 0.01 * np.arange(1, 13)
     qd_des = np.full(12, 0.1)
     kp = np.linspace(100, 1200, 12)
@@ -64,6 +65,7 @@ def test_torque_is_clipped_at_the_limit(sim):
 def test_hold_ignores_the_velocity_setpoint(sim):
     q0 = np.array(sim.sample.q)
     sim.data.qvel[6:18] = 0.2
+    sim.prepare()  # the state was changed by hand
     set_command(sim, wire.CommandMode.HOLD, q0 + 0.01, np.full(12, 5.0), [500.0] * 12, [10.0] * 12)
     sim.apply_command(0)
     sim.step()
@@ -72,6 +74,7 @@ def test_hold_ignores_the_velocity_setpoint(sim):
 
 def test_damp_ignores_position_terms(sim):
     sim.data.qvel[6:18] = np.linspace(-1, 1, 12)
+    sim.prepare()  # the state was changed by hand
     set_command(sim, wire.CommandMode.DAMP, np.ones(12), np.ones(12), [1000.0] * 12, [4.0] * 12)
     sim.apply_command(0)
     sim.step()
@@ -90,6 +93,7 @@ def test_gain_changes_take_effect(sim):
 
 def test_damping_hold(sim):
     sim.data.qvel[6:18] = 0.5
+    sim.prepare()  # the state was changed by hand
     sim.servo_damp(20.0)
     sim.step()
     np.testing.assert_allclose(sim.sample.tau, -10.0, atol=1e-9)

@@ -1,31 +1,5 @@
 //! Von Mises basis ψ_i(φ) = exp(h·(cos(φ − c_i) − 1)), c_i = 2πi/N, and its
 //! windowed, normalised evaluation.
-//!
-//! # Evaluation
-//! Per phase the basis is evaluated once ([`VonMisesBasis::evaluate`]) into a
-//! fixed-size [`BasisActivation`] that the three DMPs of a leg then share.
-//! Two tricks make this cheap and safe:
-//!
-//! * cos(φ − c_i) = cos φ·cos c_i + sin φ·sin c_i with cos c_i, sin c_i
-//!   tabulated, so one `sin_cos` per evaluation;
-//! * every kernel is scaled by the nearest kernel's value before `exp`
-//!   (ψ_i/ψ_nearest = exp(h·(cos(φ − c_i) − cos(φ − c_nearest)))). The
-//!   normalised basis ψ̄_i = ψ_i/Σψ is unchanged, the nearest kernel is
-//!   exactly 1, so Σψ ≥ 1 and nothing underflows to 0/0 for any h.
-//!
-//! # Truncation
-//! Only the kernels with ψ_i/ψ_nearest ≥ ε = 1e-16 are evaluated: those
-//! within Δ of φ, where cos Δ = cos(π/N) − ln(1/ε)/h (the nearest centre is at
-//! most π/N away). For N = 50, h = 125 that is Δ = 0.789 rad, a window of 13
-//! of the 50 kernels. Each dropped kernel carries less than ε of the
-//! normalisation, so the normalised forcing f̂ = Σψ_i w_i/Σψ_i changes by at
-//! most
-//!
-//! |f̂_window − f̂_all| ≤ 2·(N − window)·ε·max_i |w_i|,
-//!
-//! i.e. ≤ 7.4e-15·max|w| for the defaults ([`VonMisesBasis::truncation_bound`]).
-//! When h is small enough (h ≲ 18.4) that the window would cover the circle,
-//! all N kernels are evaluated and the result is exact.
 
 use std::f64::consts::{PI, TAU};
 use std::fmt;
@@ -33,10 +7,36 @@ use std::fmt;
 use super::error::StepError;
 use super::params::MAX_BASIS;
 
-/// Relative cut-off ε below which a kernel is left out (see module docs).
+/// Relative cut-off ε below which a kernel is left out (see [`VonMisesBasis`], "Truncation").
 pub const KERNEL_CUTOFF: f64 = 1e-16;
 
 /// The N von Mises kernels of a formulation, with precomputed tables.
+///
+/// # Evaluation
+/// Per phase the basis is evaluated once ([`VonMisesBasis::evaluate`]) into a
+/// fixed-size [`BasisActivation`] that the three DMPs of a leg then share.
+/// Two tricks make this cheap and safe:
+///
+/// * cos(φ − c_i) = cos φ·cos c_i + sin φ·sin c_i with cos c_i, sin c_i
+///   tabulated, so one `sin_cos` per evaluation;
+/// * every kernel is scaled by the nearest kernel's value before `exp`
+///   (ψ_i/ψ_nearest = exp(h·(cos(φ − c_i) − cos(φ − c_nearest)))). The
+///   normalised basis ψ̄_i = ψ_i/Σψ is unchanged, the nearest kernel is
+///   exactly 1, so Σψ ≥ 1 and nothing underflows to 0/0 for any h.
+///
+/// # Truncation
+/// Only the kernels with ψ_i/ψ_nearest ≥ ε = 1e-16 are evaluated: those
+/// within Δ of φ, where cos Δ = cos(π/N) − ln(1/ε)/h (the nearest centre is at
+/// most π/N away). For N = 50, h = 125 that is Δ = 0.789 rad, a window of 13
+/// of the 50 kernels. Each dropped kernel carries less than ε of the
+/// normalisation, so the normalised forcing f̂ = Σψ_i w_i/Σψ_i changes by at
+/// most
+///
+/// |f̂_window − f̂_all| ≤ 2·(N − window)·ε·max_i |w_i|,
+///
+/// i.e. ≤ 7.4e-15·max|w| for the defaults ([`VonMisesBasis::truncation_bound`]).
+/// When h is small enough (h ≲ 18.4) that the window would cover the circle,
+/// all N kernels are evaluated and the result is exact.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VonMisesBasis {
     width: f64,
@@ -103,7 +103,7 @@ impl VonMisesBasis {
     }
 
     /// Upper bound on |f̂_window − f̂_all| for weights bounded by
-    /// `max_abs_weight` (module docs, "Truncation").
+    /// `max_abs_weight` (type docs, "Truncation").
     pub fn truncation_bound(&self, max_abs_weight: f64) -> f64 {
         2.0 * (self.len() - self.window_len) as f64 * KERNEL_CUTOFF * max_abs_weight
     }
@@ -189,7 +189,7 @@ fn nearest_centre(phase: f64, per_radian: f64, n: usize) -> usize {
 }
 
 /// The normalised basis ψ̄_i(φ) at one phase, for the kernels of the window
-/// around φ (see module docs). Fixed size, no heap: evaluate once per leg
+/// around φ (see [`VonMisesBasis`]). Fixed size, no heap: evaluate once per leg
 /// and tick with [`VonMisesBasis::evaluate`], then share it between the
 /// leg's DMPs.
 #[derive(Clone)]

@@ -1,44 +1,5 @@
-//! Learning rhythmic DMPs from one demonstration.
-//!
-//! # Procedure
-//! 1. **Check** the input: time stamps finite and strictly increasing,
-//!    values finite, every channel as long as the time stamps.
-//! 2. **Period** T: given ([`PeriodSpec::Known`]), the whole record
-//!    ([`PeriodSpec::SinglePeriod`]: the last sample closes the period, so
-//!    T = t_last − t_0 and each channel's last value must meet its first within
-//!    `closure_tolerance` of its range), or estimated ([`PeriodSpec::Estimate`],
-//!    see [`estimate_period`]). ω = 2π/T.
-//! 3. **One period** [t_0, t_0 + T) of every channel is interpolated by a
-//!    periodic cubic spline through its samples (C², so ÿ exists; periodic,
-//!    so the wrap from the last sample back to the first is as smooth as the
-//!    rest), and **resampled** onto a uniform grid of M phase points
-//!    (M = the smallest multiple of N that is ≥ max(1024, 8N)).
-//! 4. **Circular differentiation**: ẏ and ÿ by fourth-order central
-//!    differences with indices taken modulo M, so there are no edge effects.
-//! 5. **g and r**: g = (min + max)/2, r = (max − min)/2 over the period, so g
-//!    is the middle of the oscillation and r its half range, both in the
-//!    demonstration's units.
-//! 6. **Target**: f_target = ÿ/ω² − α_z(β_z(g − y) − ẏ/ω), divided by r, so the
-//!    weights describe the shape of amplitude 1: replay with the learned r
-//!    reproduces the demonstration, and a new r scales it linearly.
-//! 7. **Weights** by ridge-regularised least squares on the normalised basis,
-//!    min_w Σ_j (Σ_i ψ̄_i(φ_j) w_i − f̂_j)² + λ‖w‖², λ = `regularisation`·tr(ΦᵀΦ)/N.
-//!    Neighbouring kernels overlap strongly (ψ = 0.37 one centre away for
-//!    h = 2.5N), so the kernel-weighted average of locally weighted
-//!    regression blurs the target by about one kernel width; the global fit
-//!    accounts for the overlap and reproduces the target far better (see the
-//!    RMSE table in the module docs). The small ridge only keeps the normal
-//!    equations well conditioned; it does not change the fit measurably.
-//!
-//! A **flat** channel (range ≤ 1e-12·max(1, max|y|)) learns r = 0 and w = 0:
-//! replay gives y ≡ g, and changing r has no effect since there is no shape.
-//!
-//! # Phase origin
-//! Phase 0 is the first sample, t_0 = `times[0]`. A channel's
-//! `phase_offset` is added to the phase its samples are learned at: use 0
-//! for the left foot and π for the right foot ([`DemoChannel::for_leg`]) of
-//! the same time-aligned demonstration, and the right-foot DMPs run at
-//! φ + π on the shared oscillator exactly as [`Leg::Right`] does.
+//! Learning rhythmic DMPs from one demonstration ([`learn`]) and estimating
+//! a period ([`estimate_period`]).
 
 use std::f64::consts::TAU;
 
@@ -155,6 +116,12 @@ pub enum DemoError {
         /// The value.
         value: f64,
     },
+    /// Two channels have the same name.
+    #[error("channel name '{channel}' appears more than once")]
+    DuplicateChannel {
+        /// The name.
+        channel: String,
+    },
     /// A channel's phase offset is NaN or infinite.
     #[error("channel '{channel}': phase offset is not finite ({value})")]
     NonFinitePhaseOffset {
@@ -224,7 +191,8 @@ pub enum DemoError {
         /// Why.
         reason: &'static str,
     },
-    /// The learned numbers do not form a valid model (they overflowed).
+    /// The learned numbers do not form a valid model: values so large that
+    /// g or r overflowed.
     #[error("the learned model is invalid: {0}")]
     InvalidModel(#[source] ModelError),
     /// The least-squares problem could not be solved (only possible with
@@ -240,6 +208,48 @@ pub enum DemoError {
 /// (seconds, any rate, strictly increasing), all sharing one period and
 /// the phase origin t_0 = `times[0]`. The model gets an empty provenance;
 /// set it with [`LearnedModel::set_provenance`].
+///
+/// # Procedure
+/// 1. **Check** the input: time stamps finite and strictly increasing,
+///    values finite, every channel as long as the time stamps, names unique.
+/// 2. **Period** T: given ([`PeriodSpec::Known`]), the whole record
+///    ([`PeriodSpec::SinglePeriod`]: the last sample closes the period, so
+///    T = t_last − t_0 and each channel's last value must meet its first within
+///    `closure_tolerance` of its range), or estimated ([`PeriodSpec::Estimate`],
+///    see [`estimate_period`]). ω = 2π/T.
+/// 3. **One period** [t_0, t_0 + T) of every channel (the first one when the
+///    record holds several; a sample at t_0 + T is averaged into the first)
+///    is interpolated by a periodic cubic spline through its samples (C², so
+///    ÿ exists; periodic, so the wrap from the last sample back to the first
+///    is as smooth as the rest), and **resampled** onto a uniform grid of M
+///    phase points
+///    (M = the smallest multiple of N that is ≥ max(1024, 8N)).
+/// 4. **Circular differentiation**: ẏ and ÿ by fourth-order central
+///    differences with indices taken modulo M, so there are no edge effects.
+/// 5. **g and r**: g = (min + max)/2, r = (max − min)/2 over the period, so g
+///    is the middle of the oscillation and r its half range, both in the
+///    demonstration's units.
+/// 6. **Target**: f_target = ÿ/ω² − α_z(β_z(g − y) − ẏ/ω), divided by r, so the
+///    weights describe the shape of amplitude 1: replay with the learned r
+///    reproduces the demonstration, and a new r scales it linearly.
+/// 7. **Weights** by ridge-regularised least squares on the normalised basis,
+///    min_w Σ_j (Σ_i ψ̄_i(φ_j) w_i − f̂_j)² + λ‖w‖², λ = `regularisation`·tr(ΦᵀΦ)/N.
+///    Neighbouring kernels overlap strongly (ψ = 0.37 one centre away for
+///    h = 2.5N), so the kernel-weighted average of locally weighted
+///    regression blurs the target by about one kernel width; the global fit
+///    accounts for the overlap and reproduces the target far better (see the
+///    RMSE table in the [`crate::dmp`] docs). The small ridge only keeps the normal
+///    equations well conditioned; it does not change the fit measurably.
+///
+/// A **flat** channel (range ≤ 1e-12·max(1, max|y|)) learns r = 0 and w = 0:
+/// replay gives y ≡ g, and changing r has no effect since there is no shape.
+///
+/// # Phase origin
+/// Phase 0 is the first sample, t_0 = `times[0]`. A channel's
+/// `phase_offset` is added to the phase its samples are learned at: use 0
+/// for the left foot and π for the right foot ([`DemoChannel::for_leg`]) of
+/// the same time-aligned demonstration, and the right-foot DMPs run at
+/// φ + π on the shared oscillator exactly as [`Leg::Right`] does.
 pub fn learn(
     formulation: &Formulation,
     times: &[f64],
@@ -248,7 +258,7 @@ pub fn learn(
     options: &LearnOptions,
 ) -> Result<LearnedModel, DemoError> {
     check_options(options)?;
-    check_demonstration(times, channels)?;
+    check_demonstration(times, channels, formulation.basis_count())?;
     let last = times.len() - 1;
     let duration = times[last] - times[0];
     let period = match period {
@@ -277,7 +287,7 @@ pub fn learn(
             estimate_period(times, &values)?
         }
     };
-    if !(period > 0.0) {
+    if period.is_nan() || period <= 0.0 {
         return Err(DemoError::InvalidPeriod { period });
     }
     let window = PeriodWindow::new(times, period);
@@ -328,15 +338,22 @@ fn check_options(options: &LearnOptions) -> Result<(), DemoError> {
     Ok(())
 }
 
-/// Checks lengths, time stamps and values (step 1 of the procedure).
+/// Checks lengths, names, time stamps and values (step 1 of the procedure);
+/// `basis_count` only labels a too-short record.
 pub(crate) fn check_demonstration(
     times: &[f64],
     channels: &[DemoChannel<'_>],
+    basis_count: usize,
 ) -> Result<(), DemoError> {
     if channels.is_empty() {
         return Err(DemoError::NoChannels);
     }
-    for c in channels {
+    for (k, c) in channels.iter().enumerate() {
+        if channels[..k].iter().any(|d| d.name == c.name) {
+            return Err(DemoError::DuplicateChannel {
+                channel: c.name.to_owned(),
+            });
+        }
         if c.values.len() != times.len() {
             return Err(DemoError::LengthMismatch {
                 channel: c.name.to_owned(),
@@ -372,13 +389,13 @@ pub(crate) fn check_demonstration(
             });
         }
     }
-    // A period needs at least two samples to have a duration at all; the
-    // count needed for N is checked once the period is known.
+    // The count in the period is checked once the period is known; this
+    // only rules out records too short to have a duration at all.
     if times.len() < 2 {
         return Err(DemoError::TooFewSamples {
-            needed: 2,
+            needed: basis_count.max(4),
             found: times.len(),
-            basis_count: 0,
+            basis_count,
             first_sample: 0,
             end_sample: times.len(),
         });
@@ -666,13 +683,20 @@ fn fit_weights(
 /// Fails when ρ never goes negative, when the best maximum is below 0.5,
 /// or when the record holds fewer than two periods.
 pub fn estimate_period(times: &[f64], channels: &[&[f64]]) -> Result<f64, DemoError> {
-    let named: Vec<DemoChannel<'_>> = channels.iter().map(|v| DemoChannel::new("", v)).collect();
-    check_demonstration(times, &named)?;
     let fail = |reason| DemoError::PeriodEstimationFailed { reason };
     let n = times.len();
     if n < 16 {
         return Err(fail("fewer than 16 samples"));
     }
+    let names: Vec<String> = (0..channels.len())
+        .map(|i| format!("channel {i}"))
+        .collect();
+    let named: Vec<DemoChannel<'_>> = channels
+        .iter()
+        .zip(&names)
+        .map(|(v, name)| DemoChannel::new(name, v))
+        .collect();
+    check_demonstration(times, &named, 0)?;
     let len = n.min(4096);
     let t0 = times[0];
     let dt = (times[n - 1] - t0) / (len - 1) as f64;

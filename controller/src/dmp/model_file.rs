@@ -1,34 +1,5 @@
 //! A learned model (named DMPs sharing one formulation and period) and its
 //! human-readable TOML file.
-//!
-//! # File format (version 1)
-//! ```toml
-//! format_version = 1
-//!
-//! [formulation]        # the formulation's constants, as in DmpParams
-//! alpha_z = 25.0
-//! beta_z = 6.25
-//! basis_count = 50
-//! basis_width = 125.0
-//! alpha_g = 12.5
-//! alpha_r = 12.5
-//!
-//! [provenance]
-//! source = "walk_demo.csv, feet in the hip frame"   # free text from the caller
-//! created = "2026-12-13T10:00:00Z by dmpwalk-learn" # free text from the caller
-//! period = 1.4                 # s, period of the demonstration
-//! omega = 4.487989505128276    # rad/s, must equal 2π/period (1e-9 relative)
-//!
-//! [[primitive]]
-//! name = "left_x"
-//! goal = 0.0123          # g, m
-//! amplitude = 0.116      # r, m
-//! phase_offset = 0.0     # rad; π for the right foot
-//! weights = [ ... ]      # N numbers, w_i
-//! ```
-//! Every table rejects unknown fields; loading checks the version first,
-//! then the shape (with the line and column of the problem), then the
-//! values (finite numbers, N weights, unique names).
 
 use std::f64::consts::TAU;
 use std::fmt;
@@ -196,6 +167,35 @@ pub enum ModelFileError {
 
 /// A set of named DMPs sharing one formulation and one period, as learned
 /// from a demonstration or loaded from a model file. Always valid.
+///
+/// # File format (version 1)
+/// ```toml
+/// format_version = 1
+///
+/// [formulation]        # the formulation's constants, as in DmpParams
+/// alpha_z = 25.0
+/// beta_z = 6.25
+/// basis_count = 50
+/// basis_width = 125.0
+/// alpha_g = 12.5
+/// alpha_r = 12.5
+///
+/// [provenance]
+/// source = "walk_demo.csv, feet in the hip frame"   # free text from the caller
+/// created = "2026-12-13T10:00:00Z by dmpwalk-learn" # free text from the caller
+/// period = 1.4                 # s, period of the demonstration
+/// omega = 4.487989505128276    # rad/s, must equal 2π/period (1e-9 relative)
+///
+/// [[primitive]]
+/// name = "left_x"
+/// goal = 0.0123          # g, m
+/// amplitude = 0.116      # r, m
+/// phase_offset = 0.0     # rad; π for the right foot
+/// weights = [ ... ]      # N numbers, w_i
+/// ```
+/// Every table rejects unknown fields; loading checks the version first,
+/// then the shape (with the line and column of the problem), then the
+/// values (finite numbers, N weights, unique names).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearnedModel {
     params: DmpParams,
@@ -330,7 +330,7 @@ impl LearnedModel {
         toml::to_string_pretty(&file).map_err(|e| ModelFileError::Serialize(e.to_string()))
     }
 
-    /// Parses and validates a model file's text (see module docs).
+    /// Parses and validates a model file's text (format in [`LearnedModel`]).
     pub fn from_toml_str(text: &str) -> Result<Self, ModelFileError> {
         let malformed = |e: toml::de::Error| ModelFileError::Malformed {
             location: e.span().map(|s| TextLocation::of_offset(text, s.start)),
@@ -361,7 +361,7 @@ impl LearnedModel {
             file.primitive,
         )?;
         let expected = model.omega();
-        if !((p.omega - expected).abs() <= 1e-9 * expected) {
+        if p.omega.is_nan() || (p.omega - expected).abs() > 1e-9 * expected {
             return Err(ModelFileError::InconsistentOmega {
                 omega: p.omega,
                 expected,
@@ -389,7 +389,7 @@ impl LearnedModel {
     }
 }
 
-/// The file's layout; see the module docs.
+/// The file's layout; see [`LearnedModel`].
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ModelFile {
@@ -503,7 +503,8 @@ mod tests {
     #[test]
     fn invalid_values_are_rejected() {
         let text = model().to_toml_string().unwrap();
-        let cases: Vec<(String, fn(&ModelFileError) -> bool)> = vec![
+        type Check = fn(&ModelFileError) -> bool;
+        let cases: Vec<(String, Check)> = vec![
             (text.replacen("0.3333333333333333", "nan", 1), |e| {
                 matches!(
                     e,

@@ -14,7 +14,7 @@ pub const MAX_BASIS: usize = 256;
 /// The formulation's constants, as written in a model file or a config.
 ///
 /// Build a [`Formulation`] from it to use it; that is where it is validated.
-/// [`Default`] gives the documented defaults (module docs, "Defaults").
+/// [`Default`] gives the documented defaults ([`crate::dmp`] docs, "Defaults").
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DmpParams {

@@ -134,12 +134,14 @@ fn replay_reproduces_the_demonstration_within_one_percent_of_range() {
     for axis in Axis::ALL {
         let rmse = replay_rmse(axis, DmpParams::default());
         let relative = rmse / range(axis);
-        // The criterion; the measured values are ~1e-4 (module docs),
-        // so this also fails if learning or replay degrade by 10×.
+        // The criterion…
         assert!(
             relative < 0.01,
             "{axis:?}: RMSE {rmse} m = {relative} of range"
         );
+        // …and a regression guard: measured ≤ 2.3e-5 (dmp module docs), so
+        // 1e-4 fails if learning or replay lose a factor of ~4 in accuracy.
+        assert!(relative < 1e-4, "{axis:?}: {relative} of range");
     }
 }
 
@@ -542,11 +544,13 @@ fn six_channels_learn_with_a_common_phase_origin() {
     )
     .unwrap();
     // Learned at φ + π from data shifted by T/2, the right foot's weights
-    // are those of the left foot: same function of phase. They differ only
-    // by the resampling of different sample points (≈1e-6 of max|w| here).
-    for i in 0..3 {
-        let l = model.primitive(names[0][i]).unwrap();
-        let r = model.primitive(names[1][i]).unwrap();
+    // are those of the left foot: same function of phase. T/2 is 175
+    // samples, so the sample sets coincide and only rounding differs
+    // (measured 3e-13 of max|w|); ignoring the offset would rotate the
+    // weights by N/2 and differ by O(max|w|).
+    for (left_name, right_name) in names[0].iter().zip(names[1]) {
+        let l = model.primitive(left_name).unwrap();
+        let r = model.primitive(right_name).unwrap();
         let max_w = l.weights.iter().fold(0.0f64, |m, w| m.max(w.abs()));
         let diff = l
             .weights
@@ -554,7 +558,7 @@ fn six_channels_learn_with_a_common_phase_origin() {
             .zip(&r.weights)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
-        assert!(diff < 1e-3 * max_w, "{}: {diff} of {max_w}", names[0][i]);
+        assert!(diff < 1e-9 * max_w, "{left_name}: {diff} of {max_w}");
         assert!((l.goal - r.goal).abs() < 1e-4 && (l.amplitude - r.amplitude).abs() < 1e-4);
         assert_eq!(r.phase_offset, PI);
     }
@@ -805,6 +809,25 @@ fn bad_demonstrations_give_typed_errors_that_say_where() {
         learn(&f, &times, &[], PeriodSpec::SinglePeriod, &opts).unwrap_err(),
         DemoError::NoChannels
     );
+    let twice = [
+        DemoChannel::new("z", &values),
+        DemoChannel::new("z", &values),
+    ];
+    assert!(matches!(
+        learn(&f, &times, &twice, PeriodSpec::SinglePeriod, &opts),
+        Err(DemoError::DuplicateChannel { .. })
+    ));
+    // Empty and one-sample records are errors, not panics.
+    for len in [0, 1] {
+        assert!(matches!(
+            run(&times[..len], &values[..len], PeriodSpec::SinglePeriod),
+            DemoError::TooFewSamples { needed: 50, .. }
+        ));
+        assert!(matches!(
+            estimate_period(&times[..len], &[&values[..len]]),
+            Err(DemoError::PeriodEstimationFailed { .. })
+        ));
+    }
     let bad_opts = LearnOptions {
         regularisation: -1.0,
         ..opts

@@ -1,31 +1,5 @@
 //! Transformation system τ·ż = α_z(β_z(g − y) − z) + r·f̂(φ), τ·ẏ = z, with
 //! τ = 1/ω, its exact discretisation, and the goal and amplitude filters.
-//!
-//! # Integration scheme
-//! Within a step ω is constant, so in phase units s = ω·t the system is the
-//! constant linear system d/ds (y, z) = A·(y, z) + (0, 1)·u(s) with
-//! A = [[0, 1], [−α_zβ_z, −α_z]] and input u = α_zβ_z·g + r·f̂(φ). It is
-//! integrated exactly for u linear over the step (first-order hold between
-//! the values at the step's start and end):
-//!
-//! x₁ = e^{Aσ}·x₀ + (M₀ − M₁)·b·u₀ + M₁·b·u₁,  σ = ω·dt,
-//! M₀ = ∫₀^σ e^{As} ds, M₁ = (1/σ)∫₀^σ e^{As}(σ − s) ds.
-//!
-//! The homogeneous part is exact for any σ (no stability limit, so a long
-//! skipped tick is still a correct step), only the forcing is interpolated,
-//! which costs one basis evaluation per step: the start value is the
-//! previous step's end value. The goal and amplitude filters are linear too
-//! and are stepped exactly (g₁ = g_t + (g₀ − g_t)·e^{−α_g σ}).
-//!
-//! e^{Aσ} is the closed form e^{−α_zσ/2}(C·I + S·(A + α_z/2·I)) with
-//! C = cosh(√d·σ), S = sinh(√d·σ)/√d, d = α_z²/4 − α_zβ_z (cos/sin when d < 0,
-//! a series near d·σ² = 0, which covers the default critical damping d = 0).
-//! M₀b and M₁b follow through A⁻¹; for σ·‖A‖∞ ≤ 0.5, where that form
-//! loses digits to cancellation, all three come from their Taylor series.
-//!
-//! # State and ω changes
-//! The stored state is (y, ẏ) and z = ẏ/ω is formed per step, so when ω
-//! changes y and ẏ are continuous and only ÿ jumps.
 
 use super::basis::{BasisActivation, VonMisesBasis};
 use super::canonical::{GaitOscillator, Leg, PhaseStep};
@@ -52,7 +26,7 @@ pub(crate) struct StepCoefficients {
     stiffness: f64,
 }
 
-/// Below this σ·‖A‖∞ the Taylor series is used (see module docs).
+/// Below this σ·‖A‖∞ the Taylor series is used (see [`RhythmicDmp`]).
 const TAYLOR_LIMIT: f64 = 0.5;
 /// Terms of the Taylor series: 0.5²⁰/20! < 1e-24.
 const TAYLOR_TERMS: usize = 20;
@@ -196,6 +170,32 @@ pub enum DmpError {
 /// Holds the weights w_i, the offset g and amplitude r with their targets,
 /// and the state (y, ẏ). Step it with the shared [`PhaseStep`] and the
 /// [`BasisActivation`] of its leg.
+///
+/// # Integration scheme
+/// Within a step ω is constant, so in phase units s = ω·t the system is the
+/// constant linear system d/ds (y, z) = A·(y, z) + (0, 1)·u(s) with
+/// A = [[0, 1], [−α_zβ_z, −α_z]] and input u = α_zβ_z·g + r·f̂(φ). It is
+/// integrated exactly for u linear over the step (first-order hold between
+/// the values at the step's start and end):
+///
+/// x₁ = e^{Aσ}·x₀ + (M₀ − M₁)·b·u₀ + M₁·b·u₁,  σ = ω·dt,
+/// M₀ = ∫₀^σ e^{As} ds, M₁ = (1/σ)∫₀^σ e^{As}(σ − s) ds.
+///
+/// The homogeneous part is exact for any σ (no stability limit, so a long
+/// skipped tick is still a correct step), only the forcing is interpolated,
+/// which costs one basis evaluation per step: the start value is the
+/// previous step's end value. The goal and amplitude filters are linear too
+/// and are stepped exactly (g₁ = g_t + (g₀ − g_t)·e^{−α_g σ}).
+///
+/// e^{Aσ} is the closed form e^{−α_zσ/2}(C·I + S·(A + α_z/2·I)) with
+/// C = cosh(√d·σ), S = sinh(√d·σ)/√d, d = α_z²/4 − α_zβ_z (cos/sin when d < 0,
+/// a series near d·σ² = 0, which covers the default critical damping d = 0).
+/// M₀b and M₁b follow through A⁻¹; for σ·‖A‖∞ ≤ 0.5, where that form
+/// loses digits to cancellation, all three come from their Taylor series.
+///
+/// # State and ω changes
+/// The stored state is (y, ẏ) and z = ẏ/ω is formed per step, so when ω
+/// changes y and ẏ are continuous and only ÿ jumps.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RhythmicDmp {
     weights: Vec<f64>,
@@ -486,11 +486,8 @@ mod tests {
                 // so compare with an absolute 1e-11 and a relative 1e-9.
                 let close = |x: f64, y: f64| (x - y).abs() <= 1e-11 + 1e-9 * y.abs();
                 for i in 0..2 {
-                    for j in 0..2 {
-                        assert!(
-                            close(c.transition[i][j], phi[i][j]),
-                            "Φ a={a} b={b} σ={sigma}"
-                        );
+                    for (got, want) in c.transition[i].iter().zip(&phi[i]) {
+                        assert!(close(*got, *want), "Φ a={a} b={b} σ={sigma}");
                     }
                     assert!(
                         close(c.input_start[i], s[i]),

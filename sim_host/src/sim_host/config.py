@@ -77,8 +77,26 @@ class Physics:
     #: MuJoCo contact solref (time constant s, damping ratio); the time constant must be at
     #: least twice the 1 ms timestep.
     solref: tuple[float, float] = bounded(0.0, lo_open=True, default=(0.004, 1.0))
+    #: Contact dimensionality: 3 = normal + sliding friction; 4 adds torsional friction (a
+    #: resisting moment about the contact normal, so a foot resting on one corner or edge can
+    #: still resist yaw); 6 adds rolling friction too. One of 1, 3, 4, 6.
+    condim: int = bounded(1, 6, default=3)
+    #: Torsional friction coefficient (m: moment = coefficient × normal force per contact);
+    #: used with condim 4 or 6. About the radius of a sole's contact patch.
+    torsional_friction: float = bounded(0.0, 1.0, unit="m", default=0.005)
+    #: Rolling friction coefficient (m); used with condim 6.
+    rolling_friction: float = bounded(0.0, 1.0, unit="m", default=0.0001)
+    #: Friction cone: "pyramidal" (MuJoCo's default) or "elliptic".
+    cone: Literal["pyramidal", "elliptic"] = "pyramidal"
+    #: Ratio of frictional to normal constraint impedance; above 1 makes friction harder (less
+    #: creep of a loaded contact). MuJoCo recommends it with the elliptic cone.
+    impratio: float = bounded(1.0, 100.0, default=1.0)
 
     def check(self) -> list[tuple[str, str]]:
+        if self.condim not in (1, 3, 4, 6):
+            return [
+                ("condim", f"{self.condim} is not a contact dimensionality; allowed 1, 3, 4, 6")
+            ]
         tc, ratio = self.solref
         if not 2 * TIMESTEP <= tc <= 0.1:
             return [

@@ -174,7 +174,7 @@ class Simulation:
         height = ini.height if ini.height is not None else ground - min(lowest)
         d.qpos[2] = height
         self.servo_damp(0.0)
-        mujoco.mj_forward(m, d)
+        mujoco.mj_forward(m, d)  # includes mj_step1's stages: the first advance() can follow
         on_ground = [abs(z + height - ground) < 1e-3 for z in lowest]
         self.touchdowns.reset(on_ground)
         self.seq = 0
@@ -188,11 +188,12 @@ class Simulation:
     def _make_gather(self) -> tuple[Callable[..., np.ndarray], np.ndarray, np.ndarray] | None:
         """One ``np.take`` that does all six copies of :meth:`fill`, or None.
 
-        MjData keeps qpos, qvel, sensordata and actuator_force in one buffer allocated for the
-        data's lifetime, so a flat view from qpos to the end of the last of them lets a single
-        gather with fixed indices fill the sample's contiguous block from ``q`` to
-        ``foot_force``: about a microsecond less per step than six slice copies. Built only if
-        the arrays are where that assumes (the slice copies are used otherwise).
+        MjData carves qpos (first), qvel, sensordata and actuator_force out of one buffer of
+        ``nbuffer`` bytes allocated for the data's lifetime, so a flat view from qpos to the
+        end of the last of them lets a single gather with fixed indices fill the sample's
+        contiguous block from ``q`` to ``foot_force``: about a microsecond less per step than
+        six slice copies. Built only if the arrays are where that assumes (inside the buffer,
+        8-byte aligned); the slice copies are used otherwise.
         """
         base = self.data.qpos.ctypes.data
         first = self._copies[0][0].ctypes.data
@@ -210,6 +211,8 @@ class Simulation:
         block = self._f[_F["q"] : _F["q"] + idx.size]
         if block.ctypes.data != first or _F["foot_force"] + 2 != _F["q"] + idx.size:
             return None
+        if end > self.data.nbuffer:
+            return None  # not all in MjData's main buffer: never read beyond it
         arena = np.ctypeslib.as_array((ctypes.c_double * (end // 8)).from_address(base))
         return arena.take, idx, block
 
@@ -301,15 +304,32 @@ class Simulation:
 
     # ---- stepping --------------------------------------------------------------------------
 
+    # A physics step is split the way MuJoCo allows (mj_step = mj_step1 + mj_step2, bit for
+    # bit): mj_step1 does the position and velocity stages (kinematics, collisions, constraint
+    # set-up, inertia), which do not depend on the command; mj_step2 the actuation, the
+    # constraint solve and the integration. The sim host runs mj_step1 for state k+1 right
+    # after publishing sample k+1, while the controller computes its answer, so about half of
+    # the physics overlaps the controller's tick instead of adding to it.
+
     def advance(self) -> None:
-        """One physics step (1 ms); call :meth:`fill` after it for the new sample."""
-        mujoco.mj_step(self.model, self.data)
+        """Finish the physics step from the prepared state with the servo now set (mj_step2).
+
+        Call :meth:`fill` after it for the new sample, then :meth:`prepare` for the next step.
+        """
+        mujoco.mj_step2(self.model, self.data)
         self.seq += 1
 
+    def prepare(self) -> None:
+        """The command-independent first half of the next step (mj_step1) for the current
+        state. Also call it after changing qpos or qvel directly."""
+        mujoco.mj_step1(self.model, self.data)
+
     def step(self) -> None:
-        """One physics step, then the sample for the new state."""
+        """One whole physics step (same result as mj_step), the new sample, and the next
+        step's first half."""
         self.advance()
         self.fill()
+        self.prepare()
 
 
 def install_stop_handlers() -> Callable[[], bool]:
@@ -462,15 +482,18 @@ class SimHost:
         return self.stop() or (self.max_steps is not None and self.n.steps >= self.max_steps)
 
     def _step(self) -> None:
-        sim = self.sim
-        t0 = self.clock()
+        sim, clock = self.sim, self.clock
+        t0 = clock()
         sim.advance()
-        t1 = self.clock()
+        t1 = clock()
         sim.fill()
         self._publish()
+        t2 = clock()
+        sim.prepare()
+        t3 = clock()
         self.n.steps += 1
-        self.n.t_physics += t1 - t0
-        self.n.t_host += self.clock() - t1
+        self.n.t_physics += (t1 - t0) + (t3 - t2)
+        self.n.t_host += t2 - t1
         if self.viewer is not None:
             self._view(t1)
 
@@ -544,56 +567,78 @@ class SimHost:
     def _lockstep_loop(self) -> None:
         """Step, publish, wait for the answer, apply: the hot path of the HIL benchmarks.
 
-        The usual case, the answer arriving while we spin, runs on local names only (each
-        attribute lookup saved is ~50 ns of a per-step budget of a few µs); anything else (a
-        stale or refused command, a late controller, a stop) goes through :meth:`_await`.
+        The usual case, the answer arriving while we spin, runs on local names and local
+        counters only (each attribute access saved is ~50 ns of a per-step budget of a few µs;
+        the sim host's own time is what remains of the wall time after physics and waiting);
+        anything else (a stale or refused command, a late controller, a stop) goes through
+        :meth:`_await`.
         """
         sim, n = self.sim, self.n
         clock, stop, timeout = self.clock, self.stop, self.timeout
-        advance, fill = sim.advance, sim.fill
+        advance, fill, prepare = sim.advance, sim.fill, sim.prepare
         check, apply = sim.check_command, sim.apply_command
         publish, receive = self.link.publish, self.link.receive_into
         sample_addr, cmd_addr, cmd = sim.sample_addr, sim.command_addr, sim.command
         viewer = self.viewer
-        max_steps = -1 if self.max_steps is None else self.max_steps
         ok = Accepted.OK
-        while n.steps != max_steps and not stop():
-            t0 = clock()
-            advance()
-            t1 = clock()
-            fill()
-            publish(sample_addr)
-            n.steps += 1
-            seq = sim.seq
-            if viewer is not None:
-                self._view(t1)
-            t2 = clock()
-            n.t_physics += t1 - t0
-            n.t_host += t2 - t1
-            spin_end = t2 + SPIN
-            while True:
-                if receive(cmd_addr):
-                    if cmd.seq == seq:
-                        why = check()
-                        if why is None:
-                            r = ok
-                        else:
-                            self._reject(why)
-                            r = Accepted.REJECTED
+        left = -1 if self.max_steps is None else self.max_steps - n.steps
+        steps = stale = 0
+        t_physics = t_wait = 0.0
+        t_start = clock()
+        try:
+            while left != 0 and not stop():
+                left -= 1
+                t0 = clock()
+                advance()
+                t1 = clock()
+                fill()
+                publish(sample_addr)
+                t2 = clock()
+                prepare()  # overlaps the controller's tick
+                t3 = clock()
+                steps += 1
+                seq = sim.seq
+                if viewer is not None:
+                    self._view(t1)
+                t_physics += (t1 - t0) + (t3 - t2)
+                spin_end = t3 + SPIN
+                while True:
+                    if receive(cmd_addr):
+                        if cmd.seq == seq:
+                            why = check()
+                            if why is None:
+                                r = ok
+                            else:
+                                self._reject(why)
+                                r = Accepted.REJECTED
+                            break
+                        stale += 1
+                    elif clock() >= spin_end:
+                        r = self._await(seq, t2 + timeout, spin=0.0)
                         break
-                    n.stale += 1
-                elif clock() >= spin_end:
-                    r = self._await(seq, t2 + timeout, spin=0.0)
-                    break
-            t3 = clock()
-            n.t_wait += t3 - t2
-            if r == ok:
-                apply(seq)
-                n.t_host += clock() - t3
-            elif r is None:
-                if stop():
-                    return
-                self._hold_lockstep(t2)
+                t_wait += clock() - t3
+                if r == ok:
+                    apply(seq)
+                elif r is None:
+                    if stop():
+                        return
+                    self._flush(steps, stale, t_physics, t_wait, clock() - t_start)
+                    steps = stale = 0
+                    t_physics = t_wait = 0.0
+                    self._hold_lockstep(t2)
+                    left = -1 if self.max_steps is None else self.max_steps - n.steps
+                    t_start = clock()
+        finally:
+            self._flush(steps, stale, t_physics, t_wait, clock() - t_start)
+
+    def _flush(self, steps: int, stale: int, t_physics: float, t_wait: float, wall: float) -> None:
+        """Add a stretch of the fast loop's local counters to the run's."""
+        n = self.n
+        n.steps += steps
+        n.stale += stale
+        n.t_physics += t_physics
+        n.t_wait += t_wait
+        n.t_host += wall - t_physics - t_wait
 
     def _hold_lockstep(self, since: float) -> None:
         """Damping hold at realtime pace until a command answers the latest sample."""

@@ -1,0 +1,345 @@
+//! The walking pattern of the controller: the six DMPs on their shared oscillator, driven by
+//! task variables through the gait's mapping, with the start and stop ramps.
+//!
+//! - **Start**: the amplitude ramp λ rises from 0 (the DMPs at rest at their offsets, which is
+//!   the standing pose) to 1 over `start_steps` steps, so the first step is gentle.
+//! - **Walk**: every tick the mapped g and r become the DMPs' filtered targets; ω follows its
+//!   target through a first-order filter, so a speed change never makes the feet jump.
+//! - **Stop**: λ falls to 0 over `stop_steps` steps; when the feet have settled at their
+//!   offsets the walk ends in double support.
+//!
+//! Pure and allocation-free per tick; the phase offset of π between the legs is structural
+//! (one oscillator).
+
+use crate::dmp::{Axis, BipedPrimitives, Leg, ModulationError, StepError};
+use crate::gait::model::{apply_targets, GaitModel, GaitModelError};
+use crate::gait::task::{TaskMapping, TaskRequest};
+
+/// Where the walk is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WalkPhase {
+    /// At rest at the offsets (standing).
+    Stopped,
+    /// λ rising.
+    Starting,
+    /// λ = 1.
+    Walking,
+    /// λ falling, or settling at the offsets.
+    Stopping,
+}
+
+/// The ramps and filters of the walk.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WalkTiming {
+    /// Steps over which the amplitudes ramp up.
+    pub start_steps: f64,
+    /// Steps over which they ramp down.
+    pub stop_steps: f64,
+    /// Time constant of the ω filter (s).
+    pub omega_time_constant: f64,
+}
+
+/// One tick's foot targets in the hip frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FeetTargets {
+    /// Positions `[left, right]` (m).
+    pub position: [[f64; 3]; 2],
+    /// Velocities (m/s).
+    pub velocity: [[f64; 3]; 2],
+}
+
+/// Settled: every coordinate within this of its offset (m) and slower than 1 mm/s.
+const SETTLED: f64 = 5e-4;
+
+const AXES: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
+
+/// The walking pattern generator.
+#[derive(Debug, Clone)]
+pub struct Walker {
+    prims: BipedPrimitives,
+    mapping: TaskMapping,
+    timing: WalkTiming,
+    target: TaskRequest,
+    lambda: f64,
+    lambda_target: f64,
+    omega: f64,
+    phase: WalkPhase,
+}
+
+impl Walker {
+    /// A walker for `model`, at rest in the standing pose of `initial`.
+    pub fn new(
+        model: &GaitModel,
+        timing: WalkTiming,
+        initial: TaskRequest,
+        x_offset: f64,
+    ) -> Result<Self, GaitModelError> {
+        let mut mapping = *model.mapping();
+        mapping.x_offset = x_offset;
+        let prims = model.primitives()?;
+        let omega = mapping.parameters(&initial, 0.0).omega;
+        let mut w = Self {
+            prims,
+            mapping,
+            timing,
+            target: initial,
+            lambda: 0.0,
+            lambda_target: 0.0,
+            omega,
+            phase: WalkPhase::Stopped,
+        };
+        w.rest()?;
+        Ok(w)
+    }
+
+    /// Puts the DMPs at rest at the λ = 0 offsets of the target, phase 0.
+    fn rest(&mut self) -> Result<(), ModulationError> {
+        let p = self.mapping.parameters(&self.target, 0.0);
+        self.omega = p.omega;
+        self.prims.oscillator_mut().set_omega(p.omega)?;
+        self.prims.oscillator_mut().set_phase(0.0)?;
+        for leg in Leg::BOTH {
+            for (k, axis) in AXES.iter().enumerate() {
+                let d = self.prims.dmp_mut(leg, *axis);
+                d.set_goal_immediately(p.g[leg.index()][k])?;
+                d.set_amplitude_immediately(0.0)?;
+                d.reset_state(p.g[leg.index()][k], 0.0)?;
+            }
+        }
+        self.lambda = 0.0;
+        self.lambda_target = 0.0;
+        self.phase = WalkPhase::Stopped;
+        Ok(())
+    }
+
+    /// Where the walk is.
+    pub fn phase(&self) -> WalkPhase {
+        self.phase
+    }
+
+    /// The amplitude ramp λ.
+    pub fn lambda(&self) -> f64 {
+        self.lambda
+    }
+
+    /// The target task variables.
+    pub fn target(&self) -> &TaskRequest {
+        &self.target
+    }
+
+    /// The mapping in use.
+    pub fn mapping(&self) -> &TaskMapping {
+        &self.mapping
+    }
+
+    /// The oscillator's phase φ (left leg) and ω.
+    pub fn phase_and_omega(&self) -> (f64, f64) {
+        let o = self.prims.oscillator();
+        (o.phase(), o.omega())
+    }
+
+    /// The six DMPs' current g and r, `[leg][axis]`.
+    pub fn parameters_now(&self) -> ([[f64; 3]; 2], [[f64; 3]; 2]) {
+        let mut g = [[0.0; 3]; 2];
+        let mut r = [[0.0; 3]; 2];
+        for leg in Leg::BOTH {
+            for (k, axis) in AXES.iter().enumerate() {
+                let d = self.prims.dmp(leg, *axis);
+                g[leg.index()][k] = d.goal();
+                r[leg.index()][k] = d.amplitude();
+            }
+        }
+        (g, r)
+    }
+
+    /// The standing pose of the target (λ = 0), `[left, right]`.
+    pub fn standing_feet(&self) -> [[f64; 3]; 2] {
+        self.mapping.standing_feet(&self.target)
+    }
+
+    /// The feet now.
+    pub fn feet(&self) -> FeetTargets {
+        let mut f = FeetTargets::default();
+        for leg in Leg::BOTH {
+            for (k, axis) in AXES.iter().enumerate() {
+                let o = self.prims.dmp(leg, *axis).output();
+                f.position[leg.index()][k] = o.y;
+                f.velocity[leg.index()][k] = o.y_dot;
+            }
+        }
+        f
+    }
+
+    /// Starts walking (from rest, or resumes while stopping).
+    pub fn start(&mut self) -> Result<(), ModulationError> {
+        if self.phase == WalkPhase::Stopped {
+            self.rest()?;
+        }
+        self.lambda_target = 1.0;
+        self.phase = WalkPhase::Starting;
+        Ok(())
+    }
+
+    /// Ramps the walk down to standing.
+    pub fn stop(&mut self) {
+        if self.phase != WalkPhase::Stopped {
+            self.lambda_target = 0.0;
+            self.phase = WalkPhase::Stopping;
+        }
+    }
+
+    /// New target task variables (checked by the caller); applied through the filters.
+    pub fn set_target(&mut self, target: TaskRequest) {
+        self.target = target;
+    }
+
+    /// One tick of `dt` seconds. Allocation-free.
+    pub fn tick(&mut self, dt: f64) -> Result<FeetTargets, StepError> {
+        if self.phase == WalkPhase::Stopped {
+            return Ok(self.feet());
+        }
+        let step_period = self.target.step_period();
+        let steps = if self.lambda_target > self.lambda {
+            self.timing.start_steps
+        } else {
+            self.timing.stop_steps
+        };
+        let rate = 1.0 / (steps.max(1e-3) * step_period);
+        let dl = (self.lambda_target - self.lambda).clamp(-rate * dt, rate * dt);
+        self.lambda += dl;
+        let p = self.mapping.parameters(&self.target, self.lambda);
+        let a = (dt / self.timing.omega_time_constant.max(dt)).min(1.0);
+        self.omega += a * (p.omega - self.omega);
+        let mut filtered = p;
+        filtered.omega = self.omega;
+        // Values from the mapping are finite for any checked target; a refusal keeps the
+        // previous parameters.
+        let _ = apply_targets(&mut self.prims, &filtered);
+        let out = self.prims.tick(dt)?;
+        let mut f = FeetTargets::default();
+        for leg in 0..2 {
+            for k in 0..3 {
+                f.position[leg][k] = out.feet[leg][k].y;
+                f.velocity[leg][k] = out.feet[leg][k].y_dot;
+            }
+        }
+        match self.phase {
+            WalkPhase::Starting if self.lambda >= 1.0 => self.phase = WalkPhase::Walking,
+            WalkPhase::Stopping if self.lambda <= 0.0 => {
+                let settled = (0..2).all(|leg| {
+                    (0..3).all(|k| {
+                        (f.position[leg][k] - p.g[leg][k]).abs() < SETTLED
+                            && f.velocity[leg][k].abs() < 1e-3
+                    })
+                });
+                if settled {
+                    self.phase = WalkPhase::Stopped;
+                }
+            }
+            _ => {}
+        }
+        Ok(f)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dmp::{DmpParams, PeriodSpec, Provenance};
+    use crate::gait::model::learn_gait;
+    use crate::gait::pattern::{GaitParameters, ReferencePattern};
+
+    fn walker() -> Walker {
+        let pattern = ReferencePattern::new(GaitParameters::PROTOTYPE).unwrap();
+        let demo = pattern.sample(1000.0, 1).unwrap();
+        let learned = learn_gait(
+            &demo,
+            &DmpParams::default(),
+            PeriodSpec::SinglePeriod,
+            Provenance::default(),
+        )
+        .unwrap();
+        let model = GaitModel::new(learned, 0.0).unwrap();
+        let timing = WalkTiming {
+            start_steps: 3.0,
+            stop_steps: 2.0,
+            omega_time_constant: 0.3,
+        };
+        Walker::new(&model, timing, TaskRequest::of(model.base()), 0.0).unwrap()
+    }
+
+    #[test]
+    fn start_walk_stop_is_continuous_and_ends_standing() {
+        let mut w = walker();
+        let stand = w.standing_feet();
+        let dt = 1e-3;
+        let mut last = w.feet().position;
+        assert_eq!(last, stand);
+        w.start().unwrap();
+        let mut t: f64 = 0.0;
+        let mut walked = false;
+        while t < 20.0 {
+            if (t - 8.0).abs() < 0.5 * dt {
+                w.stop();
+            }
+            let f = w.tick(dt).unwrap();
+            for leg in 0..2 {
+                for k in 0..3 {
+                    assert!(
+                        (f.position[leg][k] - last[leg][k]).abs() < 2e-3,
+                        "jump at {t}"
+                    );
+                    // The stance sole never goes below the ground.
+                    if k == 2 {
+                        assert!(
+                            f.position[leg][2] > stand[leg][2] - 2e-3,
+                            "{t}: {:?}",
+                            f.position
+                        );
+                    }
+                }
+            }
+            walked |= w.phase() == WalkPhase::Walking;
+            last = f.position;
+            t += dt;
+            if w.phase() == WalkPhase::Stopped {
+                break;
+            }
+        }
+        assert!(walked, "never reached full amplitude");
+        assert_eq!(w.phase(), WalkPhase::Stopped, "did not settle by {t} s");
+        for leg in 0..2 {
+            for k in 0..3 {
+                assert!((last[leg][k] - stand[leg][k]).abs() < 1e-3);
+            }
+        }
+    }
+
+    #[test]
+    fn speed_change_keeps_velocity_continuous() {
+        let mut w = walker();
+        w.start().unwrap();
+        let dt = 1e-3;
+        for _ in 0..6000 {
+            w.tick(dt).unwrap();
+        }
+        let mut t = *w.target();
+        t.speed *= 1.3;
+        w.set_target(t);
+        let mut prev = w.feet().velocity;
+        for _ in 0..3000 {
+            let f = w.tick(dt).unwrap();
+            for leg in 0..2 {
+                for k in 0..3 {
+                    // Acceleration bounded: no velocity step (a step would be ~0.1 m/s in one tick).
+                    assert!((f.velocity[leg][k] - prev[leg][k]).abs() < 0.03, "{k}");
+                }
+            }
+            prev = f.velocity;
+        }
+        let (_, omega) = w.phase_and_omega();
+        let want = w.mapping().parameters(&t, 1.0).omega;
+        assert!((omega - want).abs() < 1e-3 * want, "{omega} vs {want}");
+    }
+}
