@@ -15,3 +15,4 @@ pub mod gait;
 pub mod telemetry;
 pub mod walk;
 pub mod tools;
+pub mod generalize;

@@ -137,6 +137,18 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Reproduce the paper's Fig. 3: generalisation over step length x speed.
+    Generalize {
+        /// Experiment config.
+        #[arg(long, default_value = "configs/generalize.toml")]
+        config: PathBuf,
+        /// Output directory (errors.csv, fig3.png, summary.md).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also walk every grid point in lockstep HIL and measure the simulated feet.
+        #[arg(long)]
+        sim: bool,
+    },
     /// Start walking (a running controller).
     Start {
         #[command(flatten)]
@@ -500,6 +512,7 @@ fn main() -> ExitCode {
                 Err(e) => fail(&e.to_string()),
             }
         }
+        Cmd::Generalize { config, out, sim } => generalize(&config, &out, sim),
         Cmd::Start { ipc } => operator(&ipc, ipc_schema::gait_request_kind::START, None),
         Cmd::Stop { ipc } => operator(&ipc, ipc_schema::gait_request_kind::STOP, None),
         Cmd::Set { task, ipc } => match task.overrides() {
@@ -634,4 +647,115 @@ fn status(ipc: &IpcArgs) -> ExitCode {
         }
         Err(e) => fail(&e.to_string()),
     }
+}
+
+fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> ExitCode {
+    use dmpwalk::generalize::{summary, write_errors, Experiment, GeneralizeConfig};
+    let started = std::time::Instant::now();
+    let cfg = match GeneralizeConfig::load(config) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let controller = if sim {
+        match Config::load(&cfg.sim_controller) {
+            Ok(c) => Some(c),
+            Err(e) => return usage(&e.to_string()),
+        }
+    } else {
+        None
+    };
+    if let Err(e) = std::fs::create_dir_all(out) {
+        return fail(&format!("cannot create {}: {e}", out.display()));
+    }
+    let x = match Experiment::new(cfg.clone()) {
+        Ok(x) => x,
+        Err(e) => return fail(&e.to_string()),
+    };
+    let grid: Vec<(f64, f64)> = cfg
+        .step_lengths
+        .iter()
+        .flat_map(|&s| cfg.speeds.iter().map(move |&v| (s, v)))
+        .collect();
+    let bar = indicatif::ProgressBar::new(grid.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>28} [{bar:30}] {pos}/{len} ({elapsed})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut points = Vec::with_capacity(grid.len());
+    for (i, &(s, v)) in grid.iter().enumerate() {
+        bar.set_message(format!("step {s} m, speed {v} m/s"));
+        let mut p = match x.kinematic(s, v) {
+            Ok(p) => p,
+            Err(e) => {
+                bar.abandon();
+                return fail(&e.to_string());
+            }
+        };
+        if let Some(ctl) = &controller {
+            let dir = out.join("sim").join(format!("s{s}_v{v}"));
+            let prefix = format!("gen-{}-{i}", std::process::id());
+            if let Err(e) = x.simulate(ctl, &mut p, &dir, &prefix) {
+                bar.abandon();
+                return fail(&e.to_string());
+            }
+        }
+        points.push(p);
+        bar.inc(1);
+    }
+    bar.finish_with_message("done");
+    let errors = out.join("errors.csv");
+    if let Err(e) = write_errors(&errors, &points) {
+        return fail(&e.to_string());
+    }
+    let text = summary(&cfg, &points, sim);
+    if let Err(e) = std::fs::write(out.join("summary.md"), &text) {
+        return fail(&format!("cannot write summary.md: {e}"));
+    }
+    let mut figures = vec![(
+        "kin_rmse_mean",
+        "fig3.png",
+        "Kinematic generalisation error (DMP vs reference pattern)",
+    )];
+    if sim {
+        figures.push((
+            "sim_rmse_mean",
+            "fig3_sim.png",
+            "Simulated robot: measured feet vs reference pattern",
+        ));
+    }
+    for (column, name, title) in figures {
+        let png = out.join(name);
+        let scale = cfg.figure_scale.to_string();
+        let bs = cfg.base.step_length.to_string();
+        let bv = cfg.base.speed.to_string();
+        let args: Vec<&std::ffi::OsStr> = vec![
+            "fig3".as_ref(),
+            "--errors".as_ref(),
+            errors.as_os_str(),
+            "--out".as_ref(),
+            png.as_os_str(),
+            "--column".as_ref(),
+            column.as_ref(),
+            "--scale".as_ref(),
+            scale.as_ref(),
+            "--base-step".as_ref(),
+            bs.as_ref(),
+            "--base-speed".as_ref(),
+            bv.as_ref(),
+            "--title".as_ref(),
+            title.as_ref(),
+        ];
+        if let Err(e) = dmpwalk::tools::draw(&args, &png) {
+            return fail(&e.to_string());
+        }
+    }
+    println!("{text}");
+    println!(
+        "wrote {}, {}, {} in {:.1} s",
+        errors.display(),
+        out.join("fig3.png").display(),
+        out.join("summary.md").display(),
+        started.elapsed().as_secs_f64()
+    );
+    ExitCode::SUCCESS
 }

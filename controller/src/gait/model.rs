@@ -219,7 +219,7 @@ fn rollout_primitives(
     dt: f64,
     change: Option<(f64, DmpParameters)>,
 ) -> Result<Demonstration, GaitModelError> {
-    let n = ((period * periods as f64) / dt).round() as usize;
+    let n = ((period * periods as f64) / dt - 1e-9).ceil() as usize;
     let mut time = Vec::with_capacity(n + 1);
     let mut feet = Vec::with_capacity(n + 1);
     let current = |prims: &BipedPrimitives| {

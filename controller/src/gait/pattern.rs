@@ -204,7 +204,7 @@ impl GaitParameter {
             GaitParameter::StepWidth => (0.0, 0.6),
             GaitParameter::HipHeight => (0.2, 2.0),
             GaitParameter::Clearance => (0.0, 0.2),
-            GaitParameter::StepPeriod => (0.2, 2.0),
+            GaitParameter::StepPeriod => (0.2, 3.0),
             GaitParameter::ForwardSpeed => (0.01, 3.0),
             GaitParameter::DoubleSupportFraction => (0.0, 0.5),
             GaitParameter::ComHeight => (0.2, 2.0),

@@ -1,0 +1,752 @@
+//! The paper's first experiment (Section III.A, Fig. 3): learn the six DMPs from one
+//! demonstration (the base gait), generalise to other step lengths and forward speeds by
+//! changing task variables only, and measure the RMSE between the original movement for that
+//! step length and speed (the reference pattern's) and the generalised one.
+//!
+//! # The metric
+//! Per foot, the root-mean-square of the 3-D distance between the two foot positions over one
+//! steady period, with both movements aligned at the same phase origin (the left foot's
+//! lift-off, DMP phase 0): both are resampled at the same phase points φ = 2πk/M,
+//! k = 0…M−1, by linear interpolation. The figure is the mean of both feet.
+//!
+//! A kinematic comparison needs no simulator: the DMP rollout on its limit cycle against the
+//! reference pattern. With `--sim` each grid point is also walked in lockstep HIL and the feet
+//! measured by forward kinematics of the simulated joints are compared the same way over one
+//! steady period (aligned on the controller's phase).
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::config::Config;
+use crate::gait::demo_csv::Demonstration;
+use crate::gait::model::{learn_gait, GaitModel, GaitModelError};
+use crate::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
+use crate::gait::task::TaskRequest;
+use crate::robot::RobotModel;
+
+/// Why the experiment failed.
+#[derive(Debug, thiserror::Error)]
+pub enum GeneralizeError {
+    /// The experiment's config is bad.
+    #[error("{file}: {message}")]
+    Config {
+        /// The file.
+        file: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// A grid point's gait is invalid.
+    #[error("grid point step length {step_length} m, speed {speed} m/s: {source}")]
+    Point {
+        /// Step length.
+        step_length: f64,
+        /// Speed.
+        speed: f64,
+        /// Why.
+        source: GaitParameterError,
+    },
+    /// Learning or rolling out failed.
+    #[error(transparent)]
+    Model(#[from] GaitModelError),
+    /// The base gait is invalid.
+    #[error("base gait: {0}")]
+    Base(GaitParameterError),
+    /// Writing failed.
+    #[error("cannot write {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A simulated run failed.
+    #[error("simulated run at step length {step_length} m, speed {speed} m/s: {message}")]
+    Sim {
+        /// Step length.
+        step_length: f64,
+        /// Speed.
+        speed: f64,
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// `configs/generalize.toml`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeneralizeConfig {
+    /// Robot model (relative to the config file).
+    pub robot: PathBuf,
+    /// The base gait: the single demonstration.
+    pub base: BaseGait,
+    /// Step lengths of the grid (m).
+    pub step_lengths: Vec<f64>,
+    /// Forward speeds of the grid (m/s).
+    pub speeds: Vec<f64>,
+    /// Phase samples per period for the metric.
+    pub metric_samples: usize,
+    /// Radius scale of the figure's circles (radius = RMSE × scale).
+    pub figure_scale: f64,
+    /// `--sim`: the controller config to walk with (relative to this file).
+    pub sim_controller: PathBuf,
+    /// `--sim`: seconds of walking per grid point after the start ramp.
+    pub sim_walk_seconds: f64,
+}
+
+/// `[base]`
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseGait {
+    /// Step length (m).
+    pub step_length: f64,
+    /// Forward speed (m/s).
+    pub speed: f64,
+    /// Clearance (m).
+    pub clearance: f64,
+    /// Hip height (m).
+    pub hip_height: f64,
+    /// Step width (m).
+    pub step_width: f64,
+    /// Double-support fraction.
+    pub double_support: f64,
+}
+
+impl GeneralizeConfig {
+    /// Reads and checks the experiment's config; paths are resolved against its directory.
+    pub fn load(file: &Path) -> Result<Self, GeneralizeError> {
+        let err = |message: String| GeneralizeError::Config {
+            file: file.to_path_buf(),
+            message,
+        };
+        let text = std::fs::read_to_string(file).map_err(|e| err(format!("cannot read: {e}")))?;
+        let mut c: GeneralizeConfig =
+            toml::from_str(&text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
+        let base = file.parent().unwrap_or(Path::new("."));
+        c.robot = base.join(&c.robot);
+        c.sim_controller = base.join(&c.sim_controller);
+        for (name, list) in [("step_lengths", &c.step_lengths), ("speeds", &c.speeds)] {
+            if list.is_empty() || list.len() > 50 {
+                return Err(err(format!("`{name}` must hold 1 to 50 values")));
+            }
+            if let Some(v) = list.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+                return Err(err(format!(
+                    "`{name}` holds {v}; allowed: positive numbers"
+                )));
+            }
+        }
+        if !(16..=100_000).contains(&c.metric_samples) {
+            return Err(err(format!(
+                "`metric_samples` = {} is out of range (allowed: 16 to 100000)",
+                c.metric_samples
+            )));
+        }
+        if !(c.figure_scale.is_finite() && c.figure_scale > 0.0) {
+            return Err(err(format!(
+                "`figure_scale` = {} must be > 0",
+                c.figure_scale
+            )));
+        }
+        if !(c.sim_walk_seconds.is_finite() && (2.0..=600.0).contains(&c.sim_walk_seconds)) {
+            return Err(err(format!(
+                "`sim_walk_seconds` = {} is out of range (allowed: 2 to 600)",
+                c.sim_walk_seconds
+            )));
+        }
+        Ok(c)
+    }
+}
+
+/// Linear interpolation of a periodic trajectory at time `t` (wrapped into one period that
+/// starts at `origin`).
+fn sample_at(d: &Demonstration, origin: f64, period: f64, t: f64) -> ([f64; 3], [f64; 3]) {
+    let time = d.time();
+    let feet = d.feet();
+    let tt = origin + (t - origin).rem_euclid(period);
+    let i = match time.binary_search_by(|x| x.total_cmp(&tt)) {
+        Ok(i) => i,
+        Err(i) => i.max(1) - 1,
+    }
+    .min(time.len() - 2);
+    let (t0, t1) = (time[i], time[i + 1]);
+    let a = if t1 > t0 {
+        ((tt - t0) / (t1 - t0)).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let lerp = |p: [f64; 3], q: [f64; 3]| core::array::from_fn(|k| p[k] + a * (q[k] - p[k]));
+    (
+        lerp(feet[i].left, feet[i + 1].left),
+        lerp(feet[i].right, feet[i + 1].right),
+    )
+}
+
+/// The metric: per-foot RMSE of the 3-D position over one period, `a` from `a_origin` and `b`
+/// from `b_origin` (the times of the same phase origin), at `samples` phase points.
+pub fn period_rmse(
+    a: &Demonstration,
+    a_origin: f64,
+    b: &Demonstration,
+    b_origin: f64,
+    period: f64,
+    samples: usize,
+) -> [f64; 2] {
+    let mut sum = [0.0; 2];
+    for k in 0..samples {
+        let dt = period * k as f64 / samples as f64;
+        let (al, ar) = sample_at(a, a_origin, period, a_origin + dt);
+        let (bl, br) = sample_at(b, b_origin, period, b_origin + dt);
+        for (s, (p, q)) in sum.iter_mut().zip([(al, bl), (ar, br)]) {
+            *s += (0..3).map(|k| (p[k] - q[k]).powi(2)).sum::<f64>();
+        }
+    }
+    sum.map(|s| (s / samples as f64).sqrt())
+}
+
+/// One grid point's result.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct GridPoint {
+    /// Step length (m).
+    pub step_length: f64,
+    /// Speed (m/s).
+    pub speed: f64,
+    /// Step period s/v (s).
+    pub step_period: f64,
+    /// Kinematic RMSE, left foot (m).
+    pub kin_rmse_left: f64,
+    /// Kinematic RMSE, right foot (m).
+    pub kin_rmse_right: f64,
+    /// Mean of both (m).
+    pub kin_rmse_mean: f64,
+    /// Simulated robot: RMSE, left foot (m), NaN when not simulated or fallen.
+    pub sim_rmse_left: f64,
+    /// Simulated robot: RMSE, right foot (m).
+    pub sim_rmse_right: f64,
+    /// Mean of both (m).
+    pub sim_rmse_mean: f64,
+    /// Whether the simulated robot fell (None: not simulated).
+    pub sim_fell: Option<bool>,
+    /// Mean forward speed of the simulated robot while walking (m/s).
+    pub sim_speed: f64,
+}
+
+/// The learned base gait and the reference patterns for the grid.
+pub struct Experiment {
+    /// The config.
+    pub config: GeneralizeConfig,
+    /// The robot.
+    pub robot: RobotModel,
+    /// The base demonstration's gait, learned once.
+    pub model: GaitModel,
+}
+
+impl Experiment {
+    /// Learns the base gait from its single demonstration.
+    pub fn new(config: GeneralizeConfig) -> Result<Self, GeneralizeError> {
+        let robot = RobotModel::load(&config.robot).map_err(|e| GeneralizeError::Config {
+            file: config.robot.clone(),
+            message: e.to_string(),
+        })?;
+        let pattern = ReferencePattern::new(self::reference(&config, &robot, None)?)
+            .map_err(GeneralizeError::Base)?;
+        let demo = pattern.sample(1000.0, 1).expect("valid pattern samples");
+        let learned = learn_gait(
+            &demo,
+            &crate::dmp::DmpParams::default(),
+            crate::dmp::PeriodSpec::SinglePeriod,
+            crate::dmp::Provenance {
+                source: "reference pattern, base gait of the generalisation experiment".into(),
+                created: "dmpwalk generalize".into(),
+            },
+        )?;
+        let com = robot.com_height_above_hip(config.base.hip_height);
+        let model = GaitModel::new(learned, com)?;
+        Ok(Self {
+            config,
+            robot,
+            model,
+        })
+    }
+
+    /// The request of a grid point: the base gait with step length and speed changed.
+    pub fn request(&self, step_length: f64, speed: f64) -> TaskRequest {
+        let b = &self.config.base;
+        TaskRequest {
+            step_length,
+            speed,
+            clearance: b.clearance,
+            hip_height: b.hip_height,
+            step_width: b.step_width,
+        }
+    }
+
+    /// The reference pattern (the original movement) of a grid point.
+    pub fn original(
+        &self,
+        step_length: f64,
+        speed: f64,
+    ) -> Result<ReferencePattern, GeneralizeError> {
+        let p = reference(&self.config, &self.robot, Some((step_length, speed)))?;
+        ReferencePattern::new(p).map_err(|source| GeneralizeError::Point {
+            step_length,
+            speed,
+            source,
+        })
+    }
+
+    /// The kinematic comparison at one grid point.
+    pub fn kinematic(&self, step_length: f64, speed: f64) -> Result<GridPoint, GeneralizeError> {
+        let original = self.original(step_length, speed)?;
+        let period = original.cycle_period();
+        let reference = original
+            .sample(1000.0, 1)
+            .expect("a valid pattern samples at 1 kHz");
+        // Two cycles on the limit cycle from phase 0; the second is the steady one.
+        let roll = self
+            .model
+            .rollout(&self.request(step_length, speed), 2, 1e-3)?;
+        let e = period_rmse(
+            &reference,
+            0.0,
+            &roll,
+            period,
+            period,
+            self.config.metric_samples,
+        );
+        Ok(GridPoint {
+            step_length,
+            speed,
+            step_period: step_length / speed,
+            kin_rmse_left: e[0],
+            kin_rmse_right: e[1],
+            kin_rmse_mean: 0.5 * (e[0] + e[1]),
+            sim_rmse_left: f64::NAN,
+            sim_rmse_right: f64::NAN,
+            sim_rmse_mean: f64::NAN,
+            sim_fell: None,
+            sim_speed: f64::NAN,
+        })
+    }
+}
+
+fn reference(
+    c: &GeneralizeConfig,
+    robot: &RobotModel,
+    point: Option<(f64, f64)>,
+) -> Result<GaitParameters, GeneralizeError> {
+    let b = &c.base;
+    let (s, v) = point.unwrap_or((b.step_length, b.speed));
+    GaitParameters::from_speed(
+        s,
+        v,
+        b.step_width,
+        b.hip_height,
+        b.clearance,
+        b.double_support,
+        b.hip_height + robot.com_height_above_hip(b.hip_height),
+    )
+    .map_err(|source| match point {
+        Some((step_length, speed)) => GeneralizeError::Point {
+            step_length,
+            speed,
+            source,
+        },
+        None => GeneralizeError::Base(source),
+    })
+}
+
+/// Reads named columns of a CSV written by the telemetry writer.
+fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
+    let idx: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            header
+                .iter()
+                .position(|h| h == n)
+                .ok_or_else(|| format!("{}: no column {n}", path.display()))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut cols = vec![Vec::new(); names.len()];
+    for (ln, line) in lines.enumerate() {
+        let fields: Vec<&str> = line.split(',').collect();
+        for (c, &i) in idx.iter().enumerate() {
+            let v = fields
+                .get(i)
+                .and_then(|f| f.parse::<f64>().ok())
+                .ok_or_else(|| format!("{}: line {}: bad {}", path.display(), ln + 2, names[c]))?;
+            cols[c].push(v);
+        }
+    }
+    Ok(cols)
+}
+
+impl Experiment {
+    /// Walks one grid point in lockstep HIL with `controller` and measures the feet.
+    pub fn simulate(
+        &self,
+        controller: &Config,
+        point: &mut GridPoint,
+        dir: &Path,
+        prefix: &str,
+    ) -> Result<(), GeneralizeError> {
+        let (s, v) = (point.step_length, point.speed);
+        let sim_err = |message: String| GeneralizeError::Sim {
+            step_length: s,
+            speed: v,
+            message,
+        };
+        let cfg = sim_config(controller, s, v);
+        let ramp = cfg.gait.start_steps * s / v;
+        let start_at = cfg.script[0].at;
+        let duration = start_at + ramp + self.config.sim_walk_seconds;
+        let opts = crate::hil::HilOptions {
+            duration,
+            pacing: crate::config::Pacing::Lockstep,
+            service_prefix: Some(prefix.to_string()),
+            out: Some(dir.to_path_buf()),
+            sim_args: Vec::new(),
+        };
+        crate::hil::run_hil(&cfg, &opts).map_err(|e| sim_err(e.to_string()))?;
+        let cols = read_columns(
+            &dir.join("telemetry.csv"),
+            &["t", "state", "phase", "pelvis_x", "pelvis_z", "tilt"],
+        )
+        .map_err(sim_err)?;
+        let [t, state, phase, px, pz, tilt] =
+            [&cols[0], &cols[1], &cols[2], &cols[3], &cols[4], &cols[5]];
+        let hip = cfg.stance.hip_height;
+        let fell = pz
+            .iter()
+            .zip(tilt)
+            .any(|(&z, &a)| z < 0.7 * hip || a > 30f64.to_radians());
+        point.sim_fell = Some(fell);
+        let walk_start = state.iter().position(|&x| x >= 3.0).unwrap_or(0);
+        let end = t.len() - 1;
+        point.sim_speed = (px[end] - px[walk_start]) / (t[end] - t[walk_start]).max(1e-9);
+        if fell {
+            return Ok(());
+        }
+        // The last phase origin (φ wrapping to 0) with a whole period after it.
+        let original = self.original(s, v)?;
+        let period = original.cycle_period();
+        let origin = (1..t.len())
+            .rev()
+            .find(|&i| phase[i] < phase[i - 1] - 3.0 && t[i] + period <= t[end])
+            .map(|i| {
+                // Interpolate the wrap instant between the two samples.
+                let before = phase[i - 1];
+                let after = phase[i] + 2.0 * core::f64::consts::PI;
+                let a = (2.0 * core::f64::consts::PI - before) / (after - before);
+                t[i - 1] + a * (t[i] - t[i - 1])
+            })
+            .ok_or_else(|| sim_err("no steady period to measure".into()))?;
+        let measured = crate::gait::demo_csv::read_demo_file(
+            dir.join("feet_measured.csv"),
+            &crate::gait::demo_csv::DemoRequirements::default(),
+        )
+        .map_err(|e| sim_err(e.to_string()))?;
+        let reference = original.sample(1000.0, 1).expect("a valid pattern samples");
+        let e = period_rmse(
+            &reference,
+            0.0,
+            &measured,
+            origin,
+            period,
+            self.config.metric_samples,
+        );
+        point.sim_rmse_left = e[0];
+        point.sim_rmse_right = e[1];
+        point.sim_rmse_mean = 0.5 * (e[0] + e[1]);
+        Ok(())
+    }
+}
+
+/// The columns of `errors.csv`.
+pub const ERRORS_HEADER: &str = "step_length,speed,step_period,kin_rmse_left,kin_rmse_right,\
+kin_rmse_mean,sim_rmse_left,sim_rmse_right,sim_rmse_mean,sim_fell,sim_speed";
+
+/// Writes `errors.csv`.
+pub fn write_errors(path: &Path, points: &[GridPoint]) -> Result<(), GeneralizeError> {
+    let mut s = String::from(ERRORS_HEADER);
+    s.push('\n');
+    for p in points {
+        let fell = match p.sim_fell {
+            Some(true) => "true",
+            Some(false) => "false",
+            None => "",
+        };
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{}\n",
+            p.step_length,
+            p.speed,
+            p.step_period,
+            p.kin_rmse_left,
+            p.kin_rmse_right,
+            p.kin_rmse_mean,
+            p.sim_rmse_left,
+            p.sim_rmse_right,
+            p.sim_rmse_mean,
+            fell,
+            p.sim_speed
+        ));
+    }
+    std::fs::write(path, s).map_err(|source| GeneralizeError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// The smallest and largest mean error of a column and where they are.
+fn extremes(
+    points: &[GridPoint],
+    get: impl Fn(&GridPoint) -> f64,
+) -> Option<((f64, f64, f64), (f64, f64, f64))> {
+    let valid: Vec<(f64, f64, f64)> = points
+        .iter()
+        .map(|p| (get(p), p.step_length, p.speed))
+        .filter(|x| x.0.is_finite())
+        .collect();
+    let min = valid.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0))?;
+    let max = valid.iter().copied().max_by(|a, b| a.0.total_cmp(&b.0))?;
+    Some((min, max))
+}
+
+/// How much the error changes along each axis of the grid: the mean, over rows, of the
+/// error's range across speeds (at a fixed step length), and the same across step lengths.
+fn trend(points: &[GridPoint], get: impl Fn(&GridPoint) -> f64) -> (f64, f64) {
+    let key = |x: f64| (x * 1e6).round() as i64;
+    let mut by_s: std::collections::BTreeMap<i64, Vec<f64>> = Default::default();
+    let mut by_v: std::collections::BTreeMap<i64, Vec<f64>> = Default::default();
+    for p in points {
+        let e = get(p);
+        if e.is_finite() {
+            by_s.entry(key(p.step_length)).or_default().push(e);
+            by_v.entry(key(p.speed)).or_default().push(e);
+        }
+    }
+    let spread = |m: &std::collections::BTreeMap<i64, Vec<f64>>| {
+        let r: Vec<f64> = m
+            .values()
+            .filter(|v| v.len() > 1)
+            .map(|v| {
+                v.iter().cloned().fold(f64::MIN, f64::max)
+                    - v.iter().cloned().fold(f64::MAX, f64::min)
+            })
+            .collect();
+        if r.is_empty() {
+            0.0
+        } else {
+            r.iter().sum::<f64>() / r.len() as f64
+        }
+    };
+    // Across speeds = within a fixed step length; across step lengths = within a fixed speed.
+    (spread(&by_s), spread(&by_v))
+}
+
+/// The experiment's summary (markdown), with the paper's figures beside ours.
+pub fn summary(config: &GeneralizeConfig, points: &[GridPoint], simulated: bool) -> String {
+    let mm = |x: f64| x * 1e3;
+    let mut out =
+        String::from("# Generalisation from a single demonstration (the paper's Fig. 3)\n\n");
+    out.push_str(&format!(
+        "Base gait (the single demonstration): step length {} m, speed {} m/s, clearance {} m, \
+         hip height {} m, step width {} m. Every other grid point is reached by changing task \
+         variables only; the DMPs are learned once.\n\n",
+        config.base.step_length,
+        config.base.speed,
+        config.base.clearance,
+        config.base.hip_height,
+        config.base.step_width
+    ));
+    out.push_str(
+        "**Metric.** Per foot, the root-mean-square of the 3-D distance between the original \
+         movement (the reference pattern generated for that step length and speed) and the \
+         generalised one over one steady period, both aligned at the same phase origin (the left \
+         foot's lift-off) and resampled at the same phase points; the figure is the mean of both \
+         feet.\n\n",
+    );
+    out.push_str("| | smallest mean error | where (step, speed) | largest mean error | where (step, speed) |\n|---|---|---|---|---|\n");
+    out.push_str("| paper (ASIMO in V-REP) | 2.7 mm | — | 26.5 mm | — |\n");
+    let mut rows = vec![(
+        "this project, kinematic",
+        extremes(points, |p| p.kin_rmse_mean),
+    )];
+    if simulated {
+        rows.push((
+            "this project, simulated robot",
+            extremes(points, |p| p.sim_rmse_mean),
+        ));
+    }
+    for (name, e) in &rows {
+        match e {
+            Some(((lo, ls, lv), (hi, hs, hv))) => out.push_str(&format!(
+                "| {name} | {:.2} mm | {ls} m, {lv} m/s | {:.2} mm | {hs} m, {hv} m/s |\n",
+                mm(*lo),
+                mm(*hi)
+            )),
+            None => out.push_str(&format!("| {name} | — | — | — | — |\n")),
+        }
+    }
+    let (across_speed, across_step) = trend(points, |p| p.kin_rmse_mean);
+    out.push_str(&format!(
+        "\n**Trend (kinematic).** At a fixed step length the error changes on average by {:.2} mm \
+         across the speeds; at a fixed speed it changes by {:.2} mm across the step lengths. ",
+        mm(across_speed),
+        mm(across_step)
+    ));
+    out.push_str(if across_step > across_speed {
+        "By that measure step length matters more than speed, as in the paper. "
+    } else {
+        "By that measure speed matters at least as much as step length, unlike the paper. "
+    });
+    // Where the step period equals the demonstration's, the DMPs' rescaling is exact.
+    let t0 = config.base.step_length / config.base.speed;
+    let same_period = points
+        .iter()
+        .filter(|p| ((p.step_period / t0) - 1.0).abs() < 0.01)
+        .map(|p| p.kin_rmse_mean)
+        .fold(f64::NAN, f64::max);
+    if same_period.is_finite() {
+        out.push_str(&format!(
+            "The error is governed by the step period: at the grid points whose step period \
+             equals the demonstration's ({t0:.3} s) it is at most {:.3} mm, and it grows with the \
+             difference in period, in proportion to the step length. The reference pattern is a \
+             linear inverted pendulum, whose shape depends on the period (sway and fore-aft motion \
+             are hyperbolic functions of T·√(g/z_c)) but scales exactly with step length at a fixed \
+             period; the DMPs only rescale amplitude (r) and time (ω), so they reproduce the \
+             second and not the first. The paper's original movements came from its own pattern \
+             generator, whose dependence on speed we do not know.\n",
+            mm(same_period)
+        ));
+    } else {
+        out.push('\n');
+    }
+    if simulated {
+        let fell: Vec<String> = points
+            .iter()
+            .filter(|p| p.sim_fell == Some(true))
+            .map(|p| format!("({} m, {} m/s)", p.step_length, p.speed))
+            .collect();
+        out.push_str(&format!(
+            "\n**Simulated robot** (open loop, no balance feedback): {} of {} grid points fell{}{}.\n",
+            fell.len(),
+            points.len(),
+            if fell.is_empty() { "" } else { ": " },
+            fell.join(", ")
+        ));
+    }
+    out
+}
+
+/// The walking controller's config for one simulated grid point: walk at (s, v) after a
+/// scripted start, with the operator limits opened to the grid.
+pub fn sim_config(base: &Config, step_length: f64, speed: f64) -> Config {
+    let mut c = base.clone();
+    c.gait.target.step_length = step_length;
+    c.gait.target.speed = speed;
+    let l = &mut c.gait.limits;
+    l.step_length = [
+        l.step_length[0].min(step_length),
+        l.step_length[1].max(step_length),
+    ];
+    l.speed = [l.speed[0].min(speed), l.speed[1].max(speed)];
+    let period = step_length / speed;
+    l.step_period = [l.step_period[0].min(period), l.step_period[1].max(period)];
+    c.script = vec![crate::config::ScriptEvent {
+        at: base.stance.stand_up_time + 0.5,
+        action: crate::config::ScriptAction::Start,
+        step_length: None,
+        speed: None,
+        clearance: None,
+        hip_height: None,
+    }];
+    c
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gait::pattern::Feet;
+
+    fn demo(f: impl Fn(f64) -> f64, n: usize, dt: f64, shift: f64) -> Demonstration {
+        let time: Vec<f64> = (0..n).map(|i| i as f64 * dt).collect();
+        let feet = time
+            .iter()
+            .map(|&t| {
+                let v = f(t + shift);
+                Feet {
+                    left: [v, 0.0, 0.0],
+                    right: [0.0, v, 0.0],
+                }
+            })
+            .collect();
+        Demonstration::new(time, feet).unwrap()
+    }
+
+    const T: f64 = 1.0;
+
+    fn wave(t: f64) -> f64 {
+        0.1 * (2.0 * core::f64::consts::PI * t / T).sin()
+    }
+
+    #[test]
+    fn identical_movements_give_zero() {
+        let a = demo(wave, 2001, 1e-3, 0.0);
+        let e = period_rmse(&a, 0.0, &a, 0.0, T, 500);
+        assert!(e[0] < 1e-15 && e[1] < 1e-15, "{e:?}");
+    }
+
+    #[test]
+    fn a_known_offset_gives_that_offset() {
+        let a = demo(wave, 2001, 1e-3, 0.0);
+        let b = demo(|t| wave(t) + 0.003, 2001, 1e-3, 0.0);
+        let e = period_rmse(&a, 0.0, &b, 0.0, T, 500);
+        assert!(
+            (e[0] - 0.003).abs() < 1e-12 && (e[1] - 0.003).abs() < 1e-12,
+            "{e:?}"
+        );
+    }
+
+    #[test]
+    fn a_phase_shifted_copy_is_aligned() {
+        // b starts 0.3 s later in the cycle: its phase origin is at t = 0.7.
+        let a = demo(wave, 2001, 1e-3, 0.0);
+        let b = demo(wave, 2001, 1e-3, 0.3);
+        let e = period_rmse(&a, 0.0, &b, 0.7, T, 500);
+        // Linear interpolation between 1 ms samples of a 0.1 m sine: error below 1e-6 m.
+        assert!(e[0] < 1e-6 && e[1] < 1e-6, "{e:?}");
+        // Not aligned, the same copy is far off.
+        let e = period_rmse(&a, 0.0, &b, 0.0, T, 500);
+        assert!(e[0] > 0.05, "{e:?}");
+    }
+
+    fn experiment() -> Experiment {
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/generalize.toml");
+        Experiment::new(GeneralizeConfig::load(&file).unwrap()).unwrap()
+    }
+
+    #[test]
+    fn base_point_error_is_below_a_millimetre() {
+        let x = experiment();
+        let b = x.config.base;
+        let p = x.kinematic(b.step_length, b.speed).unwrap();
+        assert!(p.kin_rmse_mean < 1e-3, "{p:?}");
+    }
+
+    #[test]
+    fn committed_config_spans_half_the_base_each_way() {
+        let x = experiment();
+        let c = &x.config;
+        let (s0, v0) = (c.base.step_length, c.base.speed);
+        let smin = c.step_lengths.iter().cloned().fold(f64::MAX, f64::min);
+        let smax = c.step_lengths.iter().cloned().fold(f64::MIN, f64::max);
+        let vmin = c.speeds.iter().cloned().fold(f64::MAX, f64::min);
+        let vmax = c.speeds.iter().cloned().fold(f64::MIN, f64::max);
+        assert!(c.step_lengths.len() >= 5 && c.speeds.len() >= 5);
+        assert!(smin <= 0.5 * s0 + 1e-9 && smax >= 1.5 * s0 - 1e-9);
+        assert!(vmin <= 0.5 * v0 + 1e-9 && vmax >= 1.5 * v0 - 1e-9);
+    }
+}

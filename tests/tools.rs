@@ -1,0 +1,147 @@
+//! The offline tools end to end: `dmpwalk demo`, `learn`, `rollout`, `plot` and `generalize`
+//! write what they document; bad demonstrations are refused with line numbers.
+
+use std::process::Command;
+use std::time::Duration;
+
+use dmpwalk_tests::{dmpwalk_bin, repo_root, run_bounded, Scratch};
+
+fn dmpwalk(args: &[&str]) -> dmpwalk_tests::Output {
+    let mut cmd = Command::new(dmpwalk_bin());
+    cmd.args(args).current_dir(repo_root());
+    run_bounded(cmd, Duration::from_secs(120))
+}
+
+fn is_png(path: &std::path::Path) -> bool {
+    std::fs::read(path)
+        .map(|b| b.len() > 1000 && b.starts_with(b"\x89PNG\r\n\x1a\n"))
+        .unwrap_or(false)
+}
+
+#[test]
+fn demo_learn_rollout_plot() {
+    let dir = Scratch::new("tools");
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let o = dmpwalk(&["demo", "--out", &p("demo.csv")]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let demo = std::fs::read_to_string(p("demo.csv")).unwrap();
+    assert_eq!(
+        demo.lines().next(),
+        Some("t,left_x,left_y,left_z,right_x,right_y,right_z")
+    );
+    let o = dmpwalk(&["learn", "--demo", &p("demo.csv"), "--out", &p("model.toml")]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let model = std::fs::read_to_string(p("model.toml")).unwrap();
+    assert!(model.starts_with("format_version = 1"), "{model}");
+    let o = dmpwalk(&[
+        "rollout",
+        "--model",
+        &p("model.toml"),
+        "--step-length",
+        "0.25",
+        "--periods",
+        "2",
+        "--out",
+        &p("traj.csv"),
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert!(o.stdout.contains("step 0.2500 m"), "{}", o.stdout);
+    let traj = std::fs::read_to_string(p("traj.csv")).unwrap();
+    assert_eq!(traj.lines().next(), demo.lines().next());
+    assert!(traj.lines().count() > 2000);
+    let o = dmpwalk(&[
+        "plot",
+        "--demo",
+        &p("demo.csv"),
+        "--traj",
+        &p("traj.csv"),
+        "--out",
+        &p("fig.png"),
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert!(is_png(&dir.path().join("fig.png")));
+}
+
+#[test]
+fn bad_demonstrations_name_the_line() {
+    let dir = Scratch::new("baddemo");
+    let path = dir.path().join("bad.csv");
+    let good = "t,left_x,left_y,left_z,right_x,right_y,right_z\n";
+    let mut text = String::from(good);
+    for i in 0..200 {
+        let t = i as f64 * 0.01;
+        let v = if i == 57 {
+            "NaN".to_string()
+        } else {
+            format!("{}", (t * 3.0).sin() * 0.1)
+        };
+        text.push_str(&format!("{t},{v},0.09,-0.56,0,-0.09,-0.56\n"));
+    }
+    std::fs::write(&path, text).unwrap();
+    let out = dir.path().join("m.toml");
+    let o = dmpwalk(&[
+        "learn",
+        "--demo",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    // Sample 57 is on line 59 (the header is line 1).
+    assert!(
+        o.stderr.contains("59") && o.stderr.contains("left_x"),
+        "{}",
+        o.stderr
+    );
+    assert!(
+        !out.exists(),
+        "a refused demonstration must not leave a model behind"
+    );
+    std::fs::write(&path, "t,left_x,left_y\n0,0,0\n").unwrap();
+    let o = dmpwalk(&[
+        "learn",
+        "--demo",
+        path.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains("right_z"),
+        "missing columns should be named: {}",
+        o.stderr
+    );
+}
+
+#[test]
+fn generalize_writes_errors_figure_and_summary() {
+    let dir = Scratch::new("gen");
+    let o = dmpwalk(&["generalize", "--out", dir.path().to_str().unwrap()]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let csv = std::fs::read_to_string(dir.path().join("errors.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some(
+            "step_length,speed,step_period,kin_rmse_left,kin_rmse_right,kin_rmse_mean,\
+             sim_rmse_left,sim_rmse_right,sim_rmse_mean,sim_fell,sim_speed"
+        )
+    );
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    assert_eq!(rows.len(), 25, "the default grid is 5 x 5");
+    // The base point reproduces its own demonstration within 1 mm.
+    let base = rows
+        .iter()
+        .find(|r| r[0] == "0.2" && r[1] == "0.2857")
+        .expect("base point");
+    assert!(base[5].parse::<f64>().unwrap() < 1e-3, "{base:?}");
+    assert!(is_png(&dir.path().join("fig3.png")));
+    let summary = std::fs::read_to_string(dir.path().join("summary.md")).unwrap();
+    assert!(
+        summary.contains("2.7 mm") && summary.contains("26.5 mm"),
+        "{summary}"
+    );
+    assert!(summary.contains("**Metric.**"));
+}
