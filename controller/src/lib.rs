@@ -1,18 +1,22 @@
 //! dmpwalk: realtime biped walking with rhythmic dynamic movement primitives.
-pub mod dmp;
+
+// Numerical code indexes several parallel arrays ([leg][axis], joints) in one loop; indices read
+// better there than zipped iterators.
+#![allow(clippy::needless_range_loop)]
 pub mod config;
-pub mod rt;
+pub mod control;
+pub mod daemon;
+pub mod dmp;
+pub mod gait;
+pub mod generalize;
+pub mod hil;
+pub mod ik;
 pub mod ipc;
+pub mod robot;
+pub mod rt;
+pub mod run;
 pub mod sample_check;
 pub mod signals;
-pub mod robot;
-pub mod ik;
-pub mod control;
-pub mod run;
-pub mod hil;
-pub mod daemon;
-pub mod gait;
 pub mod telemetry;
-pub mod walk;
 pub mod tools;
-pub mod generalize;
+pub mod walk;

@@ -29,9 +29,9 @@
 //! ```
 
 pub mod demo_csv;
+pub mod model;
 pub mod pattern;
 pub mod task;
-pub mod model;
 
 pub use demo_csv::{
     line_of_sample, read_demo, read_demo_file, write_demo, write_demo_file, DemoFileError,

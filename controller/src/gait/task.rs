@@ -159,7 +159,7 @@ impl TaskEstimate {
             distance -= stance_dx;
         }
         let speed = distance / period;
-        if !(speed > 1e-4) {
+        if speed.is_nan() || speed <= 1e-4 {
             return Err(TaskError::NotWalking(speed));
         }
         Ok(Self {

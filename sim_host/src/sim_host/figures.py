@@ -67,8 +67,14 @@ def feet_figure(demo: str, traj: str, out: str, period: float | None) -> None:
         ax.legend(loc="best", fontsize=8)
         for col, axis in enumerate(("x", "y", "z")):
             ax = fig.add_subplot(grid[row, col + 1])
-            ax.plot(a["t"] - a["t"][0], a[f"{leg}_{axis}"], "k-", lw=2.5, alpha=0.35,
-                    label="demonstration")
+            ax.plot(
+                a["t"] - a["t"][0],
+                a[f"{leg}_{axis}"],
+                "k-",
+                lw=2.5,
+                alpha=0.35,
+                label="demonstration",
+            )
             ax.plot(b["t"] - b["t"][0], b[f"{leg}_{axis}"], "C3--", lw=1.2, label="DMP")
             ax.set_xlabel("time (s)")
             ax.set_ylabel(f"{axis} (m)")
@@ -101,8 +107,9 @@ def tracking_figure(target: str, measured: str, out: str, start: float, length: 
     fig.savefig(out, dpi=120)
 
 
-def fig3_figure(errors: str, out: str, column: str, scale: float, base: tuple[float, float],
-                title: str) -> None:
+def fig3_figure(
+    errors: str, out: str, column: str, scale: float, base: tuple[float, float], title: str
+) -> None:
     with open(errors, newline="") as f:
         rows = list(csv.DictReader(f))
     if not rows:
