@@ -503,10 +503,7 @@ pub fn write_errors(path: &Path, points: &[GridPoint]) -> Result<(), GeneralizeE
 type Located = (f64, f64, f64);
 
 /// The smallest and largest mean error of a column and where they are.
-fn extremes(
-    points: &[GridPoint],
-    get: impl Fn(&GridPoint) -> f64,
-) -> Option<(Located, Located)> {
+fn extremes(points: &[GridPoint], get: impl Fn(&GridPoint) -> f64) -> Option<(Located, Located)> {
     let valid: Vec<(f64, f64, f64)> = points
         .iter()
         .map(|p| (get(p), p.step_length, p.speed))
