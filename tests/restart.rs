@@ -94,7 +94,7 @@ fn both_processes_killed_then_restart_on_same_prefix() {
     let prefix = unique_prefix("kill-both");
     let mut run = Running::start(&prefix);
     let sim = run.sim_pid();
-    run.wait_for("first sensor sample", Duration::from_secs(30));
+    run.wait_for("sensor link up", Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(500));
     sigkill(sim);
     sigkill(run.child.id() as i32);
@@ -112,7 +112,7 @@ fn sim_host_killed_controller_notices_then_restart() {
     let prefix = unique_prefix("kill-sim");
     let mut run = Running::start(&prefix);
     let sim = run.sim_pid();
-    run.wait_for("first sensor sample", Duration::from_secs(30));
+    run.wait_for("sensor link up", Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(300));
     sigkill(sim);
     // The controller notices its sim host is gone and exits with an error.
@@ -140,7 +140,7 @@ fn controller_killed_sim_host_follows_then_restart() {
     let prefix = unique_prefix("kill-ctl");
     let mut run = Running::start(&prefix);
     let sim = run.sim_pid();
-    run.wait_for("first sensor sample", Duration::from_secs(30));
+    run.wait_for("sensor link up", Duration::from_secs(30));
     std::thread::sleep(Duration::from_millis(300));
     sigkill(run.child.id() as i32);
     let _ = run.child.wait();

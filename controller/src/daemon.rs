@@ -46,6 +46,8 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
         .clone()
         .unwrap_or_else(|| config.ipc.service_prefix.clone());
     let stop = crate::signals::termination_flag();
+    let shared = std::sync::Arc::new(crate::run::LoopShared::default());
+    let monitor = crate::run::spawn_monitor(std::sync::Arc::clone(&shared));
     let ports = ControllerPorts::open(&prefix)?;
     if ports.cleaned_dead_nodes > 0 {
         tracing::info!(
@@ -63,5 +65,19 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
             .connect_timeout
             .unwrap_or(config.loop_.connect_timeout_s),
     };
-    Ok(run(&ports, &mut controller, &run_opts, &stop, None, None)?)
+    let result = run(
+        &ports,
+        &mut controller,
+        &run_opts,
+        &stop,
+        None,
+        None,
+        &shared,
+        None,
+    );
+    shared
+        .finished
+        .store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = monitor.join();
+    Ok(result?)
 }

@@ -179,6 +179,8 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
         sim.pid()
     );
     let stop = crate::signals::termination_flag();
+    let shared = std::sync::Arc::new(crate::run::LoopShared::default());
+    let monitor = crate::run::spawn_monitor(std::sync::Arc::clone(&shared));
     let mut telemetry = match &opts.out {
         Some(dir) => Some(crate::telemetry::start(
             dir,
@@ -201,7 +203,13 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
         &stop,
         Some(sim.child_mut()),
         telemetry.as_mut().map(|t| &mut t.0),
+        &shared,
+        None,
     );
+    shared
+        .finished
+        .store(true, std::sync::atomic::Ordering::Relaxed);
+    let _ = monitor.join();
     if let Err(crate::run::RunError::PeerExited(how)) = &result {
         let code = sim
             .child_mut()

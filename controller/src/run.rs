@@ -26,6 +26,79 @@ const STATUS_EVERY: u64 = 20;
 /// Operator requests are polled every this many ticks.
 const REQUESTS_EVERY: u64 = 10;
 
+/// State the loop shares with non-realtime threads (a monitor that logs, the daemon's
+/// watchdog and readiness notifications): plain atomics, written with relaxed stores in the
+/// loop (no syscall, no lock).
+#[derive(Debug, Default)]
+pub struct LoopShared {
+    /// Ticks run: advances only while the loop runs (the watchdog's heartbeat).
+    pub ticks: std::sync::atomic::AtomicU64,
+    /// The controller's state (`ipc_schema::controller_state`).
+    pub state: std::sync::atomic::AtomicU32,
+    /// 1 while fresh sensor samples arrive.
+    pub linked: std::sync::atomic::AtomicU32,
+    /// Times the link was lost.
+    pub link_losses: std::sync::atomic::AtomicU64,
+    /// Samples rejected.
+    pub rejected: std::sync::atomic::AtomicU64,
+    /// Sensor time of the last fresh sample (f64 bits).
+    pub time_bits: std::sync::atomic::AtomicU64,
+    /// Set when the loop has ended.
+    pub finished: AtomicBool,
+}
+
+impl LoopShared {
+    /// Sensor time of the last fresh sample (s).
+    pub fn time(&self) -> f64 {
+        f64::from_bits(self.time_bits.load(Ordering::Relaxed))
+    }
+}
+
+/// Logs the loop's events (link lost and back, state changes, rejected samples) from a
+/// non-realtime thread, so the loop itself never logs. Ends when the loop finishes.
+pub fn spawn_monitor(shared: std::sync::Arc<LoopShared>) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        let mut linked = 0;
+        let mut state = u32::MAX;
+        let mut rejected = 0;
+        loop {
+            let done = shared.finished.load(Ordering::Relaxed);
+            let l = shared.linked.load(Ordering::Relaxed);
+            let st = shared.state.load(Ordering::Relaxed);
+            let r = shared.rejected.load(Ordering::Relaxed);
+            let t = shared.time();
+            if l != linked {
+                if l == 1 {
+                    tracing::info!("sensor link up at t = {t:.3} s");
+                } else if shared.link_losses.load(Ordering::Relaxed) > 0 {
+                    tracing::warn!(
+                        "sensor link lost at t = {t:.3} s: no motion targets until samples return"
+                    );
+                }
+                linked = l;
+            }
+            if st != state {
+                tracing::info!(
+                    "controller state: {}",
+                    ipc_schema::controller_state_name(st)
+                );
+                state = st;
+            }
+            if r != rejected {
+                tracing::warn!(
+                    "{} sensor sample(s) rejected (non-finite, out of range or out of sequence)",
+                    r - rejected
+                );
+                rejected = r;
+            }
+            if done {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    })
+}
+
 /// What the loop is asked to do.
 #[derive(Debug, Clone)]
 pub struct RunOptions {
@@ -247,6 +320,8 @@ pub fn run(
     stop: &AtomicBool,
     mut watched: Option<&mut dyn Watched>,
     mut telemetry: Option<&mut TelemetrySink>,
+    shared: &LoopShared,
+    mut local_requests: Option<&mut rtrb::Consumer<ipc_schema::GaitRequest>>,
 ) -> Result<RunSummary, RunError> {
     let mut record = TickRecord::zeroed();
     let mut last_compute = 0u64;
@@ -301,6 +376,7 @@ pub fn run(
                             }
                         }
                         if !linked && !said_waiting && now - started > 1_000_000_000 {
+                            // Before the first sample: not yet a realtime tick.
                             tracing::info!("still waiting for the first sensor sample...");
                             said_waiting = true;
                         }
@@ -314,10 +390,11 @@ pub fn run(
                             linked = false;
                             tracker.summary.link_losses += 1;
                             controller.link_lost();
-                            tracing::warn!(
-                                "sensor link lost: no sample for {:.0} ms; motion targets stopped",
-                                opts.link_timeout * 1e3
-                            );
+                            // A restarted peer counts from 0 again.
+                            checker.reset_sequence();
+                            shared.link_losses.fetch_add(1, Ordering::Relaxed);
+                            shared.linked.store(0, Ordering::Relaxed);
+                            shared.state.store(controller.state(), Ordering::Relaxed);
                         }
                         crate::rt::sleep_until_ns(now + nap);
                         nap = (nap * 2).min(MAX_NAP_NS);
@@ -352,16 +429,11 @@ pub fn run(
         if fresh {
             if !linked {
                 linked = true;
-                if tracker.first_time.is_some() {
-                    tracing::info!("sensor link back at t = {:.3} s", latest.time);
-                } else {
-                    tracing::info!(
-                        "first sensor sample at t = {:.3} s (seq {})",
-                        latest.time,
-                        latest.seq
-                    );
-                }
+                shared.linked.store(1, Ordering::Relaxed);
             }
+            shared
+                .time_bits
+                .store(latest.time.to_bits(), Ordering::Relaxed);
             last_fresh_ns = tick_start;
             first_wall_ns.get_or_insert(tick_start);
             tracker.observe(&latest);
@@ -371,6 +443,9 @@ pub fn run(
                 linked = false;
                 tracker.summary.link_losses += 1;
                 controller.link_lost();
+                checker.reset_sequence();
+                shared.link_losses.fetch_add(1, Ordering::Relaxed);
+                shared.linked.store(0, Ordering::Relaxed);
             }
         }
 
@@ -442,7 +517,15 @@ pub fn run(
         // 3. Operator requests and status, at a lower rate.
         if stats.ticks.is_multiple_of(REQUESTS_EVERY) {
             ports.serve_gait_requests(|req| controller.handle_request(req));
+            if let Some(q) = local_requests.as_deref_mut() {
+                while let Ok(req) = q.pop() {
+                    controller.handle_request(&req);
+                }
+            }
         }
+        shared.ticks.store(stats.ticks, Ordering::Relaxed);
+        shared.state.store(controller.state(), Ordering::Relaxed);
+        shared.rejected.store(checker.rejected, Ordering::Relaxed);
         if stats.ticks.is_multiple_of(STATUS_EVERY) {
             controller.fill_status(&mut status);
             status.ticks = stats.ticks;
@@ -475,6 +558,7 @@ pub fn run(
     }
 
     // Wall time from the first sample on: waiting for the peer to appear is not loop time.
+    shared.finished.store(true, Ordering::Relaxed);
     let wall = (now_ns() - first_wall_ns.unwrap_or(started)) as f64 * 1e-9;
     let mut s = tracker.summary;
     s.ticks = stats.ticks;
