@@ -69,11 +69,13 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
         &ports,
         &mut controller,
         &run_opts,
-        &stop,
-        None,
-        None,
-        &shared,
-        None,
+        crate::run::LoopLinks {
+            stop: &stop,
+            watched: None,
+            telemetry: None,
+            shared: &shared,
+            local_requests: None,
+        },
     );
     shared
         .finished

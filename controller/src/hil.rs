@@ -200,11 +200,13 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
         &ports,
         &mut controller,
         &run_opts,
-        &stop,
-        Some(sim.child_mut()),
-        telemetry.as_mut().map(|t| &mut t.0),
-        &shared,
-        None,
+        crate::run::LoopLinks {
+            stop: &stop,
+            watched: Some(sim.child_mut()),
+            telemetry: telemetry.as_mut().map(|t| &mut t.0),
+            shared: &shared,
+            local_requests: None,
+        },
     );
     shared
         .finished

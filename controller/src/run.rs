@@ -312,17 +312,35 @@ impl Tracker {
     }
 }
 
+/// What the loop talks to besides its ports.
+pub struct LoopLinks<'a> {
+    /// Set by a signal handler to stop the loop.
+    pub stop: &'a AtomicBool,
+    /// A child process whose exit ends the run (the sim host under `hil`).
+    pub watched: Option<&'a mut dyn Watched>,
+    /// Where per-tick telemetry goes.
+    pub telemetry: Option<&'a mut TelemetrySink>,
+    /// State shared with non-realtime threads.
+    pub shared: &'a LoopShared,
+    /// Gait requests from inside the process (e.g. a config reload), handled like the
+    /// operator's.
+    pub local_requests: Option<&'a mut rtrb::Consumer<ipc_schema::GaitRequest>>,
+}
+
 /// Runs the loop until `stop` is set, `duration` is reached, or the link cannot be made.
 pub fn run(
     ports: &ControllerPorts,
     controller: &mut Controller,
     opts: &RunOptions,
-    stop: &AtomicBool,
-    mut watched: Option<&mut dyn Watched>,
-    mut telemetry: Option<&mut TelemetrySink>,
-    shared: &LoopShared,
-    mut local_requests: Option<&mut rtrb::Consumer<ipc_schema::GaitRequest>>,
+    links: LoopLinks<'_>,
 ) -> Result<RunSummary, RunError> {
+    let LoopLinks {
+        stop,
+        mut watched,
+        mut telemetry,
+        shared,
+        mut local_requests,
+    } = links;
     let mut record = TickRecord::zeroed();
     let mut last_compute = 0u64;
     let mut stats = LoopStats::new();
