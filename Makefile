@@ -34,10 +34,20 @@ build:
 wire:
 	$(CARGO) run --release -q -p dmpwalk --bin dmpwalk -- schema --python > sim_host/src/sim_host/wire.py
 
+# The main job: stand, start, walk, change speed and step length once, stop, stand (lockstep,
+# headless); then the feet's tracking plot and an animated GIF rendered offscreen.
+DEMO := $(OUT)/demo
 demo: setup
-	mkdir -p $(OUT)/demo
-	$(BIN) hil --config configs/stand.toml --duration 10 --out $(OUT)/demo
-	@echo "demo output: $(OUT)/demo"
+	mkdir -p $(DEMO)
+	$(BIN) hil --config configs/walk.toml --script configs/scripts/demo.toml --duration 34 --out $(DEMO)
+	$(PY) -m sim_host.figures tracking --target $(DEMO)/feet_target.csv \
+		--measured $(DEMO)/feet_measured.csv --out $(DEMO)/feet_tracking.png --start 10 --length 4
+	MUJOCO_GL=egl $(PY) -m sim_host.render --width 400 --height 300 video \
+		--telemetry $(DEMO)/telemetry.csv --sim-config configs/sim/flat.toml \
+		--out $(DEMO)/walk.gif --fps 10 --speedup 2
+	@echo "demo output in $(DEMO)/: summary.json (distance, speed, falls, loop statistics),"
+	@echo "  feet_measured.csv + feet_target.csv (t,left_x,...,right_z), feet_tracking.png, walk.gif,"
+	@echo "  telemetry.csv (every tick)"
 
 lint: venv
 	$(CARGO) fmt --all -- --check

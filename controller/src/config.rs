@@ -212,6 +212,48 @@ pub struct ScriptEvent {
     pub hip_height: Option<f64>,
 }
 
+/// A script file (`dmpwalk hil --script FILE`): `[[script]]` entries only, replacing the
+/// config's.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScriptFile {
+    script: Vec<ScriptEvent>,
+}
+
+/// Reads a script file, validated like the config's `[[script]]`, sorted by time.
+pub fn load_script(file: &Path) -> Result<Vec<ScriptEvent>, ConfigError> {
+    let text = std::fs::read_to_string(file).map_err(|source| ConfigError::Read {
+        file: file.to_path_buf(),
+        source,
+    })?;
+    let raw: ScriptFile = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+        file: file.to_path_buf(),
+        message: e.to_string().trim_end().to_string(),
+    })?;
+    let c = Checker { file };
+    check_script(&c, &raw.script)?;
+    let mut script = raw.script;
+    script.sort_by(|a, b| a.at.total_cmp(&b.at));
+    Ok(script)
+}
+
+fn check_script(c: &Checker<'_>, script: &[ScriptEvent]) -> Result<(), ConfigError> {
+    for (i, e) in script.iter().enumerate() {
+        c.range(&format!("script[{i}].at"), e.at, 0.0, 1e6)?;
+        for (name, v) in [
+            ("step_length", e.step_length),
+            ("speed", e.speed),
+            ("clearance", e.clearance),
+            ("hip_height", e.hip_height),
+        ] {
+            if let Some(v) = v {
+                c.range(&format!("script[{i}].{name}"), v, f64::MIN, f64::MAX)?;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// A scripted action.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "lowercase")]
@@ -401,19 +443,7 @@ impl Config {
             lim.step_period[0],
             lim.step_period[1],
         )?;
-        for (i, e) in raw.script.iter().enumerate() {
-            c.range(&format!("script[{i}].at"), e.at, 0.0, 1e6)?;
-            for (name, v) in [
-                ("step_length", e.step_length),
-                ("speed", e.speed),
-                ("clearance", e.clearance),
-                ("hip_height", e.hip_height),
-            ] {
-                if let Some(v) = v {
-                    c.range(&format!("script[{i}].{name}"), v, f64::MIN, f64::MAX)?;
-                }
-            }
-        }
+        check_script(&c, &raw.script)?;
         let mut script = raw.script.clone();
         script.sort_by(|a, b| a.at.total_cmp(&b.at));
         let mut gait = raw.gait.clone();

@@ -251,6 +251,11 @@ impl Controller {
         self.state
     }
 
+    /// The target hip height (m).
+    pub fn hip_height(&self) -> f64 {
+        self.walker.target().hip_height
+    }
+
     /// The walking pattern.
     pub fn walker(&self) -> &Walker {
         &self.walker

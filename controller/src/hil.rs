@@ -259,7 +259,15 @@ pub fn format_summary(s: &RunSummary, hip_height: f64) -> String {
          compute p50/max: {cp50:.1}/{cmax:.1} us\n\
          pelvis height: final {hf:.4} m (target {hip_height:.3}), min {hmin:.4}, max {hmax:.4}; \
          tilt: final {tf:.2} deg, max {tm:.2} deg\n\
+         walk: {wt:.1} s walking, {wd:.2} m forward, mean speed {wv:.3} m/s (commanded {wc:.3}); \
+         total distance {td:.2} m; fell: {fell}\n\
          final state: {state}; trajectory digest {digest}",
+        wt = s.walk.time,
+        wd = s.walk.distance,
+        wv = s.walk.mean_speed,
+        wc = s.walk.commanded_speed,
+        td = s.walk.total_distance,
+        fell = if s.fell { "YES" } else { "no" },
         pacing = s.pacing,
         ticks = s.ticks,
         missed = s.missed_ticks,

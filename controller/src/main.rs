@@ -39,9 +39,12 @@ enum Cmd {
         /// Service-name prefix (default: the config's).
         #[arg(long)]
         service_prefix: Option<String>,
-        /// Directory for summary.json.
+        /// Directory for summary.json and the telemetry files.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// A script of timed operator actions (`[[script]]` entries) replacing the config's.
+        #[arg(long)]
+        script: Option<PathBuf>,
     },
     /// Run the controller in the foreground next to a separately started sim host or robot.
     Run {
@@ -258,11 +261,18 @@ fn main() -> ExitCode {
             realtime,
             service_prefix,
             out,
+            script,
         } => {
-            let cfg = match load_config(&config) {
+            let mut cfg = match load_config(&config) {
                 Ok(c) => c,
                 Err(code) => return code,
             };
+            if let Some(path) = script {
+                match dmpwalk::config::load_script(&path) {
+                    Ok(s) => cfg.script = s,
+                    Err(e) => return usage(&e.to_string()),
+                }
+            }
             if !(duration.is_finite() && duration > 0.0) {
                 eprintln!(
                     "dmpwalk: --duration must be a positive number of seconds, got {duration}"

@@ -143,6 +143,21 @@ pub struct PelvisSummary {
     pub position_final: [f64; 3],
 }
 
+/// What the robot did while walking (controller state WALK, after the start ramp).
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct WalkSummary {
+    /// Sensor time in the WALK state (s).
+    pub time: f64,
+    /// Forward (x) distance of the pelvis over that time (m).
+    pub distance: f64,
+    /// Total horizontal distance from the first sample to the last (m).
+    pub total_distance: f64,
+    /// distance / time (m/s).
+    pub mean_speed: f64,
+    /// The commanded speed averaged over the same time (m/s).
+    pub commanded_speed: f64,
+}
+
 /// What a run did, printed by `dmpwalk hil` and written to `summary.json`.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct RunSummary {
@@ -184,6 +199,10 @@ pub struct RunSummary {
     pub link_losses: u64,
     /// Pelvis extremes.
     pub pelvis: PelvisSummary,
+    /// The walk: time spent walking, distance and mean speed against the commanded.
+    pub walk: WalkSummary,
+    /// Whether the robot fell (pelvis below 70% of the hip height or torso tilt over 30°).
+    pub fell: bool,
     /// Telemetry records handed to the writer.
     pub telemetry_records: u64,
     /// Telemetry records dropped because the writer fell behind.
@@ -266,6 +285,9 @@ struct Tracker {
     tilt_max: f64,
     hmin: f64,
     hmax: f64,
+    first_xy: Option<[f64; 2]>,
+    last_x: f64,
+    commanded: f64,
 }
 
 impl Tracker {
@@ -284,7 +306,25 @@ impl Tracker {
             tilt_max: 0.0,
             hmin: f64::INFINITY,
             hmax: f64::NEG_INFINITY,
+            first_xy: None,
+            last_x: 0.0,
+            commanded: 0.0,
         }
+    }
+
+    /// Walking bookkeeping, after `observe` for the same sample.
+    #[inline]
+    fn observe_walk(&mut self, s: &SensorSample, dt: f64, walking: bool, commanded_speed: f64) {
+        let x = s.pelvis_position[0];
+        if walking && dt > 0.0 {
+            let w = &mut self.summary.walk;
+            w.time += dt;
+            w.distance += x - self.last_x;
+            self.commanded += commanded_speed * dt;
+        }
+        self.last_x = x;
+        let first = *self.first_xy.get_or_insert([x, s.pelvis_position[1]]);
+        self.summary.walk.total_distance = (x - first[0]).hypot(s.pelvis_position[1] - first[1]);
     }
 
     #[inline]
@@ -486,6 +526,12 @@ pub fn run(
             };
             last_fresh_time = latest.time;
             controller.tick(&latest, dt, &mut cmd);
+            tracker.observe_walk(
+                &latest,
+                dt,
+                controller.state() == controller_state::WALK,
+                controller.walker().target().speed,
+            );
             have_command = true;
             true
         } else if linked && have_command {
@@ -604,6 +650,12 @@ pub fn run(
         0.0
     };
     s.pelvis.tilt_max_deg = tracker.tilt_max.to_degrees();
+    if s.walk.time > 0.0 {
+        s.walk.mean_speed = s.walk.distance / s.walk.time;
+        s.walk.commanded_speed = tracker.commanded / s.walk.time;
+    }
+    s.fell = s.pelvis.height_min < 0.7 * controller.hip_height()
+        || tracker.tilt_max > 30f64.to_radians();
     s.final_state = ipc_schema::controller_state_name(controller.state()).to_string();
     s.trajectory_digest = format!("{:016x}", tracker.digest.0);
     if let Some(sink) = telemetry {

@@ -5,11 +5,12 @@ from __future__ import annotations
 import io
 import json
 import math
+import subprocess
 
 import mujoco
 import numpy as np
 import pytest
-from helpers import ROBOT, SIM_CONFIGS
+from helpers import PYTHON, ROBOT, SIM_CONFIGS
 
 from sim_host import model as mdl
 from sim_host import wire
@@ -219,3 +220,32 @@ def test_kinematics_tool(robot):
     assert pts["left_sole"][0] == pytest.approx((leg + g.ankle_height) * math.sin(0.3))
     with pytest.raises(ValueError, match="12 finite numbers"):
         serve(kin, ["[1, 2]\n"], io.StringIO())
+
+
+def test_kinematics_cli_answers_line_by_line(env):
+    """The protocol the controller's FK test uses: one JSON line out per JSON line in."""
+    p = subprocess.Popen(
+        [PYTHON, "-m", "sim_host.kinematics", "--robot", str(ROBOT)],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    try:
+        p.stdin.write(json.dumps([0.0] * 12) + "\n")
+        p.stdin.flush()
+        first = json.loads(p.stdout.readline())  # answered before stdin is closed
+        assert first["left_sole"] == pytest.approx([0.0, 0.09, -0.67])
+        p.stdin.write("[0,0,0,0.5,0,0,0,0,0,0,0,0]\n")
+        p.stdin.close()
+        second = json.loads(p.stdout.readline())
+        assert second["right_ankle"] == pytest.approx([0.0, -0.09, -0.6])
+        assert second["left_ankle"][0] < -0.05  # knee flexion moves the shank backwards
+        assert p.wait(timeout=30) == 0
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        p.stdout.close()
+        p.stderr.close()

@@ -1,0 +1,160 @@
+"""Offscreen rendering of a recorded run: ``python -m sim_host.render ...``.
+
+A run's ``telemetry.csv`` holds, per tick, the pelvis position and orientation (roll, pitch,
+yaw) and the measured joint angles, which is the whole configuration of the robot. This module
+replays it in the same model (built from the same robot.toml and sim config) and renders frames
+with MuJoCo's offscreen renderer, headless (``MUJOCO_GL=egl``, set here if unset), so the
+realtime loop never pays for rendering.
+
+Kinds:
+
+- ``video``: an animated GIF of the run (default 25 frames per second of sensor time).
+- ``strip``: a picture strip of snapshots at given times of one or more runs (the paper's
+  Fig. 4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import mujoco  # noqa: E402
+from PIL import Image, ImageDraw  # noqa: E402
+
+from . import wire  # noqa: E402
+from .config import load_config  # noqa: E402
+from .model import CAMERA, compile_model  # noqa: E402
+
+
+def read_poses(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Times and qpos rows (pelvis position, quaternion, 12 joints) from a telemetry CSV."""
+    with open(path, newline="") as f:
+        reader = csv.reader(f)
+        header = next(reader)
+        col = {name: i for i, name in enumerate(header)}
+        need = ["t", "pelvis_x", "pelvis_y", "pelvis_z", "roll", "pitch", "yaw"]
+        need += [f"q_{n}" for n in wire.JOINT_NAMES]
+        missing = [n for n in need if n not in col]
+        if missing:
+            raise SystemExit(f"{path}: missing columns {', '.join(missing)}")
+        times, poses = [], []
+        for row in reader:
+            v = [float(row[col[n]]) for n in need]
+            roll, pitch, yaw = v[4], v[5], v[6]
+            cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+            cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+            cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+            quat = [
+                cr * cp * cy + sr * sp * sy,
+                sr * cp * cy - cr * sp * sy,
+                cr * sp * cy + sr * cp * sy,
+                cr * cp * sy - sr * sp * cy,
+            ]
+            times.append(v[0])
+            poses.append(v[1:4] + quat + v[7:])
+    return np.array(times), np.array(poses)
+
+
+class Scene:
+    """A model, its data and an offscreen renderer."""
+
+    def __init__(self, sim_config: str, robot: str | None, width: int, height: int) -> None:
+        setup = load_config(sim_config, robot)
+        self.model = compile_model(setup.robot, setup.config.terrain, setup.config.physics)
+        self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
+        self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
+        self.data = mujoco.MjData(self.model)
+        self.renderer = mujoco.Renderer(self.model, height=height, width=width)
+
+    def frame(self, qpos: np.ndarray, camera: str = CAMERA) -> np.ndarray:
+        self.data.qpos[: len(qpos)] = qpos
+        mujoco.mj_forward(self.model, self.data)
+        self.renderer.update_scene(self.data, camera=camera)
+        return self.renderer.render()
+
+
+def video(args: argparse.Namespace) -> None:
+    times, poses = read_poses(Path(args.telemetry))
+    scene = Scene(args.sim_config, args.robot, args.width, args.height)
+    step = 1.0 / args.fps
+    frames = []
+    t = times[0] + args.start
+    end = times[-1] if args.length is None else min(times[-1], t + args.length)
+    while t <= end:
+        i = int(np.searchsorted(times, t))
+        i = min(i, len(times) - 1)
+        img = Image.fromarray(scene.frame(poses[i]))
+        ImageDraw.Draw(img).text((8, 8), f"t = {times[i]:6.2f} s", fill=(255, 255, 255))
+        frames.append(img.convert("P", palette=Image.Palette.ADAPTIVE, colors=128))
+        t += step / args.speedup
+    if not frames:
+        raise SystemExit("no frames in the requested time range")
+    frames[0].save(
+        args.out,
+        save_all=True,
+        append_images=frames[1:],
+        duration=int(1000 * step),
+        loop=0,
+        optimize=True,
+    )
+
+
+def strip(args: argparse.Namespace) -> None:
+    """Snapshots: each --run is `label:telemetry.csv:sim_config.toml:t1,t2,...`."""
+    rows = []
+    for spec in args.run:
+        label, telemetry, sim_config, ts = spec.split(":")
+        times, poses = read_poses(Path(telemetry))
+        scene = Scene(sim_config, args.robot, args.width, args.height)
+        imgs = []
+        for t in (float(x) for x in ts.split(",")):
+            i = min(int(np.searchsorted(times, t)), len(times) - 1)
+            img = Image.fromarray(scene.frame(poses[i]))
+            ImageDraw.Draw(img).text((8, 8), f"{label}  t = {times[i]:.1f} s", fill=(255, 255, 255))
+            imgs.append(img)
+        rows.append(imgs)
+    cols = max(len(r) for r in rows)
+    w, h = args.width, args.height
+    sheet = Image.new("RGB", (cols * w, len(rows) * h), (255, 255, 255))
+    for r, imgs in enumerate(rows):
+        for c, img in enumerate(imgs):
+            sheet.paste(img, (c * w, r * h))
+    sheet.save(args.out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m sim_host.render")
+    p.add_argument("--robot", help="robot.toml (default: the sim config's)")
+    p.add_argument("--width", type=int, default=480)
+    p.add_argument("--height", type=int, default=360)
+    sub = p.add_subparsers(dest="kind", required=True)
+    v = sub.add_parser("video", help="animated GIF of a run")
+    v.add_argument("--telemetry", required=True)
+    v.add_argument("--sim-config", required=True)
+    v.add_argument("--out", required=True)
+    v.add_argument("--fps", type=float, default=20.0)
+    v.add_argument("--speedup", type=float, default=1.0, help="sensor seconds per video second")
+    v.add_argument("--start", type=float, default=0.0)
+    v.add_argument("--length", type=float)
+    s = sub.add_parser("strip", help="snapshots of runs side by side")
+    s.add_argument("--run", action="append", required=True)
+    s.add_argument("--out", required=True)
+    a = p.parse_args(argv)
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    if a.kind == "video":
+        video(a)
+    else:
+        strip(a)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
