@@ -1,98 +1,32 @@
 //! The whole control tick without I/O (target: median ≤ 5 µs, 0.5% of the 1 ms period).
 //!
-//! The controller of `configs/walk.toml` is built, stood up and started (its script starts the
-//! walk at 2 s; a START request is sent as well), and ticked until it is in the WALK state, all
-//! before measuring. Then each measured iteration is what the loop does between receiving a
-//! sample and sending the command:
-//! - `tick/controller`: `Controller::tick` alone (six DMPs on their oscillator, both legs' IK and
-//!   joint velocities, the command fill);
+//! The controller of `configs/walk.toml` is built, stood up and started, and ticked into the
+//! WALK state, all before measuring (`support/walking.rs`). Each measured iteration is then what
+//! the loop does between receiving a sample and sending the command:
+//! - `tick/controller`: `Controller::tick` alone (contact observation for the ground adaptation,
+//!   six DMPs on their oscillator, both legs' IK and joint velocities, the command fill);
 //! - `tick/full`: the same plus the final guard (`run::guard_command`) and the telemetry record
 //!   fill (`Controller::fill_record` and the sample's fields), as in `run::run`.
 //!
-//! The walk is open loop, so the sensor sample only needs to be plausible: its joints follow the
-//! previous command exactly (a perfect servo), its sequence number and time advance by one tick.
+//! Between ticks a kinematic stand-in of the robot on level ground writes the next sample (a
+//! perfect servo, contacts from the soles' height); that happens outside the timed region: each
+//! iteration is timed on its own with `iter_custom`, so the figures include one clock read pair,
+//! which `tick/clock_pair` measures alone.
 //!
 //! `cargo bench -p dmpwalk-benches --bench tick`
 
 use std::hint::black_box;
-use std::path::Path;
+use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dmpwalk::config::Config;
 use dmpwalk::control::Controller;
-use dmpwalk::robot::RobotModel;
 use dmpwalk::run::{guard_command, tilt_from_quaternion};
 use dmpwalk::telemetry::TickRecord;
-use ipc_schema::{
-    controller_state, gait_request_kind, CommandSample, GaitRequest, SensorSample, SCHEMA_VERSION,
-};
+use ipc_schema::{controller_state, CommandSample, SensorSample};
 
-/// The walking controller, the sample it last answered and its last command.
-struct Walking {
-    controller: Controller,
-    sample: SensorSample,
-    cmd: CommandSample,
-    dt: f64,
-}
-
-impl Walking {
-    fn new() -> Self {
-        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/walk.toml");
-        let config = Config::load(&file).expect("configs/walk.toml loads");
-        let robot = RobotModel::load(&config.robot).expect("the robot model loads");
-        let controller = Controller::new(&config, &robot).expect("the walk controller builds");
-        let mut sample = SensorSample::zeroed();
-        sample.schema_version = SCHEMA_VERSION;
-        sample.pelvis_orientation = [1.0, 0.0, 0.0, 0.0];
-        sample.pelvis_position = [0.0, 0.0, config.stance.hip_height];
-        sample.applied_cmd_seq = u64::MAX;
-        let mut w = Self {
-            controller,
-            sample,
-            cmd: CommandSample::zeroed(),
-            dt: config.period(),
-        };
-        w.start_walking();
-        w
-    }
-
-    /// Stand up, start, and tick through the start ramp (bounded: 60 s of ticks).
-    fn start_walking(&mut self) {
-        let mut start = GaitRequest::zeroed();
-        start.id = 1;
-        start.kind = gait_request_kind::START;
-        for _ in 0..60_000 {
-            self.step();
-            if self.controller.state() == controller_state::STAND {
-                self.controller.handle_request(&start);
-            }
-            if self.controller.state() == controller_state::WALK {
-                // A little into the walk, so that the measured ticks are mid-gait.
-                for _ in 0..1000 {
-                    self.step();
-                }
-                assert_eq!(self.controller.state(), controller_state::WALK);
-                return;
-            }
-        }
-        panic!(
-            "the walk controller did not reach WALK within 60 s of ticks (state {})",
-            ipc_schema::controller_state_name(self.controller.state())
-        );
-    }
-
-    /// The next sample (a perfect servo), then one controller tick.
-    #[inline]
-    fn step(&mut self) {
-        self.sample.seq += 1;
-        self.sample.time += self.dt;
-        self.sample.q = self.cmd.q_des;
-        self.sample.qd = self.cmd.qd_des;
-        self.sample.applied_cmd_seq = self.cmd.seq;
-        self.controller
-            .tick(black_box(&self.sample), black_box(self.dt), &mut self.cmd);
-    }
-}
+#[path = "support/walking.rs"]
+mod walking;
+use walking::Walking;
 
 /// The telemetry record as `run::run` fills it.
 #[inline]
@@ -109,14 +43,28 @@ fn fill(record: &mut TickRecord, c: &Controller, s: &SensorSample, cmd: &Command
     record.orientation = s.pelvis_orientation;
 }
 
+/// Runs `iters` ticks of `w`, timing only `measured` (the stand-in's update is not timed).
+fn timed(w: &mut Walking, iters: u64, mut measured: impl FnMut(&mut Walking)) -> Duration {
+    let mut total = Duration::ZERO;
+    for _ in 0..iters {
+        w.world();
+        let t0 = Instant::now();
+        measured(w);
+        total += t0.elapsed();
+    }
+    total
+}
+
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("tick");
 
     let mut w = Walking::new();
     g.bench_function("controller", |b| {
-        b.iter(|| {
-            w.step();
-            black_box(&w.cmd);
+        b.iter_custom(|iters| {
+            timed(&mut w, iters, |w| {
+                w.tick();
+                black_box(&w.cmd);
+            })
         })
     });
     assert_eq!(w.controller.state(), controller_state::WALK);
@@ -124,15 +72,32 @@ fn bench(c: &mut Criterion) {
     let mut w = Walking::new();
     let mut record = TickRecord::zeroed();
     g.bench_function("full", |b| {
-        b.iter(|| {
-            w.step();
-            let damping = w.controller.damping();
-            black_box(guard_command(&mut w.cmd, damping));
-            fill(&mut record, &w.controller, &w.sample, &w.cmd);
-            black_box(&record);
+        b.iter_custom(|iters| {
+            timed(&mut w, iters, |w| {
+                w.tick();
+                let damping = w.controller.damping();
+                black_box(guard_command(&mut w.cmd, damping));
+                fill(&mut record, &w.controller, &w.sample, &w.cmd);
+                black_box(&record);
+            })
         })
     });
-    assert_eq!(w.controller.state(), controller_state::WALK);
+    assert_eq!(
+        w.controller.state(),
+        controller_state::WALK,
+        "the walk stopped during the benchmark ({} ticks to start walking)",
+        w.ticks_to_walk
+    );
+
+    // The timer's own cost in the figures above: an empty timed region.
+    let mut w = Walking::new();
+    g.bench_function("clock_pair", |b| {
+        b.iter_custom(|iters| {
+            timed(&mut w, iters, |w| {
+                black_box(w.dt);
+            })
+        })
+    });
     g.finish();
 }
 

@@ -133,6 +133,25 @@ pub struct RealtimeConfig {
     pub cpu: i32,
 }
 
+/// `[daemon]`: how `dmpwalk run` behaves as a service. Optional: the section's absence means
+/// the defaults of [`DaemonConfig::default`].
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DaemonConfig {
+    /// SIGTERM/SIGINT: the longest time from the signal to the exit (s). The walk ramps down,
+    /// the robot holds its stance, STOPPING=1 goes to systemd and the process exits within it.
+    pub stop_timeout_s: f64,
+}
+
+impl Default for DaemonConfig {
+    /// A stop within 2 s (the walk's stop ramp takes two steps).
+    fn default() -> Self {
+        Self {
+            stop_timeout_s: 2.0,
+        }
+    }
+}
+
 /// `[gait]`: the single demonstration, the walk's ramps and initial targets, and the ranges an
 /// operator may ask for.
 #[derive(Debug, Clone, Deserialize)]
@@ -160,6 +179,8 @@ pub struct GaitConfig {
     pub target: GaitTarget,
     /// What an operator may ask for.
     pub limits: GaitLimits,
+    /// Impact-triggered adaptation to uneven ground.
+    pub adaptation: crate::walk::AdaptationConfig,
 }
 
 /// `[gait.target]`
@@ -278,6 +299,8 @@ struct RawConfig {
     gains: GainsConfig,
     sim: SimConfig,
     realtime: RealtimeConfig,
+    #[serde(default)]
+    daemon: DaemonConfig,
     gait: GaitConfig,
     #[serde(default)]
     script: Vec<ScriptEvent>,
@@ -302,6 +325,8 @@ pub struct Config {
     pub sim: SimConfig,
     /// `[realtime]`
     pub realtime: RealtimeConfig,
+    /// `[daemon]`
+    pub daemon: DaemonConfig,
     /// `[gait]` (model path resolved)
     pub gait: GaitConfig,
     /// `[[script]]`, sorted by time.
@@ -393,6 +418,12 @@ impl Config {
         let r = &raw.realtime;
         c.int_range("realtime.fifo_priority", r.fifo_priority.into(), 0, 99)?;
         c.int_range("realtime.cpu", r.cpu.into(), -1, 1023)?;
+        c.range(
+            "daemon.stop_timeout_s",
+            raw.daemon.stop_timeout_s,
+            0.2,
+            60.0,
+        )?;
         let g = &raw.gait;
         c.range("gait.demo_step_length", g.demo_step_length, 0.02, 0.5)?;
         c.range("gait.demo_step_period", g.demo_step_period, 0.2, 3.0)?;
@@ -417,6 +448,17 @@ impl Config {
             c.range(&format!("gait.limits.{name}[0]"), lo, min, max)?;
             c.range(&format!("gait.limits.{name}[1]"), hi, lo, max)?;
         }
+        let a = &g.adaptation;
+        c.range("gait.adaptation.early_after", a.early_after, 0.0, 1.0)?;
+        c.range("gait.adaptation.min_height", a.min_height, 0.0, 0.1)?;
+        c.range("gait.adaptation.descent_speed", a.descent_speed, 0.001, 1.0)?;
+        c.range("gait.adaptation.max_depth", a.max_depth, 0.0, 0.2)?;
+        c.range(
+            "gait.adaptation.body_time_constant",
+            a.body_time_constant,
+            0.001,
+            10.0,
+        )?;
         let t = &g.target;
         c.range(
             "gait.target.step_length",
@@ -473,6 +515,7 @@ impl Config {
             gains: raw.gains,
             sim,
             realtime: raw.realtime,
+            daemon: raw.daemon,
             gait,
             script,
         })
@@ -537,6 +580,22 @@ mod tests {
         assert!(matches!(e, ConfigError::MissingFile { .. }), "{e}");
         let e = Config::load(Path::new("/nonexistent/x.toml")).unwrap_err();
         assert!(e.to_string().contains("/nonexistent/x.toml"), "{e}");
+    }
+
+    #[test]
+    fn daemon_section_is_optional_and_checked() {
+        let c = with(|t| t.replace("stop_timeout_s = 2.0", "stop_timeout_s = 5.0")).unwrap();
+        assert_eq!(c.daemon.stop_timeout_s, 5.0);
+        let start = |t: &str| t.find("[daemon]").unwrap();
+        let c = with(|t| {
+            let a = start(&t);
+            let b = a + t[a..].find("\n\n").unwrap();
+            format!("{}{}", &t[..a], &t[b..])
+        })
+        .unwrap();
+        assert_eq!(c.daemon.stop_timeout_s, 2.0);
+        let e = with(|t| t.replace("stop_timeout_s = 2.0", "stop_timeout_s = 0.0")).unwrap_err();
+        assert!(e.to_string().contains("daemon.stop_timeout_s"), "{e}");
     }
 
     #[test]

@@ -28,7 +28,7 @@ use crate::gait::pattern::{GaitParameters, ReferencePattern};
 use crate::gait::task::TaskRequest;
 use crate::ik::{FootTarget, FootVelocity, IkFlags, LegKinematics, Side};
 use crate::robot::RobotModel;
-use crate::walk::{FeetTargets, WalkPhase, WalkTiming, Walker};
+use crate::walk::{Adjustment, ContactInput, FeetTargets, WalkPhase, WalkTiming, Walker};
 
 /// Why a controller could not be built.
 #[derive(Debug, thiserror::Error)]
@@ -158,6 +158,10 @@ pub struct Controller {
     pub ik_clamped_ticks: u64,
     /// Operator requests refused.
     pub refused_requests: u64,
+    /// Ground adaptations made.
+    pub adjustments: u64,
+    /// The latest adaptation: the sensor seq (tick) it was made at, and what changed.
+    pub last_adjustment: Option<(u64, Adjustment)>,
 }
 
 fn to_wire(t: &TaskRequest) -> TaskVariables {
@@ -205,12 +209,13 @@ impl Controller {
             stop_steps: g.stop_steps,
             omega_time_constant: g.omega_time_constant,
         };
-        let walker = Walker::new(model, timing, initial, s.foot_x).map_err(|source| {
+        let mut walker = Walker::new(model, timing, initial, s.foot_x).map_err(|source| {
             ControllerError::Gait {
                 file: config.file.display().to_string(),
                 source,
             }
         })?;
+        walker.set_adaptation(Some(g.adaptation));
         let stance = walker.standing_feet();
         for side in Side::BOTH {
             let sol = kin.ik(side, &FootTarget::flat(stance[side.index()]));
@@ -243,6 +248,8 @@ impl Controller {
             period: config.period(),
             ik_clamped_ticks: 0,
             refused_requests: 0,
+            adjustments: 0,
+            last_adjustment: None,
         })
     }
 
@@ -280,6 +287,26 @@ impl Controller {
         }
         self.state = controller_state::STAND_UP;
         self.t_state = 0.0;
+    }
+
+    /// Each measured sole's height relative to the hip, gravity-aligned: forward kinematics of
+    /// the measured joints rotated by the pelvis attitude (the IMU's).
+    fn sole_heights(&self, s: &SensorSample) -> [f64; 2] {
+        let [w, x, y, z] = s.pelvis_orientation;
+        // Third row of the rotation matrix, world from pelvis.
+        let r = [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            1.0 - 2.0 * (x * x + y * y),
+        ];
+        let mut h = [0.0; 2];
+        for side in Side::BOTH {
+            let o = side.joint_offset();
+            let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
+            let p = self.kin.fk(side, &q).sole;
+            h[side.index()] = r[0] * p[0] + r[1] * p[1] + r[2] * p[2];
+        }
+        h
     }
 
     fn stand_up_feet(&self) -> FeetTargets {
@@ -356,6 +383,19 @@ impl Controller {
                 self.stand_up_feet()
             }
             controller_state::START | controller_state::WALK | controller_state::STOP => {
+                let contacts = ContactInput {
+                    touchdowns: s.touchdown_count,
+                    contact: [s.foot_contact[0] == 1, s.foot_contact[1] == 1],
+                    sole_height: self.sole_heights(s),
+                };
+                self.walker.observe_contacts(&contacts, dt);
+                if let Some(a) = self.walker.last_adjustment() {
+                    self.adjustments += 1;
+                    self.last_adjustment = Some((s.seq, a));
+                }
+                if self.walker.safe_stop() && self.state != controller_state::STOP {
+                    self.state = controller_state::STOP;
+                }
                 match self.walker.tick(dt) {
                     Ok(f) => {
                         match self.walker.phase() {
@@ -546,6 +586,17 @@ impl Controller {
         let (phase, omega) = self.walker.phase_and_omega();
         r.phase = phase;
         r.omega = omega;
+        r.adjust_foot = -1;
+        if let Some((seq, a)) = self.last_adjustment {
+            if seq == r.seq {
+                r.adjust_foot = a.foot as i32;
+                r.adjust_g = a.g;
+                r.adjust_r = a.r;
+            }
+        }
+        let (ground, body) = self.walker.ground_estimate();
+        r.ground = ground;
+        r.body = body;
         let (g, rr) = self.walker.parameters_now();
         let f = self.walker.feet();
         for leg in 0..2 {

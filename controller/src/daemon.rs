@@ -1,11 +1,36 @@
-//! `dmpwalk run`: the controller as a long-running process next to a sim host or a robot's
+//! `dmpwalk run`: the controller as a long-running service next to a sim host or a robot's
 //! hardware interface (started separately), until SIGTERM/SIGINT.
+//!
+//! Threads: the control loop runs on the calling thread, which alone gets the realtime set-up
+//! of `[realtime]` (SCHED_FIFO, CPU pinning; mlockall is process-wide). Beside it, started
+//! before the set-up so that they keep the default scheduler: the loop monitor (logs), the
+//! telemetry writer, and the supervisor, which owns every signal and systemd notification:
+//!
+//! - SIGTERM/SIGINT: `STOPPING=1`, a STOP request to the loop (through the in-process request
+//!   queue) so the walk ends through its stop ramp, a short hold of the stance, then the loop is
+//!   stopped; the process exits within `[daemon] stop_timeout_s`. A second signal stops at once.
+//! - SIGHUP: `[gait.target]` is re-read from the config file, parsed and checked here, off the
+//!   loop; a bad file is refused with a message and the running values stay; accepted values go
+//!   to the loop as a SET request. Nothing else is reloaded.
+//! - `READY=1` once the robot stands upright, `WATCHDOG=1` while the loop ticks, `STATUS=`.
+//!
+//! iceoryx2's own signal handling is disabled on every node (see `ipc::create_node`), so the
+//! two never fight over SIGTERM/SIGINT.
 
-use crate::config::{Config, Pacing};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use ipc_schema::{controller_state, gait_request_kind, task_field, ControllerStatus, GaitRequest};
+
+use crate::config::{Config, GaitLimits, GaitTarget, Pacing};
 use crate::control::Controller;
 use crate::ipc::ControllerPorts;
+use crate::notify::{status_line, upright, walking, Heartbeat, Notifier, StatusView};
 use crate::robot::RobotModel;
-use crate::run::{run, RunOptions, RunSummary};
+use crate::run::{run, LoopShared, RunOptions, RunSummary};
+use crate::telemetry::TelemetryFormats;
 
 /// Why the daemon stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -22,6 +47,20 @@ pub enum DaemonError {
     /// The loop ended early.
     #[error(transparent)]
     Run(#[from] crate::run::RunError),
+    /// Telemetry could not be written.
+    #[error(transparent)]
+    Telemetry(#[from] crate::telemetry::TelemetryError),
+    /// The signal handlers could not be installed.
+    #[error("cannot install the SIGTERM/SIGINT/SIGHUP handlers: {0}")]
+    Signals(std::io::Error),
+    /// A thread could not be started.
+    #[error("cannot start the {name} thread: {source}")]
+    Thread {
+        /// Which thread.
+        name: &'static str,
+        /// The OS error.
+        source: std::io::Error,
+    },
 }
 
 /// Overrides of the config from the command line.
@@ -35,7 +74,24 @@ pub struct DaemonOptions {
     pub connect_timeout: Option<f64>,
     /// Stop after this long (s), if given.
     pub duration: Option<f64>,
+    /// Write telemetry into this directory, if given.
+    pub out: Option<PathBuf>,
+    /// Which telemetry files.
+    pub telemetry: TelemetryFormats,
 }
+
+/// Telemetry ring capacity: 8 s of records at 1 kHz.
+const TELEMETRY_RING: usize = 8192;
+/// In-process gait requests (STOP on a signal, SET on a reload) waiting for the loop.
+const LOCAL_REQUESTS: usize = 16;
+/// How often the supervisor looks at signals and the loop.
+const SUPERVISOR_PERIOD: Duration = Duration::from_millis(5);
+/// What a shutdown keeps for tearing down after the loop stops (join, flush, summary).
+const TEARDOWN_MARGIN: Duration = Duration::from_millis(300);
+/// How long the stance is held (HOLD commands) before the loop is stopped.
+const STANCE_HOLD: Duration = Duration::from_millis(50);
+/// How often `STATUS=` is refreshed when nothing changes.
+const STATUS_PERIOD: Duration = Duration::from_secs(1);
 
 /// Runs the controller until a termination signal (or the duration).
 pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, DaemonError> {
@@ -45,17 +101,6 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
         .service_prefix
         .clone()
         .unwrap_or_else(|| config.ipc.service_prefix.clone());
-    let stop = crate::signals::termination_flag();
-    let shared = std::sync::Arc::new(crate::run::LoopShared::default());
-    let monitor = crate::run::spawn_monitor(std::sync::Arc::clone(&shared));
-    let ports = ControllerPorts::open(&prefix)?;
-    if ports.cleaned_dead_nodes > 0 {
-        tracing::info!(
-            "cleaned the resources of {} dead node(s)",
-            ports.cleaned_dead_nodes
-        );
-    }
-    tracing::info!("controller up on service prefix {prefix:?}");
     let run_opts = RunOptions {
         pacing: opts.pacing.unwrap_or(config.loop_.pacing),
         period: config.period(),
@@ -65,6 +110,86 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
             .connect_timeout
             .unwrap_or(config.loop_.connect_timeout_s),
     };
+
+    // Side threads first: they inherit the scheduler of the thread that starts them.
+    let shared = Arc::new(LoopShared::default());
+    let stop = Arc::new(AtomicBool::new(false));
+    let (requests, mut local_requests) = rtrb::RingBuffer::<GaitRequest>::new(LOCAL_REQUESTS);
+    let signals = signal_hook::iterator::Signals::new([
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGHUP,
+    ])
+    .map_err(DaemonError::Signals)?;
+    let monitor = crate::run::spawn_monitor(Arc::clone(&shared));
+    let mut telemetry = match &opts.out {
+        Some(dir) => Some(crate::telemetry::start_with(
+            dir,
+            crate::ik::LegKinematics::new(&robot),
+            TELEMETRY_RING,
+            opts.telemetry,
+        )?),
+        None => None,
+    };
+    let supervisor = Supervisor {
+        config: config.clone(),
+        prefix: prefix.clone(),
+        shared: Arc::clone(&shared),
+        stop: Arc::clone(&stop),
+        requests,
+        notifier: Notifier::from_env(),
+        targets: config.gait.target,
+    };
+    let supervisor = std::thread::Builder::new()
+        .name("supervisor".into())
+        .spawn(move || supervisor.run(signals))
+        .map_err(|source| DaemonError::Thread {
+            name: "supervisor",
+            source,
+        })?;
+    let end_side_threads = |shared: &LoopShared| {
+        shared.finished.store(true, Ordering::Relaxed);
+    };
+
+    // The loop's thread: realtime set-up, then the ports (single-threaded: created here).
+    let rt = &config.realtime;
+    let setup = crate::rt::apply_realtime_setup(rt.fifo_priority, rt.lock_memory, rt.cpu);
+    for w in &setup.warnings {
+        tracing::warn!("realtime set-up: {w}");
+    }
+    tracing::info!(
+        "realtime set-up: SCHED_FIFO {}, memory {}, CPU {}",
+        setup
+            .fifo_priority
+            .map_or("off".to_string(), |p| format!("priority {p}")),
+        if setup.memory_locked {
+            "locked"
+        } else {
+            "not locked"
+        },
+        setup
+            .cpu
+            .map_or("not pinned".to_string(), |c| format!("pinned to {c}")),
+    );
+    let ports = match ControllerPorts::open(&prefix) {
+        Ok(p) => p,
+        Err(e) => {
+            end_side_threads(&shared);
+            let _ = supervisor.join();
+            let _ = monitor.join();
+            return Err(e.into());
+        }
+    };
+    if ports.cleaned_dead_nodes > 0 {
+        tracing::info!(
+            "cleaned the resources of {} dead node(s)",
+            ports.cleaned_dead_nodes
+        );
+    }
+    tracing::info!(
+        "controller up on service prefix {prefix:?} (pid {})",
+        std::process::id()
+    );
     let result = run(
         &ports,
         &mut controller,
@@ -72,14 +197,472 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
         crate::run::LoopLinks {
             stop: &stop,
             watched: None,
-            telemetry: None,
+            telemetry: telemetry.as_mut().map(|t| &mut t.0),
             shared: &shared,
-            local_requests: None,
+            local_requests: Some(&mut local_requests),
         },
     );
-    shared
-        .finished
-        .store(true, std::sync::atomic::Ordering::Relaxed);
+    end_side_threads(&shared);
     let _ = monitor.join();
+    let _ = supervisor.join();
+    drop(ports);
+    if let Some((sink, writer)) = telemetry.take() {
+        drop(sink);
+        let report = writer.finish()?;
+        tracing::info!(
+            "telemetry: {} records written to {}",
+            report.written,
+            report.dir.display()
+        );
+    }
     Ok(result?)
+}
+
+/// A shutdown under way.
+#[derive(Debug, Clone, Copy)]
+struct Shutdown {
+    signal: i32,
+    at: Instant,
+    deadline: Instant,
+    stand_since: Option<Instant>,
+}
+
+/// The daemon's non-realtime side: signals, reloads, systemd notifications.
+struct Supervisor {
+    config: Config,
+    prefix: String,
+    shared: Arc<LoopShared>,
+    stop: Arc<AtomicBool>,
+    requests: rtrb::Producer<GaitRequest>,
+    notifier: Notifier,
+    /// The gait targets last sent to the loop.
+    targets: GaitTarget,
+}
+
+fn signal_name(sig: i32) -> &'static str {
+    match sig {
+        signal_hook::consts::SIGTERM => "SIGTERM",
+        signal_hook::consts::SIGINT => "SIGINT",
+        signal_hook::consts::SIGHUP => "SIGHUP",
+        _ => "signal",
+    }
+}
+
+impl Supervisor {
+    fn run(mut self, mut signals: signal_hook::iterator::Signals) {
+        let mut status = StatusReader::new(&self.prefix);
+        let mut heartbeat = Heartbeat::default();
+        let watchdog = self.notifier.watchdog_interval();
+        if let Some(d) = self.notifier.watchdog_timeout() {
+            tracing::info!(
+                "systemd watchdog {} ms: pinging every {} ms while the loop ticks",
+                d.as_millis(),
+                d.as_millis() / 2
+            );
+        }
+        let mut next_ping = Instant::now();
+        let mut stalled_since: Option<Instant> = None;
+        let mut shutdown: Option<Shutdown> = None;
+        let mut ready = false;
+        let mut fallen = false;
+        let mut ever_linked = false;
+        let mut last_status: Option<(String, Instant)> = None;
+        let mut last_key = (u32::MAX, u32::MAX, false, false);
+        let mut next_upright_check = Instant::now();
+        let hip_height = self.config.stance.hip_height;
+        self.notifier.status(&format!(
+            "waiting for the sim host on prefix {}",
+            self.prefix
+        ));
+        loop {
+            let finished = self.shared.finished.load(Ordering::Relaxed);
+            let now = Instant::now();
+
+            // 1. Signals.
+            for sig in signals.pending() {
+                if sig == signal_hook::consts::SIGHUP {
+                    self.reload();
+                } else if let Some(sd) = &shutdown {
+                    tracing::warn!(
+                        "{} during the shutdown (after {} ms): stopping now",
+                        signal_name(sig),
+                        sd.at.elapsed().as_millis()
+                    );
+                    self.stop.store(true, Ordering::Relaxed);
+                } else {
+                    shutdown = Some(self.begin_shutdown(sig, now));
+                }
+            }
+
+            // 2. The shutdown: wait for the stop ramp to end in the stance, hold it, stop.
+            let state = self.shared.state.load(Ordering::Relaxed);
+            let linked = self.shared.linked.load(Ordering::Relaxed) == 1;
+            ever_linked |= linked;
+            if let Some(sd) = &mut shutdown {
+                if !self.stop.load(Ordering::Relaxed) {
+                    self.shutdown_step(sd, state, linked, now);
+                }
+            }
+
+            // 3. Status of the loop (pelvis, missed ticks) from the controller's status service.
+            let latest = status.latest();
+
+            // 4. Readiness: the robot stands, upright.
+            if state == controller_state::STAND && linked && now >= next_upright_check {
+                next_upright_check = now + Duration::from_millis(500);
+                if let Some(s) = latest {
+                    let up = upright(s.pelvis_height, s.tilt, hip_height);
+                    if up && !ready {
+                        ready = true;
+                        tracing::info!(
+                            "ready: the robot stands (pelvis {:.3} m, tilt {:.1} deg)",
+                            s.pelvis_height,
+                            s.tilt.to_degrees()
+                        );
+                        self.notifier.ready();
+                    }
+                    if !up && !fallen {
+                        tracing::error!(
+                            "cannot stand the robot up from where it is: pelvis at {:.3} m \
+                             (stance {hip_height:.3} m), torso tilted {:.0} deg; it has fallen. \
+                             Put it back on its feet: the controller holds the stance and \
+                             reports ready once it stands",
+                            s.pelvis_height,
+                            s.tilt.to_degrees()
+                        );
+                    }
+                    if up && fallen {
+                        tracing::info!("the robot is upright again");
+                    }
+                    fallen = !up;
+                }
+            } else if ready && walking(state) && now >= next_upright_check {
+                next_upright_check = now + Duration::from_millis(500);
+                if let Some(s) = latest {
+                    let up = upright(s.pelvis_height, s.tilt, hip_height);
+                    if !up && !fallen {
+                        tracing::error!(
+                            "the robot has fallen while walking: pelvis at {:.3} m, tilt {:.0} deg",
+                            s.pelvis_height,
+                            s.tilt.to_degrees()
+                        );
+                    }
+                    fallen = !up;
+                }
+            }
+
+            // 5. Watchdog: only while the loop's heartbeat advances.
+            if let Some(interval) = watchdog {
+                if now >= next_ping {
+                    next_ping = now + interval;
+                    let ticks = self.shared.ticks.load(Ordering::Relaxed);
+                    if heartbeat.advanced(ticks) {
+                        self.notifier.watchdog();
+                        if let Some(since) = stalled_since.take() {
+                            tracing::info!(
+                                "control loop ticking again after {} ms: watchdog pings resumed",
+                                since.elapsed().as_millis()
+                            );
+                        }
+                    } else if stalled_since.is_none() && ticks > 0 && !finished {
+                        stalled_since = Some(now);
+                        tracing::warn!(
+                            "control loop has not ticked for {} ms (tick {ticks}): watchdog pings \
+                             withheld, systemd restarts the service if it stays stuck",
+                            interval.as_millis()
+                        );
+                    }
+                }
+            }
+
+            // 6. STATUS=, on a change of state or link, and every second.
+            let key = (state, linked as u32, fallen, shutdown.is_some());
+            let stale = last_status
+                .as_ref()
+                .is_none_or(|(_, at)| at.elapsed() >= STATUS_PERIOD);
+            if key != last_key || stale {
+                let view = StatusView {
+                    state,
+                    linked,
+                    ever_linked,
+                    ticks: self.shared.ticks.load(Ordering::Relaxed),
+                    missed: latest.map(|s| s.missed_ticks),
+                    rejected: self.shared.rejected.load(Ordering::Relaxed),
+                    link_losses: self.shared.link_losses.load(Ordering::Relaxed),
+                    time: self.shared.time(),
+                    pelvis: latest.map(|s| (s.pelvis_height, s.tilt)),
+                    fallen,
+                    stopping: shutdown.is_some(),
+                };
+                let line = status_line(&view);
+                if last_status.as_ref().is_none_or(|(l, _)| *l != line) {
+                    self.notifier.status(&line);
+                }
+                last_status = Some((line, now));
+                last_key = key;
+            }
+
+            if finished {
+                break;
+            }
+            std::thread::sleep(SUPERVISOR_PERIOD);
+        }
+        if shutdown.is_none() {
+            self.notifier.stopping();
+        }
+        self.notifier.status("stopped");
+    }
+
+    fn begin_shutdown(&mut self, sig: i32, now: Instant) -> Shutdown {
+        self.notifier.stopping();
+        let budget = Duration::from_secs_f64(self.config.daemon.stop_timeout_s);
+        let deadline = now + budget.saturating_sub(TEARDOWN_MARGIN);
+        let state = self.shared.state.load(Ordering::Relaxed);
+        let linked = self.shared.linked.load(Ordering::Relaxed) == 1;
+        if walking(state) && linked {
+            let mut req = GaitRequest::zeroed();
+            req.id = u64::MAX - 1;
+            req.kind = gait_request_kind::STOP;
+            if self.requests.push(req).is_ok() {
+                tracing::info!(
+                    "{}: stopping the walk through its stop ramp, then holding the stance \
+                     (exit within {:.1} s)",
+                    signal_name(sig),
+                    budget.as_secs_f64()
+                );
+            } else {
+                tracing::warn!(
+                    "{}: the request queue is full; stopping without the ramp",
+                    signal_name(sig)
+                );
+                self.stop.store(true, Ordering::Relaxed);
+            }
+        } else {
+            tracing::info!(
+                "{}: shutting down (controller state {})",
+                signal_name(sig),
+                ipc_schema::controller_state_name(state)
+            );
+        }
+        Shutdown {
+            signal: sig,
+            at: now,
+            deadline,
+            stand_since: None,
+        }
+    }
+
+    fn shutdown_step(&mut self, sd: &mut Shutdown, state: u32, linked: bool, now: Instant) {
+        let name = signal_name(sd.signal);
+        let ms = sd.at.elapsed().as_millis();
+        if !linked
+            || !(walking(state)
+                || state == controller_state::STAND_UP
+                || state == controller_state::STAND)
+        {
+            // Nothing to ramp down or hold (waiting, link lost): stop now.
+            self.stop.store(true, Ordering::Relaxed);
+            return;
+        }
+        if state == controller_state::STAND {
+            let since = *sd.stand_since.get_or_insert(now);
+            if now.duration_since(since) >= STANCE_HOLD {
+                tracing::info!(
+                    "{name}: the robot holds its stance ({ms} ms after the signal); exiting"
+                );
+                self.stop.store(true, Ordering::Relaxed);
+                return;
+            }
+        } else {
+            sd.stand_since = None;
+        }
+        if now >= sd.deadline {
+            tracing::warn!(
+                "{name}: the stop ramp did not end within {ms} ms (state {}); exiting now, \
+                 the robot's own damping hold takes over",
+                ipc_schema::controller_state_name(state)
+            );
+            self.stop.store(true, Ordering::Relaxed);
+        }
+    }
+
+    /// SIGHUP: re-read `[gait.target]`; refuse a bad file, keep the running values.
+    fn reload(&mut self) {
+        let file = self.config.file.clone();
+        let old = self.targets;
+        match reload_targets(&file, &self.config.gait.limits) {
+            Err(why) => tracing::error!(
+                "SIGHUP: reload refused: {why}; the gait targets stay step_length {} m, speed {} \
+                 m/s, clearance {} m",
+                old.step_length,
+                old.speed,
+                old.clearance
+            ),
+            Ok(new) => {
+                if new.step_length == old.step_length
+                    && new.speed == old.speed
+                    && new.clearance == old.clearance
+                {
+                    tracing::info!("SIGHUP: {}: gait targets unchanged", file.display());
+                    return;
+                }
+                let mut req = GaitRequest::zeroed();
+                req.id = u64::MAX - 2;
+                req.kind = gait_request_kind::SET;
+                req.fields = task_field::STEP_LENGTH | task_field::SPEED | task_field::CLEARANCE;
+                req.targets.step_length = new.step_length;
+                req.targets.speed = new.speed;
+                req.targets.clearance = new.clearance;
+                if self.requests.push(req).is_err() {
+                    tracing::error!("SIGHUP: reload refused: the request queue is full");
+                    return;
+                }
+                self.targets = new;
+                tracing::info!(
+                    "SIGHUP: gait targets reloaded from {}: step_length {} -> {} m, speed {} -> \
+                     {} m/s, clearance {} -> {} m (only [gait.target] is reloaded; other changes \
+                     need a restart)",
+                    file.display(),
+                    old.step_length,
+                    new.step_length,
+                    old.speed,
+                    new.speed,
+                    old.clearance,
+                    new.clearance
+                );
+            }
+        }
+    }
+}
+
+/// Reads `[gait.target]` from the config file, validated as at start-up and against the
+/// running operator limits (which a reload does not change). The message names what is wrong.
+pub fn reload_targets(file: &std::path::Path, limits: &GaitLimits) -> Result<GaitTarget, String> {
+    let cfg = Config::load(file).map_err(|e| e.to_string())?;
+    let t = cfg.gait.target;
+    for (name, v, [lo, hi]) in [
+        ("step_length", t.step_length, limits.step_length),
+        ("speed", t.speed, limits.speed),
+        ("clearance", t.clearance, limits.clearance),
+    ] {
+        if !(v.is_finite() && v >= lo && v <= hi) {
+            return Err(format!(
+                "{}: `gait.target.{name}` = {v} is outside the running limits {lo} to {hi}",
+                file.display()
+            ));
+        }
+    }
+    let period = t.step_length / t.speed;
+    let [lo, hi] = limits.step_period;
+    if !(period >= lo && period <= hi) {
+        return Err(format!(
+            "{}: `gait.target` step_length / speed = {period:.3} s is outside the running limits \
+             {lo} to {hi} s",
+            file.display()
+        ));
+    }
+    Ok(t)
+}
+
+/// The controller's own status service, read by the supervisor (pelvis height and tilt for the
+/// readiness check, missed ticks for `STATUS=`). One subscriber for the daemon's life, opened
+/// once the loop has created the service.
+struct StatusReader {
+    prefix: String,
+    port: Option<StatusPort>,
+    next_try: Instant,
+    last: Option<ControllerStatus>,
+}
+
+struct StatusPort {
+    subscriber: iceoryx2::port::subscriber::Subscriber<
+        iceoryx2::prelude::ipc::Service,
+        ControllerStatus,
+        (),
+    >,
+    _service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+        iceoryx2::prelude::ipc::Service,
+        ControllerStatus,
+        (),
+    >,
+    _node: iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+}
+
+impl StatusReader {
+    fn new(prefix: &str) -> Self {
+        Self {
+            prefix: prefix.to_string(),
+            port: None,
+            next_try: Instant::now(),
+            last: None,
+        }
+    }
+
+    fn open(prefix: &str) -> Option<StatusPort> {
+        use iceoryx2::prelude::*;
+        let names = ipc_schema::services::ServiceNames::new(prefix).ok()?;
+        let (node, _) = crate::ipc::create_node("dmpwalk-supervisor").ok()?;
+        let name = ServiceName::new(&names.status()).ok()?;
+        // The same settings as the controller's status publisher (ipc.rs).
+        let service = node
+            .service_builder(&name)
+            .publish_subscribe::<ControllerStatus>()
+            .max_publishers(1)
+            .max_subscribers(8)
+            .history_size(1)
+            .subscriber_max_buffer_size(1)
+            .enable_safe_overflow(true)
+            .open()
+            .ok()?;
+        let subscriber = service.subscriber_builder().create().ok()?;
+        Some(StatusPort {
+            subscriber,
+            _service: service,
+            _node: node,
+        })
+    }
+
+    /// The newest status, if any arrived yet.
+    fn latest(&mut self) -> Option<ControllerStatus> {
+        if self.port.is_none() && Instant::now() >= self.next_try {
+            self.port = Self::open(&self.prefix);
+            self.next_try = Instant::now() + Duration::from_millis(200);
+        }
+        if let Some(p) = &self.port {
+            while let Ok(Some(s)) = p.subscriber.receive() {
+                self.last = Some(*s);
+            }
+        }
+        self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn committed() -> PathBuf {
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/walk.toml")
+    }
+
+    #[test]
+    fn reload_reads_the_targets_and_checks_running_limits() {
+        let cfg = Config::load(&committed()).unwrap();
+        let t = reload_targets(&committed(), &cfg.gait.limits).unwrap();
+        assert_eq!(t.step_length, cfg.gait.target.step_length);
+        // Running limits narrower than the file's: refused, naming the field.
+        let mut narrow = cfg.gait.limits;
+        narrow.step_length = [0.05, 0.1];
+        let e = reload_targets(&committed(), &narrow).unwrap_err();
+        assert!(
+            e.contains("gait.target.step_length") && e.contains("0.05 to 0.1"),
+            "{e}"
+        );
+        narrow = cfg.gait.limits;
+        narrow.step_period = [0.2, 0.3];
+        let e = reload_targets(&committed(), &narrow).unwrap_err();
+        assert!(e.contains("step_length / speed"), "{e}");
+        let e = reload_targets(std::path::Path::new("/nonexistent.toml"), &narrow).unwrap_err();
+        assert!(e.contains("/nonexistent.toml"), "{e}");
+    }
 }

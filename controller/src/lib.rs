@@ -12,6 +12,7 @@ pub mod generalize;
 pub mod hil;
 pub mod ik;
 pub mod ipc;
+pub mod notify;
 pub mod robot;
 pub mod rt;
 pub mod run;

@@ -63,9 +63,12 @@ enum Cmd {
         /// Stop after this many seconds (default: run until SIGTERM/SIGINT).
         #[arg(long)]
         duration: Option<f64>,
-        /// Directory for summary.json.
+        /// Directory for summary.json and the telemetry files.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// Telemetry files written into --out.
+        #[arg(long, value_enum, default_value_t = TelemetryChoice::All, requires = "out")]
+        telemetry: TelemetryChoice,
     },
     /// Validate a controller config without starting anything.
     CheckConfig {
@@ -183,6 +186,28 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Which telemetry files `dmpwalk run --out` writes.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum TelemetryChoice {
+    /// telemetry.mcap and the CSV files.
+    All,
+    /// telemetry.mcap only.
+    Mcap,
+    /// The CSV files only.
+    Csv,
+    /// None (summary.json only).
+    None,
+}
+
+impl TelemetryChoice {
+    fn formats(self) -> dmpwalk::telemetry::TelemetryFormats {
+        dmpwalk::telemetry::TelemetryFormats {
+            csv: matches!(self, Self::All | Self::Csv),
+            mcap: matches!(self, Self::All | Self::Mcap),
+        }
+    }
 }
 
 /// Task variables on the command line.
@@ -323,6 +348,7 @@ fn main() -> ExitCode {
             connect_timeout,
             duration,
             out,
+            telemetry,
         } => {
             let cfg = match load_config(&config) {
                 Ok(c) => c,
@@ -339,11 +365,20 @@ fn main() -> ExitCode {
                     }
                 }
             }
+            if let Some(p) = &service_prefix {
+                if let Err(e) = ipc_schema::services::ServiceNames::new(p) {
+                    eprintln!("dmpwalk: --service-prefix {p:?}: {e}");
+                    return ExitCode::from(EXIT_CONFIG);
+                }
+            }
+            let formats = telemetry.formats();
             let opts = dmpwalk::daemon::DaemonOptions {
                 service_prefix,
                 pacing: realtime.then_some(Pacing::Realtime),
                 connect_timeout,
                 duration,
+                out: out.clone().filter(|_| formats.csv || formats.mcap),
+                telemetry: formats,
             };
             match dmpwalk::daemon::run_daemon(&cfg, &opts) {
                 Ok(summary) => {

@@ -49,10 +49,93 @@ pub struct FeetTargets {
     pub velocity: [[f64; 3]; 2],
 }
 
+/// Impact-triggered adaptation to ground the controller is not told (the paper's Section
+/// III.B): per foot, an estimate of the ground's height under it relative to the nominal level,
+/// from the swing foot's touchdown.
+///
+/// - Early touchdown (the foot hits higher ground in the second half of its swing): its Z DMP's
+///   offset g rises by the height at which the contact came, so its descent stops there.
+/// - Late touchdown (the planned touchdown passes without contact): the foot keeps descending
+///   at `descent_speed` until contact; beyond `max_depth` the walk comes to a safe stop.
+/// - The body follows the stance foot: both Z offsets move by the stance foot's ground height
+///   (filtered with `body_time_constant`), so the hip height is kept relative to the new
+///   support and the other leg takes the new height in turn.
+///
+/// ω is never touched: the walk's timing is kept. On level ground both estimates agree and the
+/// offsets are the nominal ones.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptationConfig {
+    /// Whether impacts adjust the DMPs.
+    pub enabled: bool,
+    /// Share of the swing (from its start) after which an impact counts as an early touchdown.
+    pub early_after: f64,
+    /// Impacts closer than this to the planned stance level are ordinary touchdowns (m).
+    pub min_height: f64,
+    /// Speed of the continued descent after a missed touchdown (m/s).
+    pub descent_speed: f64,
+    /// Deepest continued descent before a safe stop (m).
+    pub max_depth: f64,
+    /// Time constant of the body's move to the new support (s).
+    pub body_time_constant: f64,
+}
+
+/// One tick's contact information for the adaptation.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ContactInput {
+    /// Touchdowns counted per foot since start (the sensor's impact counter).
+    pub touchdowns: [u32; 2],
+    /// Whether each foot is in contact now.
+    pub contact: [bool; 2],
+    /// Height of each sole relative to the hip, gravity-aligned (m): the measured sole
+    /// position (forward kinematics of the measured joints) rotated by the IMU's attitude.
+    pub sole_height: [f64; 2],
+}
+
+/// One adjustment, for telemetry.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Adjustment {
+    /// The foot (0 left, 1 right).
+    pub foot: usize,
+    /// Z DMP offset g before and after (m).
+    pub g: [f64; 2],
+    /// Z DMP amplitude r before and after (m).
+    pub r: [f64; 2],
+    /// True for a late touchdown (descent continued), false for an early one.
+    pub late: bool,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Adaptation {
+    ground: [f64; 2],
+    body: f64,
+    last_touchdowns: Option<[u32; 2]>,
+    descending: [bool; 2],
+    depth: [f64; 2],
+    /// Time since a touchdown still waiting for the foot to settle flat before it is measured
+    /// (negative: none pending).
+    settling: [f64; 2],
+    safe_stop: bool,
+    last: Option<Adjustment>,
+}
+
 /// Settled: every coordinate within this of its offset (m) and slower than 1 mm/s.
 const SETTLED: f64 = 5e-4;
 
 const AXES: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
+const LEGS: [Leg; 2] = [Leg::Left, Leg::Right];
+
+/// Phase after the planned touchdown (rad) by which a foot on level ground has registered its
+/// contact (the sensor debounces for a few milliseconds); later, a missing contact means the
+/// ground is lower.
+const LATE_GRACE: f64 = 0.1;
+
+/// Phase after the planned touchdown (rad) within which a touchdown still belongs to this step.
+const LATE_WINDOW: f64 = 0.6;
+
+/// Time after a touchdown before the landed sole is measured (s): long enough for the foot to
+/// settle flat.
+const SETTLE_TIME: f64 = 0.03;
 
 /// The walking pattern generator.
 #[derive(Debug, Clone)]
@@ -65,6 +148,8 @@ pub struct Walker {
     lambda_target: f64,
     omega: f64,
     phase: WalkPhase,
+    adapt_config: Option<AdaptationConfig>,
+    adapt: Adaptation,
 }
 
 impl Walker {
@@ -88,6 +173,11 @@ impl Walker {
             lambda_target: 0.0,
             omega,
             phase: WalkPhase::Stopped,
+            adapt_config: None,
+            adapt: Adaptation {
+                settling: [-1.0; 2],
+                ..Adaptation::default()
+            },
         };
         w.rest()?;
         Ok(w)
@@ -111,6 +201,138 @@ impl Walker {
         self.lambda_target = 0.0;
         self.phase = WalkPhase::Stopped;
         Ok(())
+    }
+
+    /// Turns the impact-triggered adaptation on (or off with `None`).
+    pub fn set_adaptation(&mut self, config: Option<AdaptationConfig>) {
+        self.adapt_config = config.filter(|c| c.enabled);
+    }
+
+    /// The ground heights under the feet as the adaptation estimates them (m), and the body's
+    /// shift.
+    pub fn ground_estimate(&self) -> ([f64; 2], f64) {
+        (self.adapt.ground, self.adapt.body)
+    }
+
+    /// The adjustment made in the last tick, if any.
+    pub fn last_adjustment(&self) -> Option<Adjustment> {
+        self.adapt.last
+    }
+
+    /// Whether a missed touchdown went deeper than allowed (the walk is stopping).
+    pub fn safe_stop(&self) -> bool {
+        self.adapt.safe_stop
+    }
+
+    /// Feeds this tick's contact information to the adaptation (call before [`Walker::tick`]).
+    pub fn observe_contacts(&mut self, input: &ContactInput, dt: f64) {
+        self.adapt.last = None;
+        let Some(cfg) = self.adapt_config else {
+            self.adapt.last_touchdowns = Some(input.touchdowns);
+            return;
+        };
+        let previous = self.adapt.last_touchdowns.replace(input.touchdowns);
+        if !matches!(
+            self.phase,
+            WalkPhase::Walking | WalkPhase::Starting | WalkPhase::Stopping
+        ) {
+            return;
+        }
+        let swing = core::f64::consts::PI * (1.0 - self.mapping.base.double_support_fraction);
+        let (phi, _) = self.phase_and_omega();
+        for leg in 0..2 {
+            let other = 1 - leg;
+            let phase =
+                (phi + leg as f64 * core::f64::consts::PI).rem_euclid(core::f64::consts::TAU);
+            let in_swing = phase < swing;
+            let touched = previous.is_some_and(|prev| input.touchdowns[leg] != prev[leg]);
+            let near_touchdown = (in_swing && phase > cfg.early_after * swing)
+                || (!in_swing && phase - swing < LATE_WINDOW)
+                || self.adapt.descending[leg];
+            let z = self.prims.dmp(LEGS[leg], Axis::Z);
+            let before = (z.goal(), z.amplitude());
+            if touched && near_touchdown {
+                // Measure once the foot has settled flat: at first contact it may touch with an
+                // edge, its sole reference point still above the ground.
+                self.adapt.settling[leg] = 0.0;
+                if self.adapt.descending[leg] {
+                    // Stop the continued descent where the contact came.
+                    self.adapt.descending[leg] = false;
+                    self.adapt.last = Some(Adjustment {
+                        foot: leg,
+                        g: [before.0 + self.adapt.depth[leg], before.0],
+                        r: [before.1, before.1],
+                        late: true,
+                    });
+                }
+            } else if self.adapt.settling[leg] >= 0.0 {
+                self.adapt.settling[leg] += dt;
+                if self.adapt.settling[leg] < SETTLE_TIME {
+                    continue;
+                }
+                self.adapt.settling[leg] = -1.0;
+                // The ground under the landed foot: the stance foot's ground plus the measured
+                // height difference of the two soles.
+                if input.contact[leg] && input.contact[other] && !self.adapt.descending[other] {
+                    let measured = self.adapt.ground[other]
+                        + (input.sole_height[leg] - input.sole_height[other]);
+                    let change = measured - self.adapt.ground[leg];
+                    if change.abs() > cfg.min_height {
+                        self.adapt.ground[leg] = measured;
+                        self.adapt.last = Some(Adjustment {
+                            foot: leg,
+                            g: [before.0, before.0 + change],
+                            r: [before.1, before.1],
+                            late: false,
+                        });
+                    }
+                }
+            } else if self.adapt.descending[leg] {
+                // Late touchdown: keep descending at a bounded speed until contact.
+                let step = cfg.descent_speed * dt;
+                self.adapt.ground[leg] -= step;
+                self.adapt.depth[leg] += step;
+                if self.adapt.depth[leg] > cfg.max_depth {
+                    self.adapt.safe_stop = true;
+                    self.adapt.descending[leg] = false;
+                }
+            } else if !in_swing
+                && phase - swing > LATE_GRACE
+                && phase - swing < LATE_WINDOW
+                && !input.contact[leg]
+                && self.lambda > 0.5
+            {
+                // The planned touchdown passed without contact: the ground is lower.
+                self.adapt.descending[leg] = true;
+                self.adapt.depth[leg] = 0.0;
+            }
+        }
+        // The body follows the stance foot's ground (the foot not in swing; both: their mean).
+        let swinging: [bool; 2] = core::array::from_fn(|leg| {
+            (phi + leg as f64 * core::f64::consts::PI).rem_euclid(core::f64::consts::TAU) < swing
+        });
+        // A foot still searching for the ground (late touchdown) is no support yet.
+        let d = self.adapt.descending;
+        let support = match (swinging, d) {
+            (_, [true, true]) => None,
+            ([true, false], [_, false]) | ([false, false], [true, false]) => {
+                Some(self.adapt.ground[1])
+            }
+            ([false, true], [false, _]) | ([false, false], [false, true]) => {
+                Some(self.adapt.ground[0])
+            }
+            ([false, false], [false, false]) => {
+                Some(0.5 * (self.adapt.ground[0] + self.adapt.ground[1]))
+            }
+            _ => None,
+        };
+        if let Some(support) = support {
+            let a = (dt / cfg.body_time_constant.max(dt)).min(1.0);
+            self.adapt.body += a * (support - self.adapt.body);
+        }
+        if self.adapt.safe_stop {
+            self.stop();
+        }
     }
 
     /// Where the walk is.
@@ -208,11 +430,14 @@ impl Walker {
         let rate = 1.0 / (steps.max(1e-3) * step_period);
         let dl = (self.lambda_target - self.lambda).clamp(-rate * dt, rate * dt);
         self.lambda += dl;
-        let p = self.mapping.parameters(&self.target, self.lambda);
+        let p = self.mapping.parameters_staged(&self.target, self.lambda);
         let a = (dt / self.timing.omega_time_constant.max(dt)).min(1.0);
         self.omega += a * (p.omega - self.omega);
         let mut filtered = p;
         filtered.omega = self.omega;
+        for leg in 0..2 {
+            filtered.g[leg][2] += self.adapt.ground[leg] - self.adapt.body;
+        }
         // Values from the mapping are finite for any checked target; a refusal keeps the
         // previous parameters.
         let _ = apply_targets(&mut self.prims, &filtered);

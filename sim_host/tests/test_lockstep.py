@@ -121,12 +121,17 @@ def test_lockstep_handshake_hold_and_resume(prefix):
         ctl.poll(answer=False)
         assert ctl.sample.seq >= 220  # ~1 kHz while held (50 ms)
         assert ctl.sample.status == HOLD | REALTIME
-        # Answering the latest sample releases the hold: lockstep again.
-        latest = ctl.sample.seq
-        ctl.send(latest)
-        seq, applied, status = next_sample(ctl)
-        while seq < latest + 1:  # held steps published before our answer arrived
+        # Answering the latest sample releases the hold: lockstep again. (An answer that loses
+        # the race with the next held step is stale; then the next one is answered.)
+        released, end = None, time.perf_counter() + 2.0
+        while released is None and time.perf_counter() < end:
+            latest = ctl.sample.seq
+            ctl.send(latest)
             seq, applied, status = next_sample(ctl)
+            if status != HOLD | REALTIME:
+                released = (seq, applied, status, latest)
+        assert released is not None, "the hold was not released"
+        seq, applied, status, latest = released
         assert (seq, applied, status) == (latest + 1, latest, 0)
         # A command with a NaN answers the sample but is refused: the previous one stays.
         ctl.command.kd[4] = math.nan

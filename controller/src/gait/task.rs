@@ -274,11 +274,50 @@ impl TaskMapping {
         p
     }
 
+    /// As [`TaskMapping::parameters`] with the start/stop ramp staged per axis
+    /// ([`staged_ramp`]): the lateral sway builds up first, then the step (X) and the lift (Z).
+    pub fn parameters_staged(&self, req: &TaskRequest, lambda: f64) -> DmpParameters {
+        let [lx, ly, lz] = staged_ramp(lambda);
+        let px = self.parameters(req, lx);
+        let py = self.parameters(req, ly);
+        let pz = self.parameters(req, lz);
+        let mut p = px;
+        for leg in 0..2 {
+            p.g[leg][1] = py.g[leg][1];
+            p.r[leg][1] = py.r[leg][1];
+            p.g[leg][2] = pz.g[leg][2];
+            p.r[leg][2] = pz.r[leg][2];
+        }
+        p
+    }
+
     /// The feet in the hip frame when the DMPs rest (λ = 0): the standing pose of `req`.
     pub fn standing_feet(&self, req: &TaskRequest) -> [[f64; 3]; 2] {
         let p = self.parameters(req, 0.0);
         [p.g[0], p.g[1]]
     }
+}
+
+fn sway_lead() -> f64 {
+    static V: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
+    *V.get_or_init(|| {
+        std::env::var("DMPWALK_SWAY_LEAD")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0.0)
+    })
+}
+
+/// Per-axis ramps `[x, y, z]` for the overall ramp λ ∈ [0, 1].
+pub fn staged_ramp(lambda: f64) -> [f64; 3] {
+    let l = lambda.clamp(0.0, 1.0);
+    let lead = sway_lead();
+    if lead <= 0.0 {
+        return [l; 3];
+    }
+    let y = (l / lead).min(1.0);
+    let xz = ((l - lead) / (1.0 - lead)).clamp(0.0, 1.0);
+    [xz, y, xz]
 }
 
 #[cfg(test)]

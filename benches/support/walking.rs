@@ -1,0 +1,148 @@
+//! The walking controller of `configs/walk.toml` after start-up, and a kinematic stand-in for the
+//! robot on flat ground that feeds it plausible sensor samples without a simulator.
+//!
+//! Shared by the tick benchmark (`benches/tick.rs`) and the allocation test
+//! (`tests/alloc_free.rs`, which includes this file by path) so that both measure the same ticks.
+//!
+//! The stand-in is a perfect servo on level ground: each sample's joints are the previous
+//! command's setpoints, the pelvis is upright at a fixed height, and a foot is in contact while
+//! its sole (forward kinematics of those joints) is within 1 mm of the level it stood on, each
+//! new contact counting one touchdown. That is what the walk's impact-triggered ground
+//! adaptation needs to see level ground (no adjustment, no safe stop).
+
+use std::path::Path;
+
+use dmpwalk::config::Config;
+use dmpwalk::control::Controller;
+use dmpwalk::ik::{LegKinematics, Side};
+use dmpwalk::robot::RobotModel;
+use ipc_schema::{
+    controller_state, controller_state_name, gait_request_kind, CommandSample, GaitRequest,
+    SensorSample, LEG_JOINTS, SCHEMA_VERSION,
+};
+
+/// A sole within this of the ground level is in contact (m).
+const CONTACT_BAND: f64 = 1e-3;
+
+/// The walking controller with its stand-in robot.
+pub struct Walking {
+    /// The controller, in the WALK state after [`Walking::new`].
+    pub controller: Controller,
+    /// The sample the controller answers next (or answered last).
+    pub sample: SensorSample,
+    /// The controller's last command.
+    pub cmd: CommandSample,
+    /// The control period (s).
+    pub dt: f64,
+    kin: LegKinematics,
+    /// Sole height of each foot on the ground, in the pelvis frame (m).
+    ground: Option<[f64; 2]>,
+    /// Ticks from the first one to the WALK state.
+    pub ticks_to_walk: u64,
+}
+
+impl Walking {
+    /// Builds the controller of `configs/walk.toml`, stands it up, starts the walk (the config's
+    /// script starts at 2 s; a START request is sent as well) and ticks one more second into
+    /// the walk. Panics if it is not walking within 60 s of ticks.
+    pub fn new() -> Self {
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/walk.toml");
+        let config = Config::load(&file).expect("configs/walk.toml loads");
+        let robot = RobotModel::load(&config.robot).expect("the robot model loads");
+        let controller = Controller::new(&config, &robot).expect("the walk controller builds");
+        let mut sample = SensorSample::zeroed();
+        sample.schema_version = SCHEMA_VERSION;
+        sample.pelvis_orientation = [1.0, 0.0, 0.0, 0.0];
+        sample.pelvis_position = [0.0, 0.0, config.stance.hip_height];
+        sample.applied_cmd_seq = u64::MAX;
+        sample.touchdown_seq = [u64::MAX; 2];
+        sample.foot_contact = [1, 1];
+        let mut w = Self {
+            controller,
+            sample,
+            cmd: CommandSample::zeroed(),
+            dt: config.period(),
+            kin: LegKinematics::new(&robot),
+            ground: None,
+            ticks_to_walk: 0,
+        };
+        w.start_walking();
+        w
+    }
+
+    fn start_walking(&mut self) {
+        let mut start = GaitRequest::zeroed();
+        start.id = 1;
+        start.kind = gait_request_kind::START;
+        for k in 0..60_000 {
+            self.world();
+            self.tick();
+            if self.controller.state() == controller_state::STAND {
+                self.controller.handle_request(&start);
+            }
+            if self.controller.state() == controller_state::WALK {
+                self.ticks_to_walk = k + 1;
+                for _ in 0..1000 {
+                    self.world();
+                    self.tick();
+                }
+                assert_eq!(
+                    self.controller.state(),
+                    controller_state::WALK,
+                    "the walk stopped a second after it started"
+                );
+                return;
+            }
+        }
+        panic!(
+            "the walk controller is not walking after 60 s of ticks (state {})",
+            controller_state_name(self.controller.state())
+        );
+    }
+
+    /// The next sample: the previous command reached, contacts on level ground.
+    #[inline]
+    pub fn world(&mut self) {
+        let s = &mut self.sample;
+        s.seq += 1;
+        s.time += self.dt;
+        s.q = self.cmd.q_des;
+        s.qd = self.cmd.qd_des;
+        s.applied_cmd_seq = self.cmd.seq;
+        let state = self.controller.state();
+        let walking = matches!(
+            state,
+            controller_state::START | controller_state::WALK | controller_state::STOP
+        );
+        let mut sole = [0.0; 2];
+        for side in Side::BOTH {
+            let o = side.joint_offset();
+            let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
+            sole[side.index()] = self.kin.fk(side, &q).sole[2];
+        }
+        if !walking {
+            // Standing (or standing up): both feet are on the ground, which is where they are.
+            if state == controller_state::STAND {
+                self.ground = Some(sole);
+            }
+            s.foot_contact = [1, 1];
+            return;
+        }
+        let ground = self.ground.unwrap_or(sole);
+        for leg in 0..2 {
+            let contact = sole[leg] <= ground[leg] + CONTACT_BAND;
+            if contact && s.foot_contact[leg] == 0 {
+                s.touchdown_count[leg] += 1;
+                s.touchdown_seq[leg] = s.seq;
+            }
+            s.foot_contact[leg] = u32::from(contact);
+        }
+    }
+
+    /// One controller tick on the current sample.
+    #[inline]
+    pub fn tick(&mut self) {
+        self.controller
+            .tick(std::hint::black_box(&self.sample), self.dt, &mut self.cmd);
+    }
+}
