@@ -6,7 +6,9 @@
 //!   the same Python receive/send path as in simulation, with no physics;
 //! - a Unix domain socket (datagrams) and UDP on loopback: the baseline a user would write by
 //!   hand, with the same bytes (the `#[repr(C)]` structs copied in and out) and the same
-//!   Rust echo peer.
+//!   Rust echo peer;
+//! - and, as the floor under any shared-memory transport on this machine, one cache line
+//!   bounced between two threads on the two cores (an atomic counter, no payload).
 //!
 //! Method (as iceoryx2's own benchmarks): ping-pong, both sides busy-polling, each process pinned
 //! to its own core (this one to CPU 0, the peer to CPU 1, when there are two); criterion times
@@ -27,6 +29,8 @@ use std::os::unix::net::UnixDatagram;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use criterion::Criterion;
@@ -534,7 +538,96 @@ fn bench_udp(c: &mut Criterion) -> serde_json::Value {
     p
 }
 
+/// The core-to-core floor: two threads on the two cores bounce one cache line.
+fn bench_core_to_core(c: &mut Criterion, pinned: bool) -> serde_json::Value {
+    #[repr(align(128))]
+    struct Line(AtomicU64);
+    let line = Arc::new(Line(AtomicU64::new(0)));
+    let other = Arc::clone(&line);
+    let peer = std::thread::spawn(move || {
+        if pinned {
+            pin_to(PEER_CPU);
+        }
+        let mut seen = 0u64;
+        let mut spins = 0u32;
+        let mut last_activity = Instant::now();
+        loop {
+            let v = other.0.load(Ordering::Acquire);
+            if v == QUIT {
+                return;
+            }
+            if v % 2 == 1 {
+                other.0.store(v + 1, Ordering::Release);
+                continue;
+            }
+            spins = spins.wrapping_add(1);
+            if spins.is_multiple_of(1 << 14) {
+                if v != seen {
+                    seen = v;
+                    last_activity = Instant::now();
+                } else if last_activity.elapsed() > PEER_IDLE_EXIT {
+                    return;
+                }
+            }
+            std::hint::spin_loop();
+        }
+    });
+    struct Ping<'a>(&'a AtomicU64);
+    impl Ping<'_> {
+        #[inline]
+        fn round_trip(&self) {
+            let v = self.0.load(Ordering::Relaxed) + 1;
+            self.0.store(v, Ordering::Release);
+            let t0 = Instant::now();
+            let mut spins = 0u32;
+            while self.0.load(Ordering::Acquire) != v + 1 {
+                spins = spins.wrapping_add(1);
+                if spins.is_multiple_of(1 << 14) {
+                    assert!(
+                        t0.elapsed() < REPLY_TIMEOUT,
+                        "the core-to-core peer is gone"
+                    );
+                }
+                std::hint::spin_loop();
+            }
+        }
+    }
+    let ping = Ping(&line.0);
+    let mut g = c.benchmark_group("ipc_round_trip");
+    g.warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(3));
+    g.bench_function("core_to_core_atomic", |b| {
+        b.iter_custom(|iters| {
+            let t0 = Instant::now();
+            for _ in 0..iters {
+                ping.round_trip();
+            }
+            t0.elapsed()
+        })
+    });
+    g.finish();
+    let mut v: Vec<u64> = (0..TAIL_SAMPLES)
+        .map(|_| {
+            let t0 = Instant::now();
+            ping.round_trip();
+            t0.elapsed().as_nanos() as u64
+        })
+        .collect();
+    v.sort_unstable();
+    line.0.store(QUIT, Ordering::Release);
+    let _ = peer.join();
+    percentiles(&v)
+}
+
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .unwrap_or_default()
+        .trim()
+        .to_string()
+}
+
 fn bench(c: &mut Criterion) {
+    let load_before = loadavg();
     let pinned = two_cores() && pin_to(BENCH_CPU);
     if !pinned {
         eprintln!("ipc bench: fewer than two cores or pinning refused: running unpinned");
@@ -546,12 +639,15 @@ fn bench(c: &mut Criterion) {
     }
     results.insert("uds_rust_rust".into(), bench_uds(c));
     results.insert("udp_rust_rust".into(), bench_udp(c));
+    results.insert("core_to_core_atomic".into(), bench_core_to_core(c, pinned));
     let doc = serde_json::json!({
         "what": "round trip CommandSample out, SensorSample back; busy-poll ping-pong",
         "command_bytes": size_of::<CommandSample>(),
         "sensor_bytes": size_of::<SensorSample>(),
         "pinned": pinned.then_some([BENCH_CPU, PEER_CPU]),
         "round_trip": results,
+        "loadavg_before": load_before,
+        "loadavg_after": loadavg(),
     });
     let dir = results_dir();
     std::fs::create_dir_all(&dir).expect("bench-results directory");

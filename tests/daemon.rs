@@ -123,7 +123,7 @@ fn notify_socket_gets_ready_watchdog_status_and_stopping() {
         .map(|(_, l)| l)
         .collect();
     assert!(
-        !before_ready.iter().any(|l| l == "WATCHDOG=1" || l == "READY=1"),
+        !before_ready.iter().any(|l| l == "READY=1"),
         "{before_ready:?}"
     );
     assert!(

@@ -121,10 +121,9 @@ impl Walking {
             sole[side.index()] = self.kin.fk(side, &q).sole[2];
         }
         if !walking {
-            // Standing (or standing up): both feet are on the ground, which is where they are.
-            if state == controller_state::STAND {
-                self.ground = Some(sole);
-            }
+            // Standing (or standing up): both feet are on the ground, which is where they are;
+            // where they end up is the level the walk starts on.
+            self.ground = Some(sole);
             s.foot_contact = [1, 1];
             return;
         }

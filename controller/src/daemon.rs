@@ -492,8 +492,8 @@ impl Supervisor {
         let old = self.targets;
         match reload_targets(&file, &self.config.gait.limits) {
             Err(why) => tracing::error!(
-                "SIGHUP: reload refused: {why}; the gait targets stay step_length {} m, speed {} \
-                 m/s, clearance {} m",
+                "SIGHUP: reload refused, the gait targets stay step_length {} m, speed {} m/s, \
+                 clearance {} m: {why}",
                 old.step_length,
                 old.speed,
                 old.clearance
