@@ -17,8 +17,12 @@ use crate::rt::{now_ns, LoopStats, Pacer, Percentiles};
 use crate::sample_check::{SampleChecker, SampleVerdict};
 use crate::telemetry::{TelemetrySink, TickRecord};
 
-/// How long a lockstep wait spins before it starts sleeping (ns).
-const SPIN_NS: u64 = 50_000;
+/// How long a lockstep wait busy-polls before it starts yielding the CPU (ns): the sim host
+/// usually answers within a physics step (~20 µs).
+const SPIN_NS: u64 = 30_000;
+/// How long it polls between `sched_yield`s after that, before it starts sleeping (ns): on a
+/// loaded machine yielding lets the peer run instead of competing with it.
+const YIELD_NS: u64 = 300_000;
 /// The longest single sleep of a lockstep wait (ns).
 const MAX_NAP_NS: u64 = 1_000_000;
 /// Status is published every this many ticks (50 Hz at 1 kHz).
@@ -424,7 +428,7 @@ pub fn run(
                 let mut n = ports.receive_latest(&mut latest);
                 while n == 0 {
                     let now = now_ns();
-                    if now - wait_start > SPIN_NS {
+                    if now - wait_start > SPIN_NS + YIELD_NS {
                         if stop.load(Ordering::Relaxed) {
                             break;
                         }
@@ -456,6 +460,8 @@ pub fn run(
                         }
                         crate::rt::sleep_until_ns(now + nap);
                         nap = (nap * 2).min(MAX_NAP_NS);
+                    } else if now - wait_start > SPIN_NS {
+                        std::thread::yield_now();
                     } else {
                         core::hint::spin_loop();
                     }
