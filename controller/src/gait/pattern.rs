@@ -1433,7 +1433,7 @@ mod tests {
             ..g
         };
         assert!(zero_step.with_forward_speed(0.3).is_err());
-        assert!(GaitParameters::from_step_period(0.2, 0.18, 0.56, 0.04, 3.0, 0.0, 0.56).is_err());
+        assert!(GaitParameters::from_step_period(0.2, 0.18, 0.56, 0.04, 3.5, 0.0, 0.56).is_err());
     }
 
     #[test]
