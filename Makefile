@@ -17,7 +17,7 @@ OUT ?= out
 
 all: build
 
-setup: venv build
+setup: venv build systemd-analyze
 
 # The sim host's Python environment, pinned (sim_host/requirements.txt).
 venv: $(VENV)/.installed
@@ -70,3 +70,52 @@ test: setup lint test-rust test-python test-hil
 clean:
 	$(CARGO) clean
 	rm -rf $(VENV) $(OUT)
+
+# Benchmarks (issue 9); they regenerate BENCHMARKS.md. Run them on an otherwise idle machine, one
+# at a time: the IPC ping-pong and the HIL loop need both cores.
+.PHONY: bench bench-hil bench-report
+
+# Every criterion benchmark (DMP, IK, whole tick, IPC round trips against sockets), then the report.
+bench: setup
+	$(CARGO) bench -p dmpwalk-benches
+	$(PY) benches/report.py
+
+# The HIL loop: lockstep full loop vs the sim host alone (20 s each), realtime 60 s; then the report.
+bench-hil: setup
+	$(PY) benches/hil.py
+	$(PY) benches/report.py
+
+# BENCHMARKS.md again from the last results (target/criterion, target/bench-results).
+bench-report: venv
+	$(PY) benches/report.py
+
+# Issue 8: the controller as a service.
+.PHONY: soak fuzz systemd-analyze
+
+# systemd-analyze, for the unit-file test (tests/daemon.rs: `systemd-analyze verify` on
+# configs/dmpwalk.service). Installed from Debian's packages when missing and running as root;
+# otherwise (or if that fails) the test prints a note and skips the verify step.
+systemd-analyze:
+	@command -v systemd-analyze >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing systemd (for systemd-analyze)"; \
+	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	        --no-install-recommends systemd >/dev/null; } \
+	      || echo "note: could not install systemd: the unit-file test skips verify"; \
+	  else \
+	    echo "note: no systemd-analyze (apt-get install systemd): the unit-file test skips verify"; \
+	  fi; }
+
+# Ten minutes of realtime running next to the realtime sim host (600,000 ticks; standing with a
+# 15 s walking bout each minute): zero non-finite values (commands, telemetry), no RSS growth
+# after the first second, missed ticks counted. SOAK_SECONDS=60 for a shorter one. The figures
+# go to $(OUT)/soak/soak.json (and summary.json, telemetry.mcap) and are printed.
+soak: setup
+	mkdir -p $(OUT)/soak
+	SOAK_OUT=$(abspath $(OUT)/soak) $(CARGO) test --release -p dmpwalk-tests --test daemon -- \
+		--ignored --nocapture --test-threads=1 soak_ten_minutes_realtime
+
+# The parsers' fuzz targets for longer than `make test` runs them (FUZZ_CASES per target).
+FUZZ_CASES ?= 200000
+fuzz: build
+	FUZZ_CASES=$(FUZZ_CASES) $(CARGO) test --release -p dmpwalk-tests --test fuzz -- --nocapture

@@ -134,7 +134,12 @@ fn notify_socket_gets_ready_watchdog_status_and_stopping() {
     // Pings while the loop ticks: at least 5 in one second at a 100 ms interval.
     std::thread::sleep(Duration::from_millis(1000));
     let pings = notify.pings_between(ready, ready + Duration::from_millis(1000));
-    assert!(pings.len() >= 5, "{} pings in 1 s:\n{}", pings.len(), notify.dump());
+    assert!(
+        pings.len() >= 5,
+        "{} pings in 1 s:\n{}",
+        pings.len(),
+        notify.dump()
+    );
     let statuses: Vec<String> = notify
         .all()
         .into_iter()
@@ -229,29 +234,32 @@ fn sigterm_mid_walk_ramps_down_holds_and_exits_in_time_with_mcap_telemetry() {
     let mut states = Vec::<String>::new();
     let mut last_seq = None;
     let mut nulls = 0;
-    let n = dmpwalk::telemetry::read_mcap(
-        &out.path().join(dmpwalk::telemetry::MCAP_FILE),
-        |m| {
-            assert_eq!(m.topic, dmpwalk::telemetry::MCAP_TOPIC);
-            let v: serde_json::Value = serde_json::from_slice(m.data).unwrap();
-            let seq = v["seq"].as_u64().unwrap();
-            if let Some(l) = last_seq {
-                assert_eq!(seq, l + 1);
-            }
-            last_seq = Some(seq);
-            let name = v["state_name"].as_str().unwrap().to_string();
-            if states.last() != Some(&name) {
-                states.push(name);
-            }
-            for q in v["q_des"].as_object().unwrap().values() {
-                nulls += q.is_null() as u32;
-            }
-        },
-    )
+    let n = dmpwalk::telemetry::read_mcap(&out.path().join(dmpwalk::telemetry::MCAP_FILE), |m| {
+        assert_eq!(m.topic, dmpwalk::telemetry::MCAP_TOPIC);
+        let v: serde_json::Value = serde_json::from_slice(m.data).unwrap();
+        let seq = v["seq"].as_u64().unwrap();
+        if let Some(l) = last_seq {
+            assert_eq!(seq, l + 1);
+        }
+        last_seq = Some(seq);
+        let name = v["state_name"].as_str().unwrap().to_string();
+        if states.last() != Some(&name) {
+            states.push(name);
+        }
+        for q in v["q_des"].as_object().unwrap().values() {
+            nulls += q.is_null() as u32;
+        }
+    })
     .unwrap();
     assert_eq!(n, records);
     assert_eq!(nulls, 0);
-    let tail: Vec<&str> = states.iter().rev().take(3).rev().map(|s| s.as_str()).collect();
+    let tail: Vec<&str> = states
+        .iter()
+        .rev()
+        .take(3)
+        .rev()
+        .map(|s| s.as_str())
+        .collect();
     assert_eq!(tail, ["walk", "stop", "stand"], "{states:?}");
     assert!(out.path().join("telemetry.csv").exists());
     println!(
@@ -280,7 +288,11 @@ fn sighup_reloads_gait_targets_and_refuses_a_bad_file() {
     variant.write(&good);
     let mark = ctl.log.len();
     ctl.signal(libc::SIGHUP);
-    ctl.wait_for_from(mark, "SIGHUP: gait targets reloaded", Duration::from_secs(5));
+    ctl.wait_for_from(
+        mark,
+        "SIGHUP: gait targets reloaded",
+        Duration::from_secs(5),
+    );
     let s = status.wait("the reloaded targets", Duration::from_secs(5), |s| {
         (s.target.step_length - 0.16).abs() < 1e-12
     });
@@ -303,8 +315,7 @@ fn sighup_reloads_gait_targets_and_refuses_a_bad_file() {
         let mark = ctl.log.len();
         let ticks = status.latest().unwrap().ticks;
         ctl.signal(libc::SIGHUP);
-        let (_, line) =
-            ctl.wait_for_from(mark, "SIGHUP: reload refused", Duration::from_secs(5));
+        let (_, line) = ctl.wait_for_from(mark, "SIGHUP: reload refused", Duration::from_secs(5));
         assert!(line.contains(needle), "{needle:?} not in {line}");
         assert!(line.contains("stay step_length 0.16"), "{line}");
         let s = status.wait("the loop ticking on", Duration::from_secs(5), |s| {
@@ -339,8 +350,8 @@ fn realtime_setup_refusals_warn_once_each_and_the_daemon_goes_on() {
         "{log}"
     );
     let warnings = ctl.log.count("realtime set-up: cannot");
-    let granted = log.contains("SCHED_FIFO priority 10") as usize
-        + log.contains("memory locked") as usize;
+    let granted =
+        log.contains("SCHED_FIFO priority 10") as usize + log.contains("memory locked") as usize;
     assert_eq!(warnings + granted, 3, "one line per step:\n{log}");
     ctl.signal(libc::SIGTERM);
     assert!(ctl.wait_exit(Duration::from_secs(5)).success());
@@ -427,9 +438,13 @@ fn soak_ten_minutes_realtime() {
         Err(_) => Scratch::new("soak").path().to_path_buf(),
     };
     let prefix = unique_prefix("soak");
-    // Standing, with walking bouts on command: walk 20 s, stand 40 s, each minute (the
-    // open-loop walk is not meant to stay up for ten minutes, nor the ground to last).
-    let mut sim = sim_host(&prefix, true);
+    // Standing, with walking bouts on command: walk 15 s, stand 45 s, each minute, on ground
+    // long enough for ten bouts (the open-loop walk may fall; the loop is what is soaked).
+    let ground = Variant::new("sim/flat.toml", "soak", |t| {
+        t.replace("extent = [-5.0, 20.0]", "extent = [-5.0, 60.0]")
+    });
+    assert!(ground.text().contains("[-5.0, 60.0]"));
+    let mut sim = support::sim_host_with(&prefix, true, ground.path());
     let duration = format!("{seconds}");
     let mut ctl = controller(
         &config("stand.toml"),
@@ -441,7 +456,7 @@ fn soak_ten_minutes_realtime() {
             "--out",
             out.to_str().unwrap(),
             "--telemetry",
-            "mcap",
+            &std::env::var("SOAK_TELEMETRY").unwrap_or_else(|_| "mcap".into()),
         ],
         &[],
     );
@@ -452,9 +467,9 @@ fn soak_ten_minutes_realtime() {
         line.split_whitespace().nth(1)?.parse().ok()
     };
     let mut status = StatusReader::new(&prefix);
-    status.wait("standing", START, |s| s.state == controller_state::STAND);
+    status.wait("a running loop", START, |s| s.sim_link == 1 && s.ticks > 0);
     let t0 = Instant::now();
-    // RSS after the first second of the loop (the loop started up to 1.5 s before: stand-up).
+    // The baseline: RSS after the loop's first second.
     std::thread::sleep(Duration::from_secs(1));
     let rss_first = rss().unwrap();
     let mut rss_max = rss_first;
@@ -472,16 +487,17 @@ fn soak_ten_minutes_realtime() {
             break;
         }
         let minute_phase = t % 60.0;
-        if !walking && (5.0..25.0).contains(&minute_phase) {
+        if !walking && (5.0..20.0).contains(&minute_phase) {
             request(ipc_schema::gait_request_kind::START);
             walking = true;
-        } else if walking && !(5.0..25.0).contains(&minute_phase) {
+        } else if walking && !(5.0..20.0).contains(&minute_phase) {
             request(ipc_schema::gait_request_kind::STOP);
             walking = false;
         }
         if let Some(r) = rss() {
             rss_max = rss_max.max(r);
-            if samples.last().is_none_or(|(ts, _)| t - ts >= 10.0) {
+            let every = if t < 20.0 { 1.0 } else { 10.0 };
+            if samples.last().is_none_or(|(ts, _)| t - ts >= every) {
                 samples.push((t, r));
             }
         }
@@ -498,12 +514,15 @@ fn soak_ten_minutes_realtime() {
     let s = read_json(&out.join("summary.json"));
     let mut nulls = 0u64;
     let mut messages = 0u64;
-    dmpwalk::telemetry::read_mcap(&out.join(dmpwalk::telemetry::MCAP_FILE), |m| {
-        messages += 1;
-        // serde_json writes a non-finite float as null.
-        nulls += m.data.windows(4).filter(|w| w == b"null").count() as u64;
-    })
-    .unwrap();
+    let mcap = out.join(dmpwalk::telemetry::MCAP_FILE);
+    if mcap.exists() {
+        dmpwalk::telemetry::read_mcap(&mcap, |m| {
+            messages += 1;
+            // serde_json writes a non-finite float as null.
+            nulls += m.data.windows(4).filter(|w| w == b"null").count() as u64;
+        })
+        .unwrap();
+    }
     let growth_kib = rss_max.saturating_sub(rss_first);
     let report = serde_json::json!({
         "seconds": seconds,
@@ -531,8 +550,9 @@ fn soak_ten_minutes_realtime() {
     assert_eq!(s["nonfinite_commands_replaced"], 0);
     assert_eq!(s["samples_rejected"], 0);
     assert_eq!(nulls, 0, "non-finite values in the telemetry");
-    // No growth beyond the first second: allow a few pages of allocator noise.
-    assert!(growth_kib <= 256, "RSS grew by {growth_kib} KiB");
+    // No growth beyond the first second, but for first-use pages (the first operator request
+    // and walking bout) and the MCAP writer's chunk index (one entry per 4 MiB chunk).
+    assert!(growth_kib <= 512, "RSS grew by {growth_kib} KiB");
     assert!(
         s["ticks"].as_f64().unwrap() >= 0.99 * seconds * 1000.0 - 2000.0,
         "{s}"

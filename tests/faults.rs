@@ -11,7 +11,10 @@ mod support;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use dmpwalk_tests::{config, dmpwalk_bin, iceoryx_shm_files, read_json, run_bounded, unique_prefix, Scratch};
+use dmpwalk_tests::{
+    config, dmpwalk_bin, iceoryx_shm_files, read_json, run_bounded, unique_prefix, Scratch,
+};
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use ipc_schema::{
     controller_state, gait_request_kind, refusal, sensor_status, task_field, CommandSample,
@@ -28,7 +31,12 @@ const TIMEOUT_MS: f64 = 20.0;
 /// Scheduling slack on a shared two-core machine, on top of the 20 ms timeouts.
 const SLACK_MS: f64 = 10.0;
 
-fn request(prefix: &str, kind: u32, fields: u32, set: impl Fn(&mut GaitRequest)) -> ipc_schema::GaitReply {
+fn request(
+    prefix: &str,
+    kind: u32,
+    fields: u32,
+    set: impl Fn(&mut GaitRequest),
+) -> ipc_schema::GaitReply {
     let client = dmpwalk::ipc::OperatorClient::new(prefix).unwrap();
     let mut r = GaitRequest::zeroed();
     r.id = 7;
@@ -36,6 +44,41 @@ fn request(prefix: &str, kind: u32, fields: u32, set: impl Fn(&mut GaitRequest))
     r.fields = fields;
     set(&mut r);
     client.request(r, Duration::from_secs(5)).unwrap()
+}
+
+/// Waits for the stance, then starts the walk (as an operator would) and waits for it.
+fn walk_on_command(prefix: &str, status: &mut StatusReader) {
+    status.wait("standing", START, |s| s.state == controller_state::STAND);
+    let reply = request(prefix, gait_request_kind::START, 0, |_| {});
+    assert_eq!(reply.accepted, 1, "{reply:?}");
+    status.wait("walking", Duration::from_secs(20), |s| {
+        s.state == controller_state::WALK
+    });
+}
+
+/// The pids an iceoryx2 shared-memory file name holds: its ids (services, ports) are a
+/// creator's `UniqueSystemId`, a u128 of (seconds, nanoseconds, pid, counter) words.
+fn shm_file_pids(file: &str) -> Vec<u32> {
+    let stem = file.rsplit_once('.').map_or(file, |(s, _)| s);
+    stem.split('_')
+        .skip(2)
+        .filter_map(|n| n.parse::<u128>().ok())
+        .map(|v| (v >> 64) as u32)
+        .collect()
+}
+
+#[test]
+fn shm_file_names_decode_to_pids() {
+    let id = |pid: u32, counter: u32| -> u128 {
+        (u128::from(counter) << 96) | (u128::from(pid) << 64) | 12345
+    };
+    let data = format!("iox2_0354a2_{}.data", id(16822, 1));
+    assert_eq!(shm_file_pids(&data), [16822]);
+    let conn = format!("iox2_b9fc73_{}_{}.connection", id(7, 5), id(9, 2));
+    assert_eq!(shm_file_pids(&conn), [7, 9]);
+    assert!(shm_file_pids("iox2_9204dd_node.0_10_0.global_mgmt")
+        .iter()
+        .all(|&p| p == 0));
 }
 
 #[test]
@@ -100,9 +143,9 @@ fn sim_host_killed_mid_walk_controller_notices_stops_then_resumes() {
 fn controller_killed_mid_walk_sim_host_holds_then_a_new_controller_stands_it_up() {
     let prefix = unique_prefix("killctl");
     let sim = sim_host(&prefix, false);
-    let mut ctl = controller(&config("walk.toml"), &prefix, &[], &[]);
+    let mut ctl = controller(&config("stand.toml"), &prefix, &[], &[]);
     let mut status = StatusReader::new(&prefix);
-    status.wait("walking", START, |s| s.state == controller_state::WALK);
+    walk_on_command(&prefix, &mut status);
     let samples = sensor_recorder(&prefix);
     std::thread::sleep(Duration::from_millis(200));
     let mark = sim.log.len();
@@ -129,14 +172,22 @@ fn controller_killed_mid_walk_sim_host_holds_then_a_new_controller_stands_it_up(
     let latency = ms(hold - killed);
     println!("controller SIGKILLed: the sim host's damping hold {latency:.1} ms after the kill");
     assert!(latency <= TIMEOUT_MS + SLACK_MS, "{latency} ms");
-    drop(samples);
 
     // A new controller cleans what the killed one left, connects and stands the robot up from
     // where it is, or says that it cannot.
     let mark = sim.log.len();
+    let killed_pid = ctl.pid();
     let mut ctl2 = controller(&config("stand.toml"), &prefix, &[], &[]);
-    let (_, cleaned) = ctl2.wait_for("cleaned the resources of", START);
-    println!("new controller: {cleaned}");
+    ctl2.wait_for("sensor link up", START);
+    // What the killed controller left is gone: cleaned by the new one (or already by another
+    // process's node start or end, which cleans every dead node of the machine).
+    assert_eq!(dead_nodes_of(killed_pid), 0);
+    drop(samples);
+    let cleaned_by = if ctl2.log.find_from(0, "cleaned the resources of").is_some() {
+        "the new controller"
+    } else {
+        "another process"
+    };
     let start = Instant::now();
     let outcome = loop {
         if ctl2.log.find_from(0, "ready: the robot stands").is_some() {
@@ -161,7 +212,8 @@ fn controller_killed_mid_walk_sim_host_holds_then_a_new_controller_stands_it_up(
         s.state == controller_state::STAND
     });
     println!(
-        "new controller {outcome}: pelvis {:.3} m, tilt {:.1} deg",
+        "new controller (dead node cleaned by {cleaned_by}) {outcome}: pelvis {:.3} m, tilt \
+         {:.1} deg",
         s.pelvis_height,
         s.tilt.to_degrees()
     );
@@ -172,10 +224,29 @@ fn controller_killed_mid_walk_sim_host_holds_then_a_new_controller_stands_it_up(
     assert!(ctl2.wait_exit(Duration::from_secs(5)).success());
 }
 
+/// Dead iceoryx2 nodes (stale resources) of a process.
+fn dead_nodes_of(pid: i32) -> usize {
+    let mut n = 0;
+    let _ = Node::<ipc::Service>::list(iceoryx2::config::Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            if view
+                .id()
+                .pid::<ipc::Service>()
+                .ok()
+                .map(|p| p.value() as i64)
+                == Some(pid as i64)
+            {
+                n += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    n
+}
+
 fn does_exist(name: &str, pattern: MessagingPattern) -> bool {
     let n = ServiceName::new(name).unwrap();
-    ipc::Service::does_exist(&n, iceoryx2::config::Config::global_config(), pattern)
-        .unwrap_or(true)
+    ipc::Service::does_exist(&n, iceoryx2::config::Config::global_config(), pattern).unwrap_or(true)
 }
 
 #[test]
@@ -183,6 +254,7 @@ fn both_restarted_in_either_order_ten_times_leak_nothing() {
     let prefix = unique_prefix("restart10");
     let before = iceoryx_shm_files();
     let started = Instant::now();
+    let mut pids = vec![std::process::id()];
     for round in 0..10 {
         let sim_first = round % 2 == 1;
         let (mut a, mut b) = if sim_first {
@@ -192,6 +264,7 @@ fn both_restarted_in_either_order_ten_times_leak_nothing() {
             let c = controller(&config("stand.toml"), &prefix, &[], &[]);
             (c, sim_host(&prefix, false))
         };
+        pids.extend([a.pid() as u32, b.pid() as u32]);
         let mut status = StatusReader::new(&prefix);
         let s = status.wait(&format!("round {round}: a running loop"), START, |s| {
             s.sim_link == 1 && s.ticks > 200
@@ -210,33 +283,45 @@ fn both_restarted_in_either_order_ten_times_leak_nothing() {
     // Last round: both stop cleanly; the controller stands first.
     let mut ctl = controller(&config("stand.toml"), &prefix, &[], &[]);
     let mut sim = sim_host(&prefix, false);
+    pids.extend([ctl.pid() as u32, sim.pid() as u32]);
     ctl.wait_for("ready: the robot stands", START);
     ctl.signal(libc::SIGTERM);
     assert!(ctl.wait_exit(Duration::from_secs(5)).success());
     sim.signal(libc::SIGTERM);
-    assert!(sim.wait_exit(Duration::from_secs(5)).success(), "{}", sim.log.text());
-    println!(
-        "ten restarts in {:.1} s",
-        started.elapsed().as_secs_f64()
+    assert!(
+        sim.wait_exit(Duration::from_secs(5)).success(),
+        "{}",
+        sim.log.text()
     );
+    println!("ten restarts in {:.1} s", started.elapsed().as_secs_f64());
 
     // Nothing of this prefix is left, and no shared memory leaked.
     let names = ipc_schema::services::ServiceNames::new(&prefix).unwrap();
     for name in [names.sensor(), names.command(), names.status()] {
-        assert!(!does_exist(&name, MessagingPattern::PublishSubscribe), "{name} left");
+        assert!(
+            !does_exist(&name, MessagingPattern::PublishSubscribe),
+            "{name} left"
+        );
     }
-    assert!(!does_exist(&names.gait(), MessagingPattern::RequestResponse));
-    // Other processes on the machine may be creating files meanwhile: only files still there
-    // after a short wait count.
-    let start = Instant::now();
-    let leaked = loop {
-        let now = iceoryx_shm_files();
-        let leaked: Vec<String> = now.into_iter().filter(|f| !before.contains(f)).collect();
-        if leaked.is_empty() || start.elapsed() > Duration::from_secs(3) {
-            break leaked;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
+    assert!(!does_exist(
+        &names.gait(),
+        MessagingPattern::RequestResponse
+    ));
+    // New files since the start, made by this test or the processes it started (other
+    // processes on the machine may be using iceoryx2 meanwhile; their files are theirs).
+    let after = iceoryx_shm_files();
+    let new: Vec<&String> = after.iter().filter(|f| !before.contains(f)).collect();
+    let leaked: Vec<&&String> = new
+        .iter()
+        .filter(|f| shm_file_pids(f).iter().any(|p| pids.contains(p)))
+        .collect();
+    println!(
+        "/dev/shm: {} iox2_* files before, {} after, {} new of which {} from this test",
+        before.len(),
+        after.len(),
+        new.len(),
+        leaked.len()
+    );
     assert!(leaked.is_empty(), "leaked shared memory: {leaked:?}");
 }
 
@@ -270,6 +355,9 @@ fn corrupt_sensor_samples_are_rejected_and_counted_and_no_command_is_non_finite(
         &[],
     );
     ctl.wait_for("controller up on service prefix", START);
+    // Subscribed before the exchange: the loop publishes its status only while it ticks.
+    let mut status = StatusReader::new(&prefix);
+    status.connect(Duration::from_secs(5));
     let names = ipc_schema::services::ServiceNames::new(&prefix).unwrap();
     let node = node("test-fake-sim");
     let sensor_svc =
@@ -338,13 +426,25 @@ fn corrupt_sensor_samples_are_rejected_and_counted_and_no_command_is_non_finite(
     for (what, corrupt) in &cases {
         let mut bad = good_sample(seq);
         corrupt(&mut bad, seq);
+        let last = *commands.last().unwrap();
         let got = exchange(&bad, silence, None);
         commands.extend_from_slice(&got);
-        assert!(got.is_empty(), "{what}: answered with {got:?}");
+        // Never integrated: at most the last command again (what the loop answers to a sample
+        // it does not take), never one for the bad sample.
+        for c in &got {
+            assert_eq!(
+                (c.seq, c.q_des),
+                (last.seq, last.q_des),
+                "{what}: answered {c:?}"
+            );
+        }
         // The walk of samples goes on from where it was.
         let got = exchange(&good_sample(seq), answer, Some(seq));
         commands.extend_from_slice(&got);
-        assert!(got.iter().any(|c| c.seq == seq), "{what}: no answer to the next good sample");
+        assert!(
+            got.iter().any(|c| c.seq == seq),
+            "{what}: no answer to the next good sample"
+        );
         seq += 1;
     }
     // A resend of the last sample (what the sim host does while it waits) is answered again,
@@ -359,14 +459,17 @@ fn corrupt_sensor_samples_are_rejected_and_counted_and_no_command_is_non_finite(
         commands.extend_from_slice(&got);
         seq += 1;
     }
-    let mut status = StatusReader::new(&prefix);
     let st = status.wait("the rejections counted", Duration::from_secs(5), |s| {
         s.rejected_samples == cases.len() as u64
     });
     assert_ne!(st.state, controller_state::LINK_LOST);
     ctl.wait_for("sensor sample(s) rejected", Duration::from_secs(2));
     ctl.signal(libc::SIGTERM);
-    assert!(ctl.wait_exit(Duration::from_secs(5)).success(), "{}", ctl.log.text());
+    assert!(
+        ctl.wait_exit(Duration::from_secs(5)).success(),
+        "{}",
+        ctl.log.text()
+    );
     let s = read_json(&out.path().join("summary.json"));
     assert_eq!(s["samples_rejected"], cases.len() as u64, "{s}");
     assert_eq!(s["samples_duplicate"], 1, "{s}");
@@ -392,9 +495,11 @@ fn bad_operator_commands_are_refused_and_the_walk_goes_on() {
     let target = walking.target;
     let still_walking = |status: &mut StatusReader, what: &str| {
         let before = status.latest().unwrap();
-        let s = status.wait(&format!("the walk going on after {what}"), Duration::from_secs(5), |s| {
-            s.ticks > before.ticks + 50
-        });
+        let s = status.wait(
+            &format!("the walk going on after {what}"),
+            Duration::from_secs(5),
+            |s| s.ticks > before.ticks + 50,
+        );
         assert_eq!(s.state, controller_state::WALK, "{what}: {s:?}");
         assert_eq!(s.target.step_length, target.step_length, "{what}");
         assert_eq!(s.target.speed, target.speed, "{what}");
@@ -402,9 +507,12 @@ fn bad_operator_commands_are_refused_and_the_walk_goes_on() {
     };
 
     // Over the request-response service, as any client would send them.
-    let r = request(&prefix, gait_request_kind::SET, task_field::STEP_LENGTH, |r| {
-        r.targets.step_length = 5.0
-    });
+    let r = request(
+        &prefix,
+        gait_request_kind::SET,
+        task_field::STEP_LENGTH,
+        |r| r.targets.step_length = 5.0,
+    );
     assert_eq!((r.accepted, r.reason), (0, refusal::OUT_OF_RANGE), "{r:?}");
     assert_eq!((r.lo, r.hi), (0.05, 0.30));
     still_walking(&mut status, "step length 5 m");
@@ -444,7 +552,11 @@ fn bad_operator_commands_are_refused_and_the_walk_goes_on() {
         cmd.args(&args).args(["--service-prefix", &prefix]);
         let o = run_bounded(cmd, Duration::from_secs(20));
         assert_eq!(o.code(), code, "{args:?}: {}", o.stderr);
-        assert!(o.stderr.contains(needle), "{args:?}: {needle:?} not in {}", o.stderr);
+        assert!(
+            o.stderr.contains(needle),
+            "{args:?}: {needle:?} not in {}",
+            o.stderr
+        );
         still_walking(&mut status, &args.join(" "));
     }
     ctl.signal(libc::SIGTERM);

@@ -37,7 +37,10 @@ impl Log {
     /// Everything so far, one line each.
     pub fn text(&self) -> String {
         let v = self.0.lock().unwrap();
-        v.iter().map(|(_, l)| l.as_str()).collect::<Vec<_>>().join("\n")
+        v.iter()
+            .map(|(_, l)| l.as_str())
+            .collect::<Vec<_>>()
+            .join("\n")
     }
 
     /// The first line holding `needle` after line `from`, with its arrival time and index.
@@ -197,18 +200,18 @@ pub fn node(name: &str) -> Node<ipc::Service> {
     dmpwalk::ipc::create_node(name).unwrap().0
 }
 
+type StatusSubscriber = iceoryx2::port::subscriber::Subscriber<ipc::Service, ControllerStatus, ()>;
+type StatusService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+    ipc::Service,
+    ControllerStatus,
+    (),
+>;
+
 /// A persistent subscriber of the controller's status (one connection for the whole test).
 pub struct StatusReader {
     node: Node<ipc::Service>,
     name: String,
-    port: Option<(
-        iceoryx2::port::subscriber::Subscriber<ipc::Service, ControllerStatus, ()>,
-        iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-            ipc::Service,
-            ControllerStatus,
-            (),
-        >,
-    )>,
+    port: Option<(StatusSubscriber, StatusService)>,
     last: Option<ControllerStatus>,
 }
 
@@ -219,6 +222,16 @@ impl StatusReader {
             name: ServiceNames::new(prefix).unwrap().status(),
             port: None,
             last: None,
+        }
+    }
+
+    /// Opens the subscriber now (the service must exist within `timeout`).
+    pub fn connect(&mut self, timeout: Duration) {
+        let start = Instant::now();
+        while self.port.is_none() {
+            self.latest();
+            assert!(start.elapsed() < timeout, "no status service {}", self.name);
+            std::thread::sleep(Duration::from_millis(10));
         }
     }
 

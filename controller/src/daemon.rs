@@ -95,6 +95,13 @@ const STATUS_PERIOD: Duration = Duration::from_secs(1);
 
 /// Runs the controller until a termination signal (or the duration).
 pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, DaemonError> {
+    // First of all, so that a SIGTERM during the start-up is a clean stop too.
+    let signals = signal_hook::iterator::Signals::new([
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGHUP,
+    ])
+    .map_err(DaemonError::Signals)?;
     let robot = RobotModel::load(&config.robot)?;
     let mut controller = Controller::new(config, &robot)?;
     let prefix = opts
@@ -115,12 +122,6 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
     let shared = Arc::new(LoopShared::default());
     let stop = Arc::new(AtomicBool::new(false));
     let (requests, mut local_requests) = rtrb::RingBuffer::<GaitRequest>::new(LOCAL_REQUESTS);
-    let signals = signal_hook::iterator::Signals::new([
-        signal_hook::consts::SIGTERM,
-        signal_hook::consts::SIGINT,
-        signal_hook::consts::SIGHUP,
-    ])
-    .map_err(DaemonError::Signals)?;
     let monitor = crate::run::spawn_monitor(Arc::clone(&shared));
     let mut telemetry = match &opts.out {
         Some(dir) => Some(crate::telemetry::start_with(
@@ -147,9 +148,6 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
             name: "supervisor",
             source,
         })?;
-    let end_side_threads = |shared: &LoopShared| {
-        shared.finished.store(true, Ordering::Relaxed);
-    };
 
     // The loop's thread: realtime set-up, then the ports (single-threaded: created here).
     let rt = &config.realtime;
@@ -174,7 +172,7 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
     let ports = match ControllerPorts::open(&prefix) {
         Ok(p) => p,
         Err(e) => {
-            end_side_threads(&shared);
+            shared.finished.store(true, Ordering::Relaxed);
             let _ = supervisor.join();
             let _ = monitor.join();
             return Err(e.into());
@@ -202,7 +200,7 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
             local_requests: Some(&mut local_requests),
         },
     );
-    end_side_threads(&shared);
+    shared.finished.store(true, Ordering::Relaxed);
     let _ = monitor.join();
     let _ = supervisor.join();
     drop(ports);
@@ -235,7 +233,7 @@ struct Supervisor {
     stop: Arc<AtomicBool>,
     requests: rtrb::Producer<GaitRequest>,
     notifier: Notifier,
-    /// The gait targets last sent to the loop.
+    /// The gait targets last sent to the loop (until its status tells).
     targets: GaitTarget,
 }
 
@@ -281,7 +279,7 @@ impl Supervisor {
             // 1. Signals.
             for sig in signals.pending() {
                 if sig == signal_hook::consts::SIGHUP {
-                    self.reload();
+                    self.reload(status.latest().map(|s| s.target));
                 } else if let Some(sd) = &shutdown {
                     tracing::warn!(
                         "{} during the shutdown (after {} ms): stopping now",
@@ -486,26 +484,25 @@ impl Supervisor {
         }
     }
 
-    /// SIGHUP: re-read `[gait.target]`; refuse a bad file, keep the running values.
-    fn reload(&mut self) {
+    /// SIGHUP: re-read `[gait.target]`; refuse a bad file, keep the running values (`current`,
+    /// from the loop's status, which an operator's `dmpwalk set` may have changed since).
+    fn reload(&mut self, current: Option<ipc_schema::TaskVariables>) {
         let file = self.config.file.clone();
-        let old = self.targets;
+        let old = current.map_or(self.targets, |t| GaitTarget {
+            step_length: t.step_length,
+            speed: t.speed,
+            clearance: t.clearance,
+        });
         match reload_targets(&file, &self.config.gait.limits) {
             Err(why) => tracing::error!(
                 "SIGHUP: reload refused, the gait targets stay step_length {} m, speed {} m/s, \
-                 clearance {} m: {why}",
+                 clearance {} m: {}",
                 old.step_length,
                 old.speed,
-                old.clearance
+                old.clearance,
+                one_line(&why)
             ),
             Ok(new) => {
-                if new.step_length == old.step_length
-                    && new.speed == old.speed
-                    && new.clearance == old.clearance
-                {
-                    tracing::info!("SIGHUP: {}: gait targets unchanged", file.display());
-                    return;
-                }
                 let mut req = GaitRequest::zeroed();
                 req.id = u64::MAX - 2;
                 req.kind = gait_request_kind::SET;
@@ -533,6 +530,21 @@ impl Supervisor {
             }
         }
     }
+}
+
+/// A multi-line error (toml's, with its source excerpt) as one log line: the excerpt's gutter
+/// and caret lines dropped, the rest joined.
+fn one_line(message: &str) -> String {
+    let is_excerpt = |l: &str| {
+        let rest = l.trim_start_matches(|c: char| c.is_ascii_digit() || c == ' ');
+        rest.starts_with('|')
+    };
+    let parts: Vec<&str> = message
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !is_excerpt(l))
+        .collect();
+    parts.join(": ")
 }
 
 /// Reads `[gait.target]` from the config file, validated as at start-up and against the
@@ -569,6 +581,7 @@ pub fn reload_targets(file: &std::path::Path, limits: &GaitLimits) -> Result<Gai
 /// once the loop has created the service.
 struct StatusReader {
     prefix: String,
+    node: Option<iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>>,
     port: Option<StatusPort>,
     next_try: Instant,
     last: Option<ControllerStatus>,
@@ -585,23 +598,25 @@ struct StatusPort {
         ControllerStatus,
         (),
     >,
-    _node: iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
 }
 
 impl StatusReader {
     fn new(prefix: &str) -> Self {
         Self {
             prefix: prefix.to_string(),
+            node: None,
             port: None,
             next_try: Instant::now(),
             last: None,
         }
     }
 
-    fn open(prefix: &str) -> Option<StatusPort> {
+    fn open(
+        node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
+        prefix: &str,
+    ) -> Option<StatusPort> {
         use iceoryx2::prelude::*;
         let names = ipc_schema::services::ServiceNames::new(prefix).ok()?;
-        let (node, _) = crate::ipc::create_node("dmpwalk-supervisor").ok()?;
         let name = ServiceName::new(&names.status()).ok()?;
         // The same settings as the controller's status publisher (ipc.rs).
         let service = node
@@ -618,15 +633,30 @@ impl StatusReader {
         Some(StatusPort {
             subscriber,
             _service: service,
-            _node: node,
         })
     }
 
     /// The newest status, if any arrived yet.
     fn latest(&mut self) -> Option<ControllerStatus> {
         if self.port.is_none() && Instant::now() >= self.next_try {
-            self.port = Self::open(&self.prefix);
             self.next_try = Instant::now() + Duration::from_millis(200);
+            if self.node.is_none() {
+                match crate::ipc::create_node("dmpwalk-supervisor") {
+                    Ok((node, cleaned)) => {
+                        if cleaned > 0 {
+                            tracing::info!(
+                                "cleaned the resources of {cleaned} dead node(s) (processes \
+                                 killed before they could clean up)"
+                            );
+                        }
+                        self.node = Some(node);
+                    }
+                    Err(e) => tracing::warn!("supervisor: {e}"),
+                }
+            }
+            if let Some(node) = &self.node {
+                self.port = Self::open(node, &self.prefix);
+            }
         }
         if let Some(p) = &self.port {
             while let Ok(Some(s)) = p.subscriber.receive() {
@@ -643,6 +673,15 @@ mod tests {
 
     fn committed() -> PathBuf {
         std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/walk.toml")
+    }
+
+    #[test]
+    fn toml_errors_become_one_line() {
+        let text = "TOML parse error at line 50, column 1\n   |\n50 | stride = 1.0\n   | ^^^^^^\nunknown field `stride`, expected one of `step_length`\n";
+        assert_eq!(
+            one_line(text),
+            "TOML parse error at line 50, column 1: unknown field `stride`, expected one of `step_length`"
+        );
     }
 
     #[test]

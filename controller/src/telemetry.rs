@@ -146,6 +146,9 @@ pub const MCAP_TOPIC: &str = "/dmpwalk/tick";
 /// The name of the messages' JSON Schema (versioned like the wire types).
 pub const MCAP_SCHEMA_NAME: &str = "dmpwalk.TickRecord.v1";
 
+/// Uncompressed size of an MCAP chunk (bytes).
+const MCAP_CHUNK_SIZE: u64 = 4 << 20;
+
 /// Which telemetry files the writer produces.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct TelemetryFormats {
@@ -667,6 +670,9 @@ impl McapFile {
             .compression(Some(mcap::Compression::Zstd))
             // Compress on this (the writer's) thread: no worker threads beside the loop.
             .compression_threads(0)
+            // 4 MiB chunks (about 1.3 s of ticks): few chunk-index entries kept for the
+            // summary, so a long run's writer barely grows.
+            .chunk_size(Some(MCAP_CHUNK_SIZE))
             .profile("")
             .create(file)
             .map_err(err)?;
@@ -810,7 +816,12 @@ pub fn start_with(
     formats: TelemetryFormats,
 ) -> Result<(TelemetrySink, TelemetryWriter), TelemetryError> {
     let mut files = Files::open(dir, formats)?;
-    let (producer, mut consumer) = RingBuffer::<TickRecord>::new(capacity.max(16));
+    let (mut producer, mut consumer) = RingBuffer::<TickRecord>::new(capacity.max(16));
+    // Touch every slot once now: the loop's first pass through the ring then takes no page
+    // faults, and the memory is resident from the start instead of growing for `capacity`
+    // ticks.
+    while producer.push(TickRecord::zeroed()).is_ok() {}
+    while consumer.pop().is_ok() {}
     let handle = std::thread::Builder::new()
         .name("telemetry".into())
         .spawn(move || {

@@ -2,10 +2,13 @@
 //! task variables through the gait's mapping, with the start and stop ramps.
 //!
 //! - **Start**: the amplitude ramp λ rises from 0 (the DMPs at rest at their offsets, which is
-//!   the standing pose) to 1 over `start_steps` steps, so the first step is gentle.
+//!   the standing pose) to 1 over `start_steps` steps, so the first step is gentle. The axes
+//!   take their turns within it ([`crate::gait::task::START_STAGES`]): the lateral sway builds
+//!   up with both feet down, then the feet lift in place, then the step lengthens.
 //! - **Walk**: every tick the mapped g and r become the DMPs' filtered targets; ω follows its
 //!   target through a first-order filter, so a speed change never makes the feet jump.
-//! - **Stop**: λ falls to 0 over `stop_steps` steps; when the feet have settled at their
+//! - **Stop**: λ falls to 0 over `stop_steps` steps (the step shortens first, then sway and lift
+//!   fade together, [`crate::gait::task::STOP_STAGES`]); when the feet have settled at their
 //!   offsets the walk ends in double support.
 //!
 //! Pure and allocation-free per tick; the phase offset of π between the legs is structural
@@ -13,7 +16,7 @@
 
 use crate::dmp::{Axis, BipedPrimitives, Leg, ModulationError, StepError};
 use crate::gait::model::{apply_targets, GaitModel, GaitModelError};
-use crate::gait::task::{TaskMapping, TaskRequest};
+use crate::gait::task::{StagedRamp, TaskMapping, TaskRequest, STAGE_SLOPE};
 
 /// Where the walk is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -146,6 +149,7 @@ pub struct Walker {
     target: TaskRequest,
     lambda: f64,
     lambda_target: f64,
+    staged: StagedRamp,
     omega: f64,
     phase: WalkPhase,
     adapt_config: Option<AdaptationConfig>,
@@ -171,6 +175,7 @@ impl Walker {
             target: initial,
             lambda: 0.0,
             lambda_target: 0.0,
+            staged: StagedRamp::REST,
             omega,
             phase: WalkPhase::Stopped,
             adapt_config: None,
@@ -199,6 +204,7 @@ impl Walker {
         }
         self.lambda = 0.0;
         self.lambda_target = 0.0;
+        self.staged = StagedRamp::REST;
         self.phase = WalkPhase::Stopped;
         Ok(())
     }
@@ -430,7 +436,11 @@ impl Walker {
         let rate = 1.0 / (steps.max(1e-3) * step_period);
         let dl = (self.lambda_target - self.lambda).clamp(-rate * dt, rate * dt);
         self.lambda += dl;
-        let p = self.mapping.parameters_staged(&self.target, self.lambda);
+        let falling = self.lambda_target < self.lambda || self.phase == WalkPhase::Stopping;
+        let axes = self
+            .staged
+            .advance(self.lambda, falling, STAGE_SLOPE * rate * dt);
+        let p = self.mapping.parameters_per_axis(&self.target, axes);
         let a = (dt / self.timing.omega_time_constant.max(dt)).min(1.0);
         self.omega += a * (p.omega - self.omega);
         let mut filtered = p;

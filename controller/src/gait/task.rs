@@ -274,13 +274,12 @@ impl TaskMapping {
         p
     }
 
-    /// As [`TaskMapping::parameters`] with the start/stop ramp staged per axis
-    /// ([`staged_ramp`]): the lateral sway builds up first, then the step (X) and the lift (Z).
-    pub fn parameters_staged(&self, req: &TaskRequest, lambda: f64) -> DmpParameters {
-        let [lx, ly, lz] = staged_ramp(lambda);
-        let px = self.parameters(req, lx);
-        let py = self.parameters(req, ly);
-        let pz = self.parameters(req, lz);
+    /// As [`TaskMapping::parameters`] with a ramp of its own per axis, `[x, y, z]` (see
+    /// [`StagedRamp`]). Pure, allocation-free.
+    pub fn parameters_per_axis(&self, req: &TaskRequest, lambda: [f64; 3]) -> DmpParameters {
+        let px = self.parameters(req, lambda[0]);
+        let py = self.parameters(req, lambda[1]);
+        let pz = self.parameters(req, lambda[2]);
         let mut p = px;
         for leg in 0..2 {
             p.g[leg][1] = py.g[leg][1];
@@ -298,26 +297,69 @@ impl TaskMapping {
     }
 }
 
-fn sway_lead() -> f64 {
-    static V: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
-    *V.get_or_init(|| {
-        std::env::var("DMPWALK_SWAY_LEAD")
-            .ok()
-            .and_then(|s| s.parse().ok())
-            .unwrap_or(0.0)
-    })
+/// Where each axis' ramp lies within the walk's start/stop ramp λ: `[from, to]` of λ for the
+/// axes x, y, z ([`StagedRamp`]).
+pub type RampStages = [[f64; 2]; 3];
+
+/// Starting (λ rising from 0 to 1): the lateral sway builds up first, with both feet still on
+/// the ground; then the feet lift in place; then the step lengthens. A foot leaves the ground
+/// only once the sway carries the body over the other foot (a scaled-down sway would leave the
+/// zero-moment point between the feet, so the lifting foot would still be loaded and drag), and
+/// it moves forward only once it is clear of the ground.
+pub const START_STAGES: RampStages = [[0.75, 1.0], [0.0, 0.5], [0.5, 0.75]];
+
+/// Stopping (λ falling from 1 to 0, read downwards): the step shortens to zero first (stepping
+/// in place); then the sway and the lift fade together, ending in double support. A phase of
+/// full sway with both feet down would rock the robot over a foot's outer edge.
+pub const STOP_STAGES: RampStages = [[0.5, 1.0], [0.0, 0.5], [0.0, 0.5]];
+
+/// The steepest axis ramp of the stages against λ (the narrowest `[from, to]` is ¼ of λ).
+pub const STAGE_SLOPE: f64 = 4.0;
+
+/// The walk's start/stop ramp staged per axis: each axis has its own amplitude factor in
+/// [0, 1], which follows its stage of the overall ramp λ ([`START_STAGES`] while λ rises,
+/// [`STOP_STAGES`] while it falls) at a bounded rate, so a reversal (a start while stopping, a
+/// stop while starting) moves the factors continuously instead of switching tables.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StagedRamp {
+    lambda: [f64; 3],
 }
 
-/// Per-axis ramps `[x, y, z]` for the overall ramp λ ∈ [0, 1].
-pub fn staged_ramp(lambda: f64) -> [f64; 3] {
-    let l = lambda.clamp(0.0, 1.0);
-    let lead = sway_lead();
-    if lead <= 0.0 {
-        return [l; 3];
+impl StagedRamp {
+    /// At rest: every factor 0.
+    pub const REST: Self = Self { lambda: [0.0; 3] };
+
+    /// The factors `[x, y, z]` now.
+    pub fn axes(&self) -> [f64; 3] {
+        self.lambda
     }
-    let y = (l / lead).min(1.0);
-    let xz = ((l - lead) / (1.0 - lead)).clamp(0.0, 1.0);
-    [xz, y, xz]
+
+    /// The factors the stages give for the overall ramp `lambda`, rising or falling.
+    pub fn targets(lambda: f64, falling: bool) -> [f64; 3] {
+        let l = if lambda.is_finite() {
+            lambda.clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let stages = if falling { &STOP_STAGES } else { &START_STAGES };
+        stages.map(|[a, b]| ((l - a) / (b - a)).clamp(0.0, 1.0))
+    }
+
+    /// Moves each factor towards its target for `lambda` by at most `max_step`, and returns
+    /// the factors. With `max_step` ≥ [`STAGE_SLOPE`] × the change of λ in this tick the factors
+    /// follow the stages exactly.
+    pub fn advance(&mut self, lambda: f64, falling: bool, max_step: f64) -> [f64; 3] {
+        let t = Self::targets(lambda, falling);
+        let m = if max_step.is_finite() {
+            max_step.max(0.0)
+        } else {
+            0.0
+        };
+        for (l, t) in self.lambda.iter_mut().zip(t) {
+            *l += (t - *l).clamp(-m, m);
+        }
+        self.lambda
+    }
 }
 
 #[cfg(test)]
@@ -438,6 +480,80 @@ mod tests {
         );
         assert!((p.g[0][1] - p0.g[0][1] - 0.02).abs() < 1e-12);
         assert!((p.g[1][1] - p0.g[1][1] + 0.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn staged_ramp_orders_the_axes() {
+        // Starting: sway first, then lift, then step.
+        assert_eq!(StagedRamp::targets(0.25, false), [0.0, 0.5, 0.0]);
+        assert_eq!(StagedRamp::targets(0.625, false), [0.0, 1.0, 0.5]);
+        assert_eq!(StagedRamp::targets(0.875, false), [0.5, 1.0, 1.0]);
+        // Stopping: the step goes first, then sway and lift together.
+        assert_eq!(StagedRamp::targets(0.75, true), [0.5, 1.0, 1.0]);
+        assert_eq!(StagedRamp::targets(0.25, true), [0.0, 0.5, 0.5]);
+        for falling in [false, true] {
+            assert_eq!(StagedRamp::targets(0.0, falling), [0.0; 3]);
+            assert_eq!(StagedRamp::targets(1.0, falling), [1.0; 3]);
+            assert_eq!(StagedRamp::targets(f64::NAN, falling), [0.0; 3]);
+        }
+        // Each stage is at least a quarter of the ramp wide.
+        for [a, b] in START_STAGES.iter().chain(STOP_STAGES.iter()) {
+            assert!(b - a >= 1.0 / STAGE_SLOPE - 1e-12);
+        }
+    }
+
+    #[test]
+    fn staged_ramp_follows_the_stages_and_reverses_continuously() {
+        let n = 1000;
+        let dl = 1.0 / n as f64;
+        let mut r = StagedRamp::REST;
+        let mut l = 0.0;
+        for _ in 0..n {
+            l += dl;
+            let a = r.advance(l, false, STAGE_SLOPE * dl);
+            let t = StagedRamp::targets(l, false);
+            assert!(
+                (0..3).all(|k| (a[k] - t[k]).abs() < 1e-9),
+                "{l}: {a:?} vs {t:?}"
+            );
+        }
+        assert_eq!(r.axes(), [1.0; 3]);
+        // A start while stopping at λ = 0.3: the lift is higher in the stop's table than in the
+        // start's; it comes down at the bounded rate, not in one tick.
+        let mut r = StagedRamp::REST;
+        let mut l = 1.0;
+        r.advance(1.0, false, 1.0);
+        while l > 0.3 {
+            l -= dl;
+            r.advance(l, true, STAGE_SLOPE * dl);
+        }
+        let before = r.axes();
+        assert!((before[2] - 0.6).abs() < 1e-2, "{before:?}");
+        let after = r.advance(l + dl, false, STAGE_SLOPE * dl);
+        assert!((0..3).all(|k| (after[k] - before[k]).abs() <= STAGE_SLOPE * dl + 1e-12));
+        for _ in 0..n {
+            l = (l + dl).min(1.0);
+            r.advance(l, false, STAGE_SLOPE * dl);
+        }
+        assert_eq!(r.axes(), [1.0; 3]);
+    }
+
+    #[test]
+    fn per_axis_parameters_take_each_axis_from_its_own_ramp() {
+        let m = mapping();
+        let base = TaskRequest::of(&m.base);
+        let p = m.parameters_per_axis(&base, [0.25, 1.0, 0.5]);
+        for (k, l) in [0.25, 1.0, 0.5].into_iter().enumerate() {
+            let q = m.parameters(&base, l);
+            for leg in 0..2 {
+                assert_eq!(p.r[leg][k], q.r[leg][k]);
+                assert_eq!(p.g[leg][k], q.g[leg][k]);
+            }
+        }
+        assert_eq!(
+            m.parameters_per_axis(&base, [0.7; 3]),
+            m.parameters(&base, 0.7)
+        );
     }
 
     #[test]
