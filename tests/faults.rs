@@ -224,6 +224,42 @@ fn controller_killed_mid_walk_sim_host_holds_then_a_new_controller_stands_it_up(
     assert!(ctl2.wait_exit(Duration::from_secs(5)).success());
 }
 
+#[test]
+fn a_new_controller_says_clearly_when_it_cannot_stand_the_robot_up() {
+    // The controller killed while walking; the robot collapses in the sim host's damping hold.
+    let prefix = unique_prefix("fallen");
+    let _sim = sim_host(&prefix, false);
+    let mut ctl = controller(&config("stand.toml"), &prefix, &[], &[]);
+    let mut status = StatusReader::new(&prefix);
+    walk_on_command(&prefix, &mut status);
+    let samples = sensor_recorder(&prefix);
+    ctl.kill();
+    let start = Instant::now();
+    loop {
+        let v = samples.snapshot();
+        if v.last().is_some_and(|(_, s)| s.pelvis_position[2] < 0.3) {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "the robot did not fall in the damping hold: pelvis at {:?}",
+            v.last().map(|(_, s)| s.pelvis_position)
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    drop(samples);
+    let mut ctl2 = controller(&config("stand.toml"), &prefix, &[], &[]);
+    let (_, line) = ctl2.wait_for("cannot stand the robot up from where it is", START);
+    assert!(line.contains("it has fallen"), "{line}");
+    assert!(
+        ctl2.log.find_from(0, "ready: the robot stands").is_none(),
+        "READY for a fallen robot"
+    );
+    println!("fallen robot: {line}");
+    ctl2.signal(libc::SIGTERM);
+    assert!(ctl2.wait_exit(Duration::from_secs(5)).success());
+}
+
 /// Dead iceoryx2 nodes (stale resources) of a process.
 fn dead_nodes_of(pid: i32) -> usize {
     let mut n = 0;

@@ -55,6 +55,9 @@ pub enum HilError {
     },
 }
 
+/// The shortest link timeout of a lockstep HIL run (s).
+const LOCKSTEP_LINK_TIMEOUT: f64 = 1.0;
+
 /// Telemetry ring capacity: 8 s of records at 1 kHz.
 const TELEMETRY_RING: usize = 8192;
 
@@ -193,7 +196,12 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
         pacing: opts.pacing,
         period: config.period(),
         duration: Some(opts.duration),
-        link_timeout: config.loop_.link_timeout_ms * 1e-3,
+        // In lockstep the sim host steps only when answered, so a gap in samples means a
+        // stalled (loaded) machine, not a lost robot: allow a second before calling it lost.
+        link_timeout: match opts.pacing {
+            Pacing::Lockstep => (config.loop_.link_timeout_ms * 1e-3).max(LOCKSTEP_LINK_TIMEOUT),
+            Pacing::Realtime => config.loop_.link_timeout_ms * 1e-3,
+        },
         connect_timeout: config.loop_.connect_timeout_s,
     };
     let result = run(

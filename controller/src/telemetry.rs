@@ -724,12 +724,19 @@ impl McapFile {
             publish_time: t,
         };
         self.sequence = self.sequence.wrapping_add(1);
+        let err = |source| TelemetryError::Mcap {
+            path: self.path.clone(),
+            source,
+        };
         self.writer
             .write_to_known_channel(&header, &self.buf)
-            .map_err(|source| TelemetryError::Mcap {
-                path: self.path.clone(),
-                source,
-            })
+            .map_err(err)?;
+        if self.sequence == 1 {
+            // Close the first chunk at once: the compressor's buffers are allocated now, at the
+            // start, rather than a few seconds into the run.
+            self.writer.flush().map_err(err)?;
+        }
+        Ok(())
     }
 
     fn finish(mut self) -> Result<PathBuf, TelemetryError> {
