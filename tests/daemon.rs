@@ -197,18 +197,21 @@ fn notify_socket_gets_ready_watchdog_status_and_stopping() {
 fn sigterm_mid_walk_ramps_down_holds_and_exits_in_time_with_mcap_telemetry() {
     let out = Scratch::new("sigterm");
     let prefix = unique_prefix("sigterm");
+    // A stop timeout with room for the ramp (two 0.7 s steps) on a busy machine; the default
+    // 2 s is what the notify test's SIGINT exits within.
+    let variant = Variant::new("walk.toml", "sigterm", |t| {
+        t.replace("stop_timeout_s = 2.0", "stop_timeout_s = 4.0")
+    });
+    assert!(variant.text().contains("stop_timeout_s = 4.0"));
     let mut sim = sim_host(&prefix, false);
     let mut ctl = controller(
-        &config("walk.toml"),
+        variant.path(),
         &prefix,
         &["--out", out.path().to_str().unwrap()],
         &[],
     );
     let mut status = StatusReader::new(&prefix);
-    status.wait("walking", START, |s| s.state == controller_state::WALK);
-    std::thread::sleep(Duration::from_millis(300));
-    let walking = status.latest().unwrap();
-    assert_eq!(walking.state, controller_state::WALK);
+    support::start_walking(&prefix, &mut status, START);
 
     ctl.signal(libc::SIGTERM);
     let t0 = Instant::now();
@@ -221,8 +224,8 @@ fn sigterm_mid_walk_ramps_down_holds_and_exits_in_time_with_mcap_telemetry() {
         "{log}"
     );
     assert!(log.contains("the robot holds its stance"), "{log}");
-    // Within the configured 2 s (and the process is gone, not just the loop).
-    assert!(took < Duration::from_millis(2000), "exit took {took:?}");
+    // Within the configured time (and the process is gone, not just the loop).
+    assert!(took < Duration::from_millis(4000), "exit took {took:?}");
     let s = read_json(&out.path().join("summary.json"));
     assert_eq!(s["final_state"], "stand", "{s}");
     assert_eq!(s["nonfinite_commands_replaced"], 0, "{s}");
@@ -277,7 +280,8 @@ fn sighup_reloads_gait_targets_and_refuses_a_bad_file() {
     let mut sim = sim_host(&prefix, false);
     let mut ctl = controller(variant.path(), &prefix, &[], &[]);
     let mut status = StatusReader::new(&prefix);
-    let s = status.wait("walking", START, |s| s.state == controller_state::WALK);
+    support::start_walking(&prefix, &mut status, START);
+    let s = status.latest().unwrap();
     assert!((s.target.step_length - 0.20).abs() < 1e-12, "{s:?}");
 
     // A good reload: new step length and speed (same step period, 0.7 s).

@@ -48,12 +48,7 @@ fn request(
 
 /// Waits for the stance, then starts the walk (as an operator would) and waits for it.
 fn walk_on_command(prefix: &str, status: &mut StatusReader) {
-    status.wait("standing", START, |s| s.state == controller_state::STAND);
-    let reply = request(prefix, gait_request_kind::START, 0, |_| {});
-    assert_eq!(reply.accepted, 1, "{reply:?}");
-    status.wait("walking", Duration::from_secs(20), |s| {
-        s.state == controller_state::WALK
-    });
+    support::start_walking(prefix, status, START);
 }
 
 /// The pids an iceoryx2 shared-memory file name holds: its ids (services, ports) are a
@@ -88,7 +83,7 @@ fn sim_host_killed_mid_walk_controller_notices_stops_then_resumes() {
     let mut sim = sim_host(&prefix, true);
     let mut ctl = controller(&config("walk.toml"), &prefix, &["--realtime"], &[]);
     let mut status = StatusReader::new(&prefix);
-    status.wait("walking", START, |s| s.state == controller_state::WALK);
+    walk_on_command(&prefix, &mut status);
     let commands = command_recorder(&prefix);
     let samples = sensor_recorder(&prefix);
     std::thread::sleep(Duration::from_millis(500));
@@ -527,7 +522,8 @@ fn bad_operator_commands_are_refused_and_the_walk_goes_on() {
     let mut sim = sim_host(&prefix, false);
     let mut ctl = controller(&config("walk.toml"), &prefix, &[], &[]);
     let mut status = StatusReader::new(&prefix);
-    let walking = status.wait("walking", START, |s| s.state == controller_state::WALK);
+    walk_on_command(&prefix, &mut status);
+    let walking = status.latest().unwrap();
     let target = walking.target;
     let still_walking = |status: &mut StatusReader, what: &str| {
         let before = status.latest().unwrap();

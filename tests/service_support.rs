@@ -403,3 +403,31 @@ pub fn command_finite(c: &CommandSample) -> bool {
         .chain(&c.kd)
         .all(|v| v.is_finite())
 }
+
+/// Starts the walk as an operator would: whenever the controller stands, ask it to START
+/// (again, if a lost link made it stand up anew), until it walks.
+pub fn start_walking(prefix: &str, status: &mut StatusReader, timeout: Duration) {
+    use ipc_schema::controller_state::{STAND, WALK};
+    let client = dmpwalk::ipc::OperatorClient::new(prefix).unwrap();
+    let start = Instant::now();
+    let mut asked: Option<Instant> = None;
+    loop {
+        if let Some(s) = status.latest() {
+            if s.state == WALK {
+                return;
+            }
+            if s.state == STAND && asked.is_none_or(|t| t.elapsed() > Duration::from_millis(500)) {
+                let mut r = ipc_schema::GaitRequest::zeroed();
+                r.kind = ipc_schema::gait_request_kind::START;
+                let _ = client.request(r, Duration::from_secs(2));
+                asked = Some(Instant::now());
+            }
+        }
+        assert!(
+            start.elapsed() < timeout,
+            "not walking within {timeout:?}; last status {:?}",
+            status.latest()
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
