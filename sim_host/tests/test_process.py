@@ -100,7 +100,9 @@ def test_restart_after_sigkill(prefix, env):
         ctl.close()
     code, out, err = p2.finish()
     assert code == 0, err
-    assert "dead iceoryx2 node" in err
+    # Which process removes the dead node's resources is not ours to say: any iceoryx2 node
+    # created on the machine in between (another test, a controller) cleans them. What must
+    # hold is that nothing the killed process left blocks this run.
     summary = json.loads(out)
     assert summary["steps"] == 200 and summary["holds"] == 0
 
