@@ -100,8 +100,16 @@ impl SimHost {
             .arg(prefix)
             .args(extra)
             .stdin(Stdio::null());
-        if pacing == Pacing::Realtime {
-            cmd.arg("--realtime");
+        match pacing {
+            Pacing::Realtime => {
+                cmd.arg("--realtime");
+            }
+            // A lockstep run is a test harness: a stalled machine must not turn into a damping
+            // hold (and a different trajectory); the fault tests use the sim host's own timeout.
+            Pacing::Lockstep => {
+                cmd.arg("--command-timeout")
+                    .arg(LOCKSTEP_LINK_TIMEOUT.to_string());
+            }
         }
         // The sim host belongs to this run: if we die (even by SIGKILL), it gets SIGTERM.
         // SAFETY: prctl is async-signal-safe and touches no memory of the parent.

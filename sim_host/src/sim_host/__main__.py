@@ -13,7 +13,7 @@ import json
 import logging
 import sys
 
-from .config import TIMESTEP, load_config, with_mode
+from .config import TIMESTEP, load_config, with_command_timeout, with_mode
 from .strict_toml import ConfigError
 
 EXIT_OK = 0
@@ -51,6 +51,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--duration", type=float, help="stop after this much simulated time (s); default: run on"
     )
+    p.add_argument(
+        "--command-timeout",
+        type=float,
+        help="seconds without a fresh command before the damping hold (else: config)",
+    )
     p.add_argument("--viewer", action="store_true", help="open the MuJoCo viewer (needs a display)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument(
@@ -81,6 +86,10 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     if args.realtime:
         setup = with_mode(setup, "realtime")
+    if args.command_timeout is not None:
+        if not 0.001 <= args.command_timeout <= 10.0:
+            p.error(f"--command-timeout {args.command_timeout:g}: allowed [0.001, 10] s")
+        setup = with_command_timeout(setup, args.command_timeout)
 
     from . import ipc
 

@@ -261,3 +261,9 @@ def with_mode(setup: Setup, mode: Literal["lockstep", "realtime"]) -> Setup:
     """The same setup with another pacing mode (for `--realtime`)."""
     pacing = dataclasses.replace(setup.config.pacing, mode=mode)
     return dataclasses.replace(setup, config=dataclasses.replace(setup.config, pacing=pacing))
+
+
+def with_command_timeout(setup: Setup, timeout: float) -> Setup:
+    """The same setup with another command timeout (for `--command-timeout`)."""
+    pacing = dataclasses.replace(setup.config.pacing, command_timeout=timeout)
+    return dataclasses.replace(setup, config=dataclasses.replace(setup.config, pacing=pacing))
