@@ -29,7 +29,7 @@ use std::os::unix::net::UnixDatagram;
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -52,8 +52,10 @@ const CONNECT_TIMEOUT: Duration = Duration::from_secs(60);
 const PEER_NAP_AFTER: Duration = Duration::from_secs(1);
 /// ... and exits after this long.
 const PEER_IDLE_EXIT: Duration = Duration::from_secs(60);
-/// Round trips timed one by one for the tail percentiles.
+/// Round trips timed one by one for the tail percentiles ...
 const TAIL_SAMPLES: usize = 20_000;
+/// ... or fewer, if they take longer than this in all.
+const TAIL_TIME: Duration = Duration::from_secs(10);
 /// The cores of the benchmark process and of its peer.
 const BENCH_CPU: usize = 0;
 const PEER_CPU: usize = 1;
@@ -108,8 +110,45 @@ fn pin_to(cpu: usize) -> bool {
     }
 }
 
+/// Whether the benchmark and its peers run pinned to their own cores: decided once, before this
+/// process pins itself (after which it sees one CPU only).
+static PINNED: AtomicBool = AtomicBool::new(false);
+
 fn two_cores() -> bool {
     std::thread::available_parallelism().is_ok_and(|n| n.get() >= 2)
+}
+
+/// Criterion's options that take a value (so that the value is not read as a filter).
+const VALUED: [&str; 14] = [
+    "--save-baseline",
+    "--baseline",
+    "--baseline-lenient",
+    "--load-baseline",
+    "--measurement-time",
+    "--warm-up-time",
+    "--sample-size",
+    "--nresamples",
+    "--noise-threshold",
+    "--confidence-level",
+    "--significance-level",
+    "--profile-time",
+    "--output-format",
+    "--color",
+];
+
+/// Whether `name` is selected by the command line's filters (`cargo bench --bench ipc -- uds`);
+/// every benchmark when there is none. Unselected transports are not set up at all.
+fn selected(name: &str) -> bool {
+    let mut filters = Vec::new();
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        if VALUED.contains(&a.as_str()) {
+            args.next();
+        } else if !a.starts_with('-') {
+            filters.push(a);
+        }
+    }
+    filters.is_empty() || filters.iter().any(|f| name.contains(f.as_str()))
 }
 
 fn repo_root() -> PathBuf {
@@ -147,7 +186,7 @@ struct Peer {
 impl Peer {
     /// Starts `cmd` as a peer: pinned to its own core, killed if this process dies.
     fn spawn(mut cmd: Command, what: &str) -> Self {
-        let pin = two_cores();
+        let pin = PINNED.load(Ordering::Relaxed);
         // SAFETY: between fork and exec only async-signal-safe calls (prctl, sched_setaffinity),
         // touching no memory of the parent.
         unsafe {
@@ -356,11 +395,16 @@ fn connect(t: &mut impl Transport, peer: &mut Peer, cmd: &mut CommandSample) {
     while t.try_recv(&mut reply) {}
 }
 
-/// Round-trip times of `n` individually timed ping-pongs (ns), sorted.
+/// Round-trip times of `n` individually timed ping-pongs (ns; fewer if they take longer than
+/// `TAIL_TIME`), sorted.
 fn tail(t: &mut impl Transport, cmd: &mut CommandSample, n: usize) -> Vec<u64> {
     let mut reply = SensorSample::zeroed();
     let mut v = Vec::with_capacity(n);
-    for _ in 0..n {
+    let start = Instant::now();
+    for k in 0..n {
+        if k % 1024 == 1023 && start.elapsed() > TAIL_TIME {
+            break;
+        }
         let t0 = Instant::now();
         round_trip(t, cmd, &mut reply);
         v.push(t0.elapsed().as_nanos() as u64);
@@ -409,8 +453,9 @@ fn measure(
     let v = tail(t, cmd, TAIL_SAMPLES);
     let p = percentiles(&v);
     println!(
-        "ipc_round_trip/{name}: {TAIL_SAMPLES} timed round trips: p50 {:.2} µs, p99 {:.2} µs, \
+        "ipc_round_trip/{name}: {} timed round trips: p50 {:.2} µs, p99 {:.2} µs, \
          p99.9 {:.2} µs, max {:.1} µs (one-way p50 {:.2} µs)",
+        v.len(),
         p["p50_ns"].as_f64().unwrap_or(0.0) * 1e-3,
         p["p99_ns"].as_f64().unwrap_or(0.0) * 1e-3,
         p["p999_ns"].as_f64().unwrap_or(0.0) * 1e-3,
@@ -606,13 +651,13 @@ fn bench_core_to_core(c: &mut Criterion, pinned: bool) -> serde_json::Value {
         })
     });
     g.finish();
-    let mut v: Vec<u64> = (0..TAIL_SAMPLES)
-        .map(|_| {
-            let t0 = Instant::now();
-            ping.round_trip();
-            t0.elapsed().as_nanos() as u64
-        })
-        .collect();
+    let mut v: Vec<u64> = Vec::with_capacity(TAIL_SAMPLES);
+    let start = Instant::now();
+    while v.len() < TAIL_SAMPLES && start.elapsed() < TAIL_TIME {
+        let t0 = Instant::now();
+        ping.round_trip();
+        v.push(t0.elapsed().as_nanos() as u64);
+    }
     v.sort_unstable();
     line.0.store(QUIT, Ordering::Release);
     let _ = peer.join();
@@ -629,17 +674,35 @@ fn loadavg() -> String {
 fn bench(c: &mut Criterion) {
     let load_before = loadavg();
     let pinned = two_cores() && pin_to(BENCH_CPU);
+    PINNED.store(pinned, Ordering::Relaxed);
     if !pinned {
         eprintln!("ipc bench: fewer than two cores or pinning refused: running unpinned");
     }
-    let mut results = serde_json::Map::new();
-    results.insert("iceoryx2_rust_rust".into(), bench_iceoryx2_rust(c));
-    if let Some(p) = bench_iceoryx2_python(c) {
-        results.insert("iceoryx2_rust_python".into(), p);
+    // A filtered run updates its entries of the last run's file and keeps the others.
+    let dir = results_dir();
+    let path = dir.join("ipc_round_trip.json");
+    let mut results = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.get("round_trip").and_then(|r| r.as_object().cloned()))
+        .unwrap_or_default();
+    if selected("iceoryx2_rust_rust") {
+        results.insert("iceoryx2_rust_rust".into(), bench_iceoryx2_rust(c));
     }
-    results.insert("uds_rust_rust".into(), bench_uds(c));
-    results.insert("udp_rust_rust".into(), bench_udp(c));
-    results.insert("core_to_core_atomic".into(), bench_core_to_core(c, pinned));
+    if selected("iceoryx2_rust_python") {
+        if let Some(p) = bench_iceoryx2_python(c) {
+            results.insert("iceoryx2_rust_python".into(), p);
+        }
+    }
+    if selected("uds_rust_rust") {
+        results.insert("uds_rust_rust".into(), bench_uds(c));
+    }
+    if selected("udp_rust_rust") {
+        results.insert("udp_rust_rust".into(), bench_udp(c));
+    }
+    if selected("core_to_core_atomic") {
+        results.insert("core_to_core_atomic".into(), bench_core_to_core(c, pinned));
+    }
     let doc = serde_json::json!({
         "what": "round trip CommandSample out, SensorSample back; busy-poll ping-pong",
         "command_bytes": size_of::<CommandSample>(),
@@ -649,9 +712,7 @@ fn bench(c: &mut Criterion) {
         "loadavg_before": load_before,
         "loadavg_after": loadavg(),
     });
-    let dir = results_dir();
     std::fs::create_dir_all(&dir).expect("bench-results directory");
-    let path = dir.join("ipc_round_trip.json");
     let text = serde_json::to_string_pretty(&doc).expect("serialises");
     std::fs::write(&path, text + "\n").expect("write the tail figures");
     println!("ipc bench: tail figures in {}", path.display());

@@ -250,14 +250,23 @@ IPC_ROWS = [
 def ipc_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[str]:
     lines = ["## 2. IPC: the loop's payload round trip, iceoryx2 beside sockets", ""]
     tails = read_json(RESULTS / "ipc_round_trip.json") or {}
-    rtt = {
+    timed = tails.get("round_trip", {})
+    crit = {
         k: est[f"ipc_round_trip/{k}"].median_ns for k, _ in IPC_ROWS if f"ipc_round_trip/{k}" in est
+    }
+    # The median round trip: of the round trips timed one by one where there are, else
+    # criterion's (a median of batch means, which also carries the batches' outliers).
+    rtt = {
+        k: timed[k]["p50_ns"] if k in timed else crit[k]
+        for k, _ in IPC_ROWS
+        if k in timed or k in crit
     }
     if not rtt:
         verdicts.append(Verdict("Rust ↔ Rust one-way", "≤ 1 µs", "n/a", None))
         verdicts.append(Verdict("iceoryx2 vs Unix socket round trip", "≤ 0.5×", "n/a", None))
         return lines + ["Not measured yet: run `make bench`.", ""]
-    measured = est[f"ipc_round_trip/{next(iter(rtt))}"].measured
+    src = RESULTS / "ipc_round_trip.json"
+    measured = stamp(src) if src.exists() else est[f"ipc_round_trip/{next(iter(crit))}"].measured
     cmd_b = tails.get("command_bytes", "?")
     sen_b = tails.get("sensor_bytes", "?")
     pinned = tails.get("pinned")
@@ -270,9 +279,10 @@ def ipc_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[str]:
             if pinned
             else "unpinned"
         )
-        + "; one-way = round trip / 2, as iceoryx2's own benchmarks report it. RTT median: "
-        "criterion's median over batches; p50 to max: 20,000 round trips timed one by one "
-        "after it.",
+        + "; one-way = round trip / 2, as iceoryx2's own benchmarks report it. Median to max: "
+        "of up to 20,000 round trips timed one by one (after criterion's run); the last column "
+        "is criterion's estimate for the same ping-pong (the median of 100 batch means, so a "
+        "batch that met a stall of the machine counts in full).",
         "",
     ]
     base = rtt.get("iceoryx2_rust_rust")
@@ -282,7 +292,7 @@ def ipc_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[str]:
         if key not in rtt:
             continue
         r = rtt[key]
-        t = tails.get("round_trip", {}).get(key, {})
+        t = timed.get(key, {})
         rows.append(
             [
                 what,
@@ -290,10 +300,10 @@ def ipc_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[str]:
                 fmt_ns(r / 2),
                 fmt_x(r / base) if base else "n/a",
                 fmt_x(r / uds) if uds else "n/a",
-                fmt_ns(t.get("p50_ns")),
                 fmt_ns(t.get("p99_ns")),
                 fmt_ns(t.get("p999_ns")),
                 fmt_ns(t.get("max_ns")),
+                fmt_ns(crit.get(key)),
             ]
         )
     lines += table(
@@ -303,10 +313,10 @@ def ipc_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[str]:
             "one-way",
             "× iceoryx2 Rust↔Rust",
             "× UDS",
-            "RTT p50",
             "p99",
             "p99.9",
             "max",
+            "criterion",
         ],
         rows,
     )
@@ -315,8 +325,9 @@ def ipc_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[str]:
         lines += [
             "",
             f"Load average (`/proc/loadavg`) at the start and end of this benchmark: {load[0]}; "
-            f"{load[1]}. The machine is shared: a busy-polling ping-pong needs both cores, and "
-            "any other runnable process shows up in the tail, not in the medians.",
+            f"{load[1]} (the end includes the benchmark's own two busy-polling processes). The "
+            "machine is shared: a ping-pong needs both cores, and any other runnable process "
+            "shows up in the tail and in criterion's batch means, much less in the median.",
         ]
     lines.append("")
 

@@ -195,9 +195,9 @@ enum TelemetryChoice {
     All,
     /// telemetry.mcap only.
     Mcap,
-    /// The CSV files only.
+    /// telemetry.csv, feet_target.csv and feet_measured.csv only.
     Csv,
-    /// None (summary.json only).
+    /// no telemetry (summary.json only).
     None,
 }
 

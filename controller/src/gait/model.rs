@@ -99,7 +99,7 @@ impl GaitModel {
     pub fn new(learned: LearnedModel, com_above_hip: f64) -> Result<Self, GaitModelError> {
         let mut g0 = [[0.0; 3]; 2];
         let mut r0 = [[0.0; 3]; 2];
-        let prims = BipedPrimitives::from_model(&learned, DMP_NAMES)?;
+        let mut prims = BipedPrimitives::from_model(&learned, DMP_NAMES)?;
         for leg in Leg::BOTH {
             for (k, axis) in AXES.iter().enumerate() {
                 let d = prims.dmp(leg, *axis);
@@ -108,6 +108,8 @@ impl GaitModel {
             }
         }
         let period = learned.period();
+        // Measured on the limit cycle: the first period from rest is a transient.
+        prims.settle_on_limit_cycle(ROLLOUT_DT)?;
         let demo = rollout_primitives(prims, period, 1, ROLLOUT_DT, None)?;
         let base = TaskEstimate::from_feet(&demo, period)?;
         Ok(Self {
