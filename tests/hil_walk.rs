@@ -101,7 +101,10 @@ fn walks_twenty_metres_at_the_base_gait() {
     assert!(distance >= 20.0, "walked {distance:.2} m");
     // Mean forward speed after the start ramp within 10% of the commanded 0.2857 m/s.
     let v = mean_speed(&t, 10.0, 85.0);
-    assert!((v / 0.2857 - 1.0).abs() < 0.10, "mean speed {v:.4} m/s vs 0.2857");
+    assert!(
+        (v / 0.2857 - 1.0).abs() < 0.10,
+        "mean speed {v:.4} m/s vs 0.2857"
+    );
     println!("walked {distance:.2} m, mean speed {v:.4} m/s (commanded 0.2857)");
 }
 
@@ -159,6 +162,9 @@ fn speed_and_step_length_changes_and_a_restart() {
     // The speed follows the commands.
     let v1 = mean_speed(&t, 8.0, 15.0);
     let v2 = mean_speed(&t, 19.0, 25.0);
-    assert!(v2 > v1 * 1.1, "speed change not followed: {v1:.3} -> {v2:.3}");
+    assert!(
+        v2 > v1 * 1.1,
+        "speed change not followed: {v1:.3} -> {v2:.3}"
+    );
     println!("speed {v1:.3} -> {v2:.3} m/s");
 }
