@@ -109,11 +109,12 @@ systemd-analyze:
 # Ten minutes of realtime running next to the realtime sim host (600,000 ticks; standing with a
 # 15 s walking bout each minute): zero non-finite values (commands, telemetry), no RSS growth
 # after the first second, missed ticks counted. SOAK_SECONDS=60 for a shorter one. The figures
-# go to $(OUT)/soak/soak.json (and summary.json, telemetry.mcap) and are printed.
+# go to target/bench-results/soak/soak.json (and summary.json, telemetry.mcap), are printed and
+# appear in BENCHMARKS.md.
 soak: setup
-	mkdir -p $(OUT)/soak
-	SOAK_OUT=$(abspath $(OUT)/soak) $(CARGO) test --release -p dmpwalk-tests --test daemon -- \
-		--ignored --nocapture --test-threads=1 soak_ten_minutes_realtime
+	SOAK_OUT=$(abspath target/bench-results/soak) $(CARGO) test --release -p dmpwalk-tests \
+		--test daemon -- --ignored --nocapture --test-threads=1 soak_ten_minutes_realtime
+	$(PY) benches/report.py
 
 # The parsers' fuzz targets for longer than `make test` runs them (FUZZ_CASES per target).
 FUZZ_CASES ?= 200000

@@ -2,12 +2,16 @@
 
 In one run, one process at a time:
 
-1. lockstep: ``dmpwalk hil`` (sim host + iceoryx2 + controller) for 20 s of simulated walking,
-   three times; the real-time factor of the full loop and the sim host's per-step breakdown;
+1. lockstep: ``dmpwalk hil --telemetry none`` (sim host + iceoryx2 + controller) for 20 s of
+   simulated walking, three times; the real-time factor of the full loop and the sim host's
+   per-step breakdown; then once more with every telemetry file written (CSV and MCAP), whose
+   writer thread shares the two cores with the loop;
 2. sim alone: ``python -m sim_host --sim-alone`` stepping the same model (the sim config and the
    robot that ``configs/walk.toml`` names) for the same 20 s with no IPC, three times;
-3. realtime: ``dmpwalk hil --realtime`` for 60 s of walking: wake-up lateness, compute time,
-   missed ticks.
+3. realtime: ``dmpwalk hil --realtime`` for 60 s of walking with telemetry, as an ordinary
+   process (the config's default: no realtime set-up), then 60 s more with ``[realtime]``
+   SCHED_FIFO priority 80, mlockall and the control thread pinned to CPU 1 (a config variant,
+   ``configs/.bench-fifo.toml``): wake-up lateness, compute time, missed ticks.
 
 Every run has its own service prefix and a timeout; on a timeout the run's process group (the
 process started here and the sim host it started) is killed. The figures go to
@@ -86,13 +90,37 @@ def sim_config() -> tuple[Path, Path]:
     return (base / cfg["sim"]["config"]).resolve(), (base / cfg["robot"]).resolve()
 
 
-def hil(duration: float, realtime: bool, tag: str) -> dict[str, Any]:
+def fifo_config() -> Path:
+    """``configs/walk.toml`` with the realtime set-up a robot would run with (git-ignored)."""
+    text = (ROOT / CONFIG).read_text()
+    wanted = {
+        "fifo_priority = 0 ": "fifo_priority = 80",
+        "lock_memory = false": "lock_memory = true ",
+        "cpu = -1 ": "cpu = 1  ",
+    }
+    for old, new in wanted.items():
+        if old not in text:
+            sys.exit(f"bench-hil: {CONFIG} has no `{old.strip()}` in [realtime] to replace")
+        text = text.replace(old, new, 1)
+    path = CONFIG.with_name(".bench-fifo.toml")
+    (ROOT / path).write_text(text)
+    return path
+
+
+def hil(
+    duration: float,
+    realtime: bool,
+    tag: str,
+    telemetry: str = "all",
+    config: Path = CONFIG,
+) -> dict[str, Any]:
     out_dir = RESULTS / "hil" / tag
     prefix = f"bench-hil-{tag}-{os.getpid()}"
-    cmd = [str(BIN), "hil", "--config", str(CONFIG), "--duration", f"{duration:g}"]
+    cmd = [str(BIN), "hil", "--config", str(config), "--duration", f"{duration:g}"]
     if realtime:
         cmd.append("--realtime")
-    cmd += ["--out", str(out_dir.relative_to(ROOT)), "--service-prefix", prefix]
+    cmd += ["--out", str(out_dir.relative_to(ROOT)), "--telemetry", telemetry]
+    cmd += ["--service-prefix", prefix]
     load = loadavg()
     print(f"bench-hil: {' '.join(cmd)}", flush=True)
     code, out, err, wall = run_bounded(cmd, timeout=3 * duration + 120)
@@ -102,8 +130,10 @@ def hil(duration: float, realtime: bool, tag: str) -> dict[str, Any]:
     host = [j for j in json_lines(out) if j.get("mode") in ("lockstep", "realtime")]
     return {
         "command": " ".join(cmd),
+        "telemetry": telemetry,
         "loadavg_before": load,
         "process_wall": wall,
+        "log": [line for line in err.splitlines() if "realtime set-up" in line],
         "summary": summary,
         "sim_host": host[-1] if host else None,
     }
@@ -147,9 +177,11 @@ def main() -> int:
     RESULTS.mkdir(parents=True, exist_ok=True)
     started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
 
-    lockstep = [hil(args.lockstep, False, f"lockstep-{k}") for k in range(args.runs)]
+    lockstep = [hil(args.lockstep, False, f"lockstep-{k}", "none") for k in range(args.runs)]
+    logged = hil(args.lockstep, False, "lockstep-telemetry", "all")
     alone = [sim_alone(args.lockstep) for _ in range(args.runs)]
     realtime = hil(args.realtime, True, "realtime")
+    fifo = hil(args.realtime, True, "realtime-fifo", config=fifo_config())
 
     doc = {
         "started": started,
@@ -159,17 +191,20 @@ def main() -> int:
         "realtime_duration": args.realtime,
         "lockstep": lockstep,
         "lockstep_rtf_median": median([r["summary"]["real_time_factor"] for r in lockstep]),
+        "lockstep_telemetry": logged,
         "sim_alone": alone,
         "sim_alone_host_rtf_median": median([r["host_rtf"] for r in alone]),
         "sim_alone_physics_rtf_median": median([r["physics_rtf"] for r in alone]),
         "realtime": realtime,
+        "realtime_fifo": fifo,
     }
     path = RESULTS / "hil.json"
     path.write_text(json.dumps(doc, indent=2) + "\n")
     print(
         f"bench-hil: lockstep {doc['lockstep_rtf_median']:.2f}x real time, sim alone "
         f"{doc['sim_alone_host_rtf_median']:.1f}x; realtime missed "
-        f"{realtime['summary']['missed_ticks']} of {realtime['summary']['slots']} slots; "
+        f"{realtime['summary']['missed_ticks']} of {realtime['summary']['slots']} slots, with "
+        f"SCHED_FIFO {fifo['summary']['missed_ticks']} of {fifo['summary']['slots']}; "
         f"figures in {path.relative_to(ROOT)}"
     )
     return 0

@@ -420,10 +420,11 @@ def lockstep_section(hil: dict[str, Any] | None, ipc_rtt: float | None) -> tuple
         "",
         f"Both simulate {dur:g} s of the same model (the sim config and robot that "
         "`configs/walk.toml` names); medians of the runs. The full loop is sim host + iceoryx2 "
-        "+ controller + telemetry writer, lockstep (the sim steps when the command for the last "
-        "sample has arrived). Sim alone is the sim host's per-step work without IPC (physics, "
-        "contact detection, the sensor sample), with a stand-in PD hold instead of the "
-        "controller; physics only is `mj_step` alone.",
+        "+ controller, lockstep (the sim steps when the command for the last sample has "
+        "arrived), without telemetry; one more run writes every telemetry file (CSV and MCAP), "
+        "as `make demo` and the experiments do. Sim alone is the sim host's per-step work "
+        "without IPC (physics, contact detection, the sensor sample), with a stand-in PD hold "
+        "instead of the controller; physics only is `mj_step` alone.",
         "",
     ]
 
@@ -454,7 +455,29 @@ def lockstep_section(hil: dict[str, Any] | None, ipc_rtt: float | None) -> tuple
             fmt_x(phys_rtf / host_rtf),
         ],
     ]
+    logged = hil.get("lockstep_telemetry")
+    if logged:
+        lrtf = logged["summary"]["real_time_factor"]
+        rows.insert(
+            1,
+            [
+                "full loop (walking) with telemetry (CSV + MCAP)",
+                fmt_x(lrtf, 1),
+                f"{lrtf:.2f}",
+                f"{per_step_us(lrtf):.1f} µs",
+                fmt_x(lrtf / host_rtf),
+            ],
+        )
     lines += table(["", "real-time factor", "runs", "wall per 1 ms step", "× sim alone"], rows)
+    if logged:
+        lines += [
+            "",
+            f"With telemetry: `{logged['command']}`. The writer thread formats every tick's "
+            "record (about 80 values) as CSV and as MCAP JSON; in lockstep that is "
+            f"{lrtf * 1000:.0f} records per wall second, and the thread competes with the two "
+            "busy-polling processes for the two cores. In realtime mode it is 1000 records per "
+            "second and costs little.",
+        ]
 
     # The sim host's own accounting of a step in the loop (median run).
     mid = sorted(runs, key=lambda r: r["summary"]["real_time_factor"])[n // 2]
@@ -506,24 +529,19 @@ def lockstep_section(hil: dict[str, Any] | None, ipc_rtt: float | None) -> tuple
     if ratio < LOOP_VS_ALONE_TARGET and physics is not None and wait is not None:
         total = per_step_us(rtf)
         why = (
-            f"the loop's step takes {total:.0f} µs against {host_step:.0f} µs alone. Of it, "
-            f"{wait:.0f} µs ({wait / total * 100:.0f}%) is the sim host waiting for the command"
+            f"the loop's step takes {total:.1f} µs against {host_step:.1f} µs alone: "
+            f"{host_us:.1f} µs of the sim host's own Python work per step (reading the command, "
+            f"filling the sample, the IPC calls) and {wait:.1f} µs waiting for the command"
         )
         if ipc_rtt is not None:
             why += (
-                f", although the Rust ↔ Python round trip costs {fmt_ns(ipc_rtt)} (§2) and the "
-                f"controller's tick {fmt_ns(s['compute_ns']['p50'])}: the controller is not "
-                "awake when the sample arrives (see the note below the targets)"
+                f", of which the Rust ↔ Python round trip is {fmt_ns(ipc_rtt)} (§2) and the "
+                f"controller's tick {fmt_ns(s['compute_ns']['p50'])}"
             )
-        extra = physics - alone_mid["physics_step_us"]
-        if extra > 0.2 * alone_mid["physics_step_us"]:
-            why += (
-                f"; and physics costs {physics:.0f} µs a step in the loop against "
-                f"{alone_mid['physics_step_us']:.0f} µs alone (the walking or fallen robot has "
-                "more contacts than the standing hold, and the two processes share two cores "
-                "with the telemetry writer)"
-            )
-        why += "."
+        why += (
+            ". Physics is a small model's ~20 µs, so a fixed ~15 µs of per-step exchange in "
+            "Python weighs heavily; a C or Rust host (or a robot) would not pay it."
+        )
     verdicts.append(
         Verdict(
             "full loop vs sim alone (lockstep real-time factor)",
@@ -553,73 +571,153 @@ def realtime_section(hil: dict[str, Any] | None) -> tuple:
     if not hil:
         verdicts.append(Verdict("realtime missed ticks", "≤ 0.1%", "n/a", None))
         return lines + ["Not measured yet: run `make bench-hil`.", ""], verdicts
-    rt = hil["realtime"]
-    s = rt["summary"]
-    host = rt.get("sim_host") or {}
+    runs = [("ordinary process", hil["realtime"])]
+    if hil.get("realtime_fifo"):
+        runs.append(("SCHED_FIFO 80, mlockall, pinned to CPU 1", hil["realtime_fifo"]))
     lines += [
-        f"Command: `make bench-hil` (`benches/hil.py`), {hil['started']}: `{rt['command']}`. "
-        f"Load average before: {rt.get('loadavg_before', 'n/a')}.",
+        f"Command: `make bench-hil` (`benches/hil.py`), {hil['started']}:",
+        "",
+        *[f"- {what}: `{rt['command']}`" for what, rt in runs],
         "",
         "Both processes paced by the clock at 1 kHz (the controller on absolute "
         "`clock_nanosleep` deadlines, skipping a slot after an overrun rather than catching "
-        "up; the sim host with zero-order hold of the last command). No SCHED_FIFO, no "
-        "pinning, no memory locking (the config's defaults): an ordinary user process on a "
-        "shared 2-core machine.",
+        "up; the sim host with zero-order hold of the last command), telemetry (CSV and MCAP) "
+        "written. First as an ordinary user process (the config's defaults: no realtime "
+        "set-up), then with the `[realtime]` set-up a robot would run with: SCHED_FIFO for the "
+        "control thread, memory locked, the thread pinned; the sim host stays an ordinary "
+        "process in both.",
         "",
     ]
-    lat, comp = s["lateness_ns"], s["compute_ns"]
-    lines += table(
-        ["", "p50", "p99", "p99.9", "max", "of period (p99.9)"],
-        [
+    rows = []
+    for what, rt in runs:
+        s = rt["summary"]
+        lat, comp = s["lateness_ns"], s["compute_ns"]
+        slots = s.get("slots") or (s["ticks"] + s["missed_ticks"])
+        missed = s["missed_ticks"]
+        frac = missed / slots if slots else float("nan")
+        rows.append(
             [
-                "wake-up lateness",
+                what,
                 fmt_ns(lat["p50"]),
                 fmt_ns(lat["p99"]),
                 fmt_ns(lat["p999"]),
                 fmt_ns(lat["max"]),
-                f"{lat['p999'] / PERIOD_NS * 100:.1f}%",
-            ],
-            [
-                "compute per tick",
                 fmt_ns(comp["p50"]),
-                fmt_ns(comp["p99"]),
-                fmt_ns(comp["p999"]),
                 fmt_ns(comp["max"]),
-                f"{comp['p999'] / PERIOD_NS * 100:.1f}%",
+                f"{missed} of {slots} ({frac * 100:.3f}%)",
+                str(s.get("link_losses", 0)),
+            ]
+        )
+        why = ""
+        if frac > MISSED_TARGET:
+            why = (
+                f"{missed} slots of {slots} were skipped after late wake-ups (lateness max "
+                f"{fmt_ns(lat['max'])}, compute max {fmt_ns(comp['max'])}): "
+                + (
+                    "without SCHED_FIFO the control thread shares two cores with the sim host "
+                    "and everything else on the machine, and a wake-up delayed past the next "
+                    "deadline loses that slot."
+                    if what == "ordinary process"
+                    else "even at SCHED_FIFO priority the thread is delayed on this virtual "
+                    "machine (its vCPUs are themselves scheduled by the host)."
+                )
+            )
+        verdicts.append(
+            Verdict(
+                f"realtime missed ticks ({what})",
+                f"≤ {MISSED_TARGET * 100:.1f}%",
+                f"{frac * 100:.3f}% ({missed} of {slots})",
+                frac <= MISSED_TARGET,
+                why,
+            )
+        )
+    lines += table(
+        [
+            "",
+            "lateness p50",
+            "p99",
+            "p99.9",
+            "max",
+            "compute p50",
+            "max",
+            "missed ticks",
+            "link losses",
+        ],
+        rows,
+    )
+    lines.append("")
+    for what, rt in runs:
+        host = rt.get("sim_host") or {}
+        setup = "; ".join(line.split("realtime set-up: ", 1)[-1] for line in rt.get("log", []))
+        text = f"{what.capitalize()}: walk: {walk_text(rt['summary'])}"
+        if setup:
+            text += f"; controller log: {setup}"
+        if host:
+            text += (
+                f"; sim host: {host.get('steps')} steps, missed slots "
+                f"{host.get('missed_slots')}, stale commands {host.get('stale')}, damping holds "
+                f"{host.get('holds')}"
+            )
+        lines += [text + ".", ""]
+    return lines, verdicts
+
+
+def soak_section(soak: dict[str, Any] | None) -> tuple:
+    lines = ["## 5. Soak: ten minutes in realtime mode (issue 8)", ""]
+    verdicts: list[Verdict] = []
+    if not soak:
+        verdicts.append(Verdict("soak: non-finite values", "0", "n/a", None))
+        return lines + ["Not measured yet: run `make soak`.", ""], verdicts
+    slots = soak.get("slots") or (soak["ticks"] + soak["missed_ticks"])
+    missed = soak["missed_ticks"]
+    frac = missed / slots if slots else float("nan")
+    lat, comp = soak["lateness_ns"], soak["compute_ns"]
+    nonfinite = soak["nonfinite_commands_replaced"] + soak["mcap_nulls"]
+    lines += [
+        f"Command: `make soak` (`tests/daemon.rs`, `soak_ten_minutes_realtime`), "
+        f"{stamp(RESULTS / 'soak' / 'soak.json')}: `dmpwalk run --realtime` with "
+        f"`configs/stand.toml` for {soak['seconds']:.0f} s beside a realtime sim host, walking "
+        "15 s of every minute on command, MCAP telemetry of every tick; RSS of the controller "
+        "sampled from `/proc/PID/status`.",
+        "",
+    ]
+    lines += table(
+        ["", "value"],
+        [
+            ["ticks / slots", f"{soak['ticks']} / {slots}"],
+            ["missed ticks", f"{missed} ({frac * 100:.3f}%)"],
+            [
+                "wake-up lateness p50 / p99.9 / max",
+                " / ".join(fmt_ns(lat[k]) for k in ("p50", "p999", "max")),
             ],
+            ["compute p50 / max", f"{fmt_ns(comp['p50'])} / {fmt_ns(comp['max'])}"],
+            ["non-finite commands replaced", str(soak["nonfinite_commands_replaced"])],
+            ["non-finite values in the MCAP telemetry", str(soak["mcap_nulls"])],
+            ["samples rejected", str(soak["samples_rejected"])],
+            ["link losses", str(soak["link_losses"])],
+            [
+                "telemetry records written / dropped",
+                f"{soak['telemetry_records']} / {soak['telemetry_dropped']}",
+            ],
+            ["RSS after 1 s / max", f"{soak['rss_kib_after_1s']} KiB / {soak['rss_kib_max']} KiB"],
+            ["RSS growth after the first second", f"{soak['rss_growth_kib']} KiB"],
+            ["RSS growth after 20 s", f"{soak['rss_growth_after_20s_kib']} KiB"],
         ],
     )
-    slots = s.get("slots") or (s["ticks"] + s["missed_ticks"])
-    missed = s["missed_ticks"]
-    frac = missed / slots if slots else float("nan")
     lines += [
         "",
-        f"Ticks: {s['ticks']} of {slots} slots over {s.get('slots_span', 0):.1f} s; **missed "
-        f"{missed} ({frac * 100:.3f}%)**; ticks without a fresh sample: {s.get('stale_ticks', 0)}"
-        f"; link losses: {s.get('link_losses', 0)}.",
+        "Growth in the first seconds is the telemetry writer's bounded buffers (the MCAP "
+        "writer's compressed chunk) reaching their working size; after that only the MCAP "
+        "chunk index grows, one small entry per 4 MiB chunk.",
+        "",
     ]
-    if host:
-        lines.append(
-            f"Sim host: {host.get('steps')} steps, missed slots {host.get('missed_slots')}, "
-            f"stale commands {host.get('stale')}, damping holds {host.get('holds')}; physics "
-            f"{host.get('physics_us', 0):.1f} µs per step."
-        )
-    lines += ["", "Walk: " + walk_text(s) + ".", ""]
-    why = ""
-    if frac > MISSED_TARGET:
-        why = (
-            f"{missed} slots of {slots} were skipped after overruns or late wake-ups (lateness "
-            f"max {fmt_ns(lat['max'])}, compute max {fmt_ns(comp['max'])}): without SCHED_FIFO "
-            "the controller shares two cores with the sim host and everything else on the "
-            "machine, and a wake-up delayed past the next deadline loses that slot."
-        )
+    verdicts.append(Verdict("soak: non-finite values", "0", str(nonfinite), nonfinite == 0))
     verdicts.append(
         Verdict(
-            "realtime missed ticks",
-            f"≤ {MISSED_TARGET * 100:.1f}%",
-            f"{frac * 100:.3f}% ({missed} of {slots})",
-            frac <= MISSED_TARGET,
-            why,
+            "soak: RSS growth after warm-up",
+            "≤ 256 KiB",
+            f"{soak['rss_growth_after_20s_kib']} KiB",
+            soak["rss_growth_after_20s_kib"] <= 256,
         )
     )
     return lines, verdicts
@@ -637,7 +735,8 @@ def render() -> str:
     py_rtt = est.get("ipc_round_trip/iceoryx2_rust_python")
     lockstep, v3 = lockstep_section(hil, py_rtt.median_ns if py_rtt else None)
     realtime, v4 = realtime_section(hil)
-    verdicts += v3 + v4
+    soak, v5 = soak_section(read_json(RESULTS / "soak" / "soak.json"))
+    verdicts += v3 + v4 + v5
 
     lines = [
         "# dmpwalk benchmarks",
@@ -666,7 +765,7 @@ def render() -> str:
     notes = Path(__file__).with_name("NOTES.md")
     if notes.exists():
         lines += ["", notes.read_text().strip()]
-    lines += ["", *compute, *ipc, *lockstep, *realtime]
+    lines += ["", *compute, *ipc, *lockstep, *realtime, *soak]
     return "\n".join(lines).rstrip() + "\n"
 
 

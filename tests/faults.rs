@@ -27,9 +27,10 @@ use support::{
 
 const START: Duration = Duration::from_secs(40);
 /// `[loop] link_timeout_ms` and the sim host's `command_timeout` in the committed configs.
-const TIMEOUT_MS: f64 = 20.0;
-/// Scheduling slack on a shared two-core machine, on top of the 20 ms timeouts.
-const SLACK_MS: f64 = 10.0;
+const TIMEOUT_MS: f64 = 15.0;
+/// The bound on noticing a dead peer; the 15 ms timeouts leave 5 ms for the first tick
+/// after the timeout and for scheduling on a shared two-core machine.
+const NOTICE_MS: f64 = 20.0;
 
 fn request(
     prefix: &str,
@@ -112,7 +113,7 @@ fn sim_host_killed_mid_walk_controller_notices_stops_then_resumes() {
     );
     // It waits out its timeout (no false alarm) and notices at its first tick after it.
     assert!(since_sample >= TIMEOUT_MS - 1.0, "{since_sample} ms");
-    assert!(since_kill <= TIMEOUT_MS + SLACK_MS, "{since_kill} ms");
+    assert!(since_kill <= NOTICE_MS, "{since_kill} ms");
     drop(commands);
     drop(samples);
 
@@ -166,7 +167,7 @@ fn controller_killed_mid_walk_sim_host_holds_then_a_new_controller_stands_it_up(
     sim.wait_for_from(mark, "damping hold", Duration::from_secs(1));
     let latency = ms(hold - killed);
     println!("controller SIGKILLed: the sim host's damping hold {latency:.1} ms after the kill");
-    assert!(latency <= TIMEOUT_MS + SLACK_MS, "{latency} ms");
+    assert!(latency <= NOTICE_MS, "{latency} ms");
 
     // A new controller cleans what the killed one left, connects and stands the robot up from
     // where it is, or says that it cannot.
@@ -377,8 +378,9 @@ fn corrupt_sensor_samples_are_rejected_and_counted_and_no_command_is_non_finite(
     let prefix = unique_prefix("corrupt");
     // A long link timeout: the test's pauses (waiting for no answer) are not link losses.
     let variant = Variant::new("stand.toml", "corrupt", |t| {
-        t.replace("link_timeout_ms = 20.0", "link_timeout_ms = 2000.0")
+        t.replace("link_timeout_ms = 15.0", "link_timeout_ms = 2000.0")
     });
+    assert!(variant.text().contains("link_timeout_ms = 2000.0"));
     let mut ctl = controller(
         variant.path(),
         &prefix,

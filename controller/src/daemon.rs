@@ -152,23 +152,7 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
     // The loop's thread: realtime set-up, then the ports (single-threaded: created here).
     let rt = &config.realtime;
     let setup = crate::rt::apply_realtime_setup(rt.fifo_priority, rt.lock_memory, rt.cpu);
-    for w in &setup.warnings {
-        tracing::warn!("realtime set-up: {w}");
-    }
-    tracing::info!(
-        "realtime set-up: SCHED_FIFO {}, memory {}, CPU {}",
-        setup
-            .fifo_priority
-            .map_or("off".to_string(), |p| format!("priority {p}")),
-        if setup.memory_locked {
-            "locked"
-        } else {
-            "not locked"
-        },
-        setup
-            .cpu
-            .map_or("not pinned".to_string(), |c| format!("pinned to {c}")),
-    );
+    setup.log();
     let ports = match ControllerPorts::open(&prefix) {
         Ok(p) => p,
         Err(e) => {

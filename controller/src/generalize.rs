@@ -408,6 +408,7 @@ impl Experiment {
             service_prefix: Some(prefix.to_string()),
             out: Some(dir.to_path_buf()),
             sim_args: Vec::new(),
+            telemetry: crate::telemetry::TelemetryFormats::CSV,
         };
         crate::hil::run_hil(&cfg, &opts).map_err(|e| sim_err(e.to_string()))?;
         let cols = read_columns(

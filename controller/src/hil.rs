@@ -70,8 +70,10 @@ pub struct HilOptions {
     pub pacing: Pacing,
     /// Override the config's service prefix.
     pub service_prefix: Option<String>,
-    /// Write `summary.json` (and later telemetry) here.
+    /// Write `summary.json` and the telemetry files here.
     pub out: Option<PathBuf>,
+    /// Which telemetry files go into `out`.
+    pub telemetry: crate::telemetry::TelemetryFormats,
     /// Extra arguments for the sim host.
     pub sim_args: Vec<String>,
 }
@@ -193,13 +195,23 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
     let shared = std::sync::Arc::new(crate::run::LoopShared::default());
     let monitor = crate::run::spawn_monitor(std::sync::Arc::clone(&shared));
     let mut telemetry = match &opts.out {
-        Some(dir) => Some(crate::telemetry::start(
-            dir,
-            crate::ik::LegKinematics::new(&robot),
-            TELEMETRY_RING,
-        )?),
-        None => None,
+        Some(dir) if opts.telemetry.csv || opts.telemetry.mcap => {
+            Some(crate::telemetry::start_with(
+                dir,
+                crate::ik::LegKinematics::new(&robot),
+                TELEMETRY_RING,
+                opts.telemetry,
+            )?)
+        }
+        _ => None,
     };
+    // Realtime pacing stands in for a robot: the control thread (this one, after the telemetry
+    // writer and the monitor are spawned, so they keep the default scheduler) gets the config's
+    // realtime set-up. Lockstep has no deadlines to meet and leaves the scheduler alone.
+    if opts.pacing == Pacing::Realtime {
+        let rt = &config.realtime;
+        crate::rt::apply_realtime_setup(rt.fifo_priority, rt.lock_memory, rt.cpu).log();
+    }
     let run_opts = RunOptions {
         pacing: opts.pacing,
         period: config.period(),

@@ -45,6 +45,9 @@ enum Cmd {
         /// A script of timed operator actions (`[[script]]` entries) replacing the config's.
         #[arg(long)]
         script: Option<PathBuf>,
+        /// Telemetry files written into --out.
+        #[arg(long, value_enum, default_value_t = TelemetryChoice::All, requires = "out")]
+        telemetry: TelemetryChoice,
     },
     /// Run the controller in the foreground next to a separately started sim host or robot.
     Run {
@@ -188,7 +191,7 @@ enum Cmd {
     },
 }
 
-/// Which telemetry files `dmpwalk run --out` writes.
+/// Which telemetry files `dmpwalk run --out` and `dmpwalk hil --out` write.
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum TelemetryChoice {
     /// telemetry.mcap and the CSV files.
@@ -287,6 +290,7 @@ fn main() -> ExitCode {
             service_prefix,
             out,
             script,
+            telemetry,
         } => {
             let mut cfg = match load_config(&config) {
                 Ok(c) => c,
@@ -321,6 +325,7 @@ fn main() -> ExitCode {
                 service_prefix,
                 out: out.clone(),
                 sim_args: Vec::new(),
+                telemetry: telemetry.formats(),
             };
             match run_hil(&cfg, &opts) {
                 Ok(summary) => {

@@ -215,6 +215,14 @@ impl LoopStats {
     }
 }
 
+/// Sets the calling thread's timer slack to 1 ns, so that its absolute-deadline sleeps wake on
+/// time: a SCHED_OTHER thread's default slack of 50 µs lets the kernel defer every wake-up by
+/// up to that much (SCHED_FIFO threads get no slack anyway). Returns whether it took.
+pub fn tighten_timer_slack() -> bool {
+    // SAFETY: PR_SET_TIMERSLACK takes a plain integer and touches no memory of ours.
+    unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) == 0 }
+}
+
 /// What the realtime set-up achieved; each refused step leaves a warning.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct RealtimeSetup {
@@ -226,6 +234,32 @@ pub struct RealtimeSetup {
     pub cpu: Option<usize>,
     /// One line per step the system refused.
     pub warnings: Vec<String>,
+}
+
+impl RealtimeSetup {
+    /// One line: what is in effect.
+    pub fn describe(&self) -> String {
+        format!(
+            "SCHED_FIFO {}, memory {}, CPU {}",
+            self.fifo_priority
+                .map_or("off".to_string(), |p| format!("priority {p}")),
+            if self.memory_locked {
+                "locked"
+            } else {
+                "not locked"
+            },
+            self.cpu
+                .map_or("not pinned".to_string(), |c| format!("pinned to {c}")),
+        )
+    }
+
+    /// Logs each refusal as a warning, then what is in effect.
+    pub fn log(&self) {
+        for w in &self.warnings {
+            tracing::warn!("realtime set-up: {w}");
+        }
+        tracing::info!("realtime set-up: {}", self.describe());
+    }
 }
 
 /// Applies the realtime set-up to the calling thread: SCHED_FIFO at `fifo_priority` (0 = skip),

@@ -413,6 +413,9 @@ pub fn run(
     );
 
     let mut pacer = Pacer::new((opts.period * 1e9) as u64);
+    if opts.pacing == Pacing::Realtime && !crate::rt::tighten_timer_slack() {
+        tracing::warn!("cannot set the control thread's timer slack; wake-ups may be late");
+    }
     let mut last_wake_ns = 0u64;
     let mut deadlines: Option<(u64, u64)> = None;
 

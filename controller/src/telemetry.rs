@@ -7,7 +7,7 @@
 //!
 //! Files written into the output directory ([`TelemetryFormats`] picks them):
 //! - `telemetry.mcap`: one JSON message per tick on the topic [`MCAP_TOPIC`], with a JSON
-//!   Schema ([`MCAP_SCHEMA_NAME`]) so that Foxglove and PlotJuggler open it as it is; zstd
+//!   Schema ([`MCAP_SCHEMA_NAME`]) so that Foxglove and PlotJuggler open it as it is; LZ4
 //!   chunks; the log time is the sensor time, kept increasing across a restarted sim host;
 //! - `telemetry.csv`: every field of every record (one row per tick);
 //! - `feet_target.csv` and `feet_measured.csv`: the feet in the hip frame, commanded and measured
@@ -163,6 +163,21 @@ impl TelemetryFormats {
     pub const ALL: Self = Self {
         csv: true,
         mcap: true,
+    };
+    /// The CSV files only (what the experiments read back).
+    pub const CSV: Self = Self {
+        csv: true,
+        mcap: false,
+    };
+    /// `telemetry.mcap` only.
+    pub const MCAP: Self = Self {
+        csv: false,
+        mcap: true,
+    };
+    /// No telemetry.
+    pub const NONE: Self = Self {
+        csv: false,
+        mcap: false,
     };
 }
 
@@ -667,9 +682,10 @@ impl McapFile {
         };
         let file = create(dir, MCAP_FILE)?;
         let mut writer = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            // Compress on this (the writer's) thread: no worker threads beside the loop.
-            .compression_threads(0)
+            // LZ4, compressed on this (the writer's) thread: zstd's better ratio (about 1.5x
+            // smaller files) costs several times the CPU, which in lockstep the loop's two
+            // processes feel on a two-core machine.
+            .compression(Some(mcap::Compression::Lz4))
             // 4 MiB chunks (about 1.3 s of ticks): few chunk-index entries kept for the
             // summary, so a long run's writer barely grows.
             .chunk_size(Some(MCAP_CHUNK_SIZE))

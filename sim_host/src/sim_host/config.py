@@ -33,7 +33,7 @@ class Pacing:
     #: command. `--realtime` on the command line overrides it.
     mode: Literal["lockstep", "realtime"] = "lockstep"
     #: Wall time without a fresh command before the joints go into the damping hold (s).
-    command_timeout: float = bounded(0.001, 10.0, unit="s", default=0.02)
+    command_timeout: float = bounded(0.001, 10.0, unit="s", default=0.015)
     #: Wall time to wait for the controller's first command before giving up (s).
     connect_timeout: float = bounded(0.0, 3600.0, lo_open=True, unit="s", default=30.0)
 

@@ -134,7 +134,8 @@ def fig3_figure(
     ax.set_ylim(v.min() - pad_v, v.max() + pad_v)
     ax.set_aspect("equal")
     ax.grid(alpha=0.3)
-    ax.set_title(f"{title}\n(circle radius = RMSE x {scale:g}; black disc: the base DMP)")
+    fell = "; grey x: fell" if np.isnan(e).any() else ""
+    ax.set_title(f"{title}\n(circle radius = RMSE x {scale:g}; black disc: the base DMP{fell})")
     fig.savefig(out, dpi=130)
 
 
