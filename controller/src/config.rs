@@ -459,6 +459,7 @@ impl Config {
             0.001,
             10.0,
         )?;
+        c.range("gait.adaptation.max_lift", a.max_lift, 0.0, 0.2)?;
         let t = &g.target;
         c.range(
             "gait.target.step_length",

@@ -20,4 +20,5 @@ pub mod sample_check;
 pub mod signals;
 pub mod telemetry;
 pub mod tools;
+pub mod uneven;
 pub mod walk;

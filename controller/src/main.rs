@@ -158,6 +158,19 @@ enum Cmd {
         #[arg(long)]
         sim: bool,
     },
+    /// Reproduce the paper's Fig. 4: walk over a sweep of step heights, with and without the
+    /// ground adaptation, in lockstep HIL.
+    Uneven {
+        /// Experiment config.
+        #[arg(long, default_value = "configs/uneven.toml")]
+        config: PathBuf,
+        /// Output directory (uneven.csv, summary.md, fig4.png, runs/).
+        #[arg(long)]
+        out: PathBuf,
+        /// Service-name prefix of the runs (each run appends its index).
+        #[arg(long)]
+        service_prefix: Option<String>,
+    },
     /// Start walking (a running controller).
     Start {
         #[command(flatten)]
@@ -563,6 +576,11 @@ fn main() -> ExitCode {
             }
         }
         Cmd::Generalize { config, out, sim } => generalize(&config, &out, sim),
+        Cmd::Uneven {
+            config,
+            out,
+            service_prefix,
+        } => uneven(&config, &out, service_prefix),
         Cmd::Start { ipc } => operator(&ipc, ipc_schema::gait_request_kind::START, None),
         Cmd::Stop { ipc } => operator(&ipc, ipc_schema::gait_request_kind::STOP, None),
         Cmd::Set { task, ipc } => match task.overrides() {
@@ -808,4 +826,27 @@ fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> Exi
         started.elapsed().as_secs_f64()
     );
     ExitCode::SUCCESS
+}
+
+fn uneven(config: &std::path::Path, out: &std::path::Path, prefix: Option<String>) -> ExitCode {
+    let started = std::time::Instant::now();
+    let prefix = prefix.unwrap_or_else(|| format!("uneven-{}", std::process::id()));
+    match dmpwalk::uneven::run(config, out, &prefix) {
+        Ok(report) => {
+            println!("{}", report.summary);
+            println!(
+                "wrote {}, {}{} in {:.1} s",
+                out.join("uneven.csv").display(),
+                out.join("summary.md").display(),
+                report
+                    .figure
+                    .map(|f| format!(", {}", f.display()))
+                    .unwrap_or_default(),
+                started.elapsed().as_secs_f64()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) if e.is_config() => usage(&e.to_string()),
+        Err(e) => fail(&e.to_string()),
+    }
 }

@@ -53,27 +53,44 @@ pub struct FeetTargets {
 }
 
 /// Impact-triggered adaptation to ground the controller is not told (the paper's Section
-/// III.B): per foot, an estimate of the ground's height under it relative to the nominal level,
-/// from the swing foot's touchdown.
+/// III.B): per foot, an estimate of the ground's height under it relative to the level the walk
+/// started on, from the swing foot's touchdowns (the sensor's impact counter).
 ///
-/// - Early touchdown (the foot hits higher ground in the second half of its swing): its Z DMP's
-///   offset g rises by the height at which the contact came, so its descent stops there.
-/// - Late touchdown (the planned touchdown passes without contact): the foot keeps descending
-///   at `descent_speed` until contact; beyond `max_depth` the walk comes to a safe stop.
-/// - The body follows the stance foot: both Z offsets move by the stance foot's ground height
+/// - **How high the ground is**: at an impact, while the other foot stands on its ground, from
+///   the measured soles (forward kinematics of the measured joints, gravity-aligned by the
+///   IMU): their height difference is the grounds'; otherwise (the other foot already lifting)
+///   from the command, the foot's commanded height above its planned stance level.
+/// - **Early touchdown** (an impact after `early_after` of the swing on ground more than
+///   `min_height` higher than planned): the new level is adopted at the planned touchdown, when
+///   the foot's shape is at its stance part, so only the stance level moves (g by the height,
+///   r unchanged). Meanwhile a foot whose impact came well above its planned level (more than
+///   1.2 cm) has its descent stopped where the contact came: its Z DMP's amplitude r goes to 0
+///   and its offset g to just above the contact height, so the DMP holds it there (the shape
+///   has no more descent to give) and the stiff legs do not take the body's weight onto it
+///   before its time; at the planned touchdown r returns to nominal above the new level.
+/// - **Late touchdown** (the planned touchdown passes without contact): the foot keeps
+///   descending at `descent_speed` (its offset g falls at that rate) until the impact, then
+///   adopts that height the same way; with no contact within `max_depth` the walk comes to a
+///   safe stop (the stop ramp, ending standing).
+/// - **The body follows the support**: both Z offsets move by the stance foot's ground height
 ///   (filtered with `body_time_constant`), so the hip height is kept relative to the new
 ///   support and the other leg takes the new height in turn.
+/// - **Stepping up after the other foot**: a foot whose ground is lower than the other's swings
+///   higher by the difference (up to `max_lift`): r grows by half of it (the swing bump is 2r
+///   high) and g with it, so its stance level stays.
 ///
-/// ω is never touched: the walk's timing is kept. On level ground both estimates agree and the
-/// offsets are the nominal ones.
+/// ω is never touched: the walk's timing is kept. On level ground the estimates agree and the
+/// parameters are the nominal ones; every change of them goes through the DMPs' goal and
+/// amplitude filters, so they move there smoothly.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AdaptationConfig {
     /// Whether impacts adjust the DMPs.
     pub enabled: bool,
-    /// Share of the swing (from its start) after which an impact counts as an early touchdown.
+    /// Share of the swing (from its start) after which an impact counts as a touchdown (an
+    /// early one if the foot is still above its stance level); earlier impacts are ignored.
     pub early_after: f64,
-    /// Impacts closer than this to the planned stance level are ordinary touchdowns (m).
+    /// Contact heights closer than this to the planned stance level are ordinary touchdowns (m).
     pub min_height: f64,
     /// Speed of the continued descent after a missed touchdown (m/s).
     pub descent_speed: f64,
@@ -81,6 +98,8 @@ pub struct AdaptationConfig {
     pub max_depth: f64,
     /// Time constant of the body's move to the new support (s).
     pub body_time_constant: f64,
+    /// Largest extra swing height of a foot stepping up to the other foot's higher ground (m).
+    pub max_lift: f64,
 }
 
 /// One tick's contact information for the adaptation.
@@ -95,38 +114,110 @@ pub struct ContactInput {
     pub sole_height: [f64; 2],
 }
 
+/// What made an adjustment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum AdjustmentKind {
+    /// An impact above the planned stance level: the descent held at the contact height.
+    #[default]
+    Early,
+    /// The planned touchdown passed; the continued descent ended in an impact.
+    Late,
+    /// An impact at about the planned time, but more than `min_height` off the stance level.
+    Ordinary,
+    /// The planned touchdown of a held (early) foot: r back to nominal above the new level.
+    Release,
+    /// No contact within `max_depth`: safe stop.
+    SafeStop,
+}
+
 /// One adjustment, for telemetry.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Adjustment {
     /// The foot (0 left, 1 right).
     pub foot: usize,
-    /// Z DMP offset g before and after (m).
+    /// Its Z DMP's target offset g before and after (m).
     pub g: [f64; 2],
-    /// Z DMP amplitude r before and after (m).
+    /// Its Z DMP's target amplitude r before and after (m).
     pub r: [f64; 2],
-    /// True for a late touchdown (descent continued), false for an early one.
-    pub late: bool,
+    /// What made it.
+    pub kind: AdjustmentKind,
+}
+
+/// Per-foot state of the adaptation within one step.
+#[derive(Debug, Clone, Copy, Default)]
+struct FootStep {
+    /// In the swing at the last tick.
+    swinging: bool,
+    /// A touchdown (or contact) belongs to this step already.
+    landed: bool,
+    /// Early touchdown: the Z DMP holds the contact height until the planned touchdown.
+    held: bool,
+    /// The contact height above the planned stance level (m), while held.
+    hold_above: f64,
+    /// An early touchdown's change of ground height, adopted at the planned touchdown (m).
+    pending: f64,
+    /// Late touchdown: descending until contact.
+    descending: bool,
+    /// How far the continued descent went (m).
+    depth: f64,
+    /// Z target g before the continued descent (m).
+    g_before: f64,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
 struct Adaptation {
+    /// Ground height under each foot relative to the start level (m).
     ground: [f64; 2],
+    /// The body's shift, following the support's ground (m).
     body: f64,
     last_touchdowns: Option<[u32; 2]>,
-    descending: [bool; 2],
-    depth: [f64; 2],
-    /// Time since a touchdown still waiting for the foot to settle flat before it is measured
-    /// (negative: none pending).
-    settling: [f64; 2],
+    foot: [FootStep; 2],
+    /// The last tick's nominal Z targets (g, r) per leg and the Z ramp factor.
+    nominal_z: [(f64, f64); 2],
+    ramp_z: f64,
+    /// The last tick's Z output per leg (m, hip frame): the command the robot executes.
+    z_out: [f64; 2],
     safe_stop: bool,
     last: Option<Adjustment>,
+}
+
+impl Adaptation {
+    /// The adapted Z targets (g, r) of `leg` for nominal targets `(g, r)` at Z ramp factor
+    /// `ramp`. Pure.
+    fn z_targets(
+        &self,
+        cfg: &AdaptationConfig,
+        leg: usize,
+        (g, r): (f64, f64),
+        ramp: f64,
+    ) -> (f64, f64) {
+        let shift = self.ground[leg] - self.body;
+        if self.foot[leg].held {
+            // Hold the contact height: no shape (r = 0), the offset where the contact came.
+            return (g - r + shift + self.foot[leg].hold_above, 0.0);
+        }
+        let lift = ramp * (self.ground[1 - leg] - self.ground[leg]).clamp(0.0, cfg.max_lift);
+        (g + shift + 0.5 * lift, r + 0.5 * lift)
+    }
+
+    /// Changes `leg`'s ground estimate by `change`, within [`GROUND_LIMIT`] of the other's.
+    fn adopt(&mut self, leg: usize, change: f64) {
+        let other = self.ground[1 - leg];
+        self.ground[leg] =
+            (self.ground[leg] + change).clamp(other - GROUND_LIMIT, other + GROUND_LIMIT);
+    }
+
+    /// The stance level of `leg` in the hip frame that the current targets plan (m).
+    fn stance_level(&self, leg: usize) -> f64 {
+        let (g, r) = self.nominal_z[leg];
+        g - r + self.ground[leg] - self.body
+    }
 }
 
 /// Settled: every coordinate within this of its offset (m) and slower than 1 mm/s.
 const SETTLED: f64 = 5e-4;
 
 const AXES: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
-const LEGS: [Leg; 2] = [Leg::Left, Leg::Right];
 
 /// Phase after the planned touchdown (rad) by which a foot on level ground has registered its
 /// contact (the sensor debounces for a few milliseconds); later, a missing contact means the
@@ -136,9 +227,18 @@ const LATE_GRACE: f64 = 0.1;
 /// Phase after the planned touchdown (rad) within which a touchdown still belongs to this step.
 const LATE_WINDOW: f64 = 0.6;
 
-/// Time after a touchdown before the landed sole is measured (s): long enough for the foot to
-/// settle flat.
-const SETTLE_TIME: f64 = 0.03;
+/// How far above its impact an early foot is held until its planned touchdown (m).
+const HOVER: f64 = 0.005;
+
+/// An early touchdown at least this far above the planned stance level holds the foot there
+/// (m); a nearer one lets the foot's descent go on into the ground, as on level ground where
+/// the support leg's deflection makes every touchdown come 5 to 10 mm early.
+const HOLD_FROM: f64 = 0.012;
+
+/// Largest difference of the feet's ground estimates (m): beyond it an estimate is a fault, not
+/// terrain. (Only differences matter to the walk: the body follows the support, so a level the
+/// estimates share moves nothing.)
+const GROUND_LIMIT: f64 = 0.25;
 
 /// The walking pattern generator.
 #[derive(Debug, Clone)]
@@ -179,10 +279,7 @@ impl Walker {
             omega,
             phase: WalkPhase::Stopped,
             adapt_config: None,
-            adapt: Adaptation {
-                settling: [-1.0; 2],
-                ..Adaptation::default()
-            },
+            adapt: Adaptation::default(),
         };
         w.rest()?;
         Ok(w)
@@ -231,114 +328,170 @@ impl Walker {
     }
 
     /// Feeds this tick's contact information to the adaptation (call before [`Walker::tick`]).
+    /// Allocation-free.
     pub fn observe_contacts(&mut self, input: &ContactInput, dt: f64) {
         self.adapt.last = None;
+        let previous = self.adapt.last_touchdowns.replace(input.touchdowns);
         let Some(cfg) = self.adapt_config else {
-            self.adapt.last_touchdowns = Some(input.touchdowns);
             return;
         };
-        let previous = self.adapt.last_touchdowns.replace(input.touchdowns);
-        if !matches!(
-            self.phase,
-            WalkPhase::Walking | WalkPhase::Starting | WalkPhase::Stopping
-        ) {
+        if self.phase == WalkPhase::Stopped {
             return;
         }
-        let swing = core::f64::consts::PI * (1.0 - self.mapping.base.double_support_fraction);
+        let pi = core::f64::consts::PI;
+        let swing = pi * (1.0 - self.mapping.base.double_support_fraction);
         let (phi, _) = self.phase_and_omega();
         for leg in 0..2 {
-            let other = 1 - leg;
-            let phase =
-                (phi + leg as f64 * core::f64::consts::PI).rem_euclid(core::f64::consts::TAU);
+            let phase = (phi + leg as f64 * pi).rem_euclid(core::f64::consts::TAU);
             let in_swing = phase < swing;
+            let after = phase - swing;
             let touched = previous.is_some_and(|prev| input.touchdowns[leg] != prev[leg]);
-            let near_touchdown = (in_swing && phase > cfg.early_after * swing)
-                || (!in_swing && phase - swing < LATE_WINDOW)
-                || self.adapt.descending[leg];
-            let z = self.prims.dmp(LEGS[leg], Axis::Z);
-            let before = (z.goal(), z.amplitude());
-            if touched && near_touchdown {
-                // Measure once the foot has settled flat: at first contact it may touch with an
-                // edge, its sole reference point still above the ground.
-                self.adapt.settling[leg] = 0.0;
-                if self.adapt.descending[leg] {
-                    // Stop the continued descent where the contact came.
-                    self.adapt.descending[leg] = false;
-                    self.adapt.last = Some(Adjustment {
-                        foot: leg,
-                        g: [before.0 + self.adapt.depth[leg], before.0],
-                        r: [before.1, before.1],
-                        late: true,
-                    });
-                }
-            } else if self.adapt.settling[leg] >= 0.0 {
-                self.adapt.settling[leg] += dt;
-                if self.adapt.settling[leg] < SETTLE_TIME {
-                    continue;
-                }
-                self.adapt.settling[leg] = -1.0;
-                // The ground under the landed foot: the stance foot's ground plus the measured
-                // height difference of the two soles.
-                if input.contact[leg] && input.contact[other] && !self.adapt.descending[other] {
-                    let measured = self.adapt.ground[other]
-                        + (input.sole_height[leg] - input.sole_height[other]);
-                    let change = measured - self.adapt.ground[leg];
-                    if change.abs() > cfg.min_height {
-                        self.adapt.ground[leg] = measured;
-                        self.adapt.last = Some(Adjustment {
-                            foot: leg,
-                            g: [before.0, before.0 + change],
-                            r: [before.1, before.1],
-                            late: false,
-                        });
+            let nominal = self.adapt.nominal_z[leg];
+            let ramp = self.adapt.ramp_z;
+            let before = self.adapt.z_targets(&cfg, leg, nominal, ramp);
+            let f = self.adapt.foot[leg];
+            if in_swing && !f.swinging {
+                // A new swing: the last step is done with.
+                self.adapt.foot[leg] = FootStep {
+                    swinging: true,
+                    ..FootStep::default()
+                };
+                continue;
+            }
+            self.adapt.foot[leg].swinging = in_swing;
+            if !in_swing && (f.held || f.pending != 0.0) {
+                // The planned touchdown after an early one: the new level is adopted now, with
+                // the foot's shape at its stance part (so the change moves the stance level
+                // only, no bounce); a held foot gets its amplitude back.
+                self.adapt.adopt(leg, f.pending);
+                self.adapt.foot[leg].pending = 0.0;
+                self.adapt.foot[leg].held = false;
+                let kind = if f.held {
+                    AdjustmentKind::Release
+                } else {
+                    AdjustmentKind::Early
+                };
+                self.record(&cfg, leg, before, kind);
+                continue;
+            }
+            let counts = (in_swing && phase > cfg.early_after * swing)
+                || (!in_swing && after < LATE_WINDOW)
+                || f.descending;
+            if touched && counts && !f.landed {
+                self.adapt.foot[leg].landed = true;
+                // How much higher (> 0) or lower the ground is than planned. While the other
+                // foot stands on its ground, measured: the soles' height difference (less the
+                // other's commanded lift, if it has begun to rise) is the grounds'. Otherwise
+                // (the other foot already in the air) from the command: the foot's height above
+                // its planned stance level when the impact came.
+                let other = 1 - leg;
+                let delta = if input.contact[other] && !self.adapt.foot[other].descending {
+                    let lift = (self.adapt.z_out[other] - self.adapt.stance_level(other)).max(0.0);
+                    let diff = input.sole_height[leg] - (input.sole_height[other] - lift);
+                    self.adapt.ground[other] + diff - self.adapt.ground[leg]
+                } else {
+                    self.adapt.z_out[leg] - self.adapt.stance_level(leg)
+                };
+                if in_swing && !f.descending {
+                    if delta > cfg.min_height {
+                        // Early: the new level waits for the planned touchdown. A foot still
+                        // far above its planned level is held where the impact came (the
+                        // commanded height then: the support leg's deflection puts it a few
+                        // millimetres off the estimate), just above it, so the stiff legs do not
+                        // take the body's weight onto it before its time; a small rise the
+                        // foot's own descent meets.
+                        self.adapt.foot[leg].pending = delta;
+                        if delta > HOLD_FROM {
+                            self.adapt.foot[leg].held = true;
+                            self.adapt.foot[leg].hold_above =
+                                self.adapt.z_out[leg] - self.adapt.stance_level(leg) + HOVER;
+                            self.record(&cfg, leg, before, AdjustmentKind::Early);
+                        }
+                    }
+                } else {
+                    let kind = if f.descending {
+                        self.adapt.foot[leg].descending = false;
+                        Some(AdjustmentKind::Late)
+                    } else if delta.abs() > cfg.min_height {
+                        Some(AdjustmentKind::Ordinary)
+                    } else {
+                        None
+                    };
+                    if let Some(kind) = kind {
+                        self.adapt.adopt(leg, delta);
+                        let from = if kind == AdjustmentKind::Late {
+                            (f.g_before, before.1)
+                        } else {
+                            before
+                        };
+                        self.record(&cfg, leg, from, kind);
                     }
                 }
-            } else if self.adapt.descending[leg] {
+            } else if f.descending {
                 // Late touchdown: keep descending at a bounded speed until contact.
                 let step = cfg.descent_speed * dt;
                 self.adapt.ground[leg] -= step;
-                self.adapt.depth[leg] += step;
-                if self.adapt.depth[leg] > cfg.max_depth {
+                self.adapt.foot[leg].depth += step;
+                if self.adapt.foot[leg].depth > cfg.max_depth {
+                    self.adapt.foot[leg].descending = false;
+                    self.adapt.foot[leg].landed = true;
                     self.adapt.safe_stop = true;
-                    self.adapt.descending[leg] = false;
+                    self.record(&cfg, leg, (f.g_before, before.1), AdjustmentKind::SafeStop);
                 }
+            } else if !in_swing && !f.landed && input.contact[leg] {
+                // In contact at the planned touchdown without a new impact (it never lifted).
+                self.adapt.foot[leg].landed = true;
             } else if !in_swing
-                && phase - swing > LATE_GRACE
-                && phase - swing < LATE_WINDOW
-                && !input.contact[leg]
-                && self.lambda > 0.5
+                && !f.landed
+                && !self.adapt.safe_stop
+                && after > LATE_GRACE
+                && after < LATE_WINDOW
+                && ramp > 0.5
             {
                 // The planned touchdown passed without contact: the ground is lower.
-                self.adapt.descending[leg] = true;
-                self.adapt.depth[leg] = 0.0;
+                self.adapt.foot[leg].descending = true;
+                self.adapt.foot[leg].depth = 0.0;
+                self.adapt.foot[leg].g_before = before.0;
             }
         }
-        // The body follows the stance foot's ground (the foot not in swing; both: their mean).
-        let swinging: [bool; 2] = core::array::from_fn(|leg| {
-            (phi + leg as f64 * core::f64::consts::PI).rem_euclid(core::f64::consts::TAU) < swing
+        // The body follows the support's ground: the foot in contact and not in swing (both:
+        // their mean); a foot still searching for the ground (late touchdown) is no support.
+        let support: [bool; 2] = core::array::from_fn(|leg| {
+            let f = &self.adapt.foot[leg];
+            !f.swinging && !f.descending && input.contact[leg]
         });
-        // A foot still searching for the ground (late touchdown) is no support yet.
-        let d = self.adapt.descending;
-        let support = match (swinging, d) {
-            (_, [true, true]) => None,
-            ([true, false], [_, false]) | ([false, false], [true, false]) => {
-                Some(self.adapt.ground[1])
-            }
-            ([false, true], [false, _]) | ([false, false], [false, true]) => {
-                Some(self.adapt.ground[0])
-            }
-            ([false, false], [false, false]) => {
-                Some(0.5 * (self.adapt.ground[0] + self.adapt.ground[1]))
-            }
-            _ => None,
+        let target = match support {
+            [true, true] => Some(0.5 * (self.adapt.ground[0] + self.adapt.ground[1])),
+            [true, false] => Some(self.adapt.ground[0]),
+            [false, true] => Some(self.adapt.ground[1]),
+            [false, false] => None,
         };
-        if let Some(support) = support {
+        if let Some(target) = target {
             let a = (dt / cfg.body_time_constant.max(dt)).min(1.0);
-            self.adapt.body += a * (support - self.adapt.body);
+            self.adapt.body += a * (target - self.adapt.body);
         }
         if self.adapt.safe_stop {
             self.stop();
         }
+    }
+
+    /// Logs an adjustment of `leg`'s Z targets from `before` to what they are now.
+    fn record(
+        &mut self,
+        cfg: &AdaptationConfig,
+        leg: usize,
+        before: (f64, f64),
+        kind: AdjustmentKind,
+    ) {
+        let after = self
+            .adapt
+            .z_targets(cfg, leg, self.adapt.nominal_z[leg], self.adapt.ramp_z);
+        self.adapt.last = Some(Adjustment {
+            foot: leg,
+            g: [before.0, after.0],
+            r: [before.1, after.1],
+            kind,
+        });
     }
 
     /// Where the walk is.
@@ -406,6 +559,9 @@ impl Walker {
         }
         self.lambda_target = 1.0;
         self.phase = WalkPhase::Starting;
+        // A new walk: no step in progress (the ground estimates stay: the robot is still there).
+        self.adapt.safe_stop = false;
+        self.adapt.foot = [FootStep::default(); 2];
         Ok(())
     }
 
@@ -445,8 +601,15 @@ impl Walker {
         self.omega += a * (p.omega - self.omega);
         let mut filtered = p;
         filtered.omega = self.omega;
-        for leg in 0..2 {
-            filtered.g[leg][2] += self.adapt.ground[leg] - self.adapt.body;
+        if let Some(cfg) = self.adapt_config {
+            self.adapt.ramp_z = axes[2];
+            for leg in 0..2 {
+                let nominal = (p.g[leg][2], p.r[leg][2]);
+                self.adapt.nominal_z[leg] = nominal;
+                let (g, r) = self.adapt.z_targets(&cfg, leg, nominal, axes[2]);
+                filtered.g[leg][2] = g;
+                filtered.r[leg][2] = r;
+            }
         }
         // Values from the mapping are finite for any checked target; a refusal keeps the
         // previous parameters.
@@ -458,13 +621,14 @@ impl Walker {
                 f.position[leg][k] = out.feet[leg][k].y;
                 f.velocity[leg][k] = out.feet[leg][k].y_dot;
             }
+            self.adapt.z_out[leg] = f.position[leg][2];
         }
         match self.phase {
             WalkPhase::Starting if self.lambda >= 1.0 => self.phase = WalkPhase::Walking,
             WalkPhase::Stopping if self.lambda <= 0.0 => {
                 let settled = (0..2).all(|leg| {
                     (0..3).all(|k| {
-                        (f.position[leg][k] - p.g[leg][k]).abs() < SETTLED
+                        (f.position[leg][k] - filtered.g[leg][k]).abs() < SETTLED
                             && f.velocity[leg][k].abs() < 1e-3
                     })
                 });
@@ -576,5 +740,313 @@ mod tests {
         let (_, omega) = w.phase_and_omega();
         let want = w.mapping().parameters(&t, 1.0).omega;
         assert!((omega - want).abs() < 1e-3 * want, "{omega} vs {want}");
+    }
+
+    const ADAPT: AdaptationConfig = AdaptationConfig {
+        enabled: true,
+        early_after: 0.5,
+        min_height: 0.005,
+        descent_speed: 0.15,
+        max_depth: 0.06,
+        body_time_constant: 0.15,
+        max_lift: 0.05,
+    };
+
+    /// A kinematic stand-in robot: a perfect servo (the feet are where the walker puts them in
+    /// the hip frame), the body resting on whichever foot holds it highest, the ground under a
+    /// foot taken from `level(t)` while that foot is in the air above it, and a contact (a
+    /// touchdown on each new one) when a sole is within 1 mm of its ground.
+    struct World {
+        ground: [f64; 2],
+        hip: f64,
+        contact: [bool; 2],
+        touchdowns: [u32; 2],
+        t: f64,
+    }
+
+    impl World {
+        fn new() -> Self {
+            World {
+                ground: [0.0; 2],
+                hip: 0.0,
+                contact: [true; 2],
+                touchdowns: [0; 2],
+                t: 0.0,
+            }
+        }
+
+        fn sense(&mut self, w: &Walker, level: &dyn Fn(f64) -> f64) -> ContactInput {
+            let z = w.feet().position.map(|p| p[2]);
+            for leg in 0..2 {
+                // A foot in the air moves over the new ground; onto a rise only once above it
+                // (the edge is not in the way of a foot that clears it).
+                let new = level(self.t);
+                if !self.contact[leg] && (new < self.ground[leg] || self.hip + z[leg] > new) {
+                    self.ground[leg] = new;
+                }
+            }
+            self.hip = (0..2)
+                .map(|leg| self.ground[leg] - z[leg])
+                .fold(f64::NEG_INFINITY, f64::max);
+            for leg in 0..2 {
+                let c = self.hip + z[leg] <= self.ground[leg] + 1e-3;
+                if c && !self.contact[leg] {
+                    self.touchdowns[leg] += 1;
+                }
+                self.contact[leg] = c;
+            }
+            ContactInput {
+                touchdowns: self.touchdowns,
+                contact: self.contact,
+                // Upright body: the hip frame is gravity-aligned.
+                sole_height: z,
+            }
+        }
+    }
+
+    /// One tick of a [`Record`]: t, hip height, ground estimates, Z goals (adapted), Z goals
+    /// (the reference walk's).
+    type Tick = (f64, f64, [f64; 2], [f64; 2], [f64; 2]);
+
+    /// What a walk over `level` did, next to the same walk without adaptation on flat ground.
+    struct Record {
+        adjustments: Vec<(f64, Adjustment)>,
+        ticks: Vec<Tick>,
+        walker: Walker,
+    }
+
+    fn walk_over(level: &dyn Fn(f64) -> f64, seconds: f64) -> Record {
+        let dt = 1e-3;
+        let mut w = walker();
+        w.set_adaptation(Some(ADAPT));
+        let mut reference = walker();
+        let mut world = World::new();
+        let mut flat = World::new();
+        w.start().unwrap();
+        reference.start().unwrap();
+        let mut rec = Record {
+            adjustments: Vec::new(),
+            ticks: Vec::new(),
+            walker: w.clone(),
+        };
+        while world.t < seconds {
+            let c = world.sense(&w, level);
+            w.observe_contacts(&c, dt);
+            if let Some(a) = w.last_adjustment() {
+                rec.adjustments.push((world.t, a));
+            }
+            w.tick(dt).unwrap();
+            let c = flat.sense(&reference, &|_| 0.0);
+            reference.observe_contacts(&c, dt);
+            reference.tick(dt).unwrap();
+            // The timing is the same: ω and φ of both walkers agree at every tick.
+            assert_eq!(w.phase_and_omega(), reference.phase_and_omega());
+            let (g, _) = w.parameters_now();
+            let (g0, _) = reference.parameters_now();
+            let (ground, _) = w.ground_estimate();
+            rec.ticks.push((
+                world.t,
+                world.hip,
+                ground,
+                [g[0][2], g[1][2]],
+                [g0[0][2], g0[1][2]],
+            ));
+            world.t += dt;
+            flat.t += dt;
+            if w.phase() == WalkPhase::Stopped {
+                break;
+            }
+        }
+        rec.walker = w;
+        rec
+    }
+
+    fn count(rec: &Record, foot: usize, kind: AdjustmentKind) -> usize {
+        rec.adjustments
+            .iter()
+            .filter(|(_, a)| a.foot == foot && a.kind == kind)
+            .count()
+    }
+
+    /// The body moves smoothly: no jump of the hip between ticks.
+    fn assert_smooth(rec: &Record) {
+        for w in rec.ticks.windows(2) {
+            let jump = (w[1].1 - w[0].1).abs();
+            assert!(jump < 1.5e-3, "hip jumped {jump:.4} m at {:.3} s", w[1].0);
+        }
+    }
+
+    #[test]
+    fn flat_ground_adapts_nothing() {
+        let rec = walk_over(&|_| 0.0, 20.0);
+        assert!(rec.adjustments.is_empty(), "{:?}", rec.adjustments);
+        for &(t, _, ground, g, g0) in &rec.ticks {
+            assert_eq!(ground, [0.0; 2], "{t}");
+            assert_eq!(g, g0, "{t}");
+        }
+    }
+
+    #[test]
+    fn a_rise_is_held_at_the_contact_height_then_both_feet_take_the_new_level() {
+        let rec = walk_over(&|t| if t >= 8.0 { 0.03 } else { 0.0 }, 16.0);
+        for foot in 0..2 {
+            assert!(
+                count(&rec, foot, AdjustmentKind::Early) >= 1,
+                "{:?}",
+                rec.adjustments
+            );
+            assert!(count(&rec, foot, AdjustmentKind::Release) >= 1);
+        }
+        // Holding: r goes to 0 at the early touchdown, back to nominal at the planned one.
+        let (_, early) = rec
+            .adjustments
+            .iter()
+            .find(|(_, a)| a.kind == AdjustmentKind::Early)
+            .unwrap();
+        assert_eq!(early.r[1], 0.0);
+        assert!(early.g[1] > early.g[0] - 0.5 * 0.04, "{early:?}");
+        let &(_, hip_end, ground, g, g0) = rec.ticks.last().unwrap();
+        for k in 0..2 {
+            assert!((ground[k] - 0.03).abs() < 4e-3, "ground {ground:?}");
+            // On the new level the offsets are the nominal ones again, to within the dead band
+            // of ordinary touchdowns.
+            assert!(
+                (g[k] - g0[k]).abs() < ADAPT.min_height,
+                "g {g:?} vs nominal {g0:?}"
+            );
+        }
+        // The hip height is kept relative to the new support: 3 cm higher.
+        let hip_start = rec.ticks[7000].1;
+        assert!(
+            (hip_end - hip_start - 0.03).abs() < 4e-3,
+            "{hip_start} -> {hip_end}"
+        );
+        assert_smooth(&rec);
+    }
+
+    #[test]
+    fn a_drop_is_found_by_a_bounded_descent_and_adopted() {
+        let rec = walk_over(&|t| if t >= 8.0 { -0.02 } else { 0.0 }, 16.0);
+        assert!(!rec.walker.safe_stop());
+        for foot in 0..2 {
+            assert!(
+                count(&rec, foot, AdjustmentKind::Late) >= 1,
+                "{:?}",
+                rec.adjustments
+            );
+        }
+        // Between adjustments an estimate falls no faster than the descent speed.
+        for w in rec.ticks.windows(2) {
+            if rec
+                .adjustments
+                .iter()
+                .any(|(t, _)| (t - w[1].0).abs() < 1e-9)
+            {
+                continue;
+            }
+            for k in 0..2 {
+                let fall = w[0].2[k] - w[1].2[k];
+                assert!(
+                    fall <= ADAPT.descent_speed * 1e-3 + 1e-12,
+                    "{fall} at {}",
+                    w[1].0
+                );
+            }
+        }
+        // The body drops onto the foot as the other one lifts, before the descent has gone all
+        // the way: the estimates need not be -2 cm, but they agree and the hip is kept at its
+        // height above the new level.
+        let &(_, hip_end, ground, g, g0) = rec.ticks.last().unwrap();
+        assert!(
+            (ground[0] - ground[1]).abs() < ADAPT.min_height,
+            "{ground:?}"
+        );
+        for k in 0..2 {
+            assert!(ground[k] < -1e-3, "ground {ground:?}");
+            assert!(
+                (g[k] - g0[k]).abs() < ADAPT.min_height,
+                "g {g:?} vs nominal {g0:?}"
+            );
+        }
+        let hip_start = rec.ticks[7000].1;
+        assert!(
+            (hip_end - hip_start + 0.02).abs() < 4e-3,
+            "{hip_start} -> {hip_end}"
+        );
+        assert_smooth(&rec);
+    }
+
+    #[test]
+    fn no_ground_within_max_depth_is_a_safe_stop() {
+        let rec = walk_over(&|t| if t >= 8.0 { -1.0 } else { 0.0 }, 30.0);
+        assert!(rec.walker.safe_stop());
+        let stops: Vec<_> = rec
+            .adjustments
+            .iter()
+            .filter(|(_, a)| a.kind == AdjustmentKind::SafeStop)
+            .collect();
+        assert_eq!(stops.len(), 1, "{:?}", rec.adjustments);
+        // The search went no deeper than allowed, and the walk ended standing.
+        for &(_, _, ground, _, _) in &rec.ticks {
+            for g in ground {
+                assert!(g >= -ADAPT.max_depth - 2e-3, "ground estimate {g}");
+            }
+        }
+        assert_eq!(rec.walker.phase(), WalkPhase::Stopped);
+    }
+
+    #[test]
+    fn after_a_platform_the_parameters_return_to_nominal() {
+        let rec = walk_over(&|t| if (8.0..12.0).contains(&t) { 0.03 } else { 0.0 }, 20.0);
+        for foot in 0..2 {
+            assert!(
+                count(&rec, foot, AdjustmentKind::Early) >= 1,
+                "{:?}",
+                rec.adjustments
+            );
+            assert!(
+                count(&rec, foot, AdjustmentKind::Late) >= 1,
+                "{:?}",
+                rec.adjustments
+            );
+        }
+        let &(_, hip_end, ground, g, g0) = rec.ticks.last().unwrap();
+        assert!(
+            (ground[0] - ground[1]).abs() < ADAPT.min_height,
+            "{ground:?}"
+        );
+        for k in 0..2 {
+            assert!(
+                (g[k] - g0[k]).abs() < ADAPT.min_height,
+                "g {g:?} vs nominal {g0:?}"
+            );
+        }
+        // Back on the start level, the hip at its start height.
+        let hip_start = rec.ticks[7000].1;
+        assert!(
+            (hip_end - hip_start).abs() < 4e-3,
+            "{hip_start} -> {hip_end}"
+        );
+        assert_smooth(&rec);
+    }
+
+    #[test]
+    fn stepping_up_after_the_other_foot_swings_higher() {
+        let mut a = Adaptation {
+            ground: [0.0, 0.03],
+            body: 0.03,
+            ..Adaptation::default()
+        };
+        // The left foot (lower) swings 3 cm higher: r by half, g with it (stance level kept).
+        let (g, r) = a.z_targets(&ADAPT, 0, (-0.54, 0.02), 1.0);
+        assert!((r - 0.035).abs() < 1e-12 && (g - r - (-0.56 - 0.03)).abs() < 1e-12);
+        // The right foot (higher) swings as usual; at rest (ramp 0) nobody lifts.
+        assert_eq!(a.z_targets(&ADAPT, 1, (-0.54, 0.02), 1.0), (-0.54, 0.02));
+        let (g, r) = a.z_targets(&ADAPT, 0, (-0.56, 0.0), 0.0);
+        assert_eq!((g, r), (-0.56 - 0.03, 0.0));
+        // Capped at max_lift.
+        a.ground = [0.0, 0.2];
+        let (_, r) = a.z_targets(&ADAPT, 0, (-0.54, 0.02), 1.0);
+        assert!((r - (0.02 + 0.5 * ADAPT.max_lift)).abs() < 1e-12);
     }
 }

@@ -75,9 +75,20 @@ class Scene:
         self.renderer = mujoco.Renderer(self.model, height=height, width=width)
 
     def frame(self, qpos: np.ndarray, camera: str = CAMERA) -> np.ndarray:
+        """The robot in pose `qpos`, seen by the model's camera `camera`, or with "above" from
+        the side and slightly above, following the pelvis (small steps in the ground show)."""
         self.data.qpos[: len(qpos)] = qpos
         mujoco.mj_forward(self.model, self.data)
-        self.renderer.update_scene(self.data, camera=camera)
+        if camera == "above":
+            cam = mujoco.MjvCamera()
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            cam.lookat[:] = (qpos[0], 0.0, 0.5)
+            cam.distance = 3.4
+            cam.azimuth = 90.0
+            cam.elevation = -12.0
+            self.renderer.update_scene(self.data, camera=cam)
+        else:
+            self.renderer.update_scene(self.data, camera=camera)
         return self.renderer.render()
 
 
@@ -108,17 +119,33 @@ def video(args: argparse.Namespace) -> None:
 
 
 def strip(args: argparse.Namespace) -> None:
-    """Snapshots: each --run is `label:telemetry.csv:sim_config.toml:t1,t2,...`."""
+    """Snapshots: each --run is `label:telemetry.csv:sim_config.toml:t1,t2,...[:c1|c2|...]`.
+
+    One row per run; each snapshot is captioned with the label and its time, or with its own
+    caption from the optional fifth field (one per time, `|`-separated).
+    """
     rows = []
     for spec in args.run:
-        label, telemetry, sim_config, ts = spec.split(":")
+        parts = spec.split(":")
+        if len(parts) not in (4, 5):
+            raise SystemExit(
+                f"--run {spec!r}: expected label:telemetry:sim_config:times[:captions]"
+            )
+        label, telemetry, sim_config, ts = parts[:4]
+        times_wanted = [float(x) for x in ts.split(",")]
+        captions = parts[4].split("|") if len(parts) == 5 else None
+        if captions is not None and len(captions) != len(times_wanted):
+            raise SystemExit(
+                f"--run {label!r}: {len(captions)} captions for {len(times_wanted)} times"
+            )
         times, poses = read_poses(Path(telemetry))
         scene = Scene(sim_config, args.robot, args.width, args.height)
         imgs = []
-        for t in (float(x) for x in ts.split(",")):
+        for k, t in enumerate(times_wanted):
             i = min(int(np.searchsorted(times, t)), len(times) - 1)
-            img = Image.fromarray(scene.frame(poses[i]))
-            ImageDraw.Draw(img).text((8, 8), f"{label}  t = {times[i]:.1f} s", fill=(255, 255, 255))
+            img = Image.fromarray(scene.frame(poses[i], args.camera))
+            text = f"{label}  t = {times[i]:.1f} s" if captions is None else captions[k]
+            ImageDraw.Draw(img).text((8, 8), text, fill=(255, 255, 255))
             imgs.append(img)
         rows.append(imgs)
     cols = max(len(r) for r in rows)
@@ -147,6 +174,11 @@ def main(argv: list[str] | None = None) -> int:
     s = sub.add_parser("strip", help="snapshots of runs side by side")
     s.add_argument("--run", action="append", required=True)
     s.add_argument("--out", required=True)
+    s.add_argument(
+        "--camera",
+        default=CAMERA,
+        help=f'a camera of the model (default {CAMERA!r}) or "above": side view from above',
+    )
     a = p.parse_args(argv)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     if a.kind == "video":
