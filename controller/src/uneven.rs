@@ -668,10 +668,16 @@ pub fn summary(config: &UnevenConfig, controller: &Config, rows: &[Outcome]) -> 
         config.walk_past,
     ));
     out.push_str(&format!(
-        "Adaptation (`[gait.adaptation]`): early touchdowns after {} of the swing adopt the \
-         contact height, late ones descend at {} m/s until contact and stop safely beyond {} m; \
-         the body follows the support with a time constant of {} s; ω is never changed.\n\n",
-        a.early_after, a.descent_speed, a.max_depth, a.body_time_constant
+        "Adaptation (`[gait.adaptation]`): an impact after {} of the swing on ground more than \
+         {} m higher than planned moves the foot's stance level there at its planned touchdown \
+         (a foot well above its planned level is held just above the contact until then); a \
+         foot that finds no ground at its planned touchdown descends at {} m/s until it does, \
+         with a safe stop beyond {} m; the body follows the support with a time constant of {} \
+         s; a foot stepping up after the other swings up to {} m higher; ω is never changed. \
+         Some sole always lands across an edge (soles are longer than a step): the edges lie \
+         where that sole overhangs the lower level with its heel (a rise) or the drop with its \
+         toe (a drop).\n\n",
+        a.early_after, a.min_height, a.descent_speed, a.max_depth, a.body_time_constant, a.max_lift
     ));
     let modes: Vec<Mode> = config.adaptation.clone();
     out.push_str("| ground | height |");
