@@ -1054,17 +1054,6 @@ fn figure(
     if std::env::var_os("MUJOCO_GL").is_none() {
         cmd.env("MUJOCO_GL", "egl");
     }
-    // The renderer of the source tree this binary was built from (the environment's sim_host
-    // may be installed from another checkout).
-    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("../sim_host/src");
-    if src.is_dir() {
-        let mut path = std::ffi::OsString::from(src.as_os_str());
-        if let Some(old) = std::env::var_os("PYTHONPATH") {
-            path.push(":");
-            path.push(old);
-        }
-        cmd.env("PYTHONPATH", path);
-    }
     let status = cmd.status().map_err(|e| {
         fig_err(format!(
             "cannot run {}: {e}",
