@@ -19,29 +19,13 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dmpwalk::control::Controller;
-use dmpwalk::run::{guard_command, tilt_from_quaternion};
+use dmpwalk::run::{fill_tick_record, guard_command};
 use dmpwalk::telemetry::TickRecord;
-use ipc_schema::{controller_state, CommandSample, SensorSample};
+use ipc_schema::controller_state;
 
 #[path = "support/walking.rs"]
 mod walking;
 use walking::Walking;
-
-/// The telemetry record as `run::run` fills it.
-#[inline]
-fn fill(record: &mut TickRecord, c: &Controller, s: &SensorSample, cmd: &CommandSample) {
-    c.fill_record(record);
-    record.seq = s.seq;
-    record.time = s.time;
-    record.q_des = cmd.q_des;
-    record.q = s.q;
-    record.contact = s.foot_contact;
-    record.foot_force = s.foot_force;
-    record.pelvis = s.pelvis_position;
-    record.tilt = tilt_from_quaternion(&s.pelvis_orientation);
-    record.orientation = s.pelvis_orientation;
-}
 
 /// Runs `iters` ticks of `w`, timing only `measured` (the stand-in's update is not timed).
 fn timed(w: &mut Walking, iters: u64, mut measured: impl FnMut(&mut Walking)) -> Duration {
@@ -77,7 +61,7 @@ fn bench(c: &mut Criterion) {
                 w.tick();
                 let damping = w.controller.damping();
                 black_box(guard_command(&mut w.cmd, damping));
-                fill(&mut record, &w.controller, &w.sample, &w.cmd);
+                fill_tick_record(&mut record, &w.controller, &w.sample, &w.cmd);
                 black_box(&record);
             })
         })

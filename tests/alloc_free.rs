@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use dmpwalk::ik::LegKinematics;
 use dmpwalk::robot::RobotModel;
-use dmpwalk::run::{guard_command, tilt_from_quaternion};
+use dmpwalk::run::{fill_tick_record, guard_command};
 use dmpwalk::telemetry::{self, TickRecord};
 use dmpwalk_tests::{config, Scratch};
 use ipc_schema::controller_state;
@@ -121,16 +121,7 @@ fn ten_thousand_walking_ticks_allocate_nothing() {
             w.tick();
             let (c, s, cmd) = (&w.controller, &w.sample, &mut w.cmd);
             guard_command(cmd, c.damping());
-            c.fill_record(&mut record);
-            record.seq = s.seq;
-            record.time = s.time;
-            record.q_des = cmd.q_des;
-            record.q = s.q;
-            record.contact = s.foot_contact;
-            record.foot_force = s.foot_force;
-            record.pelvis = s.pelvis_position;
-            record.tilt = tilt_from_quaternion(&s.pelvis_orientation);
-            record.orientation = s.pelvis_orientation;
+            fill_tick_record(&mut record, c, s, cmd);
             sink.push(&record);
             walking += usize::from(c.state() == controller_state::WALK);
         }

@@ -1,52 +1,9 @@
 //! Issue 5's cross-process tests: the robot walks in MuJoCo, open loop (DMP targets, leg IK,
 //! joint PD; no balance feedback), as two processes over iceoryx2 in lockstep.
 
-use std::path::Path;
 use std::time::Duration;
 
-use dmpwalk_tests::{config, hil, read_json, unique_prefix, Scratch};
-
-/// Columns of telemetry.csv by name.
-struct Telemetry {
-    header: Vec<String>,
-    rows: Vec<Vec<f64>>,
-}
-
-impl Telemetry {
-    fn read(dir: &Path) -> Self {
-        let text = std::fs::read_to_string(dir.join("telemetry.csv")).unwrap();
-        let mut lines = text.lines();
-        let header = lines
-            .next()
-            .unwrap()
-            .split(',')
-            .map(str::to_string)
-            .collect();
-        let rows = lines
-            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
-            .collect();
-        Telemetry { header, rows }
-    }
-
-    fn col(&self, name: &str) -> Vec<f64> {
-        let i = self
-            .header
-            .iter()
-            .position(|h| h == name)
-            .unwrap_or_else(|| panic!("no column {name}"));
-        self.rows.iter().map(|r| r[i]).collect()
-    }
-}
-
-/// Fallen: pelvis lower than 70% of the hip height, or torso tilt over 30°.
-fn fell_at(t: &Telemetry, hip_height: f64) -> Option<f64> {
-    let time = t.col("t");
-    let z = t.col("pelvis_z");
-    let tilt = t.col("tilt");
-    (0..time.len())
-        .find(|&i| z[i] < 0.7 * hip_height || tilt[i] > 30f64.to_radians())
-        .map(|i| time[i])
-}
+use dmpwalk_tests::{config, hil, read_json, unique_prefix, Scratch, Telemetry};
 
 /// Mean forward speed between sensor times `from` and `to` (pelvis x).
 fn mean_speed(t: &Telemetry, from: f64, to: f64) -> f64 {
@@ -95,7 +52,7 @@ fn run(
 fn walks_twenty_metres_at_the_base_gait() {
     // configs/walk.toml: stand up, start at 2 s, walk at the base gait (feedback off).
     let (_out, s, t) = run("walk.toml", None, 85.0, "walk20");
-    assert_eq!(fell_at(&t, HIP), None, "fell: {s}");
+    assert_eq!(t.fell_at(HIP), None, "fell: {s}");
     let px = t.col("pelvis_x");
     let distance = px[px.len() - 1] - px[0];
     assert!(distance >= 20.0, "walked {distance:.2} m");
@@ -111,7 +68,7 @@ fn walks_twenty_metres_at_the_base_gait() {
 #[test]
 fn feet_track_the_dmp_targets() {
     let (out, _s, t) = run("walk.toml", None, 20.0, "track");
-    assert_eq!(fell_at(&t, HIP), None);
+    assert_eq!(t.fell_at(HIP), None);
     // Measured feet (FK of the measured joints) against the DMP targets while walking.
     let read = |name: &str| {
         dmpwalk::gait::demo_csv::read_demo_file(
@@ -151,7 +108,7 @@ fn speed_and_step_length_changes_and_a_restart() {
         "[[script]]\nat = 42.0\naction = \"start\"\n",
     );
     let (_out, s, t) = run("walk.toml", Some(script), 60.0, "changes");
-    assert_eq!(fell_at(&t, HIP), None, "fell: {s}");
+    assert_eq!(t.fell_at(HIP), None, "fell: {s}");
     let state = t.col("state");
     let time = t.col("t");
     let at = |when: f64| state[time.iter().position(|&x| x >= when).unwrap()] as u32;

@@ -200,18 +200,11 @@ pub fn node(name: &str) -> Node<ipc::Service> {
     dmpwalk::ipc::create_node(name).unwrap().0
 }
 
-type StatusSubscriber = iceoryx2::port::subscriber::Subscriber<ipc::Service, ControllerStatus, ()>;
-type StatusService = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-    ipc::Service,
-    ControllerStatus,
-    (),
->;
-
 /// A persistent subscriber of the controller's status (one connection for the whole test).
 pub struct StatusReader {
     node: Node<ipc::Service>,
-    name: String,
-    port: Option<(StatusSubscriber, StatusService)>,
+    names: ServiceNames,
+    port: Option<dmpwalk::ipc::StatusSubscriber>,
     last: Option<ControllerStatus>,
 }
 
@@ -219,7 +212,7 @@ impl StatusReader {
     pub fn new(prefix: &str) -> Self {
         Self {
             node: node("test-status"),
-            name: ServiceNames::new(prefix).unwrap().status(),
+            names: ServiceNames::new(prefix).unwrap(),
             port: None,
             last: None,
         }
@@ -230,7 +223,11 @@ impl StatusReader {
         let start = Instant::now();
         while self.port.is_none() {
             self.latest();
-            assert!(start.elapsed() < timeout, "no status service {}", self.name);
+            assert!(
+                start.elapsed() < timeout,
+                "no status service {}",
+                self.names.status()
+            );
             std::thread::sleep(Duration::from_millis(10));
         }
     }
@@ -238,27 +235,14 @@ impl StatusReader {
     /// The newest status, if the service exists and published one.
     pub fn latest(&mut self) -> Option<ControllerStatus> {
         if self.port.is_none() {
-            let name = ServiceName::new(&self.name).unwrap();
-            // The controller's settings (ipc.rs).
-            if let Ok(svc) = self
-                .node
-                .service_builder(&name)
-                .publish_subscribe::<ControllerStatus>()
-                .max_publishers(1)
-                .max_subscribers(8)
-                .history_size(1)
-                .subscriber_max_buffer_size(1)
-                .enable_safe_overflow(true)
-                .open()
-            {
-                let sub = svc.subscriber_builder().create().unwrap();
-                self.port = Some((sub, svc));
-            }
+            self.port = match dmpwalk::ipc::StatusSubscriber::open(&self.node, &self.names) {
+                Ok(p) => Some(p),
+                Err(e @ dmpwalk::ipc::IpcError::Port { .. }) => panic!("{e}"),
+                Err(_) => None,
+            };
         }
-        if let Some((sub, _)) = &self.port {
-            while let Ok(Some(s)) = sub.receive() {
-                self.last = Some(*s);
-            }
+        if let Some(s) = self.port.as_ref().and_then(|p| p.newest()) {
+            self.last = Some(s);
         }
         self.last
     }

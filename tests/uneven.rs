@@ -8,41 +8,11 @@ mod support;
 use std::path::Path;
 use std::time::Duration;
 
-use dmpwalk_tests::{config, dmpwalk_bin, hil, read_json, run_bounded, unique_prefix, Scratch};
+use dmpwalk_tests::{
+    config, dmpwalk_bin, hil, read_json, run_bounded, unique_prefix, Scratch, Telemetry,
+};
 use ipc_schema::controller_state;
 use support::{sensor_recorder, Variant};
-
-/// Columns of telemetry.csv by name.
-struct Telemetry {
-    header: Vec<String>,
-    rows: Vec<Vec<f64>>,
-}
-
-impl Telemetry {
-    fn read(dir: &Path) -> Self {
-        let text = std::fs::read_to_string(dir.join("telemetry.csv")).unwrap();
-        let mut lines = text.lines();
-        let header = lines
-            .next()
-            .unwrap()
-            .split(',')
-            .map(str::to_string)
-            .collect();
-        let rows = lines
-            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
-            .collect();
-        Telemetry { header, rows }
-    }
-
-    fn col(&self, name: &str) -> Vec<f64> {
-        let i = self
-            .header
-            .iter()
-            .position(|h| h == name)
-            .unwrap_or_else(|| panic!("no column {name}"));
-        self.rows.iter().map(|r| r[i]).collect()
-    }
-}
 
 const HIP: f64 = 0.56;
 
@@ -80,15 +50,6 @@ fn run_hil(cfg: &Path, seconds: f64, out: &Scratch, prefix: &str) -> Telemetry {
     Telemetry::read(out.path())
 }
 
-fn fell_at(t: &Telemetry) -> Option<f64> {
-    let time = t.col("t");
-    let z = t.col("pelvis_z");
-    let tilt = t.col("tilt");
-    (0..time.len())
-        .find(|&i| z[i] < 0.7 * HIP || tilt[i] > 30f64.to_radians())
-        .map(|i| time[i])
-}
-
 #[test]
 fn one_impact_flag_per_touchdown_on_flat_ground_and_none_in_swing() {
     // The sensor samples as the controller gets them, recorded from the wire by this test,
@@ -101,7 +62,7 @@ fn one_impact_flag_per_touchdown_on_flat_ground_and_none_in_swing() {
     let t = run_hil(cfg.path(), 24.0, &out, &prefix);
     let recorded = samples.snapshot();
     drop(samples);
-    assert_eq!(fell_at(&t), None);
+    assert_eq!(t.fell_at(HIP), None);
     let seqs = t.col("seq");
     let phase = t.col("phase");
     let state = t.col("state");
@@ -210,7 +171,7 @@ fn walks_onto_a_three_centimetre_platform_and_off_again_with_adaptation() {
     let cfg = walk_variant("platform", "platform_3cm.toml", true);
     let t = run_hil(cfg.path(), 22.0, &out, &prefix);
     let s = read_json(&out.path().join("summary.json"));
-    assert_eq!(fell_at(&t), None, "fell: {s}");
+    assert_eq!(t.fell_at(HIP), None, "fell: {s}");
     let time = t.col("t");
     let px = t.col("pelvis_x");
     let state = t.col("state");

@@ -566,22 +566,9 @@ pub fn reload_targets(file: &std::path::Path, limits: &GaitLimits) -> Result<Gai
 struct StatusReader {
     prefix: String,
     node: Option<iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>>,
-    port: Option<StatusPort>,
+    port: Option<crate::ipc::StatusSubscriber>,
     next_try: Instant,
     last: Option<ControllerStatus>,
-}
-
-struct StatusPort {
-    subscriber: iceoryx2::port::subscriber::Subscriber<
-        iceoryx2::prelude::ipc::Service,
-        ControllerStatus,
-        (),
-    >,
-    _service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-        iceoryx2::prelude::ipc::Service,
-        ControllerStatus,
-        (),
-    >,
 }
 
 impl StatusReader {
@@ -593,31 +580,6 @@ impl StatusReader {
             next_try: Instant::now(),
             last: None,
         }
-    }
-
-    fn open(
-        node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
-        prefix: &str,
-    ) -> Option<StatusPort> {
-        use iceoryx2::prelude::*;
-        let names = ipc_schema::services::ServiceNames::new(prefix).ok()?;
-        let name = ServiceName::new(&names.status()).ok()?;
-        // The same settings as the controller's status publisher (ipc.rs).
-        let service = node
-            .service_builder(&name)
-            .publish_subscribe::<ControllerStatus>()
-            .max_publishers(1)
-            .max_subscribers(8)
-            .history_size(1)
-            .subscriber_max_buffer_size(1)
-            .enable_safe_overflow(true)
-            .open()
-            .ok()?;
-        let subscriber = service.subscriber_builder().create().ok()?;
-        Some(StatusPort {
-            subscriber,
-            _service: service,
-        })
     }
 
     /// The newest status, if any arrived yet.
@@ -638,14 +600,19 @@ impl StatusReader {
                     Err(e) => tracing::warn!("supervisor: {e}"),
                 }
             }
-            if let Some(node) = &self.node {
-                self.port = Self::open(node, &self.prefix);
+            if let (Some(node), Ok(names)) = (
+                &self.node,
+                ipc_schema::services::ServiceNames::new(&self.prefix),
+            ) {
+                self.port = crate::ipc::StatusSubscriber::open(node, &names).ok();
             }
         }
-        if let Some(p) = &self.port {
-            while let Ok(Some(s)) = p.subscriber.receive() {
-                self.last = Some(*s);
-            }
+        if let Some(s) = self
+            .port
+            .as_ref()
+            .and_then(crate::ipc::StatusSubscriber::newest)
+        {
+            self.last = Some(s);
         }
         self.last
     }

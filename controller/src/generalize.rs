@@ -355,34 +355,6 @@ fn reference(
     })
 }
 
-/// Reads named columns of a CSV written by the telemetry writer.
-fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
-    let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().unwrap_or("").split(',').collect();
-    let idx: Vec<usize> = names
-        .iter()
-        .map(|n| {
-            header
-                .iter()
-                .position(|h| h == n)
-                .ok_or_else(|| format!("{}: no column {n}", path.display()))
-        })
-        .collect::<Result<_, _>>()?;
-    let mut cols = vec![Vec::new(); names.len()];
-    for (ln, line) in lines.enumerate() {
-        let fields: Vec<&str> = line.split(',').collect();
-        for (c, &i) in idx.iter().enumerate() {
-            let v = fields
-                .get(i)
-                .and_then(|f| f.parse::<f64>().ok())
-                .ok_or_else(|| format!("{}: line {}: bad {}", path.display(), ln + 2, names[c]))?;
-            cols[c].push(v);
-        }
-    }
-    Ok(cols)
-}
-
 impl Experiment {
     /// Walks one grid point in lockstep HIL with `controller` and measures the feet.
     pub fn simulate(
@@ -411,7 +383,7 @@ impl Experiment {
             telemetry: crate::telemetry::TelemetryFormats::CSV,
         };
         crate::hil::run_hil(&cfg, &opts).map_err(|e| sim_err(e.to_string()))?;
-        let cols = read_columns(
+        let cols = crate::telemetry::read_csv_columns(
             &dir.join("telemetry.csv"),
             &["t", "state", "phase", "pelvis_x", "pelvis_z", "tilt"],
         )

@@ -395,28 +395,55 @@ impl OperatorClient {
 
     /// Reads the controller's latest status, waiting up to `timeout` for one.
     pub fn status(&self, timeout: std::time::Duration) -> Result<ControllerStatus, IpcError> {
-        let name = self.names.status();
-        let svc = open_status(&self.node, &name, false)?;
-        let sub = svc
-            .subscriber_builder()
-            .create()
-            .map_err(|e| IpcError::Port {
-                service: name.clone(),
-                reason: format!("{e:?}"),
-            })?;
+        let sub = StatusSubscriber::open(&self.node, &self.names)?;
         let start = std::time::Instant::now();
         loop {
-            let mut last = None;
-            while let Ok(Some(s)) = sub.receive() {
-                last = Some(*s);
-            }
-            if let Some(s) = last {
+            if let Some(s) = sub.newest() {
                 return Ok(s);
             }
             if start.elapsed() > timeout {
-                return Err(IpcError::Absent { service: name });
+                return Err(IpcError::Absent {
+                    service: self.names.status(),
+                });
             }
             std::thread::sleep(std::time::Duration::from_millis(2));
         }
+    }
+}
+
+/// A subscriber of a running controller's status service (which the controller creates): what
+/// `dmpwalk status`, the daemon's supervisor and the tests read.
+pub struct StatusSubscriber {
+    subscriber: Subscriber<ipc::Service, ControllerStatus, ()>,
+    // Keeps the service alive as long as the port.
+    _service: PubSub<ControllerStatus>,
+}
+
+impl StatusSubscriber {
+    /// Opens the status service of `names` on `node`; [`IpcError::Absent`] while no controller
+    /// has created it.
+    pub fn open(node: &Node<ipc::Service>, names: &ServiceNames) -> Result<Self, IpcError> {
+        let name = names.status();
+        let service = open_status(node, &name, false)?;
+        let subscriber = service
+            .subscriber_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                service: name,
+                reason: format!("{e:?}"),
+            })?;
+        Ok(Self {
+            subscriber,
+            _service: service,
+        })
+    }
+
+    /// The newest status received since the last call, if any (older ones are skipped).
+    pub fn newest(&self) -> Option<ControllerStatus> {
+        let mut last = None;
+        while let Ok(Some(s)) = self.subscriber.receive() {
+            last = Some(*s);
+        }
+        last
     }
 }

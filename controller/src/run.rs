@@ -371,6 +371,27 @@ pub struct LoopLinks<'a> {
     pub local_requests: Option<&'a mut rtrb::Consumer<ipc_schema::GaitRequest>>,
 }
 
+/// Fills a tick's telemetry record as the loop hands it out: the controller's part, then the
+/// sample's and the command's. Lateness and compute time are the loop's own (the caller's).
+#[inline]
+pub fn fill_tick_record(
+    record: &mut TickRecord,
+    controller: &Controller,
+    sample: &SensorSample,
+    cmd: &CommandSample,
+) {
+    controller.fill_record(record);
+    record.seq = sample.seq;
+    record.time = sample.time;
+    record.q_des = cmd.q_des;
+    record.q = sample.q;
+    record.contact = sample.foot_contact;
+    record.foot_force = sample.foot_force;
+    record.pelvis = sample.pelvis_position;
+    record.tilt = tilt_from_quaternion(&sample.pelvis_orientation);
+    record.orientation = sample.pelvis_orientation;
+}
+
 /// Runs the loop until `stop` is set, `duration` is reached, or the link cannot be made.
 pub fn run(
     ports: &ControllerPorts,
@@ -564,16 +585,7 @@ pub fn run(
                 tracker.summary.commands_sent += 1;
             }
             if let Some(sink) = telemetry.as_deref_mut() {
-                controller.fill_record(&mut record);
-                record.seq = latest.seq;
-                record.time = latest.time;
-                record.q_des = cmd.q_des;
-                record.q = latest.q;
-                record.contact = latest.foot_contact;
-                record.foot_force = latest.foot_force;
-                record.pelvis = latest.pelvis_position;
-                record.tilt = tilt_from_quaternion(&latest.pelvis_orientation);
-                record.orientation = latest.pelvis_orientation;
+                fill_tick_record(&mut record, controller, &latest, &cmd);
                 record.lateness_ns = lateness;
                 record.compute_ns = last_compute;
                 sink.push(&record);

@@ -18,7 +18,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::{BufRead, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -873,6 +873,40 @@ pub fn start_with(
         },
         TelemetryWriter { handle },
     ))
+}
+
+/// Reads the named columns of a telemetry CSV (`telemetry.csv`), line by line (the files are
+/// tens of MB); the error names the file, and the line and column of a bad value.
+pub fn read_csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
+    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut lines = std::io::BufReader::new(file).lines();
+    let header = lines
+        .next()
+        .ok_or_else(|| format!("{}: empty", path.display()))?
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let header: Vec<&str> = header.split(',').collect();
+    let idx: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            header
+                .iter()
+                .position(|h| h == n)
+                .ok_or_else(|| format!("{}: no column {n}", path.display()))
+        })
+        .collect::<Result<_, _>>()?;
+    let mut cols = vec![Vec::new(); names.len()];
+    for (ln, line) in lines.enumerate() {
+        let line = line.map_err(|e| format!("{}: {e}", path.display()))?;
+        let fields: Vec<&str> = line.split(',').collect();
+        for (c, &i) in idx.iter().enumerate() {
+            let v = fields
+                .get(i)
+                .and_then(|f| f.parse::<f64>().ok())
+                .ok_or_else(|| format!("{}: line {}: bad {}", path.display(), ln + 2, names[c]))?;
+            cols[c].push(v);
+        }
+    }
+    Ok(cols)
 }
 
 /// One message of an MCAP file, as [`read_mcap`] hands it over.

@@ -31,7 +31,6 @@
 //! - `runs/<name>/`: each run's `sim.toml` and `summary.json` (and `telemetry.csv` for the
 //!   figure's runs, or every run with `keep_telemetry`).
 
-use std::io::BufRead;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -409,39 +408,6 @@ impl Outcome {
     }
 }
 
-/// Reads the named columns of a telemetry CSV, line by line (the files are tens of MB).
-pub fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
-    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut lines = std::io::BufReader::new(file).lines();
-    let header = lines
-        .next()
-        .ok_or_else(|| format!("{}: empty", path.display()))?
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    let header: Vec<&str> = header.split(',').collect();
-    let idx: Vec<usize> = names
-        .iter()
-        .map(|n| {
-            header
-                .iter()
-                .position(|h| h == n)
-                .ok_or_else(|| format!("{}: no column {n}", path.display()))
-        })
-        .collect::<Result<_, _>>()?;
-    let mut cols = vec![Vec::new(); names.len()];
-    for (ln, line) in lines.enumerate() {
-        let line = line.map_err(|e| format!("{}: {e}", path.display()))?;
-        let fields: Vec<&str> = line.split(',').collect();
-        for (c, &i) in idx.iter().enumerate() {
-            let v = fields
-                .get(i)
-                .and_then(|f| f.parse::<f64>().ok())
-                .ok_or_else(|| format!("{}: line {}: bad {}", path.display(), ln + 2, names[c]))?;
-            cols[c].push(v);
-        }
-    }
-    Ok(cols)
-}
-
 /// The telemetry columns the analysis reads.
 const COLUMNS: [&str; 15] = [
     "t",
@@ -502,7 +468,7 @@ pub fn analyse(
     weight: f64,
 ) -> Result<(Outcome, Track), String> {
     use ipc_schema::controller_state as cs;
-    let cols = read_columns(telemetry, &COLUMNS)?;
+    let cols = crate::telemetry::read_csv_columns(telemetry, &COLUMNS)?;
     let [t, state, omega, px, pz, tilt, fl, fr, adj, g_old, g_new, r_old, r_new, gl, gr] = [
         &cols[0], &cols[1], &cols[2], &cols[3], &cols[4], &cols[5], &cols[6], &cols[7], &cols[8],
         &cols[9], &cols[10], &cols[11], &cols[12], &cols[13], &cols[14],

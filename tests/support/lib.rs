@@ -192,3 +192,48 @@ pub fn f(v: &serde_json::Value, path: &str) -> f64 {
     cur.as_f64()
         .unwrap_or_else(|| panic!("{path} missing or not a number in {v}"))
 }
+
+/// A run's `telemetry.csv`, columns by name.
+pub struct Telemetry {
+    header: Vec<String>,
+    rows: Vec<Vec<f64>>,
+}
+
+impl Telemetry {
+    /// Reads `dir/telemetry.csv`.
+    pub fn read(dir: &Path) -> Self {
+        let text = std::fs::read_to_string(dir.join("telemetry.csv")).unwrap();
+        let mut lines = text.lines();
+        let header = lines
+            .next()
+            .unwrap()
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let rows = lines
+            .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+            .collect();
+        Telemetry { header, rows }
+    }
+
+    /// One column.
+    pub fn col(&self, name: &str) -> Vec<f64> {
+        let i = self
+            .header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("no column {name}"));
+        self.rows.iter().map(|r| r[i]).collect()
+    }
+
+    /// When the robot fell, if it did: pelvis lower than 70% of the hip height, or torso tilt
+    /// over 30°.
+    pub fn fell_at(&self, hip_height: f64) -> Option<f64> {
+        let time = self.col("t");
+        let z = self.col("pelvis_z");
+        let tilt = self.col("tilt");
+        (0..time.len())
+            .find(|&i| z[i] < 0.7 * hip_height || tilt[i] > 30f64.to_radians())
+            .map(|i| time[i])
+    }
+}
