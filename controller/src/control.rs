@@ -566,7 +566,7 @@ impl Controller {
                 Err(reply)
             }
         };
-        match result {
+        let mut reply = match result {
             Ok(()) => {
                 reply.accepted = 1;
                 reply
@@ -575,7 +575,9 @@ impl Controller {
                 self.refused_requests += 1;
                 r
             }
-        }
+        };
+        reply.state = self.state;
+        reply
     }
 
     /// Fills the controller's part of a telemetry record.

@@ -27,7 +27,7 @@ pub mod services;
 pub use layout::{python_module, schema_json, FieldLayout, StructLayout, WireType};
 
 /// Version of the wire schema as a whole; the `.vN` suffixes of the type names follow it.
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Number of actuated joints: 6 per leg.
 pub const JOINT_COUNT: usize = 12;
@@ -154,7 +154,7 @@ macro_rules! wire_consts {
 
 wire_structs! {
     /// Gait task variables: what a user asks of the walk.
-    #[type_name("dmpwalk.TaskVariables.v1")]
+    #[type_name("dmpwalk.TaskVariables.v2")]
     pub struct TaskVariables {
         /// Step length: forward distance between consecutive footholds (m).
         pub step_length: f64,
@@ -168,7 +168,7 @@ wire_structs! {
 
     /// One sample of the robot's sensors, published by the sim host (or the hardware interface)
     /// once per physics step / control period.
-    #[type_name("dmpwalk.SensorSample.v1")]
+    #[type_name("dmpwalk.SensorSample.v2")]
     pub struct SensorSample {
         /// Tick sequence number: 0 for the first sample after start, +1 per physics step.
         pub seq: u64,
@@ -203,6 +203,15 @@ wire_structs! {
         pub touchdown_count: [u32; 2],
         /// `seq` of the sample at which each foot last touched down (`u64::MAX` if never).
         pub touchdown_seq: [u64; 2],
+        /// Normal force on each sole's four corner load cells, [left: front-left, front-right,
+        /// rear-left, rear-right, right: the same] (N). The contact forces under a sole are
+        /// shared among its corners bilinearly by where they act, so the sum is the sole's
+        /// normal force and the force-weighted corner positions give its centre of pressure.
+        pub foot_corner_force: [f64; 8],
+        /// External force applied to the pelvis during the step that produced this sample
+        /// (world frame, N): a disturbance the sim host injects (a push), zero otherwise.
+        /// Ground truth for telemetry and analysis; a controller must not use it.
+        pub disturbance_force: [f64; 3],
         /// Sim host state bits: see `sensor_status`.
         pub status: u32,
         /// `SCHEMA_VERSION` of the publisher.
@@ -213,7 +222,7 @@ wire_structs! {
     ///
     /// The servo law applied by the sim host (or drives) per joint is
     /// `torque = kp·(q_des − q) + kd·(qd_des − qd)`, clipped to the joint's torque limit.
-    #[type_name("dmpwalk.CommandSample.v1")]
+    #[type_name("dmpwalk.CommandSample.v2")]
     pub struct CommandSample {
         /// `seq` of the sensor sample this command answers.
         pub seq: u64,
@@ -232,7 +241,7 @@ wire_structs! {
     }
 
     /// An operator's request to a running controller (request-response service `gait`).
-    #[type_name("dmpwalk.GaitRequest.v1")]
+    #[type_name("dmpwalk.GaitRequest.v2")]
     pub struct GaitRequest {
         /// Caller-chosen id, echoed in the reply.
         pub id: u64,
@@ -245,7 +254,7 @@ wire_structs! {
     }
 
     /// The controller's answer to a `GaitRequest`.
-    #[type_name("dmpwalk.GaitReply.v1")]
+    #[type_name("dmpwalk.GaitReply.v2")]
     pub struct GaitReply {
         /// The request's id.
         pub id: u64,
@@ -255,8 +264,9 @@ wire_structs! {
         pub reason: u32,
         /// The offending field (a bit of `task_field`), 0 if none.
         pub field: u32,
-        /// Padding, always 0.
-        pub reserved: u32,
+        /// The controller's state when it answered (one of `controller_state`): what a
+        /// `WRONG_STATE` refusal was refused in.
+        pub state: u32,
         /// The offending value, and the allowed range [lo, hi].
         pub value: f64,
         /// Lower end of the allowed range.
@@ -266,7 +276,7 @@ wire_structs! {
     }
 
     /// The controller's live state, published a few tens of times a second (service `status`).
-    #[type_name("dmpwalk.ControllerStatus.v1")]
+    #[type_name("dmpwalk.ControllerStatus.v2")]
     pub struct ControllerStatus {
         /// Controller ticks since start.
         pub ticks: u64,
@@ -298,6 +308,16 @@ wire_structs! {
         pub pelvis_height: f64,
         /// Torso tilt from vertical (rad).
         pub tilt: f64,
+        /// Gaps in the sensor stream (no fresh sample for more than one period) since start.
+        pub link_gaps: u64,
+        /// Ticks run on the last good estimate while samples were missing (ridden through).
+        pub ridden_through_ticks: u64,
+        /// Safe stops since start (link gaps past the ride-through bound, faults).
+        pub safe_stops: u64,
+        /// Why the last safe stop happened: one of `safe_stop_reason` (0: none yet).
+        pub safe_stop_reason: u32,
+        /// Padding, always 0.
+        pub reserved: u32,
     }
 }
 
@@ -373,6 +393,18 @@ wire_consts! {
         INFEASIBLE = 5;
     }
 
+    /// Values of [`ControllerStatus::safe_stop_reason`].
+    pub mod safe_stop_reason {
+        /// No safe stop yet.
+        NONE = 0;
+        /// The sensor stream stopped for longer than the ride-through bound.
+        LINK_GAP = 1;
+        /// A swing foot found no ground within the ground adaptation's search depth.
+        NO_GROUND = 2;
+        /// The DMPs refused a step (non-finite state).
+        DMP_FAULT = 3;
+    }
+
     /// Values of [`ControllerStatus::state`].
     pub mod controller_state {
         /// Waiting for the first sensor sample.
@@ -418,7 +450,7 @@ const _: () = assert!(
             | task_field::HIP_HEIGHT
 );
 
-const _: () = assert!(core::mem::size_of::<SensorSample>() == 496);
+const _: () = assert!(core::mem::size_of::<SensorSample>() == 584);
 const _: () = assert!(core::mem::size_of::<CommandSample>() == 400);
 
 impl TaskVariables {

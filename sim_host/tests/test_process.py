@@ -173,7 +173,7 @@ def test_open_wrong_type_directly_raises_ipc_error(prefix):
     node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)
     keep = ipc.open_service(node, f"{prefix}/sensor", wire.SensorSample)
     try:
-        with pytest.raises(ipc.IpcError, match="dmpwalk.SensorSample.v1"):
+        with pytest.raises(ipc.IpcError, match=wire.SensorSample.type_name()):
             ipc.open_service(node, f"{prefix}/sensor", wire.CommandSample)
     finally:
         del keep, node

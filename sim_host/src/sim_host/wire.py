@@ -5,7 +5,7 @@
 
 import ctypes
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 JOINT_COUNT = 12
 JOINT_NAMES = (
     "left_hip_yaw",
@@ -78,6 +78,15 @@ class Refusal:
     INFEASIBLE = 5
 
 
+class SafeStopReason:
+    """Constants of ipc_schema::safe_stop_reason."""
+
+    NONE = 0
+    LINK_GAP = 1
+    NO_GROUND = 2
+    DMP_FAULT = 3
+
+
 class ControllerState:
     """Constants of ipc_schema::controller_state."""
 
@@ -103,7 +112,7 @@ class TaskVariables(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "dmpwalk.TaskVariables.v1"
+        return "dmpwalk.TaskVariables.v2"
 
 
 class SensorSample(ctypes.Structure):
@@ -125,13 +134,15 @@ class SensorSample(ctypes.Structure):
         ("foot_contact", ctypes.c_uint32 * 2),
         ("touchdown_count", ctypes.c_uint32 * 2),
         ("touchdown_seq", ctypes.c_uint64 * 2),
+        ("foot_corner_force", ctypes.c_double * 8),
+        ("disturbance_force", ctypes.c_double * 3),
         ("status", ctypes.c_uint32),
         ("schema_version", ctypes.c_uint32),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "dmpwalk.SensorSample.v1"
+        return "dmpwalk.SensorSample.v2"
 
 
 class CommandSample(ctypes.Structure):
@@ -149,7 +160,7 @@ class CommandSample(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "dmpwalk.CommandSample.v1"
+        return "dmpwalk.CommandSample.v2"
 
 
 class GaitRequest(ctypes.Structure):
@@ -164,7 +175,7 @@ class GaitRequest(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "dmpwalk.GaitRequest.v1"
+        return "dmpwalk.GaitRequest.v2"
 
 
 class GaitReply(ctypes.Structure):
@@ -175,7 +186,7 @@ class GaitReply(ctypes.Structure):
         ("accepted", ctypes.c_uint32),
         ("reason", ctypes.c_uint32),
         ("field", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        ("state", ctypes.c_uint32),
         ("value", ctypes.c_double),
         ("lo", ctypes.c_double),
         ("hi", ctypes.c_double),
@@ -183,7 +194,7 @@ class GaitReply(ctypes.Structure):
 
     @staticmethod
     def type_name() -> str:
-        return "dmpwalk.GaitReply.v1"
+        return "dmpwalk.GaitReply.v2"
 
 
 class ControllerStatus(ctypes.Structure):
@@ -205,18 +216,23 @@ class ControllerStatus(ctypes.Structure):
         ("compute_ns", ctypes.c_uint64 * 4),
         ("pelvis_height", ctypes.c_double),
         ("tilt", ctypes.c_double),
+        ("link_gaps", ctypes.c_uint64),
+        ("ridden_through_ticks", ctypes.c_uint64),
+        ("safe_stops", ctypes.c_uint64),
+        ("safe_stop_reason", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
     ]
 
     @staticmethod
     def type_name() -> str:
-        return "dmpwalk.ControllerStatus.v1"
+        return "dmpwalk.ControllerStatus.v2"
 
 
 # The layout the Rust compiler chose for each type: name -> (type name, size, alignment,
 # {field: offset}). tests/test_wire.py checks ctypes against it.
 RUST_LAYOUT = {
     "TaskVariables": (
-        "dmpwalk.TaskVariables.v1",
+        "dmpwalk.TaskVariables.v2",
         32,
         8,
         {
@@ -227,8 +243,8 @@ RUST_LAYOUT = {
         },
     ),
     "SensorSample": (
-        "dmpwalk.SensorSample.v1",
-        496,
+        "dmpwalk.SensorSample.v2",
+        584,
         8,
         {
             "seq": 0,
@@ -246,12 +262,14 @@ RUST_LAYOUT = {
             "foot_contact": 456,
             "touchdown_count": 464,
             "touchdown_seq": 472,
-            "status": 488,
-            "schema_version": 492,
+            "foot_corner_force": 488,
+            "disturbance_force": 552,
+            "status": 576,
+            "schema_version": 580,
         },
     ),
     "CommandSample": (
-        "dmpwalk.CommandSample.v1",
+        "dmpwalk.CommandSample.v2",
         400,
         8,
         {
@@ -265,7 +283,7 @@ RUST_LAYOUT = {
         },
     ),
     "GaitRequest": (
-        "dmpwalk.GaitRequest.v1",
+        "dmpwalk.GaitRequest.v2",
         48,
         8,
         {
@@ -276,7 +294,7 @@ RUST_LAYOUT = {
         },
     ),
     "GaitReply": (
-        "dmpwalk.GaitReply.v1",
+        "dmpwalk.GaitReply.v2",
         48,
         8,
         {
@@ -284,15 +302,15 @@ RUST_LAYOUT = {
             "accepted": 8,
             "reason": 12,
             "field": 16,
-            "reserved": 20,
+            "state": 20,
             "value": 24,
             "lo": 32,
             "hi": 40,
         },
     ),
     "ControllerStatus": (
-        "dmpwalk.ControllerStatus.v1",
-        208,
+        "dmpwalk.ControllerStatus.v2",
+        240,
         8,
         {
             "ticks": 0,
@@ -310,6 +328,11 @@ RUST_LAYOUT = {
             "compute_ns": 160,
             "pelvis_height": 192,
             "tilt": 200,
+            "link_gaps": 208,
+            "ridden_through_ticks": 216,
+            "safe_stops": 224,
+            "safe_stop_reason": 232,
+            "reserved": 236,
         },
     ),
 }
