@@ -120,3 +120,19 @@ soak: setup
 FUZZ_CASES ?= 200000
 fuzz: build
 	FUZZ_CASES=$(FUZZ_CASES) $(CARGO) test --release -p dmpwalk-tests --test fuzz -- --nocapture
+
+# Issue 15.3 / 17: the robustness protocol through the trial runner (JOBS worker processes,
+# default: the number of cores). RESUME=1 finishes an interrupted run.
+.PHONY: robustness bench-sweep
+JOBS ?= $(shell nproc)
+robustness: setup
+	$(BIN) robustness --config configs/robustness.toml --out $(OUT)/robustness --jobs $(JOBS) \
+		$(if $(RESUME),--resume,)
+
+# Trials per minute of the runner with --jobs 1 and --jobs 2 for the same BENCH_TRIALS trials
+# (the tiny protocol's level and friction draws), and the overhead per trial (the trial's wall
+# time against its simulated loop time); results in target/bench-results/sweep/. Loads both
+# cores for minutes: run it on a quiet machine.
+BENCH_TRIALS ?= 10
+bench-sweep: setup
+	$(PY) benches/sweep.py --bin $(BIN) --trials $(BENCH_TRIALS) --out target/bench-results/sweep

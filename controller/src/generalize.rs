@@ -16,7 +16,7 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use crate::config::Config;
 use crate::gait::demo_csv::Demonstration;
@@ -356,84 +356,210 @@ fn reference(
 }
 
 impl Experiment {
-    /// Walks one grid point in lockstep HIL with `controller` and measures the feet.
-    pub fn simulate(
+    /// The trial that walks one grid point in lockstep HIL with the controller config
+    /// `controller` (loaded from `file`, `text` its TOML) and measures the feet.
+    pub fn trial(
         &self,
         controller: &Config,
-        point: &mut GridPoint,
-        dir: &Path,
-        prefix: &str,
-    ) -> Result<(), GeneralizeError> {
-        let (s, v) = (point.step_length, point.speed);
-        let sim_err = |message: String| GeneralizeError::Sim {
+        text: &str,
+        step_length: f64,
+        speed: f64,
+    ) -> Result<crate::trial::TrialSpec, GeneralizeError> {
+        let (s, v) = (step_length, speed);
+        let ramp = controller.gait.start_steps * s / v;
+        let start_at = controller.stance.stand_up_time + SIM_START_DELAY;
+        let b = &self.config.base;
+        let reference = FeetReference {
             step_length: s,
             speed: v,
-            message,
+            step_width: b.step_width,
+            hip_height: b.hip_height,
+            clearance: b.clearance,
+            double_support: b.double_support,
+            com_height: b.hip_height + self.robot.com_height_above_hip(b.hip_height),
+            metric_samples: self.config.metric_samples,
         };
-        let cfg = sim_config(controller, s, v);
-        let ramp = cfg.gait.start_steps * s / v;
-        let start_at = cfg.script[0].at;
-        let duration = start_at + ramp + self.config.sim_walk_seconds;
-        let opts = crate::hil::HilOptions {
-            duration,
-            pacing: crate::config::Pacing::Lockstep,
-            service_prefix: Some(prefix.to_string()),
-            out: Some(dir.to_path_buf()),
-            sim_args: Vec::new(),
-            telemetry: crate::telemetry::TelemetryFormats::CSV,
-        };
-        crate::hil::run_hil(&cfg, &opts).map_err(|e| sim_err(e.to_string()))?;
-        let cols = crate::telemetry::read_csv_columns(
-            &dir.join("telemetry.csv"),
-            &["t", "state", "phase", "pelvis_x", "pelvis_z", "tilt"],
+        let sim = &controller.sim.config;
+        let sim_text = std::fs::read_to_string(sim).map_err(|source| GeneralizeError::Io {
+            path: sim.clone(),
+            source,
+        })?;
+        Ok(crate::trial::TrialSpec {
+            version: crate::trial::SPEC_VERSION,
+            name: point_name(s, v),
+            controller: crate::trial::ControllerSpec {
+                file: controller.file.clone(),
+                toml: text.to_string(),
+                overrides: sim_overrides(controller, s, v),
+            },
+            sim: crate::trial::SimSpec { toml: sim_text },
+            duration: start_at + ramp + self.config.sim_walk_seconds,
+            seed: 0,
+            telemetry: crate::trial::TelemetryWanted::Csv,
+            analysis: crate::trial::Analysis::Feet(reference),
+            params: [("step_length".to_string(), s), ("speed".to_string(), v)].into(),
+            tags: Default::default(),
+        })
+    }
+}
+
+/// Seconds between standing up and the scripted start of a simulated grid point.
+const SIM_START_DELAY: f64 = 0.5;
+
+/// The trial name (and directory under `sim/`) of a grid point.
+pub fn point_name(step_length: f64, speed: f64) -> String {
+    format!("s{step_length}_v{speed}")
+}
+
+/// The reference pattern a simulated grid point's feet are compared with, and the metric's
+/// resolution: what a trial needs to measure the generalisation error without the experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeetReference {
+    /// Step length (m).
+    pub step_length: f64,
+    /// Forward speed (m/s).
+    pub speed: f64,
+    /// Step width (m).
+    pub step_width: f64,
+    /// Hip height (m).
+    pub hip_height: f64,
+    /// Clearance (m).
+    pub clearance: f64,
+    /// Double-support fraction.
+    pub double_support: f64,
+    /// Centre-of-mass height above the soles (m): the pendulum's length.
+    pub com_height: f64,
+    /// Phase samples per period for the metric.
+    pub metric_samples: usize,
+}
+
+impl FeetReference {
+    fn pattern(&self) -> Result<ReferencePattern, String> {
+        GaitParameters::from_speed(
+            self.step_length,
+            self.speed,
+            self.step_width,
+            self.hip_height,
+            self.clearance,
+            self.double_support,
+            self.com_height,
         )
-        .map_err(sim_err)?;
-        let [t, state, phase, px, pz, tilt] =
-            [&cols[0], &cols[1], &cols[2], &cols[3], &cols[4], &cols[5]];
-        let hip = cfg.stance.hip_height;
-        let fell = pz
-            .iter()
-            .zip(tilt)
-            .any(|(&z, &a)| z < 0.7 * hip || a > 30f64.to_radians());
-        point.sim_fell = Some(fell);
-        let walk_start = state.iter().position(|&x| x >= 3.0).unwrap_or(0);
-        let end = t.len() - 1;
-        point.sim_speed = (px[end] - px[walk_start]) / (t[end] - t[walk_start]).max(1e-9);
-        if fell {
-            return Ok(());
-        }
-        // The last phase origin (φ wrapping to 0) with a whole period after it.
-        let original = self.original(s, v)?;
-        let period = original.cycle_period();
-        let origin = (1..t.len())
-            .rev()
-            .find(|&i| phase[i] < phase[i - 1] - 3.0 && t[i] + period <= t[end])
-            .map(|i| {
-                // Interpolate the wrap instant between the two samples.
-                let before = phase[i - 1];
-                let after = phase[i] + 2.0 * core::f64::consts::PI;
-                let a = (2.0 * core::f64::consts::PI - before) / (after - before);
-                t[i - 1] + a * (t[i] - t[i - 1])
-            })
-            .ok_or_else(|| sim_err("no steady period to measure".into()))?;
-        let measured = crate::gait::demo_csv::read_demo_file(
-            dir.join("feet_measured.csv"),
-            &crate::gait::demo_csv::DemoRequirements::default(),
-        )
-        .map_err(|e| sim_err(e.to_string()))?;
-        let reference = original.sample(1000.0, 1).expect("a valid pattern samples");
-        let e = period_rmse(
-            &reference,
-            0.0,
-            &measured,
-            origin,
-            period,
-            self.config.metric_samples,
-        );
-        point.sim_rmse_left = e[0];
-        point.sim_rmse_right = e[1];
-        point.sim_rmse_mean = 0.5 * (e[0] + e[1]);
-        Ok(())
+        .and_then(ReferencePattern::new)
+        .map_err(|e| format!("reference pattern: {e}"))
+    }
+}
+
+/// The measures of a simulated grid point (columns of the results file).
+pub const FEET_MEASURES: [&str; 4] = [
+    "sim_rmse_left",
+    "sim_rmse_right",
+    "sim_rmse_mean",
+    "sim_speed",
+];
+
+/// What a simulated grid point measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FeetMeasures {
+    /// Pelvis below 70 % of the hip height or tilt over 30° at any time.
+    pub fell: bool,
+    /// Pelvis x travelled (m).
+    pub distance: f64,
+    /// Largest torso tilt (deg).
+    pub max_tilt_deg: f64,
+    /// Per-foot RMSE over the last steady period (m); None when fallen.
+    pub rmse: Option<[f64; 2]>,
+    /// Mean forward speed from the start of walking to the end (m/s).
+    pub speed: f64,
+}
+
+impl FeetMeasures {
+    /// As [`FEET_MEASURES`].
+    pub fn measures(&self) -> [(&'static str, Option<f64>); 4] {
+        [
+            ("sim_rmse_left", self.rmse.map(|e| e[0])),
+            ("sim_rmse_right", self.rmse.map(|e| e[1])),
+            ("sim_rmse_mean", self.rmse.map(|e| 0.5 * (e[0] + e[1]))),
+            ("sim_speed", Some(self.speed)),
+        ]
+    }
+}
+
+/// Measures a simulated grid point from the telemetry in `dir` (`telemetry.csv`,
+/// `feet_measured.csv`): the feet over the last whole period after a phase origin, aligned on
+/// the controller's phase, against the reference pattern.
+pub fn measure_feet(
+    dir: &Path,
+    reference: &FeetReference,
+    hip: f64,
+) -> Result<FeetMeasures, String> {
+    use crate::trial::{FALL_HEIGHT_FRACTION, FALL_TILT_DEG};
+    let cols = crate::telemetry::read_csv_columns(
+        &dir.join("telemetry.csv"),
+        &["t", "state", "phase", "pelvis_x", "pelvis_z", "tilt"],
+    )?;
+    let [t, state, phase, px, pz, tilt] =
+        [&cols[0], &cols[1], &cols[2], &cols[3], &cols[4], &cols[5]];
+    if t.len() < 2 {
+        return Err("fewer than two telemetry records".into());
+    }
+    let fell = pz
+        .iter()
+        .zip(tilt)
+        .any(|(&z, &a)| z < FALL_HEIGHT_FRACTION * hip || a > FALL_TILT_DEG.to_radians());
+    let walk_start = state.iter().position(|&x| x >= 3.0).unwrap_or(0);
+    let end = t.len() - 1;
+    let mut m = FeetMeasures {
+        fell,
+        distance: px[end] - px[0],
+        max_tilt_deg: tilt.iter().cloned().fold(0.0, f64::max).to_degrees(),
+        rmse: None,
+        speed: (px[end] - px[walk_start]) / (t[end] - t[walk_start]).max(1e-9),
+    };
+    if fell {
+        return Ok(m);
+    }
+    // The last phase origin (φ wrapping to 0) with a whole period after it.
+    let original = reference.pattern()?;
+    let period = original.cycle_period();
+    let origin = (1..t.len())
+        .rev()
+        .find(|&i| phase[i] < phase[i - 1] - 3.0 && t[i] + period <= t[end])
+        .map(|i| {
+            // Interpolate the wrap instant between the two samples.
+            let before = phase[i - 1];
+            let after = phase[i] + 2.0 * core::f64::consts::PI;
+            let a = (2.0 * core::f64::consts::PI - before) / (after - before);
+            t[i - 1] + a * (t[i] - t[i - 1])
+        })
+        .ok_or_else(|| "no steady period to measure".to_string())?;
+    let measured = crate::gait::demo_csv::read_demo_file(
+        dir.join("feet_measured.csv"),
+        &crate::gait::demo_csv::DemoRequirements::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    let pattern = original.sample(1000.0, 1).expect("a valid pattern samples");
+    m.rmse = Some(period_rmse(
+        &pattern,
+        0.0,
+        &measured,
+        origin,
+        period,
+        reference.metric_samples,
+    ));
+    Ok(m)
+}
+
+impl GridPoint {
+    /// Fills the simulated columns from the point's trial record (an error record leaves
+    /// them empty).
+    pub fn set_simulated(&mut self, r: &crate::trial::TrialRecord) {
+        let nan = |name: &str| r.measure(name).unwrap_or(f64::NAN);
+        self.sim_rmse_left = nan("sim_rmse_left");
+        self.sim_rmse_right = nan("sim_rmse_right");
+        self.sim_rmse_mean = nan("sim_rmse_mean");
+        self.sim_speed = nan("sim_speed");
+        self.sim_fell = r.core.fell;
     }
 }
 
@@ -614,29 +740,30 @@ pub fn summary(config: &GeneralizeConfig, points: &[GridPoint], simulated: bool)
     out
 }
 
-/// The walking controller's config for one simulated grid point: walk at (s, v) after a
-/// scripted start, with the operator limits opened to the grid.
-pub fn sim_config(base: &Config, step_length: f64, speed: f64) -> Config {
-    let mut c = base.clone();
-    c.gait.target.step_length = step_length;
-    c.gait.target.speed = speed;
-    let l = &mut c.gait.limits;
-    l.step_length = [
-        l.step_length[0].min(step_length),
-        l.step_length[1].max(step_length),
-    ];
-    l.speed = [l.speed[0].min(speed), l.speed[1].max(speed)];
+/// The overrides of the walking controller's config for one simulated grid point: walk at
+/// (s, v) after a scripted start, with the operator limits opened to the grid.
+pub fn sim_overrides(
+    base: &Config,
+    step_length: f64,
+    speed: f64,
+) -> serde_json::Map<String, serde_json::Value> {
+    let l = &base.gait.limits;
     let period = step_length / speed;
-    l.step_period = [l.step_period[0].min(period), l.step_period[1].max(period)];
-    c.script = vec![crate::config::ScriptEvent {
-        at: base.stance.stand_up_time + 0.5,
-        action: crate::config::ScriptAction::Start,
-        step_length: None,
-        speed: None,
-        clearance: None,
-        hip_height: None,
-    }];
-    c
+    let value = serde_json::json!({
+        "gait": {
+            "target": { "step_length": step_length, "speed": speed },
+            "limits": {
+                "step_length": [l.step_length[0].min(step_length), l.step_length[1].max(step_length)],
+                "speed": [l.speed[0].min(speed), l.speed[1].max(speed)],
+                "step_period": [l.step_period[0].min(period), l.step_period[1].max(period)],
+            },
+        },
+        "script": [{ "at": base.stance.stand_up_time + SIM_START_DELAY, "action": "start" }],
+    });
+    match value {
+        serde_json::Value::Object(m) => m,
+        _ => unreachable!("an object literal"),
+    }
 }
 
 #[cfg(test)]

@@ -23,6 +23,53 @@ struct Cli {
     command: Cmd,
 }
 
+/// How a sweep's trials run.
+#[derive(clap::Args, Clone, Debug)]
+struct SweepArgs {
+    /// Worker processes running trials at once (default: the number of cores).
+    #[arg(long, value_parser = dmpwalk::sweep::parse_jobs, allow_hyphen_values = true)]
+    jobs: Option<std::num::NonZeroUsize>,
+    /// Skip the trials already in the output's results file (same spec hash).
+    #[arg(long)]
+    resume: bool,
+}
+
+impl SweepArgs {
+    fn options(
+        &self,
+        results: PathBuf,
+        trials_dir: PathBuf,
+        prefix: String,
+        label: &str,
+    ) -> Result<dmpwalk::sweep::SweepOptions, ExitCode> {
+        let exe = std::env::current_exe()
+            .map_err(|e| fail(&format!("cannot find this program's path: {e}")))?;
+        Ok(dmpwalk::sweep::SweepOptions {
+            results,
+            trials_dir,
+            jobs: self.jobs.unwrap_or_else(dmpwalk::sweep::default_jobs),
+            resume: self.resume,
+            prefix,
+            exe,
+            label: label.to_string(),
+        })
+    }
+}
+
+/// The exit code of an interrupted sweep (as a shell reports SIGINT).
+const EXIT_INTERRUPTED: u8 = 130;
+
+fn sweep_failed(e: &dmpwalk::sweep::SweepError) -> ExitCode {
+    eprintln!("dmpwalk: {e}");
+    match e {
+        dmpwalk::sweep::SweepError::Interrupted { .. } => ExitCode::from(EXIT_INTERRUPTED),
+        dmpwalk::sweep::SweepError::Specs(_) | dmpwalk::sweep::SweepError::Results { .. } => {
+            ExitCode::from(EXIT_CONFIG)
+        }
+        dmpwalk::sweep::SweepError::Io { .. } => ExitCode::FAILURE,
+    }
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Start the MuJoCo sim host and the controller as two processes, run, stop both, summarise.
@@ -157,6 +204,8 @@ enum Cmd {
         /// Also walk every grid point in lockstep HIL and measure the simulated feet.
         #[arg(long)]
         sim: bool,
+        #[command(flatten)]
+        sweep: SweepArgs,
     },
     /// Reproduce the paper's Fig. 4: walk over a sweep of step heights, with and without the
     /// ground adaptation, in lockstep HIL.
@@ -168,6 +217,40 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
         /// Service-name prefix of the runs (each run appends its index).
+        #[arg(long)]
+        service_prefix: Option<String>,
+        #[command(flatten)]
+        sweep: SweepArgs,
+    },
+    /// A seeded Monte Carlo over terrain and disturbances, feedback off and on (issue 15.3).
+    Robustness {
+        /// The protocol.
+        #[arg(long, default_value = "configs/robustness.toml")]
+        config: PathBuf,
+        /// Output directory (results.csv, trials.csv, summary.md, robustness.png, trials/).
+        #[arg(long)]
+        out: PathBuf,
+        /// Draws per category (default: the config's).
+        #[arg(long, allow_hyphen_values = true)]
+        trials: Option<i64>,
+        /// The draws' seed (default: the config's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Service-name prefix of the trials (each appends its index).
+        #[arg(long)]
+        service_prefix: Option<String>,
+        #[command(flatten)]
+        sweep: SweepArgs,
+    },
+    /// Run one trial (a lockstep HIL run) from its JSON spec and write its record.
+    Trial {
+        /// The trial's spec (JSON, see `dmpwalk::trial::TrialSpec`).
+        #[arg(long)]
+        spec: PathBuf,
+        /// The trial's directory: sim.toml, record.json, summary.json, telemetry kept.
+        #[arg(long)]
+        out: PathBuf,
+        /// Service-name prefix (default: `trial-<key>-<pid>`).
         #[arg(long)]
         service_prefix: Option<String>,
     },
@@ -575,12 +658,31 @@ fn main() -> ExitCode {
                 Err(e) => fail(&e.to_string()),
             }
         }
-        Cmd::Generalize { config, out, sim } => generalize(&config, &out, sim),
+        Cmd::Generalize {
+            config,
+            out,
+            sim,
+            sweep,
+        } => generalize(&config, &out, sim, &sweep),
         Cmd::Uneven {
             config,
             out,
             service_prefix,
-        } => uneven(&config, &out, service_prefix),
+            sweep,
+        } => uneven(&config, &out, service_prefix, &sweep),
+        Cmd::Trial {
+            spec,
+            out,
+            service_prefix,
+        } => trial(&spec, &out, service_prefix),
+        Cmd::Robustness {
+            config,
+            out,
+            trials,
+            seed,
+            service_prefix,
+            sweep,
+        } => robustness(&config, &out, trials, seed, service_prefix, &sweep),
         Cmd::Start { ipc } => operator(&ipc, ipc_schema::gait_request_kind::START, None),
         Cmd::Stop { ipc } => operator(&ipc, ipc_schema::gait_request_kind::STOP, None),
         Cmd::Set { task, ipc } => match task.overrides() {
@@ -717,7 +819,12 @@ fn status(ipc: &IpcArgs) -> ExitCode {
     }
 }
 
-fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> ExitCode {
+fn generalize(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    sim: bool,
+    sweep: &SweepArgs,
+) -> ExitCode {
     use dmpwalk::generalize::{summary, write_errors, Experiment, GeneralizeConfig};
     let started = std::time::Instant::now();
     let cfg = match GeneralizeConfig::load(config) {
@@ -725,8 +832,17 @@ fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> Exi
         Err(e) => return usage(&e.to_string()),
     };
     let controller = if sim {
-        match Config::load(&cfg.sim_controller) {
-            Ok(c) => Some(c),
+        let text = match std::fs::read_to_string(&cfg.sim_controller) {
+            Ok(t) => t,
+            Err(e) => {
+                return usage(&format!(
+                    "cannot read {}: {e}",
+                    cfg.sim_controller.display()
+                ))
+            }
+        };
+        match Config::from_toml_str(&text, &cfg.sim_controller) {
+            Ok(c) => Some((c, text)),
             Err(e) => return usage(&e.to_string()),
         }
     } else {
@@ -744,33 +860,57 @@ fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> Exi
         .iter()
         .flat_map(|&s| cfg.speeds.iter().map(move |&v| (s, v)))
         .collect();
-    let bar = indicatif::ProgressBar::new(grid.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>28} [{bar:30}] {pos}/{len} ({elapsed})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
     let mut points = Vec::with_capacity(grid.len());
-    for (i, &(s, v)) in grid.iter().enumerate() {
-        bar.set_message(format!("step {s} m, speed {v} m/s"));
-        let mut p = match x.kinematic(s, v) {
-            Ok(p) => p,
-            Err(e) => {
-                bar.abandon();
-                return fail(&e.to_string());
-            }
-        };
-        if let Some(ctl) = &controller {
-            let dir = out.join("sim").join(format!("s{s}_v{v}"));
-            let prefix = format!("gen-{}-{i}", std::process::id());
-            if let Err(e) = x.simulate(ctl, &mut p, &dir, &prefix) {
-                bar.abandon();
-                return fail(&e.to_string());
+    for &(s, v) in &grid {
+        match x.kinematic(s, v) {
+            Ok(p) => points.push(p),
+            Err(e) => return fail(&e.to_string()),
+        }
+    }
+    if let Some((ctl, text)) = &controller {
+        let mut specs = Vec::with_capacity(grid.len());
+        for &(s, v) in &grid {
+            match x.trial(ctl, text, s, v) {
+                Ok(spec) => specs.push(spec),
+                Err(e) => return fail(&e.to_string()),
             }
         }
-        points.push(p);
-        bar.inc(1);
+        let opts = match sweep.options(
+            out.join("results.csv"),
+            out.join("sim"),
+            format!("gen-{}", std::process::id()),
+            "generalize --sim",
+        ) {
+            Ok(o) => o,
+            Err(code) => return code,
+        };
+        let report = match dmpwalk::sweep::run_sweep(&specs, &opts) {
+            Ok(r) => r,
+            Err(e) => return sweep_failed(&e),
+        };
+        for (p, r) in points.iter_mut().zip(&report.records) {
+            p.set_simulated(r);
+        }
+        let errors: Vec<String> = report
+            .errors()
+            .map(|r| {
+                format!(
+                    "{}: {} (log {})",
+                    r.core.name,
+                    r.core.error,
+                    r.core.log.display()
+                )
+            })
+            .collect();
+        if !errors.is_empty() {
+            eprintln!(
+                "dmpwalk generalize: {} of {} simulated points failed (their columns are empty):\n  {}",
+                errors.len(),
+                grid.len(),
+                errors.join("\n  ")
+            );
+        }
     }
-    bar.finish_with_message("done");
     let errors = out.join("errors.csv");
     if let Err(e) = write_errors(&errors, &points) {
         return fail(&e.to_string());
@@ -828,10 +968,19 @@ fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> Exi
     ExitCode::SUCCESS
 }
 
-fn uneven(config: &std::path::Path, out: &std::path::Path, prefix: Option<String>) -> ExitCode {
+fn uneven(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    prefix: Option<String>,
+    sweep: &SweepArgs,
+) -> ExitCode {
     let started = std::time::Instant::now();
     let prefix = prefix.unwrap_or_else(|| format!("uneven-{}", std::process::id()));
-    match dmpwalk::uneven::run(config, out, &prefix) {
+    let opts = match sweep.options(out.join("results.csv"), out.join("runs"), prefix, "uneven") {
+        Ok(o) => o,
+        Err(code) => return code,
+    };
+    match dmpwalk::uneven::run(config, out, &opts) {
         Ok(report) => {
             println!("{}", report.summary);
             println!(
@@ -846,7 +995,92 @@ fn uneven(config: &std::path::Path, out: &std::path::Path, prefix: Option<String
             );
             ExitCode::SUCCESS
         }
+        Err(dmpwalk::uneven::UnevenError::Sweep(e)) => sweep_failed(&e),
         Err(e) if e.is_config() => usage(&e.to_string()),
+        Err(e) => fail(&e.to_string()),
+    }
+}
+
+fn trial(spec: &std::path::Path, out: &std::path::Path, prefix: Option<String>) -> ExitCode {
+    let spec = match dmpwalk::trial::TrialSpec::load(spec) {
+        Ok(s) => s,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let prefix = prefix.unwrap_or_else(|| format!("trial-{}-{}", spec.key(), std::process::id()));
+    if let Err(e) = ipc_schema::services::ServiceNames::new(&prefix) {
+        return usage(&format!("--service-prefix {prefix:?}: {e}"));
+    }
+    let stop = dmpwalk::signals::termination_flag();
+    match dmpwalk::trial::run_trial(&spec, out, &prefix, &stop) {
+        Ok(Some(r)) if r.core.status == dmpwalk::trial::Status::Ok => {
+            println!(
+                "trial {} ({}): fell {:?}, crossed {:?}, distance {:?} m, digest {}, {:.2} s",
+                r.core.name,
+                r.core.key,
+                r.core.fell,
+                r.core.crossed,
+                r.core.distance_m,
+                r.core.digest,
+                r.core.wall_time_s.unwrap_or(f64::NAN)
+            );
+            ExitCode::SUCCESS
+        }
+        Ok(Some(r)) => fail(&format!("trial {}: {}", r.core.name, r.core.error)),
+        Ok(None) => {
+            eprintln!("dmpwalk trial: interrupted; no record written");
+            ExitCode::from(EXIT_INTERRUPTED)
+        }
+        Err(e) => fail(&e.to_string()),
+    }
+}
+
+fn robustness(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    trials: Option<i64>,
+    seed: Option<u64>,
+    prefix: Option<String>,
+    sweep: &SweepArgs,
+) -> ExitCode {
+    use dmpwalk::robustness::{RobustnessConfig, RobustnessError};
+    let started = std::time::Instant::now();
+    let cfg = match RobustnessConfig::load(config, trials, seed) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let python = match dmpwalk::robustness::python(&cfg) {
+        Ok(p) => p,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let prefix = prefix.unwrap_or_else(|| format!("robust-{}", std::process::id()));
+    let opts = match sweep.options(
+        out.join("results.csv"),
+        out.join("trials"),
+        prefix,
+        "robustness",
+    ) {
+        Ok(o) => o,
+        Err(code) => return code,
+    };
+    match dmpwalk::robustness::run(&cfg, out, &opts, &python) {
+        Ok(report) => {
+            println!("{}", report.summary);
+            println!(
+                "{} trials run, {} already recorded, {} errors; wrote {}, {}, {} in {:.1} s",
+                report.ran,
+                report.skipped,
+                report.errors,
+                out.join("trials.csv").display(),
+                out.join("summary.md").display(),
+                out.join("robustness.png").display(),
+                started.elapsed().as_secs_f64()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(RobustnessError::Sweep(e)) => sweep_failed(&e),
+        Err(e @ (RobustnessError::Config { .. } | RobustnessError::Controller(_))) => {
+            usage(&e.to_string())
+        }
         Err(e) => fail(&e.to_string()),
     }
 }

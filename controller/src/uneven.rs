@@ -40,6 +40,7 @@ use crate::config::{Config, ConfigError};
 use crate::gait::task::TaskRequest;
 use crate::ik::{FootTarget, LegKinematics, Side};
 use crate::robot::RobotModel;
+use crate::trial::{Analysis, Status, TelemetryWanted, TrialRecord, TrialSpec};
 
 /// Why the experiment failed.
 #[derive(Debug, thiserror::Error)]
@@ -69,6 +70,9 @@ pub enum UnevenError {
         /// Why.
         message: String,
     },
+    /// The sweep could not run.
+    #[error(transparent)]
+    Sweep(#[from] crate::sweep::SweepError),
     /// A HIL run failed (not a fall: the run itself).
     #[error("run {run}: {message}")]
     Run {
@@ -100,7 +104,12 @@ impl UnevenError {
     pub fn is_config(&self) -> bool {
         matches!(
             self,
-            UnevenError::Config { .. } | UnevenError::Controller(_) | UnevenError::Robot(_)
+            UnevenError::Config { .. }
+                | UnevenError::Controller(_)
+                | UnevenError::Robot(_)
+                | UnevenError::Sweep(
+                    crate::sweep::SweepError::Specs(_) | crate::sweep::SweepError::Results { .. }
+                )
         )
     }
 }
@@ -408,25 +417,6 @@ impl Outcome {
     }
 }
 
-/// The telemetry columns the analysis reads.
-const COLUMNS: [&str; 15] = [
-    "t",
-    "state",
-    "omega",
-    "pelvis_x",
-    "pelvis_z",
-    "tilt",
-    "force_left",
-    "force_right",
-    "adjust_foot",
-    "adjust_g_old",
-    "adjust_g_new",
-    "adjust_r_old",
-    "adjust_r_new",
-    "ground_left",
-    "ground_right",
-];
-
 /// A run's pelvis track, for the figure's snapshot times.
 #[derive(Debug, Clone, Default)]
 pub struct Track {
@@ -458,95 +448,44 @@ impl Track {
     }
 }
 
-/// Measures one run from its telemetry.
-pub fn analyse(
-    telemetry: &Path,
-    case: Case,
-    summary: &crate::run::RunSummary,
-    config: &UnevenConfig,
-    hip_height: f64,
-    weight: f64,
-) -> Result<(Outcome, Track), String> {
-    use ipc_schema::controller_state as cs;
-    let cols = crate::telemetry::read_csv_columns(telemetry, &COLUMNS)?;
-    let [t, state, omega, px, pz, tilt, fl, fr, adj, g_old, g_new, r_old, r_new, gl, gr] = [
-        &cols[0], &cols[1], &cols[2], &cols[3], &cols[4], &cols[5], &cols[6], &cols[7], &cols[8],
-        &cols[9], &cols[10], &cols[11], &cols[12], &cols[13], &cols[14],
-    ];
-    if t.is_empty() {
-        return Err(format!("{}: no records", telemetry.display()));
+impl Track {
+    /// Reads a run's pelvis track from its telemetry.
+    pub fn read(telemetry: &Path) -> Result<Self, String> {
+        let mut cols = crate::telemetry::read_csv_columns(telemetry, &["t", "pelvis_x"])?;
+        let x = cols.pop().unwrap_or_default();
+        let t = cols.pop().unwrap_or_default();
+        Ok(Track { t, x })
     }
-    let walking = |i: usize| {
-        let s = state[i] as u32;
-        s == cs::START || s == cs::WALK || s == cs::STOP
-    };
-    let started = (0..t.len()).find(|&i| walking(i));
-    let mut peak_tilt = 0.0f64;
-    let mut max_force = 0.0f64;
-    let mut omega_lo = f64::INFINITY;
-    let mut omega_hi = f64::NEG_INFINITY;
-    let mut raised = 0;
-    let mut lowered = 0;
-    let mut fell_at_x = None;
-    for i in started.unwrap_or(t.len())..t.len() {
-        peak_tilt = peak_tilt.max(tilt[i]);
-        max_force = max_force.max(fl[i]).max(fr[i]);
-        if state[i] as u32 == cs::WALK {
-            omega_lo = omega_lo.min(omega[i]);
-            omega_hi = omega_hi.max(omega[i]);
+}
+
+impl Outcome {
+    /// A run's outcome from its trial record (`weight`: the robot's weight, N).
+    pub fn from_record(case: Case, r: &TrialRecord, weight: f64) -> Result<Self, String> {
+        if r.core.status == Status::Error {
+            return Err(format!("{} (log {})", r.core.error, r.core.log.display()));
         }
-        if fell_at_x.is_none() && (pz[i] < 0.7 * hip_height || tilt[i] > 30f64.to_radians()) {
-            fell_at_x = Some(px[i]);
-        }
+        let c = &r.core;
+        let need = |name: &str, v: Option<f64>| v.ok_or_else(|| format!("no {name} in the record"));
+        let max_force = need("max_foot_force_n", c.max_foot_force_n)?;
+        Ok(Outcome {
+            case,
+            crossed: c.crossed.unwrap_or(false),
+            fell: c.fell.unwrap_or(false),
+            stopped: c.stopped.unwrap_or(false),
+            fell_at_x: c.fell_at_x_m,
+            peak_tilt_deg: need("max_tilt_deg", c.max_tilt_deg)?,
+            max_foot_force: max_force,
+            max_foot_force_bw: max_force / weight,
+            distance: need("distance_m", c.distance_m)?,
+            raised: need("adjust_up", r.measure("adjust_up"))? as u32,
+            lowered: need("adjust_down", r.measure("adjust_down"))? as u32,
+            omega_span: need("omega_span", r.measure("omega_span"))?,
+            ground: [
+                need("ground_left_m", r.measure("ground_left_m"))?,
+                need("ground_right_m", r.measure("ground_right_m"))?,
+            ],
+        })
     }
-    // Each adjustment is recorded at the one tick it was made; what it did to the planned
-    // stance level g − r tells a higher ground from a lower one (a held foot's release keeps
-    // the level).
-    for i in 0..t.len() {
-        if adj[i] >= 0.0 {
-            let change = (g_new[i] - r_new[i]) - (g_old[i] - r_old[i]);
-            if change > 1e-6 {
-                raised += 1;
-            } else if change < -1e-6 {
-                lowered += 1;
-            }
-        }
-    }
-    let end = match case.ground {
-        Ground::Step { .. } => config.edge_x(case.ground),
-        Ground::Platform { length, .. } => config.step_x + length,
-    };
-    let last = t.len() - 1;
-    let reached = px.iter().cloned().fold(f64::NEG_INFINITY, f64::max) >= end + config.walk_past;
-    let fell = summary.fell || fell_at_x.is_some();
-    let still_walking = walking(last);
-    let stopped = !fell && started.is_some() && !still_walking;
-    let outcome = Outcome {
-        case,
-        crossed: reached && !fell && still_walking,
-        fell,
-        stopped,
-        fell_at_x: if fell { fell_at_x } else { None },
-        peak_tilt_deg: peak_tilt.to_degrees(),
-        max_foot_force: max_force,
-        max_foot_force_bw: max_force / weight,
-        distance: px[last] - px[0],
-        raised,
-        lowered,
-        omega_span: if omega_hi >= omega_lo {
-            omega_hi - omega_lo
-        } else {
-            0.0
-        },
-        ground: [gl[last], gr[last]],
-    };
-    Ok((
-        outcome,
-        Track {
-            t: t.clone(),
-            x: px.clone(),
-        },
-    ))
 }
 
 /// The columns of `uneven.csv`.
@@ -756,11 +695,69 @@ fn for_figure(config: &UnevenConfig, case: &Case) -> bool {
     }
 }
 
-/// Runs the experiment: every case in lockstep HIL, then the CSV, the summary and the figure.
-/// `prefix` prefixes each run's service names.
-pub fn run(config_file: &Path, out: &Path, prefix: &str) -> Result<Report, UnevenError> {
+/// The trial of one case: the controller config with the case's clearance and adaptation
+/// setting, the sim config with its terrain (`robot`: the robot file for the sim config).
+pub fn trial(
+    config: &UnevenConfig,
+    controller: &Config,
+    text: &str,
+    robot: &Path,
+    case: &Case,
+) -> TrialSpec {
+    let end = match case.ground {
+        Ground::Step { .. } => config.edge_x(case.ground),
+        Ground::Platform { length, .. } => config.step_x + length,
+    };
+    let overrides = serde_json::json!({
+        "gait": {
+            "target": { "clearance": config.clearance },
+            "adaptation": { "enabled": case.mode == Mode::On },
+        },
+    });
+    TrialSpec {
+        version: crate::trial::SPEC_VERSION,
+        name: case.name(),
+        controller: crate::trial::ControllerSpec {
+            file: controller.file.clone(),
+            toml: text.to_string(),
+            overrides: overrides.as_object().cloned().unwrap_or_default(),
+        },
+        sim: crate::trial::SimSpec {
+            toml: sim_config_text(robot, case.ground, config.edge_x(case.ground)),
+        },
+        duration: config.duration,
+        seed: 0,
+        telemetry: if for_figure(config, case) || config.keep_telemetry {
+            TelemetryWanted::Csv
+        } else {
+            TelemetryWanted::None
+        },
+        analysis: Analysis::Walk {
+            cross_x: Some(end + config.walk_past),
+        },
+        params: [("height_m".to_string(), case.ground.height())].into(),
+        tags: [
+            ("terrain".to_string(), case.ground.kind().to_string()),
+            ("adaptation".to_string(), case.mode.name().to_string()),
+        ]
+        .into(),
+    }
+}
+
+/// Runs the experiment: every case in lockstep HIL through the trial runner (`sweep`: jobs,
+/// resume, prefix; its results file and trial directory are set here), then the CSV, the
+/// summary and the figure, computed from the results file.
+pub fn run(
+    config_file: &Path,
+    out: &Path,
+    sweep: &crate::sweep::SweepOptions,
+) -> Result<Report, UnevenError> {
     let config = UnevenConfig::load(config_file)?;
-    let controller = Config::load(&config.controller)?;
+    let text = std::fs::read_to_string(&config.controller).map_err(|source| ConfigError::Read {
+        file: config.controller.clone(),
+        source,
+    })?;
+    let controller = Config::from_toml_str(&text, &config.controller)?;
     let [lo, hi] = controller.gait.limits.clearance;
     if !(lo..=hi).contains(&config.clearance) {
         return Err(UnevenError::Config {
@@ -777,80 +774,56 @@ pub fn run(config_file: &Path, out: &Path, prefix: &str) -> Result<Report, Uneve
     let robot_path = std::fs::canonicalize(&controller.robot).map_err(io(&controller.robot))?;
     std::fs::create_dir_all(out).map_err(io(out))?;
     let cases = cases(&config);
-    let bar = indicatif::ProgressBar::new(cases.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>30} [{bar:30}] {pos}/{len} ({elapsed})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let specs: Vec<TrialSpec> = cases
+        .iter()
+        .map(|case| trial(&config, &controller, &text, &robot_path, case))
+        .collect();
+    let opts = crate::sweep::SweepOptions {
+        results: out.join("results.csv"),
+        trials_dir: out.join("runs"),
+        ..sweep.clone()
+    };
+    let report = crate::sweep::run_sweep(&specs, &opts)?;
     let mut rows = Vec::with_capacity(cases.len());
+    let mut failed = Vec::new();
     let mut tracks: Vec<(Case, Track, PathBuf, PathBuf)> = Vec::new();
-    for (i, case) in cases.iter().enumerate() {
-        bar.set_message(format!(
-            "{} {}, adaptation {}",
-            case.ground.kind(),
-            cm(case.ground.height()),
-            case.mode.name()
-        ));
-        let name = case.name();
-        let dir = out.join("runs").join(&name);
-        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
-        let sim = dir.join("sim.toml");
-        std::fs::write(
-            &sim,
-            sim_config_text(&robot_path, case.ground, config.edge_x(case.ground)),
-        )
-        .map_err(io(&sim))?;
-        let mut cfg = controller.clone();
-        cfg.sim.config = sim.clone();
-        cfg.gait.target.clearance = config.clearance;
-        cfg.gait.adaptation.enabled = case.mode == Mode::On;
-        let opts = crate::hil::HilOptions {
-            duration: config.duration,
-            pacing: crate::config::Pacing::Lockstep,
-            service_prefix: Some(format!("{prefix}-{i}")),
-            out: Some(dir.clone()),
-            sim_args: Vec::new(),
-            telemetry: crate::telemetry::TelemetryFormats::ALL,
-        };
-        let run_err = |message: String| UnevenError::Run {
-            run: name.clone(),
-            message,
-        };
-        let summary = match crate::hil::run_hil(&cfg, &opts) {
-            Ok(s) => s,
+    for (case, r) in cases.iter().zip(&report.records) {
+        match Outcome::from_record(*case, r, weight) {
+            Ok(o) => rows.push(o),
             Err(e) => {
-                bar.abandon();
-                return Err(run_err(e.to_string()));
+                failed.push(format!("{}: {e}", case.name()));
+                continue;
             }
-        };
-        let telemetry = dir.join("telemetry.csv");
-        let (outcome, track) = analyse(
-            &telemetry,
-            *case,
-            &summary,
-            &config,
-            controller.stance.hip_height,
-            weight,
-        )
-        .map_err(run_err)?;
+        }
+        let dir = &r.core.dir;
         // Keep what the figure needs; the rest is tens of MB per run.
-        for f in ["telemetry.mcap", "feet_target.csv", "feet_measured.csv"] {
+        for f in ["feet_target.csv", "feet_measured.csv"] {
             let _ = std::fs::remove_file(dir.join(f));
         }
         if for_figure(&config, case) {
-            tracks.push((*case, track, telemetry, sim));
-        } else if !config.keep_telemetry {
-            let _ = std::fs::remove_file(&telemetry);
+            let telemetry = dir.join("telemetry.csv");
+            let track = Track::read(&telemetry).map_err(|message| UnevenError::Run {
+                run: case.name(),
+                message,
+            })?;
+            tracks.push((*case, track, telemetry, dir.join("sim.toml")));
         }
-        rows.push(outcome);
-        bar.inc(1);
     }
-    bar.finish_with_message("done");
+    if !failed.is_empty() {
+        return Err(UnevenError::Run {
+            run: format!("{} of {}", failed.len(), cases.len()),
+            message: format!(
+                "failed (rows in {}):\n  {}",
+                opts.results.display(),
+                failed.join("\n  ")
+            ),
+        });
+    }
     let csv = out.join("uneven.csv");
     write_csv(&csv, &rows)?;
     let text = summary(&config, &controller, &rows);
     let md = out.join("summary.md");
-    std::fs::write(&md, &text).map_err(io(&md))?;
+    std::fs::write(&md, &text).map_err(io(md.as_path()))?;
     let figure = match &config.figure {
         Some(f) => {
             let png = out.join("fig4.png");
