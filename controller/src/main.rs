@@ -242,6 +242,20 @@ enum Cmd {
         #[command(flatten)]
         sweep: SweepArgs,
     },
+    /// Run a list of trial specs through the runner into DIR/results.csv (DIR/trials/<name>/).
+    Sweep {
+        /// The specs: a JSON array or JSON lines, one `dmpwalk::trial::TrialSpec` each.
+        #[arg(long)]
+        specs: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Service-name prefix of the trials (each appends its index).
+        #[arg(long)]
+        service_prefix: Option<String>,
+        #[command(flatten)]
+        sweep: SweepArgs,
+    },
     /// Run one trial (a lockstep HIL run) from its JSON spec and write its record.
     Trial {
         /// The trial's spec (JSON, see `dmpwalk::trial::TrialSpec`).
@@ -675,6 +689,12 @@ fn main() -> ExitCode {
             out,
             service_prefix,
         } => trial(&spec, &out, service_prefix),
+        Cmd::Sweep {
+            specs,
+            out,
+            service_prefix,
+            sweep,
+        } => sweep_specs(&specs, &out, service_prefix, &sweep),
         Cmd::Robustness {
             config,
             out,
@@ -1082,5 +1102,53 @@ fn robustness(
             usage(&e.to_string())
         }
         Err(e) => fail(&e.to_string()),
+    }
+}
+
+fn sweep_specs(
+    specs: &std::path::Path,
+    out: &std::path::Path,
+    prefix: Option<String>,
+    sweep: &SweepArgs,
+) -> ExitCode {
+    let started = std::time::Instant::now();
+    let specs = match dmpwalk::sweep::load_specs(specs) {
+        Ok(s) => s,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let prefix = prefix.unwrap_or_else(|| format!("sweep-{}", std::process::id()));
+    let results = out.join("results.csv");
+    let opts = match sweep.options(results.clone(), out.join("trials"), prefix, "sweep") {
+        Ok(o) => o,
+        Err(code) => return code,
+    };
+    match dmpwalk::sweep::run_sweep(&specs, &opts) {
+        Ok(report) => {
+            let errors: Vec<String> = report
+                .errors()
+                .map(|r| {
+                    format!(
+                        "{}: {} (log {})",
+                        r.core.name,
+                        r.core.error,
+                        r.core.log.display()
+                    )
+                })
+                .collect();
+            println!(
+                "{} trials run, {} already recorded, {} errors; {} in {:.1} s",
+                report.ran,
+                report.skipped,
+                errors.len(),
+                results.display(),
+                started.elapsed().as_secs_f64()
+            );
+            if errors.is_empty() {
+                ExitCode::SUCCESS
+            } else {
+                fail(&format!("failed trials:\n  {}", errors.join("\n  ")))
+            }
+        }
+        Err(e) => sweep_failed(&e),
     }
 }

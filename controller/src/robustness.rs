@@ -710,7 +710,7 @@ pub fn write_trials(path: &Path, records: &[TrialRecord]) -> Result<(), Robustne
     params.sort();
     params.dedup();
     let mut w = csv::Writer::from_path(path).map_err(|e| io(e.into()))?;
-    let mut header: Vec<String> = ["trial", "category", "feedback", "draw", "seed_key"]
+    let mut header: Vec<String> = ["trial", "category", "feedback", "draw", "key"]
         .iter()
         .map(|s| s.to_string())
         .collect();

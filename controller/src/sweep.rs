@@ -279,6 +279,37 @@ pub fn read_results(path: &Path) -> Result<(Vec<String>, Vec<TrialRecord>), Swee
     Ok((header, out))
 }
 
+/// Reads a list of specs: a JSON array, or JSON lines (one spec per line; blank lines and
+/// lines starting with `#` skipped). Each is checked; an error names the file and the entry.
+pub fn load_specs(file: &Path) -> Result<Vec<TrialSpec>, SweepError> {
+    let err = |message: String| SweepError::Results {
+        path: file.to_path_buf(),
+        message,
+    };
+    let text = std::fs::read_to_string(file).map_err(|e| err(format!("cannot read: {e}")))?;
+    let specs: Vec<TrialSpec> = if text.trim_start().starts_with('[') {
+        serde_json::from_str(&text).map_err(|e| err(e.to_string()))?
+    } else {
+        let mut v = Vec::new();
+        for (i, line) in text.lines().enumerate() {
+            let l = line.trim();
+            if l.is_empty() || l.starts_with('#') {
+                continue;
+            }
+            v.push(serde_json::from_str(l).map_err(|e| err(format!("line {}: {e}", i + 1)))?);
+        }
+        v
+    };
+    if specs.is_empty() {
+        return Err(err("holds no trial specs".into()));
+    }
+    for (i, s) in specs.iter().enumerate() {
+        s.check()
+            .map_err(|e| err(format!("entry {}: {e}", i + 1)))?;
+    }
+    Ok(specs)
+}
+
 /// A sweep's settings.
 #[derive(Debug, Clone)]
 pub struct SweepOptions {

@@ -727,6 +727,20 @@ pub(crate) mod tests {
         assert_eq!(a.key().len(), KEY_HEX);
         assert!(a.hash().starts_with(&a.key()));
         assert_eq!(a.hash().len(), 64);
+        // Floats read back with the same bits (serde_json's float_roundtrip), so a spec the
+        // runner wrote has the key it was given.
+        let mut f = a.clone();
+        for (i, v) in [0.1 + 0.2, 1.0 / 3.0, 0.2143, 2.258e-17, 0.6999533364442371]
+            .into_iter()
+            .enumerate()
+        {
+            f.params.insert(format!("p{i}"), v);
+        }
+        f.duration = 12.0 + 1.5 + 3.0 * 0.15 / 0.3571;
+        let back: TrialSpec =
+            serde_json::from_str(&serde_json::to_string_pretty(&f).unwrap()).unwrap();
+        assert_eq!(back, f);
+        assert_eq!(back.hash(), f.hash());
         let mut c = a.clone();
         c.seed = 8;
         assert_ne!(a.hash(), c.hash());
