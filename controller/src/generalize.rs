@@ -533,11 +533,7 @@ pub fn measure_feet(
             t[i - 1] + a * (t[i] - t[i - 1])
         })
         .ok_or_else(|| "no steady period to measure".to_string())?;
-    let measured = crate::gait::demo_csv::read_demo_file(
-        dir.join("feet_measured.csv"),
-        &crate::gait::demo_csv::DemoRequirements::default(),
-    )
-    .map_err(|e| e.to_string())?;
+    let measured = read_measured_feet(&dir.join("feet_measured.csv"))?;
     let pattern = original.sample(1000.0, 1).expect("a valid pattern samples");
     m.rmse = Some(period_rmse(
         &pattern,
@@ -548,6 +544,27 @@ pub fn measure_feet(
         reference.metric_samples,
     ));
     Ok(m)
+}
+
+/// The measured feet of a run. On a loaded machine the sim host resends a sample it got no
+/// answer to in time, and the answer to the resend is logged again: the same sensor time and
+/// the same joints, so the same feet. Such repeated rows are dropped (the first is kept).
+fn read_measured_feet(path: &Path) -> Result<Demonstration, String> {
+    let names: Vec<&str> = crate::telemetry::FEET_HEADER.split(',').collect();
+    let cols = crate::telemetry::read_csv_columns(path, &names)?;
+    let mut time = Vec::with_capacity(cols[0].len());
+    let mut feet = Vec::with_capacity(cols[0].len());
+    for i in 0..cols[0].len() {
+        if time.last().is_some_and(|&t| cols[0][i] <= t) {
+            continue;
+        }
+        time.push(cols[0][i]);
+        feet.push(crate::gait::pattern::Feet {
+            left: [cols[1][i], cols[2][i], cols[3][i]],
+            right: [cols[4][i], cols[5][i], cols[6][i]],
+        });
+    }
+    Demonstration::new(time, feet).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 impl GridPoint {
