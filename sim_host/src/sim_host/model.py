@@ -26,7 +26,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import wire
+from . import sole, wire
 from .config import TIMESTEP, Physics, Terrain, load_config
 from .robot import Robot, load_robot
 from .strict_toml import ConfigError
@@ -48,6 +48,7 @@ _TOUCH_DEPTH = 0.01  # ... and reaches this far below the sole
 #: Names of things in the model that the sim host and tools look up.
 SOLE_SITES = ("left_sole", "right_sole")
 TOUCH_SENSORS = ("left_foot_touch", "right_foot_touch")
+CONTACT_SENSORS = ("left_foot_contacts", "right_foot_contacts")
 FOOT_BODIES = ("left_foot", "right_foot")
 FOOT_GEOMS = ("left_foot", "right_foot")
 IMU_SITE = "imu"
@@ -218,12 +219,14 @@ def build_mjcf(robot: Robot, terrain: Terrain | None = None, physics: Physics | 
   <actuator>
     {actuators}
   </actuator>
-  <!-- Order matters: the sim host copies accelerometer + both touches as one slice. -->
+  <!-- Order matters: the sim host copies accelerometer + both touches as one slice, and the
+       sole load cells read the two contact sensors as one block. -->
   <sensor>
     <accelerometer name="{ACCEL_SENSOR}" site="{IMU_SITE}"/>
     <touch name="{TOUCH_SENSORS[0]}" site="left_touch"/>
     <touch name="{TOUCH_SENSORS[1]}" site="right_touch"/>
     <gyro name="{GYRO_SENSOR}" site="{IMU_SITE}"/>
+    {sole.sensor_xml(FOOT_GEOMS, CONTACT_SENSORS)}
   </sensor>
 </mujoco>
 """

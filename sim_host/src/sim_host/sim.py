@@ -39,6 +39,7 @@ from . import model as mdl
 from . import wire
 from .config import TIMESTEP, Setup
 from .contact import NEVER, TouchdownDetector
+from .sole import SoleLoadCells
 
 log = logging.getLogger("sim_host")
 
@@ -131,6 +132,9 @@ class Simulation:
         self._sensordata = d.sensordata
         self._touch = (tl, tr)
         self._gather = self._make_gather()
+        corners = f[_F["foot_corner_force"] : _F["foot_corner_force"] + 8].reshape(2, 4)
+        self.load_cells = SoleLoadCells(m, d, mdl.FOOT_GEOMS, mdl.CONTACT_SENSORS, corners)
+        self._load_cells = self.load_cells.update
 
         # The servo: actuator force = ctrl − kp·q − kd·qd (unit gain, affine bias).
         self._ctrl = d.ctrl
@@ -243,6 +247,7 @@ class Simulation:
             self._publish_contact(0)
         if update(1, sd[tr], seq):
             self._publish_contact(1)
+        self._load_cells()
         s.status = self.status
 
     def _publish_contact(self, foot: int) -> None:
