@@ -50,6 +50,31 @@ def test_flat_defaults():
         ("[[terrain.steps]]\nx = 1.0\nrise = 0.02\n", "terrain.steps[0].rise", "unknown field"),
         ("[terrain.platform]\nx = 1.0\nlength = 1.0\n", "terrain.platform.height", "missing"),
         ("[terrain]\nwidth = true\n", "terrain.width", "expected a number, got a boolean"),
+        ("[[pushes]]\nimpulse = 10.0\n", "pushes[0].time", "exactly one of time"),
+        (
+            "[[pushes]]\nimpulse = 10.0\ntime = 1.0\nphase = { fraction = 0.5 }\n",
+            "pushes[0].time",
+            "exactly one of time",
+        ),
+        ("[[pushes]]\nimpulse = 0.0\ntime = 1.0\n", "pushes[0].impulse", "(0, 200] N·s"),
+        ("[[pushes]]\nimpulse = 5\ntime = 1\ndirection = 200\n", "pushes[0].direction", "deg"),
+        ("[[pushes]]\nimpulse = 5\ntime = 1\nwindow = 0.0015\n", "pushes[0].window", "whole"),
+        ("[[pushes]]\nimpulse = 5\ntime = 1\nwindow = 0.8\n", "pushes[0].window", "0.5] s"),
+        ("[[pushes]]\nimpulse = 5\ntime = -1\n", "pushes[0].time", "[0, 1e+06] s"),
+        (
+            "[[pushes]]\nimpulse = 5\nphase = { fraction = 1.0 }\n",
+            "pushes[0].phase.fraction",
+            "[0, 1)",
+        ),
+        (
+            "[[pushes]]\nimpulse = 5\nphase = { foot = 'middle' }\n",
+            "pushes[0].phase.foot",
+            '"left" | "right"',
+        ),
+        ("[[pushes]]\nimpulse = 5\ntime = 1\nangle = 3\n", "pushes[0].angle", "unknown field"),
+        ("[payload]\nmass = 0.0\noffset = [0, 0, 0.3]\n", "payload.mass", "(0, 50] kg"),
+        ("[payload]\nmass = 5.0\n", "payload.offset", "missing required field"),
+        ("[payload]\nmass = 5.0\noffset = [0, 0, 3]\n", "payload.offset[2]", "[-1, 1] m"),
     ],
 )
 def test_bad_field_exit_code_2_names_file_and_field(write_config, capsys, body, field, words):

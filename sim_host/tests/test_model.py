@@ -249,3 +249,29 @@ def test_kinematics_cli_answers_line_by_line(env):
             p.wait()
         p.stdout.close()
         p.stderr.close()
+
+
+def test_payload_is_welded_to_the_torso_at_its_offset(write_config):
+    from sim_host.sim import Simulation
+
+    setup = load_config(write_config("[payload]\nmass = 5.0\noffset = [-0.05, 0.02, 0.35]\n"))
+    sim = Simulation(setup)
+    m, d = sim.model, sim.data
+    body = m.body(mdl.PAYLOAD_BODY)
+    assert m.body_parentid[body.id] == m.body("torso").id
+    assert m.body_jntnum[body.id] == 0  # rigidly attached
+    assert body.mass[0] == 5.0
+    pelvis = m.body("pelvis").id
+    assert m.body_subtreemass[pelvis] == pytest.approx(setup.robot.mass.total() + 5.0)
+    np.testing.assert_allclose(
+        d.xipos[body.id] - d.xpos[pelvis], [-0.05, 0.02, 0.35], atol=1e-12
+    )  # upright at the start: torso frame = world axes
+    g = m.geom(mdl.PAYLOAD_BODY).id
+    assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0
+    # The contact thresholds stay fractions of the robot's own weight ...
+    assert sim.mass == pytest.approx(setup.robot.mass.total())
+    # ... and the soles carry both once standing.
+    sim.servo_hold(np.zeros(12), 3000.0, 60.0)
+    for _ in range(500):
+        sim.step()
+    assert sum(sim.sample.foot_force) == pytest.approx((sim.mass + 5.0) * 9.81, rel=0.02)

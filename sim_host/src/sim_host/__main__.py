@@ -189,6 +189,7 @@ def main(argv: list[str] | None = None) -> int:
                 "rejected": n.rejected,
                 "stale": n.stale,
                 "missed_slots": n.missed_slots,
+                "pushes_applied": sim.pushes.applied,
                 "physics_us": n.t_physics / n.steps * 1e6 if n.steps else None,
                 "host_us": n.t_host / n.steps * 1e6 if n.steps else None,
                 "wait_us": n.t_wait / n.steps * 1e6 if n.steps else None,

@@ -213,6 +213,65 @@ class Terrain:
 
 
 @dataclass(frozen=True)
+class Payload:
+    """Extra mass carried rigidly by the torso (a compact load, e.g. a backpack or a battery)."""
+
+    #: The load's mass (kg).
+    mass: float = bounded(0.0, 50.0, lo_open=True, unit="kg")
+    #: Where its centre of mass sits in the torso frame (m): the pelvis frame, origin midway
+    #: between the hip centres, x forward, y left, z up (the torso starts 9 cm above it).
+    offset: tuple[float, float, float] = bounded(-1.0, 1.0, unit="m")
+
+
+@dataclass(frozen=True)
+class PushPhase:
+    """A push timed by the gait, as the contact sensors see it (the sim host does not know the
+    controller's oscillator): the window opens at the ``touchdown``-th touchdown of ``foot``
+    at or after sim time ``after``, plus ``fraction`` of that foot's last measured
+    touchdown-to-touchdown period (one gait cycle; 0 is the touchdown, about 0.5 the other
+    foot's). A touchdown is the debounced event of the sample stream (``touchdown_seq``)."""
+
+    #: Count touchdowns from this sim time on (s).
+    after: float = bounded(0.0, 1e6, unit="s", default=0.0)
+    #: Which of them (1 = the first at or after ``after``).
+    touchdown: int = bounded(1, 100_000, default=1)
+    #: Fraction of the last measured period of ``foot`` after that touchdown.
+    fraction: float = bounded(0.0, 1.0, hi_open=True, default=0.0)
+    foot: Literal["left", "right"] = "left"
+
+
+@dataclass(frozen=True)
+class Push:
+    """An impulse on the pelvis in a horizontal direction, spread over a short window: a force
+    of impulse / window through MuJoCo's ``xfrc_applied`` (world frame, at the pelvis's centre of
+    mass), at a given sim time or gait phase. Each sample whose step carried it reports the force
+    in ``disturbance_force``."""
+
+    #: The impulse (N·s): the momentum the push gives the robot, beyond what gravity and the
+    #: ground do meanwhile.
+    impulse: float = bounded(0.0, 200.0, lo_open=True, unit="N·s")
+    #: Its horizontal direction (deg): 0 pushes forward (+x), 90 to the left (+y), ±180 back.
+    direction: float = bounded(-180.0, 180.0, unit="deg", default=0.0)
+    #: How long the force acts (s); a whole number of 1 ms steps.
+    window: float = bounded(0.001, 0.5, unit="s", default=0.1)
+    #: Sim time at which the window opens (s): at the first step that starts at or after it.
+    time: float | None = bounded(0.0, 1e6, unit="s", default=None)
+    #: ... or the gait phase at which it opens (instead of ``time``).
+    phase: PushPhase | None = None
+
+    def steps(self) -> int:
+        """The window in physics steps."""
+        return round(self.window / TIMESTEP)
+
+    def check(self) -> list[tuple[str, str]]:
+        if (self.time is None) == (self.phase is None):
+            return [("time", "give exactly one of time (s) and phase (a table) for a push")]
+        if abs(self.window / TIMESTEP - self.steps()) > 1e-6:
+            return [("window", f"{self.window:g} s is not a whole number of 1 ms steps")]
+        return []
+
+
+@dataclass(frozen=True)
 class SimConfig:
     """One sim host configuration file."""
 
@@ -224,6 +283,8 @@ class SimConfig:
     physics: Physics = field(default_factory=Physics)
     initial: Initial = field(default_factory=Initial)
     terrain: Terrain = field(default_factory=Terrain)
+    payload: Payload | None = None
+    pushes: tuple[Push, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ import sys
 from pathlib import Path
 
 from . import sole, wire
-from .config import TIMESTEP, Physics, Terrain, load_config
+from .config import TIMESTEP, Payload, Physics, Terrain, load_config
 from .robot import Robot, load_robot
 from .strict_toml import ConfigError
 
@@ -44,6 +44,10 @@ _PELVIS_HALF_HEIGHT = 0.06  # the hip housing spans z in [−0.03, 0.09] about t
 _PELVIS_CENTRE_Z = 0.03
 _TOUCH_MARGIN = 0.005  # the touch site overhangs the sole box by this much on every side
 _TOUCH_DEPTH = 0.01  # ... and reaches this far below the sole
+#: A payload is a solid cube of this side (m): a compact load, whose own inertia is small beside
+#: the torso's (5 kg: 0.008 kg·m² about its centre against the torso's ~1 kg·m²).
+PAYLOAD_SIZE = 0.1
+PAYLOAD_BODY = "payload"
 
 #: Names of things in the model that the sim host and tools look up.
 SOLE_SITES = ("left_sole", "right_sole")
@@ -125,8 +129,28 @@ def _leg(robot: Robot, side: str) -> str:
       </body>"""
 
 
-def build_mjcf(robot: Robot, terrain: Terrain | None = None, physics: Physics | None = None) -> str:
-    """The MJCF of the robot standing (legs straight, soles at z = 0) on the given terrain."""
+def _payload(payload: Payload | None) -> str:
+    """The payload as a body welded to the torso (no collisions), or nothing."""
+    if payload is None:
+        return ""
+    i = payload.mass * PAYLOAD_SIZE**2 / 6  # solid cube about its centre
+    h = PAYLOAD_SIZE / 2
+    return f"""
+        <body name="{PAYLOAD_BODY}" pos="{_v(*payload.offset)}">
+          <inertial pos="0 0 0" mass="{_f(payload.mass)}" diaginertia="{_v(i, i, i)}"/>
+          <geom name="{PAYLOAD_BODY}" type="box" size="{_v(h, h, h)}" contype="0" conaffinity="0"
+                material="limb"/>
+        </body>"""
+
+
+def build_mjcf(
+    robot: Robot,
+    terrain: Terrain | None = None,
+    physics: Physics | None = None,
+    payload: Payload | None = None,
+) -> str:
+    """The MJCF of the robot standing (legs straight, soles at z = 0) on the given terrain,
+    carrying the payload if one is given."""
     terrain = terrain if terrain is not None else Terrain()
     physics = physics if physics is not None else Physics()
     g, m, d = robot.geometry, robot.mass, robot.drive
@@ -212,7 +236,7 @@ def build_mjcf(robot: Robot, terrain: Terrain | None = None, physics: Physics | 
                   diaginertia="{_v(*torso_inertia)}"/>
         <geom name="torso" type="box" pos="{_v(0, 0, torso_c)}"
               size="{_v(g.torso_depth / 2, g.torso_width / 2, torso_len / 2)}" material="body"/>
-        {head_xml}
+        {head_xml}{_payload(payload)}
       </body>{_leg(robot, "left")}{_leg(robot, "right")}
     </body>
   </worldbody>
@@ -232,11 +256,16 @@ def build_mjcf(robot: Robot, terrain: Terrain | None = None, physics: Physics | 
 """
 
 
-def compile_model(robot: Robot, terrain: Terrain | None = None, physics: Physics | None = None):
+def compile_model(
+    robot: Robot,
+    terrain: Terrain | None = None,
+    physics: Physics | None = None,
+    payload: Payload | None = None,
+):
     """The compiled MjModel, with its joints and actuators checked against the wire order."""
     import mujoco
 
-    model = mujoco.MjModel.from_xml_string(build_mjcf(robot, terrain, physics))
+    model = mujoco.MjModel.from_xml_string(build_mjcf(robot, terrain, physics, payload))
     for i, name in enumerate(wire.JOINT_NAMES):
         jid = model.joint(name).id
         if model.actuator(i).name != name or model.actuator_trnid[i, 0] != jid:
@@ -258,7 +287,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.config is not None:
             setup = load_config(args.config, args.robot)
             robot, cfg = setup.robot, setup.config
-            xml = build_mjcf(robot, cfg.terrain, cfg.physics)
+            xml = build_mjcf(robot, cfg.terrain, cfg.physics, cfg.payload)
         else:
             robot = load_robot(args.robot)
             xml = build_mjcf(robot)

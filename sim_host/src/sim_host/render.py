@@ -68,7 +68,9 @@ class Scene:
 
     def __init__(self, sim_config: str, robot: str | None, width: int, height: int) -> None:
         setup = load_config(sim_config, robot)
-        self.model = compile_model(setup.robot, setup.config.terrain, setup.config.physics)
+        self.model = compile_model(
+            setup.robot, setup.config.terrain, setup.config.physics, setup.config.payload
+        )
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
         self.data = mujoco.MjData(self.model)

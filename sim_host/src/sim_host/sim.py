@@ -39,6 +39,7 @@ from . import model as mdl
 from . import wire
 from .config import TIMESTEP, Setup
 from .contact import NEVER, TouchdownDetector
+from .disturbance import Pushes
 from .sole import SoleLoadCells
 
 log = logging.getLogger("sim_host")
@@ -92,10 +93,15 @@ class Simulation:
     def __init__(self, setup: Setup) -> None:
         cfg = setup.config
         self.setup = setup
-        self.model = mdl.compile_model(setup.robot, cfg.terrain, cfg.physics)
+        self.model = mdl.compile_model(setup.robot, cfg.terrain, cfg.physics, cfg.payload)
         self.data = mujoco.MjData(self.model)
         m, d = self.model, self.data
-        self.mass = float(m.body_subtreemass[m.body("pelvis").id])
+        total = float(m.body_subtreemass[m.body("pelvis").id])
+        #: The payload's mass (kg), 0 without one.
+        self.payload_mass = 0.0 if cfg.payload is None else float(m.body(mdl.PAYLOAD_BODY).mass[0])
+        #: The robot's own mass and weight, without the payload: the contact thresholds are
+        #: fractions of this weight, as a robot's contact sensing is set up for the robot.
+        self.mass = total if cfg.payload is None else total - self.payload_mass
         self.weight = self.mass * GRAVITY
         self.hold_kd = cfg.damping_hold.kd
 
@@ -135,6 +141,16 @@ class Simulation:
         corners = f[_F["foot_corner_force"] : _F["foot_corner_force"] + 8].reshape(2, 4)
         self.load_cells = SoleLoadCells(m, d, mdl.FOOT_GEOMS, mdl.CONTACT_SENSORS, corners)
         self._load_cells = self.load_cells.update
+
+        # Pushes on the pelvis: xfrc_applied is written only where a window opens or closes.
+        pelvis = m.body("pelvis").id
+        self.pushes = Pushes(
+            cfg.pushes,
+            d.xfrc_applied[pelvis],
+            f[_F["disturbance_force"] : _F["disturbance_force"] + 3],
+        )
+        #: The next step at which a push window opens or closes (NO_EVENT if none).
+        self._disturb_at = self.pushes.next_event
 
         # The servo: actuator force = ctrl − kp·q − kd·qd (unit gain, affine bias).
         self._ctrl = d.ctrl
@@ -181,6 +197,8 @@ class Simulation:
         mujoco.mj_forward(m, d)  # includes mj_step1's stages: the first advance() can follow
         on_ground = [abs(z + height - ground) < 1e-3 for z in lowest]
         self.touchdowns.reset(on_ground)
+        self.pushes.reset()
+        self._disturb_at = self.pushes.next_event
         self.seq = 0
         s = self.sample
         s.applied_cmd_seq = NEVER
@@ -244,11 +262,19 @@ class Simulation:
         update = self._td_update
         tl, tr = self._touch
         if update(0, sd[tl], seq):
-            self._publish_contact(0)
+            self._contact_changed(0)
         if update(1, sd[tr], seq):
-            self._publish_contact(1)
+            self._contact_changed(1)
         self._load_cells()
         s.status = self.status
+
+    def _contact_changed(self, foot: int) -> None:
+        """A touchdown or lift-off in this sample: into the sample, and to phased pushes."""
+        self._publish_contact(foot)
+        td = self.touchdowns
+        if td.contact[foot] and td.touchdown_seq[foot] == self.seq:
+            self.pushes.touchdown(foot, self.seq)
+            self._disturb_at = self.pushes.next_event
 
     def _publish_contact(self, foot: int) -> None:
         td, s = self.touchdowns, self.sample
@@ -320,7 +346,12 @@ class Simulation:
         """Finish the physics step from the prepared state with the servo now set (mj_step2).
 
         Call :meth:`fill` after it for the new sample, then :meth:`prepare` for the next step.
+        Where a push window opens or closes, the pelvis's applied force changes first (it acts
+        in mj_step2's acceleration stage).
         """
+        if self.seq == self._disturb_at:
+            self.pushes.at_step(self.seq)
+            self._disturb_at = self.pushes.next_event
         mujoco.mj_step2(self.model, self.data)
         self.seq += 1
 
