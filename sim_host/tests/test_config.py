@@ -13,8 +13,25 @@ from sim_host.config import load_config
 from sim_host.robot import load_robot
 from sim_host.strict_toml import ConfigError
 
+RAMP = "[[terrain.ramps]]\n"
+STAIRS = "[[terrain.stairs]]\n"
+ROUGH = "[[terrain.rough]]\n"
+ROUGH_OK = ROUGH + "x = 1.0\nlength = 1.0\namplitude = 0.01\ncell = 0.1\nseed = 1\n"
 
-@pytest.mark.parametrize("name", ["flat.toml", "platform_3cm.toml", "drop_3cm.toml"])
+
+@pytest.mark.parametrize(
+    "name",
+    [
+        "flat.toml",
+        "platform_3cm.toml",
+        "drop_3cm.toml",
+        "stairs.toml",
+        "ramp.toml",
+        "rough.toml",
+        "push.toml",
+        "payload.toml",
+    ],
+)
 def test_shipped_configs_load(name):
     setup = load_config(SIM_CONFIGS / name)
     assert setup.robot.mass.total() == pytest.approx(49.0)
@@ -26,7 +43,7 @@ def test_flat_defaults():
     assert cfg.pacing.command_timeout == 0.015
     assert cfg.contact.debounce == 3
     assert cfg.initial.q == (0.0,) * 12
-    assert cfg.terrain.profile() == [(-5.0, 20.0, 0.0)]
+    assert cfg.terrain.surface() == [(-5.0, 20.0, 0.0, 0.0)]
 
 
 @pytest.mark.parametrize(
@@ -75,6 +92,52 @@ def test_flat_defaults():
         ("[payload]\nmass = 0.0\noffset = [0, 0, 0.3]\n", "payload.mass", "(0, 50] kg"),
         ("[payload]\nmass = 5.0\n", "payload.offset", "missing required field"),
         ("[payload]\nmass = 5.0\noffset = [0, 0, 3]\n", "payload.offset[2]", "[-1, 1] m"),
+        (RAMP + "x = 1\nlength = 1\nslope = 9\n", "terrain.ramps[0].slope", "[-8, 8] deg"),
+        (RAMP + "x = 1\nlength = 1\nslope = 0\n", "terrain.ramps[0].slope", "no ramp"),
+        (RAMP + "x = 19.5\nlength = 1\nslope = 3\n", "terrain.ramps[0].length", "terrain's end"),
+        (
+            RAMP + "x = 1\nlength = 1\nslope = 3\n" + RAMP + "x = 1.5\nlength = 1\nslope = -3\n",
+            "terrain.ramps[1].x",
+            "may not overlap",
+        ),
+        (
+            RAMP + "x = 1\nlength = 1\nslope = 5\n[[terrain.steps]]\nx = 2\nheight = -0.05\n",
+            "terrain.ramps[0]",
+            "meets lower ground",
+        ),
+        (STAIRS + "x = 19\ncount = 5\nrise = 0.02\nrun = 0.3\n", "terrain.stairs[0]", "beyond"),
+        (STAIRS + "x = 1\ncount = 3\nrise = 0.0\nrun = 0.3\n", "terrain.stairs[0].rise", "no step"),
+        (STAIRS + "x = 1\ncount = 0\nrise = 0.02\nrun = 0.3\n", "terrain.stairs[0].count", "100]"),
+        (STAIRS + "x = 1\ncount = 3\nrise = 0.02\nrun = 0.01\n", "terrain.stairs[0].run", "10] m"),
+        (STAIRS + "x = 1\ncount = 3\nrise = 0.02\n", "terrain.stairs[0].run", "missing required"),
+        (
+            "[[terrain.steps]]\nx = 1.5\nheight = 0.02\n" + ROUGH_OK,
+            "terrain.rough[0]",
+            "not level ground",
+        ),
+        (ROUGH_OK + "width = 5.0\n", "terrain.rough[0].width", "wider than the terrain"),
+        (
+            ROUGH + "x = 1\nlength = 10\nwidth = 4\namplitude = 0.01\ncell = 0.02\nseed = 1\n",
+            "terrain.rough[0].cell",
+            "at most 20000",
+        ),
+        (
+            ROUGH + "x = 1\nlength = 1\namplitude = 0.1\ncell = 0.1\nseed = 1\n",
+            "terrain.rough[0].amplitude",
+            "(0, 0.05] m",
+        ),
+        (
+            ROUGH + "x = 1\nlength = 1\namplitude = 0.01\ncell = 0.1\nseed = -1\n",
+            "terrain.rough[0].seed",
+            "out of range",
+        ),
+        (
+            ROUGH + "x = 1\nlength = 1\namplitude = 0.01\ncell = 0.1\n",
+            "terrain.rough[0].seed",
+            "missing required",
+        ),
+        (ROUGH_OK + ROUGH_OK, "terrain.rough[1].x", "may not overlap"),
+        (ROUGH_OK + "height = 0.1\n", "terrain.rough[0].height", "unknown field"),
     ],
 )
 def test_bad_field_exit_code_2_names_file_and_field(write_config, capsys, body, field, words):

@@ -176,7 +176,7 @@ def test_stairs_add_up(write_config):
         "[[terrain.steps]]\nx = 3.0\nheight = -0.05\n"
     )
     t = load_config(write_config(body)).config.terrain
-    assert t.profile() == [
+    assert [(a, b, za) for a, b, za, zb in t.surface() if za == zb] == [
         (-5.0, 1.0, 0.0),
         (1.0, 1.3, 0.02),
         (1.3, 1.8, 0.04),
@@ -185,7 +185,8 @@ def test_stairs_add_up(write_config):
     ]
     floor, boxes = mdl.terrain_boxes(t)
     assert floor == pytest.approx(-0.03)
-    assert [b[1:3] for b in boxes] == [(-5.0, 1.0), (1.0, 1.3), (1.3, 1.8), (1.8, 3.0)]
+    spans = [(b.pos[0] - b.size[0], b.pos[0] + b.size[0]) for b in boxes]
+    np.testing.assert_allclose(spans, [(-5.0, 1.0), (1.0, 1.3), (1.3, 1.8), (1.8, 3.0)])
 
 
 def test_model_cli_writes_xml(tmp_path):
@@ -275,3 +276,21 @@ def test_payload_is_welded_to_the_torso_at_its_offset(write_config):
     for _ in range(500):
         sim.step()
     assert sum(sim.sample.foot_force) == pytest.approx((sim.mass + 5.0) * 9.81, rel=0.02)
+
+
+def test_friction_applies_to_every_terrain_geom(write_config):
+    body = (
+        "[physics]\nfriction = 0.4\n"
+        "[[terrain.steps]]\nx = 1.0\nheight = 0.02\n"
+        "[[terrain.stairs]]\nx = 2.0\ncount = 3\nrise = 0.02\nrun = 0.3\nlanding = 0.6\n"
+        "[[terrain.ramps]]\nx = 5.0\nlength = 1.0\nslope = 5.0\n"
+        "[[terrain.rough]]\nx = 7.0\nlength = 1.0\namplitude = 0.01\ncell = 0.1\nseed = 3\n"
+    )
+    setup = load_config(write_config(body))
+    m = mdl.compile_model(setup.robot, setup.config.terrain, setup.config.physics)
+    world = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
+    assert len(world) > 100  # floor, level boxes, ramp, the rough blocks
+    for g in world:
+        assert m.geom_friction[g][0] == 0.4, m.geom(g).name
+    for name in mdl.FOOT_GEOMS:
+        assert m.geom_friction[m.geom(name).id][0] == 0.4

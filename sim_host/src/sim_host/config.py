@@ -8,6 +8,7 @@ what is allowed (exit code 2), before anything starts.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -152,11 +153,123 @@ class Platform:
 
 
 @dataclass(frozen=True)
-class Terrain:
-    """Flat ground plus steps and a platform. The controller is never told any of it.
+class Stairs:
+    """A flight of ``count`` equal steps: edges ``run`` apart from x, each ``rise`` up (or down,
+    if negative). With ``landing`` the flight comes back the same way after a landing of that
+    length, to the level it started from (up, across, down; or down, across, up)."""
 
-    Steps add up: the ground height at x is the sum of the heights of the steps (and the
-    platform) that cover x. The lowest level is the floor plane; higher ground is static boxes.
+    #: The first edge (m).
+    x: float = bounded(START_AREA_END, 100.0, unit="m")
+    #: Steps in the flight.
+    count: int = bounded(1, 100)
+    #: Each step's level change (m): positive up, negative down.
+    rise: float = bounded(-0.3, 0.3, unit="m")
+    #: Tread: the distance between consecutive edges (m).
+    run: float = bounded(0.05, 10.0, unit="m")
+    #: Length of the top (or bottom) level before the flight returns (m); default: it does not.
+    landing: float | None = bounded(0.0, 100.0, lo_open=True, unit="m", default=None)
+
+    def check(self) -> list[tuple[str, str]]:
+        if self.rise == 0.0:
+            return [("rise", "0 is no step; use a rise (> 0) or a drop (< 0)")]
+        return []
+
+    def steps(self, end: float) -> list[tuple[float, float, float]]:
+        """The flight as level changes (x_start, x_end, height), each to ``end`` or to its mirror
+        edge on the way back."""
+        n, r = self.count, self.run
+        if self.landing is None:
+            return [(self.x + i * r, end, self.rise) for i in range(n)]
+        top_end = self.x + (n - 1) * r + self.landing
+        return [(self.x + i * r, top_end + (n - 1 - i) * r, self.rise) for i in range(n)]
+
+    def last_edge(self) -> float:
+        """Where the flight's last edge is (m)."""
+        n, r = self.count, self.run
+        if self.landing is None:
+            return self.x + (n - 1) * r
+        return self.x + (n - 1) * r + self.landing + (n - 1) * r
+
+
+#: Steepest ramp allowed (deg).
+MAX_SLOPE = 8.0
+
+
+@dataclass(frozen=True)
+class Ramp:
+    """A plane slope from x over ``length`` (along x); beyond it the ground keeps the level it
+    reached (length · tan(slope) above or below the level before). Two ramps make a hill or a
+    valley; ramps add to steps like steps add to each other, but may not overlap each other."""
+
+    x: float = bounded(START_AREA_END, 100.0, unit="m")
+    #: Horizontal length of the slope (m).
+    length: float = bounded(0.0, 100.0, lo_open=True, unit="m")
+    #: Slope (deg): positive climbs in +x, negative descends.
+    slope: float = bounded(-MAX_SLOPE, MAX_SLOPE, unit="deg")
+
+    def check(self) -> list[tuple[str, str]]:
+        if self.slope == 0.0:
+            return [("slope", "0 is no ramp; use a climb (> 0) or a descent (< 0)")]
+        return []
+
+    def rise(self) -> float:
+        """The level change from the ramp's foot to its top (m, negative for a descent)."""
+        return self.length * math.tan(math.radians(self.slope))
+
+
+#: Most blocks one rough patch may have (the model compiles and renders them all).
+MAX_ROUGH_CELLS = 20_000
+
+
+@dataclass(frozen=True)
+class Rough:
+    """Rough ground: a patch of square-ish blocks whose tops lie at random heights, uniform in
+    [−amplitude, +amplitude] about the level ground under the patch, drawn from ``seed`` (the
+    same seed gives the same ground). The patch's cells fit its length and width exactly (as
+    many as ``cell`` allows, each at most ``cell`` on a side). It must lie on level ground."""
+
+    #: Where the patch starts along x (m).
+    x: float = bounded(START_AREA_END, 100.0, unit="m")
+    #: Its length along x (m).
+    length: float = bounded(0.0, 100.0, lo_open=True, unit="m")
+    #: Largest deviation of a block's top from the level (m).
+    amplitude: float = bounded(0.0, 0.05, lo_open=True, unit="m")
+    #: Largest side of a block (m).
+    cell: float = bounded(0.02, 1.0, unit="m")
+    #: Seed of the heights (numpy's default generator, PCG64).
+    seed: int = bounded(0, 2**63 - 1)
+    #: Its width across, centred on y = 0 (m); the terrain outside it stays level.
+    width: float = bounded(0.1, 100.0, unit="m", default=1.0)
+
+    def cells(self) -> tuple[int, int]:
+        """Blocks along x and across."""
+        return (
+            math.ceil(self.length / self.cell - 1e-9),
+            math.ceil(self.width / self.cell - 1e-9),
+        )
+
+    def check(self) -> list[tuple[str, str]]:
+        nx, ny = self.cells()
+        if nx * ny > MAX_ROUGH_CELLS:
+            return [
+                (
+                    "cell",
+                    f"{self.cell:g} m makes {nx} × {ny} = {nx * ny} blocks; at most "
+                    f"{MAX_ROUGH_CELLS} (use larger cells or a smaller patch)",
+                )
+            ]
+        return []
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """Flat ground plus steps, a platform, stairs, ramps and rough patches. The controller is
+    never told any of it.
+
+    Level changes add up: the ground height at x is the sum of the heights of the steps (the
+    platform, the stairs' steps) that cover x, plus what the ramps before x have climbed. The
+    lowest level is the floor plane; higher ground is static boxes (rotated boxes for ramps,
+    blocks for rough ground). :mod:`sim_host.terrain` builds the geometry.
     """
 
     #: Extent of the raised ground across the walking direction, centred on y = 0 (m).
@@ -165,6 +278,9 @@ class Terrain:
     extent: tuple[float, float] = bounded(-100.0, 200.0, unit="m", default=(-5.0, 20.0))
     steps: tuple[Step, ...] = ()
     platform: Platform | None = None
+    stairs: tuple[Stairs, ...] = ()
+    ramps: tuple[Ramp, ...] = ()
+    rough: tuple[Rough, ...] = ()
 
     def check(self) -> list[tuple[str, str]]:
         x0, x1 = self.extent
@@ -175,10 +291,22 @@ class Terrain:
                 return [(f"steps[{i}].x", f"{s.x:g} is beyond the terrain's end ({x1:g})")]
         if self.platform is not None and self.platform.x >= x1:
             return [("platform.x", f"{self.platform.x:g} is beyond the terrain's end ({x1:g})")]
-        return []
+        for i, st in enumerate(self.stairs):
+            if st.last_edge() >= x1:
+                return [
+                    (
+                        f"stairs[{i}]",
+                        f"the flight's last edge at x = {st.last_edge():g} m is beyond the "
+                        f"terrain's end ({x1:g})",
+                    )
+                ]
+        from .terrain import problems  # the geometry's own rules (ramps, rough patches)
+
+        return problems(self)
 
     def level_changes(self) -> list[tuple[float, float, float]]:
-        """Every step and the platform as (x_start, x_end, height), clipped to the extent."""
+        """Every step, the platform and the stairs' steps as (x_start, x_end, height), clipped
+        to the extent."""
         x1 = self.extent[1]
         out = [
             (s.x, x1 if s.length is None else min(s.x + s.length, x1), s.height) for s in self.steps
@@ -186,30 +314,25 @@ class Terrain:
         if self.platform is not None:
             p = self.platform
             out.append((p.x, min(p.x + p.length, x1), p.height))
+        for st in self.stairs:
+            out.extend((a, min(b, x1), h) for a, b, h in st.steps(x1))
         return out
 
-    def profile(self) -> list[tuple[float, float, float]]:
-        """The ground as consecutive segments (x_start, x_end, z) over the whole extent."""
-        x0, x1 = self.extent
-        changes = self.level_changes()
-        cuts = sorted({x0, x1, *(a for a, _, _ in changes), *(b for _, b, _ in changes)})
-        segments: list[tuple[float, float, float]] = []
-        for a, b in zip(cuts, cuts[1:], strict=False):
-            mid = 0.5 * (a + b)
-            z = sum(h for s, e, h in changes if s <= mid < e)
-            if segments and abs(segments[-1][2] - z) < 1e-12:
-                segments[-1] = (segments[-1][0], b, z)
-            else:
-                segments.append((a, b, z))
-        return segments
+    def surface(self) -> list[tuple[float, float, float, float]]:
+        """The ground as consecutive straight segments (x_start, x_end, z_start, z_end) over the
+        whole extent (without the rough patches' blocks)."""
+        from .terrain import surface
+
+        return surface(self)
 
     def height_at(self, x: float) -> float:
-        """Ground height at x (m); the floor's level outside the extent."""
-        segs = self.profile()
-        for a, b, z in segs:
+        """Ground height at x (m), on the segments of :meth:`surface`; the floor's level
+        outside the extent."""
+        segs = self.surface()
+        for a, b, za, zb in segs:
             if a <= x < b:
-                return z
-        return min(z for _, _, z in segs)
+                return za if za == zb else za + (zb - za) * (x - a) / (b - a)
+        return min(min(za, zb) for _, _, za, zb in segs)
 
 
 @dataclass(frozen=True)

@@ -30,6 +30,8 @@ from . import sole, wire
 from .config import TIMESTEP, Payload, Physics, Terrain, load_config
 from .robot import Robot, load_robot
 from .strict_toml import ConfigError
+from .terrain import Box
+from .terrain import boxes as terrain_boxes
 
 # Collision bits. Terrain collides with every robot geom; the robot does not collide with itself
 # except foot against foot (a crossing swing foot).
@@ -76,15 +78,12 @@ def _box_inertia(m: float, sx: float, sy: float, sz: float) -> tuple[float, floa
     return (m * (sy**2 + sz**2) / 12, m * (sx**2 + sz**2) / 12, m * (sx**2 + sy**2) / 12)
 
 
-def terrain_boxes(terrain: Terrain) -> tuple[float, list[tuple[str, float, float, float]]]:
-    """The floor level and the static boxes above it: (floor_z, [(name, x0, x1, top_z)])."""
-    profile = terrain.profile()
-    floor = min(0.0, *(z for _, _, z in profile))
-    boxes = [
-        (f"terrain_{i}", a, b, z)
-        for i, (a, b, z) in enumerate(s for s in profile if s[2] > floor + 1e-12)
-    ]
-    return floor, boxes
+def _terrain_geom(box: Box) -> str:
+    quat = "" if box.quat is None else f' quat="{_v(*box.quat)}"'
+    return (
+        f'<geom name="{box.name}" class="terrain" type="box" pos="{_v(*box.pos)}" '
+        f'size="{_v(*box.size)}"{quat} material="block"/>'
+    )
 
 
 def _leg(robot: Robot, side: str) -> str:
@@ -159,13 +158,7 @@ def build_mjcf(
     solref = _v(*physics.solref)
 
     floor_z, boxes = terrain_boxes(terrain)
-    half_w = terrain.width / 2
-    terrain_xml = "\n    ".join(
-        f'<geom name="{name}" class="terrain" type="box" '
-        f'pos="{_v((a + b) / 2, 0, (top + floor_z) / 2)}" '
-        f'size="{_v((b - a) / 2, half_w, (top - floor_z) / 2)}" material="block"/>'
-        for name, a, b, top in boxes
-    )
+    terrain_xml = "\n    ".join(_terrain_geom(b) for b in boxes)
 
     torso_bottom = _PELVIS_CENTRE_Z + _PELVIS_HALF_HEIGHT
     torso_len = g.torso_height - torso_bottom
