@@ -208,3 +208,26 @@ def test_corner_forces_do_not_change_the_physics():
     assert any(v != 0.0 for v in b.sample.foot_corner_force)
     assert np.array_equal(a.data.qpos, b.data.qpos)
     assert np.array_equal(a.data.qvel, b.data.qvel)
+
+
+def test_the_contact_sensors_do_not_change_the_physics():
+    """The same model without the two contact sensors steps bit for bit alike."""
+    setup = load_config(SIM_CONFIGS / "drop_3cm.toml")
+    xml = mdl.build_mjcf(setup.robot, setup.config.terrain, setup.config.physics)
+    lines = [ln for ln in xml.splitlines() if "<contact name=" in ln]
+    assert len(lines) == 2
+    bare = "\n".join(ln for ln in xml.splitlines() if "<contact name=" not in ln)
+    runs = []
+    for text in (xml, bare):
+        m = mujoco.MjModel.from_xml_string(text)
+        d = mujoco.MjData(m)
+        d.qpos[2] = setup.robot.standing_hip_height + 0.01
+        m.actuator_biasprm[:, 1], m.actuator_biasprm[:, 2] = -KP, -KD
+        traj = []
+        for k in range(1500):
+            d.ctrl[:] = KP * 0.05 * np.sin(k * 0.01)
+            mujoco.mj_step(m, d)
+            traj.append(d.qpos.copy())
+        assert d.ncon > 0
+        runs.append(np.array(traj))
+    assert np.array_equal(runs[0], runs[1])

@@ -3,6 +3,7 @@ compiled model), join the level ground without a gap, and the rough ground follo
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
@@ -185,19 +186,23 @@ def test_rough_ground_on_a_raised_level(write_config):
     assert not [m.geom(i).name for i in range(m.ngeom) if "side" in m.geom(i).name]
 
 
-def test_standing_on_rough_ground_keeps_every_contact():
-    """The sole load cells see every contact on the roughest ground shipped (blocks smaller than
-    the sole: several blocks under each foot)."""
+@pytest.mark.parametrize("cell", [0.05, 0.02])
+def test_standing_on_rough_ground_keeps_every_contact(cell):
+    """The sole load cells see every contact on rough ground, down to the finest blocks allowed
+    (2 cm: dozens of contacts under a sole as it lands)."""
     setup = load_config(SIM_CONFIGS / "rough.toml")
-    r = setup.config.terrain.rough[0]
-    sim = Simulation(setup)
+    r = dataclasses.replace(setup.config.terrain.rough[0], cell=cell, seed=2)
+    cfg = dataclasses.replace(
+        setup.config, terrain=dataclasses.replace(setup.config.terrain, rough=(r,))
+    )
+    sim = Simulation(dataclasses.replace(setup, config=cfg))
     d = sim.data
     d.qpos[0] = r.x + r.length / 2
     d.qpos[2] += 0.03
     mujoco.mj_forward(sim.model, d)
     sim.servo_hold(np.zeros(12), 3000.0, 60.0)
     most = 0
-    for _ in range(800):
+    for _ in range(600):
         sim.step()
         assert not sim.load_cells.overflow()
         most = max(most, *(int(d.sensordata[a]) for a in sim.load_cells._found))

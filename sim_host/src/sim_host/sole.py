@@ -29,9 +29,11 @@ import numpy as np
 CORNERS = ("front_left", "front_right", "rear_left", "rear_right")
 
 #: Contacts reported per foot. A sole on a plane has 4, on one box up to 8 (MuJoCo's box-box
-#: collider), across an edge or on rough ground several boxes' worth; contacts beyond this many
-#: would be left out of the cells (`overflow` tells), so it is generous.
-CONTACT_SLOTS = 16
+#: collider), across an edge or on rough ground several boxes' worth: standing on the finest
+#: rough ground allowed (2 cm blocks) up to 32 were seen at landing. Contacts beyond this many
+#: would be left out of the cells (`overflow` tells); the cost hardly depends on it (the numpy
+#: operations' fixed overhead dominates).
+CONTACT_SLOTS = 48
 
 #: Numbers per slot in the sensor's data: how many contacts matched, the force in the contact
 #: frame (normal first), the contact position in the world frame.
