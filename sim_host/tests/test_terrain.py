@@ -219,3 +219,23 @@ def test_standing_on_rough_ground_keeps_every_contact(cell):
 def test_example_configs_compile(name):
     setup = load_config(SIM_CONFIGS / name)
     Simulation(setup)
+
+
+def test_rough_patch_at_a_ramps_foot(write_config):
+    """The ramp's box reaches under the level ground at its foot, but not into the blocks of a
+    rough patch that ends there: every block shows its own height."""
+    body = (
+        "[[terrain.rough]]\nx = 1.0\nlength = 0.5\nwidth = 0.4\namplitude = 0.02\ncell = 0.05\n"
+        "seed = 4\n[[terrain.ramps]]\nx = 1.5\nlength = 1.0\nslope = 8.0\n"
+    )
+    setup = load_config(write_config(body))
+    m, d = compiled(setup)
+    h = ground.rough_heights(setup.config.terrain.rough[0])
+    for j in range(h.shape[1]):
+        y = -0.2 + (j + 0.5) * 0.05
+        for x in (1.476, 1.499):  # the last block, up to the ramp's foot
+            assert ground_z(m, d, x, y) == pytest.approx(h[-1, j], abs=RAY_TOL), (x, y)
+    for x in np.linspace(1.5005, 2.49, 50):
+        assert ground_z(m, d, x, 0.0) == pytest.approx(
+            setup.config.terrain.height_at(x), abs=RAY_TOL
+        )

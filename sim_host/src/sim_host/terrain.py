@@ -190,6 +190,19 @@ def rough_heights(r: Rough) -> np.ndarray:
     return np.random.default_rng(r.seed).uniform(-r.amplitude, r.amplitude, size=(nx, ny))
 
 
+def _room(x: float, direction: float, seg: Segment, patches: list[Rough]) -> float:
+    """How far from x (a junction) into the level segment ``seg`` a ramp's box may reach
+    without showing between a rough patch's blocks: to the segment's middle or the nearest
+    patch, whichever is nearer."""
+    room = 0.5 * (seg[1] - seg[0])
+    for r in patches:
+        near = r.x + r.length if direction < 0 else r.x
+        gap = (x - near) if direction < 0 else (near - x)
+        if gap >= -EPS and seg[0] - EPS <= near <= seg[1] + EPS:
+            room = min(room, max(gap, 0.0))
+    return room
+
+
 def _ramp_box(
     name: str,
     seg: Segment,
@@ -197,6 +210,7 @@ def _ramp_box(
     nxt: Segment | None,
     floor: float,
     half_w: float,
+    patches: list[Rough],
 ) -> Box:
     a, b, za, zb = seg
     s = (zb - za) / (b - a)
@@ -206,11 +220,11 @@ def _ramp_box(
     reach = thick * abs(math.sin(theta)) + RAMP_OVERLAP_MARGIN
     ext_a = ext_b = 0.0
     if s > 0 and prev is not None and prev[3] >= za - EPS:
-        e = min(reach, 0.5 * (prev[1] - prev[0]))
+        e = min(reach, _room(a, -1.0, prev, patches))
         if za - s * e <= prev[3] - _slope(prev) * e + EPS:  # hidden under the neighbour
             ext_a = e
     if s < 0 and nxt is not None and nxt[2] >= zb - EPS:
-        e = min(reach, 0.5 * (nxt[1] - nxt[0]))
+        e = min(reach, _room(b, 1.0, nxt, patches))
         if zb + s * e <= nxt[2] + _slope(nxt) * e + EPS:
             ext_b = e
     xa, xb = a - ext_a, b + ext_b
@@ -241,7 +255,7 @@ def boxes(terrain: Terrain) -> tuple[float, list[Box]]:
         if not is_level(seg):
             prev = segs[k - 1] if k > 0 else None
             nxt = segs[k + 1] if k + 1 < len(segs) else None
-            out.append(_ramp_box(name(), seg, prev, nxt, floor, half_w))
+            out.append(_ramp_box(name(), seg, prev, nxt, floor, half_w, patches))
             continue
         top = za
         if top <= floor + EPS:
