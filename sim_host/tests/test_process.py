@@ -177,3 +177,43 @@ def test_open_wrong_type_directly_raises_ipc_error(prefix):
             ipc.open_service(node, f"{prefix}/sensor", wire.CommandSample)
     finally:
         del keep, node
+
+
+def test_push_reaches_the_wire_in_its_window(prefix, env, write_config):
+    """Over iceoryx2, as a controller sees it: the samples 51..70 carry the force of a 20 ms
+    push that opens at 50 ms, the others none; the corner forces add up to the foot forces; the
+    exit summary counts the push."""
+    cfg = write_config(
+        "[pacing]\ncommand_timeout = 1.0\n"
+        "[[pushes]]\nimpulse = 2.0\ndirection = 90.0\nwindow = 0.02\ntime = 0.05\n"
+    )
+    p = Proc(["--config", str(cfg), "--service-prefix", prefix, "--duration", "0.1"], env)
+    p.wait_for("waiting for the controller")
+    ctl = StandIn(prefix)
+    seen: dict[int, tuple[list[float], list[float], list[float]]] = {}
+    try:
+        end = time.monotonic() + 30
+        while p.p.poll() is None and time.monotonic() < end:
+            if ctl.poll():
+                s = ctl.sample
+                seen[s.seq] = (
+                    list(s.disturbance_force),
+                    list(s.foot_corner_force),
+                    list(s.foot_force),
+                )
+            else:
+                time.sleep(50e-6)
+    finally:
+        ctl.close()
+    code, out, err = p.finish()
+    assert code == 0, err
+    assert json.loads(out)["pushes_applied"] == 1
+    assert "push 0: 2 N·s toward 90°" in err
+    assert len(seen) >= 95
+    for seq, (force, corners, feet) in seen.items():
+        if 51 <= seq <= 70:
+            assert force[1] == pytest.approx(100.0) and force[2] == 0.0, seq
+        else:
+            assert force == [0.0, 0.0, 0.0], seq
+        assert sum(corners[0:4]) == pytest.approx(feet[0], rel=1e-9, abs=1e-9)
+        assert sum(corners[4:8]) == pytest.approx(feet[1], rel=1e-9, abs=1e-9)
