@@ -5,16 +5,23 @@
 //! # Protocol (`configs/robustness.toml`)
 //! For each category in the config, `trials` draws; each draw is one terrain or disturbance the
 //! controller is never told about, walked once with the `off` and once with the `on` controller
-//! (paired: both see the same draw). The categories the sim host supports today:
-//! - `level`: one change of ground level, its height uniform in `height`, its edge uniform
-//!   over one stride (2 × the gait's step length) from `edge_from` (so every placement of the
-//!   edge relative to the footfalls is equally likely);
-//! - `stairs`: `count` steps of one rise (uniform in `rise`) and one tread (uniform in `tread`)
-//!   up, a `landing`, the same steps down; the first edge uniform over one stride as above;
-//! - `friction`: flat ground whose sliding friction is uniform in `mu`.
+//! (paired: both see the same draw). Every range is [lo, hi], uniform; every edge (a level
+//! change, the first stair, a ramp's foot, a rough patch's start) is uniform over one stride
+//! (2 × the gait's step length) from its `edge_from`, so every placement relative to the
+//! footfalls is equally likely. The categories, rendered into the sim host's fields:
+//! - `level`: one change of ground level (`[[terrain.steps]]`), height in `height`;
+//! - `stairs`: `count` steps of one `rise` and `run` up, a `landing`, as many down
+//!   (`[[terrain.stairs]]`);
+//! - `ramp`: one slope of `slope` degrees over `length` (`[[terrain.ramps]]`);
+//! - `rough`: a patch of random blocks of `amplitude` and `cell`, seeded by the trial's seed
+//!   (`[[terrain.rough]]`);
+//! - `push`: an impulse on the pelvis (`[[pushes]]`) of `impulse` N·s in `direction`, at a
+//!   `fraction` of a gait cycle after the first left touchdown past `after` s;
+//! - `friction`: flat ground of sliding friction `mu` (`[physics] friction`);
+//! - `payload`: a `mass` on the torso at `offset_x`, `offset_z` (`[payload]`).
 //!
 //! A trial **succeeds** when the pelvis gets `walk_past` metres beyond the disturbance's far end
-//! (for friction: `flat_distance` from the start), not fallen and still walking.
+//! (push, friction, payload: `flat_distance` from the start), not fallen and still walking.
 //!
 //! # Draws
 //! One ChaCha8 stream per category (stream = the category's index, seed = `--seed`), draws in
@@ -97,8 +104,16 @@ pub struct RobustnessConfig {
     pub level: Option<Level>,
     /// Stairs up and down.
     pub stairs: Option<Stairs>,
+    /// A ramp.
+    pub ramp: Option<Ramp>,
+    /// A patch of rough ground.
+    pub rough: Option<Rough>,
+    /// A push on the pelvis at a random phase.
+    pub push: Option<Push>,
     /// Ground friction.
     pub friction: Option<Friction>,
+    /// A payload on the torso.
+    pub payload: Option<Payload>,
 }
 
 /// `[controllers]`.
@@ -109,6 +124,10 @@ pub struct Controllers {
     pub off: PathBuf,
     /// Balance feedback on.
     pub on: PathBuf,
+    /// A table merged into both controller configs (as a trial's overrides), e.g. the walk's
+    /// clearance.
+    #[serde(default)]
+    pub overrides: toml::Table,
 }
 
 /// `[level]`.
@@ -121,7 +140,7 @@ pub struct Level {
     pub height: [f64; 2],
 }
 
-/// `[stairs]`.
+/// `[stairs]`: the sim host's `[[terrain.stairs]]` with a landing (up, across, down).
 #[derive(Debug, Clone, Copy, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Stairs {
@@ -129,12 +148,66 @@ pub struct Stairs {
     pub edge_from: f64,
     /// Steps up (and as many down), range [lo, hi].
     pub count: [u32; 2],
-    /// Rise of every step (m), range.
+    /// Rise of every step (m), range (a draw of 0 is flat ground).
     pub rise: [f64; 2],
-    /// Tread (length of each step along x, m), range.
-    pub tread: [f64; 2],
+    /// Tread: the distance between edges (m), range.
+    pub run: [f64; 2],
     /// Flat top between the last step up and the first down (m).
     pub landing: f64,
+}
+
+/// `[ramp]`: one of the sim host's `[[terrain.ramps]]`; the ground keeps its new level after.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ramp {
+    /// Where the stride over which the ramp's foot is placed starts (m).
+    pub edge_from: f64,
+    /// Length along x (m), range.
+    pub length: [f64; 2],
+    /// Slope (deg; + up), range (a draw of 0 is flat ground).
+    pub slope: [f64; 2],
+}
+
+/// `[rough]`: one of the sim host's `[[terrain.rough]]` patches, seeded by the trial's seed.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rough {
+    /// Where the stride over which the patch's start is placed starts (m).
+    pub edge_from: f64,
+    /// Length along x (m).
+    pub length: f64,
+    /// Amplitude (m, largest deviation of a block's top), range; > 0.
+    pub amplitude: [f64; 2],
+    /// Largest block side (m), range.
+    pub cell: [f64; 2],
+}
+
+/// `[push]`: one of the sim host's `[[pushes]]`, timed by the gait phase.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Push {
+    /// Impulse (N·s), range; > 0.
+    pub impulse: [f64; 2],
+    /// Horizontal direction (deg: 0 forward, 90 left), range.
+    pub direction: [f64; 2],
+    /// The phase: fraction of a gait cycle after the left foot's touchdown, range in [0, 1).
+    pub fraction: [f64; 2],
+    /// The push comes at the first left touchdown after this sim time (s), plus the fraction.
+    pub after: f64,
+    /// Window the force acts over (s).
+    pub window: f64,
+}
+
+/// `[payload]`: the sim host's `[payload]` on the torso.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Payload {
+    /// Mass (kg), range; > 0.
+    pub mass: [f64; 2],
+    /// Forward offset of its centre in the torso frame (m), range.
+    pub offset_x: [f64; 2],
+    /// Height of its centre in the torso frame (m).
+    pub offset_z: f64,
 }
 
 /// `[friction]`.
@@ -152,20 +225,40 @@ pub enum Category {
     Level,
     /// `[stairs]`.
     Stairs,
+    /// `[ramp]`.
+    Ramp,
+    /// `[rough]`.
+    Rough,
+    /// `[push]`.
+    Push,
     /// `[friction]`.
     Friction,
+    /// `[payload]`.
+    Payload,
 }
 
 impl Category {
     /// Every category, in run order; the index is its random stream.
-    pub const ALL: [Category; 3] = [Category::Level, Category::Stairs, Category::Friction];
+    pub const ALL: [Category; 7] = [
+        Category::Level,
+        Category::Stairs,
+        Category::Ramp,
+        Category::Rough,
+        Category::Push,
+        Category::Friction,
+        Category::Payload,
+    ];
 
     /// The config section's name.
     pub fn name(self) -> &'static str {
         match self {
             Category::Level => "level",
             Category::Stairs => "stairs",
+            Category::Ramp => "ramp",
+            Category::Rough => "rough",
+            Category::Push => "push",
             Category::Friction => "friction",
+            Category::Payload => "payload",
         }
     }
 
@@ -178,7 +271,11 @@ impl Category {
         match self {
             Category::Level => ("height_m", "level change (m)"),
             Category::Stairs => ("rise_m", "stair rise (m)"),
+            Category::Ramp => ("slope_deg", "ramp slope (deg)"),
+            Category::Rough => ("amplitude_m", "rough amplitude (m)"),
+            Category::Push => ("impulse_ns", "push impulse (N·s)"),
             Category::Friction => ("mu", "friction coefficient"),
+            Category::Payload => ("mass_kg", "payload (kg)"),
         }
     }
 
@@ -239,6 +336,9 @@ impl Check<'_> {
     }
 }
 
+/// The sim host's rough-ground seed is in [0, 2⁶³ − 1].
+const ROUGH_SEED_MASK: u64 = (1 << 63) - 1;
+
 /// Most draws per category (10⁵: a protocol of 10⁴ episodes per category fits).
 const MAX_TRIALS: u32 = 100_000;
 
@@ -289,17 +389,51 @@ impl RobustnessConfig {
                 10.0,
                 "",
             )?;
-            c.range("stairs.rise", s.rise, 0.0, 0.1, " m")?;
-            c.range("stairs.tread", s.tread, 0.1, 2.0, " m")?;
-            c.value("stairs.landing", s.landing, 0.0, 10.0, " m")?;
+            c.range("stairs.rise", s.rise, -0.1, 0.1, " m")?;
+            c.range("stairs.run", s.run, 0.1, 2.0, " m")?;
+            c.value("stairs.landing", s.landing, 0.1, 10.0, " m")?;
+        }
+        if let Some(r) = &cfg.ramp {
+            c.value("ramp.edge_from", r.edge_from, 0.5, 20.0, " m")?;
+            c.range("ramp.length", r.length, 0.1, 10.0, " m")?;
+            c.range("ramp.slope", r.slope, -8.0, 8.0, " deg")?;
+        }
+        if let Some(r) = &cfg.rough {
+            c.value("rough.edge_from", r.edge_from, 0.5, 20.0, " m")?;
+            c.value("rough.length", r.length, 0.1, 10.0, " m")?;
+            c.range("rough.amplitude", r.amplitude, 0.0005, 0.05, " m")?;
+            c.range("rough.cell", r.cell, 0.02, 1.0, " m")?;
+        }
+        if let Some(p) = &cfg.push {
+            c.range("push.impulse", p.impulse, 0.1, 200.0, " N·s")?;
+            c.range("push.direction", p.direction, -180.0, 180.0, " deg")?;
+            c.range("push.fraction", p.fraction, 0.0, 0.999, "")?;
+            c.value("push.after", p.after, 0.0, 600.0, " s")?;
+            c.value("push.window", p.window, 0.001, 0.5, " s")?;
+            if p.after >= cfg.duration {
+                return Err(c.err(
+                    "push.after",
+                    format!(
+                        "= {} s is not before the end of a trial ({} s)",
+                        p.after, cfg.duration
+                    ),
+                ));
+            }
         }
         if let Some(f) = &cfg.friction {
             c.range("friction.mu", f.mu, 0.05, 5.0, "")?;
         }
+        if let Some(p) = &cfg.payload {
+            c.range("payload.mass", p.mass, 0.01, 50.0, " kg")?;
+            c.range("payload.offset_x", p.offset_x, -1.0, 1.0, " m")?;
+            c.value("payload.offset_z", p.offset_z, -1.0, 1.0, " m")?;
+        }
         if cfg.categories().is_empty() {
             return Err(c.err(
                 "(categories)",
-                "none given: add [level], [stairs] or [friction]".into(),
+                "none given: add [level], [stairs], [ramp], [rough], [push], [friction] or \
+                 [payload]"
+                    .into(),
             ));
         }
         let base = file.parent().unwrap_or(Path::new("."));
@@ -315,7 +449,11 @@ impl RobustnessConfig {
             .filter(|c| match c {
                 Category::Level => self.level.is_some(),
                 Category::Stairs => self.stairs.is_some(),
+                Category::Ramp => self.ramp.is_some(),
+                Category::Rough => self.rough.is_some(),
+                Category::Push => self.push.is_some(),
                 Category::Friction => self.friction.is_some(),
+                Category::Payload => self.payload.is_some(),
             })
             .collect()
     }
@@ -377,32 +515,86 @@ pub fn draws(cfg: &RobustnessConfig, stride: f64) -> Vec<Draw> {
                     let edge = s.edge_from + rng.random_range(0.0..1.0) * stride;
                     let count = rng.random_range(s.count[0]..=s.count[1]);
                     let rise = uniform(&mut rng, s.rise);
-                    let tread = uniform(&mut rng, s.tread);
+                    let run = uniform(&mut rng, s.run);
                     params.insert("edge_x_m".into(), edge);
                     params.insert("count".into(), count as f64);
                     params.insert("rise_m".into(), rise);
-                    params.insert("tread_m".into(), tread);
-                    // Steps add up in the sim host (each raises the ground from its x to the
-                    // end): `count` rises, the landing on top, as many drops.
-                    for k in 0..count {
-                        let x = edge + k as f64 * tread;
-                        sim.push_str(&format!("\n[[terrain.steps]]\nx = {x}\nheight = {rise}\n"));
-                    }
-                    let down = edge + (count - 1) as f64 * tread + s.landing;
-                    for k in 0..count {
-                        let x = down + k as f64 * tread;
+                    params.insert("run_m".into(), run);
+                    if rise != 0.0 {
                         sim.push_str(&format!(
-                            "\n[[terrain.steps]]\nx = {x}\nheight = {}\n",
-                            -rise
+                            "\n[[terrain.stairs]]\nx = {edge}\ncount = {count}\nrise = {rise}\n\
+                             run = {run}\nlanding = {}\n",
+                            s.landing
                         ));
                     }
-                    down + (count - 1) as f64 * tread + cfg.walk_past
+                    // Up, across the landing, down: the last edge.
+                    let n = (count - 1) as f64;
+                    edge + n * run + s.landing + n * run + cfg.walk_past
+                }
+                Category::Ramp => {
+                    let r = cfg.ramp.expect("a present category");
+                    let x = r.edge_from + rng.random_range(0.0..1.0) * stride;
+                    let length = uniform(&mut rng, r.length);
+                    let slope = uniform(&mut rng, r.slope);
+                    params.insert("edge_x_m".into(), x);
+                    params.insert("length_m".into(), length);
+                    params.insert("slope_deg".into(), slope);
+                    if slope != 0.0 {
+                        sim.push_str(&format!(
+                            "\n[[terrain.ramps]]\nx = {x}\nlength = {length}\nslope = {slope}\n"
+                        ));
+                    }
+                    x + length + cfg.walk_past
+                }
+                Category::Rough => {
+                    let r = cfg.rough.expect("a present category");
+                    let x = r.edge_from + rng.random_range(0.0..1.0) * stride;
+                    let amplitude = uniform(&mut rng, r.amplitude);
+                    let cell = uniform(&mut rng, r.cell);
+                    params.insert("edge_x_m".into(), x);
+                    params.insert("amplitude_m".into(), amplitude);
+                    params.insert("cell_m".into(), cell);
+                    sim.push_str(&format!(
+                        "\n[[terrain.rough]]\nx = {x}\nlength = {}\namplitude = {amplitude}\n\
+                         cell = {cell}\nseed = {}\n",
+                        r.length,
+                        seed & ROUGH_SEED_MASK
+                    ));
+                    x + r.length + cfg.walk_past
+                }
+                Category::Push => {
+                    let p = cfg.push.expect("a present category");
+                    let impulse = uniform(&mut rng, p.impulse);
+                    let direction = uniform(&mut rng, p.direction);
+                    let fraction = uniform(&mut rng, p.fraction);
+                    params.insert("impulse_ns".into(), impulse);
+                    params.insert("direction_deg".into(), direction);
+                    params.insert("phase_fraction".into(), fraction);
+                    sim.push_str(&format!(
+                        "\n[[pushes]]\nimpulse = {impulse}\ndirection = {direction}\n\
+                         window = {}\nphase = {{ after = {}, touchdown = 1, fraction = {fraction}, \
+                         foot = \"left\" }}\n",
+                        p.window, p.after
+                    ));
+                    cfg.flat_distance
                 }
                 Category::Friction => {
                     let f = cfg.friction.expect("a present category");
                     let mu = uniform(&mut rng, f.mu);
                     params.insert("mu".into(), mu);
                     sim.push_str(&format!("\n[physics]\nfriction = {mu}\n"));
+                    cfg.flat_distance
+                }
+                Category::Payload => {
+                    let p = cfg.payload.expect("a present category");
+                    let mass = uniform(&mut rng, p.mass);
+                    let ox = uniform(&mut rng, p.offset_x);
+                    params.insert("mass_kg".into(), mass);
+                    params.insert("offset_x_m".into(), ox);
+                    sim.push_str(&format!(
+                        "\n[payload]\nmass = {mass}\noffset = [{ox}, 0.0, {}]\n",
+                        p.offset_z
+                    ));
                     cfg.flat_distance
                 }
             };
@@ -440,8 +632,40 @@ fn load_controller(file: &Path) -> Result<Controller, RobustnessError> {
 
 /// The specs of the protocol: every draw, off then on.
 pub fn specs(cfg: &RobustnessConfig) -> Result<Vec<TrialSpec>, RobustnessError> {
+    let overrides = match serde_json::to_value(&cfg.controllers.overrides) {
+        Ok(serde_json::Value::Object(m)) => m,
+        _ => Default::default(),
+    };
     let off = load_controller(&cfg.controllers.off)?;
     let on = load_controller(&cfg.controllers.on)?;
+    // Refused here, naming the field, rather than as an error row in every trial.
+    for c in [&cfg.controllers.off, &cfg.controllers.on] {
+        let probe = TrialSpec {
+            version: crate::trial::SPEC_VERSION,
+            name: "probe".into(),
+            controller: crate::trial::ControllerSpec {
+                file: c.clone(),
+                toml: std::fs::read_to_string(c).unwrap_or_default(),
+                overrides: overrides.clone(),
+            },
+            sim: crate::trial::SimSpec {
+                toml: String::new(),
+            },
+            duration: cfg.duration,
+            seed: 0,
+            telemetry: TelemetryWanted::None,
+            analysis: Analysis::Walk { cross_x: None },
+            params: Default::default(),
+            tags: Default::default(),
+        };
+        probe
+            .controller_config(&off.config.sim.config)
+            .map_err(|e| RobustnessError::Config {
+                file: c.clone(),
+                field: "controllers.overrides".into(),
+                message: e.to_string(),
+            })?;
+    }
     let (a, b) = (&off.config.gait.target, &on.config.gait.target);
     if a.step_length != b.step_length || a.speed != b.speed {
         return Err(RobustnessError::Config {
@@ -465,7 +689,7 @@ pub fn specs(cfg: &RobustnessConfig) -> Result<Vec<TrialSpec>, RobustnessError> 
                 controller: crate::trial::ControllerSpec {
                     file: c.config.file.clone(),
                     toml: c.text.clone(),
-                    overrides: Default::default(),
+                    overrides: overrides.clone(),
                 },
                 sim: crate::trial::SimSpec {
                     toml: d.sim_toml.clone(),
@@ -566,7 +790,7 @@ pub fn summary(cfg: &RobustnessConfig, records: &[TrialRecord]) -> String {
     s.push_str(&format!(
         "Seed {}, {} draws per category, each walked with balance feedback off (`{}`) and on \
          (`{}`), lockstep HIL, {} s simulated per trial. Success: the pelvis {} m past the \
-         disturbance's far end (friction: {} m from the start), not fallen (pelvis below 70 % of \
+         disturbance's far end (push, friction, payload: {} m from the start), not fallen (pelvis below 70 % of \
          the hip height or torso tilt over 30°) and still walking. Intervals: 95 % Wilson.\n\n",
         cfg.seed,
         cfg.trials,
@@ -590,13 +814,46 @@ pub fn summary(cfg: &RobustnessConfig, records: &[TrialRecord]) -> String {
             Category::Stairs => {
                 let t = cfg.stairs.expect("present");
                 format!(
-                    "{}–{} steps up and down, rise U[{}, {}] m, tread U[{}, {}] m, landing {} m",
-                    t.count[0], t.count[1], t.rise[0], t.rise[1], t.tread[0], t.tread[1], t.landing
+                    "{}–{} steps up, a {} m landing, as many down; rise U[{}, {}] m, run U[{}, {}] m, \
+                     first edge U over one stride from {} m",
+                    t.count[0], t.count[1], t.landing, t.rise[0], t.rise[1], t.run[0], t.run[1],
+                    t.edge_from
+                )
+            }
+            Category::Ramp => {
+                let r = cfg.ramp.expect("present");
+                format!(
+                    "slope U[{}, {}]°, length U[{}, {}] m, foot U over one stride from {} m",
+                    r.slope[0], r.slope[1], r.length[0], r.length[1], r.edge_from
+                )
+            }
+            Category::Rough => {
+                let r = cfg.rough.expect("present");
+                format!(
+                    "{} m patch, amplitude U[{}, {}] m, cell U[{}, {}] m, start U over one stride \
+                     from {} m",
+                    r.length, r.amplitude[0], r.amplitude[1], r.cell[0], r.cell[1], r.edge_from
+                )
+            }
+            Category::Push => {
+                let p = cfg.push.expect("present");
+                format!(
+                    "impulse U[{}, {}] N·s over {} s, direction U[{}, {}]°, at U[{}, {}] of a gait \
+                     cycle after the first left touchdown past {} s",
+                    p.impulse[0], p.impulse[1], p.window, p.direction[0], p.direction[1],
+                    p.fraction[0], p.fraction[1], p.after
                 )
             }
             Category::Friction => {
                 let f = cfg.friction.expect("present");
                 format!("μ U[{}, {}]", f.mu[0], f.mu[1])
+            }
+            Category::Payload => {
+                let p = cfg.payload.expect("present");
+                format!(
+                    "mass U[{}, {}] kg on the torso at x U[{}, {}] m, z {} m",
+                    p.mass[0], p.mass[1], p.offset_x[0], p.offset_x[1], p.offset_z
+                )
             }
         };
         let get = |k: &str| {
@@ -623,7 +880,11 @@ pub fn figure_rows(cfg: &RobustnessConfig, records: &[TrialRecord]) -> Vec<Figur
         let [lo, hi] = match cat {
             Category::Level => cfg.level.map(|l| l.height),
             Category::Stairs => cfg.stairs.map(|s| s.rise),
+            Category::Ramp => cfg.ramp.map(|r| r.slope),
+            Category::Rough => cfg.rough.map(|r| r.amplitude),
+            Category::Push => cfg.push.map(|p| p.impulse),
             Category::Friction => cfg.friction.map(|f| f.mu),
+            Category::Payload => cfg.payload.map(|p| p.mass),
         }
         .expect("a present category");
         let bins = if hi > lo { cfg.figure_bins as usize } else { 1 };
@@ -902,12 +1163,28 @@ mod tests {
                     assert!(h >= l.height[0] && h <= l.height[1]);
                 }
                 Category::Stairs => {
-                    let n = d.params["count"] as usize;
-                    assert_eq!(d.sim_toml.matches("[[terrain.steps]]").count(), 2 * n);
+                    assert!(d.sim_toml.contains("[[terrain.stairs]]"), "{}", d.sim_toml);
+                }
+                Category::Ramp => {
+                    let s = d.params["slope_deg"];
+                    assert!(s.abs() <= 8.0 && d.sim_toml.contains("slope = "));
+                }
+                Category::Rough => {
+                    assert!(d
+                        .sim_toml
+                        .contains(&format!("seed = {}", d.seed & ROUGH_SEED_MASK)));
+                }
+                Category::Push => {
+                    let p = full.push.unwrap();
+                    let f = d.params["phase_fraction"];
+                    assert!(f >= p.fraction[0] && f <= p.fraction[1] && f < 1.0);
                 }
                 Category::Friction => {
                     let f = full.friction.unwrap();
                     assert!(d.params["mu"] >= f.mu[0] && d.params["mu"] <= f.mu[1]);
+                }
+                Category::Payload => {
+                    assert!(d.params["mass_kg"] > 0.0 && d.sim_toml.contains("[payload]"));
                 }
             }
         }
