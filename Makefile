@@ -19,8 +19,13 @@ all: build
 
 setup: venv build systemd-analyze
 
-# The sim host's Python environment, pinned (sim_host/requirements.txt).
-venv: $(VENV)/.installed
+# The sim host's Python environment, pinned (sim_host/requirements.txt), and its one compiled
+# kernel (the sole load cells' per-step arithmetic, called through ctypes).
+SOLE_KERNEL := sim_host/src/sim_host/_sole.so
+venv: $(VENV)/.installed $(SOLE_KERNEL)
+
+$(SOLE_KERNEL): sim_host/src/sim_host/sole.c
+	$(CC) -O2 -shared -fPIC -Wall -Wextra -Werror -o $@ $<
 
 $(VENV)/.installed: sim_host/requirements.txt sim_host/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -69,7 +74,7 @@ test: setup lint test-rust test-python test-hil
 
 clean:
 	$(CARGO) clean
-	rm -rf $(VENV) $(OUT)
+	rm -rf $(VENV) $(OUT) $(SOLE_KERNEL)
 
 # Benchmarks (issue 9); they regenerate BENCHMARKS.md. Run them on an otherwise idle machine, one
 # at a time: the IPC ping-pong and the HIL loop need both cores.

@@ -16,12 +16,18 @@ contacts lie at the sole's corners and each cell reads its corner's force; on an
 load goes to the cells on the supported side.
 
 The contacts come from one MuJoCo contact sensor per foot (``data="found force pos"``, computed by
-MuJoCo in the acceleration stage of the step, like the touch sensors), so every array here is a
-fixed view made once: a step costs a handful of small numpy operations and no Python loop. The
-sensors read the physics; they do not change it.
+MuJoCo in the acceleration stage of the step, like the touch sensors), in fixed slots of
+MjData's sensordata. The per-step work is a small C kernel (``sole.c``, built into ``_sole.so``
+by ``make venv``) called through ctypes with pointers fixed at start-up: a few tenths of a
+microsecond, where the same arithmetic as numpy operations on the fixed views cost about 12 µs a
+step (seven calls of ~1.5 µs fixed overhead each), more than half the physics step. The sensors
+and the kernel read the physics; they do not change it.
 """
 
 from __future__ import annotations
+
+import ctypes
+from pathlib import Path
 
 import numpy as np
 
@@ -31,8 +37,7 @@ CORNERS = ("front_left", "front_right", "rear_left", "rear_right")
 #: Contacts reported per foot. A sole on a plane has 4, on one box up to 8 (MuJoCo's box-box
 #: collider), across an edge or on rough ground several boxes' worth: standing on the finest
 #: rough ground allowed (2 cm blocks) up to 32 were seen at landing. Contacts beyond this many
-#: would be left out of the cells (`overflow` tells); the cost hardly depends on it (the numpy
-#: operations' fixed overhead dominates).
+#: would be left out of the cells (`overflow` tells); the kernel visits only the filled slots.
 CONTACT_SLOTS = 48
 
 #: Numbers per slot in the sensor's data: how many contacts matched, the force in the contact
@@ -40,7 +45,47 @@ CONTACT_SLOTS = 48
 _SLOT = 7
 _FOUND = 0
 _NORMAL = 1
-_POS = slice(4, 7)
+_POS = 4
+
+#: The compiled kernel, next to this file.
+KERNEL = Path(__file__).with_name("_sole.so")
+
+
+class _Cells(ctypes.Structure):
+    """``sole_cells`` of sole.c."""
+
+    _fields_ = [
+        ("contacts", ctypes.c_void_p * 2),
+        ("origin", ctypes.c_void_p * 2),
+        ("frame", ctypes.c_void_p * 2),
+        ("out", ctypes.c_void_p),
+        ("hx", ctypes.c_double),
+        ("hy", ctypes.c_double),
+        ("slots", ctypes.c_int),
+        ("slot_size", ctypes.c_int),
+        ("found", ctypes.c_int),
+        ("normal", ctypes.c_int),
+        ("pos", ctypes.c_int),
+    ]
+
+
+_kernel = None
+
+
+def _load_kernel():
+    global _kernel
+    if _kernel is None:
+        if not KERNEL.exists():
+            raise RuntimeError(
+                f"{KERNEL} is missing: build it with `make venv` "
+                f"(cc -O2 -shared -fPIC -o {KERNEL} {KERNEL.with_name('sole.c')})"
+            )
+        lib = ctypes.CDLL(str(KERNEL))
+        fn = lib.sole_update
+        fn.argtypes = [ctypes.c_void_p]
+        fn.restype = None
+        _kernel = fn
+    return _kernel
 
 
 def sensor_xml(foot_geoms: tuple[str, str], names: tuple[str, str]) -> str:
@@ -51,110 +96,50 @@ def sensor_xml(foot_geoms: tuple[str, str], names: tuple[str, str]) -> str:
     )
 
 
-def corner_map(hx: float, hy: float) -> np.ndarray:
-    """The 4×4 matrix taking a sole's load moments (Σf, Σf·x, Σf·y, Σf·x·y) to its corners."""
-    k = 1.0 / (4.0 * hx * hy)
-    return k * np.array(
-        [
-            [hx * hy, hx * hy, hx * hy, hx * hy],
-            [hy, hy, -hy, -hy],
-            [hx, -hx, hx, -hx],
-            [1.0, -1.0, -1.0, 1.0],
-        ]
-    )
-
-
 class SoleLoadCells:
     """Fills ``out`` (2 × 4: per foot, the corners in :data:`CORNERS` order) from the contacts."""
 
-    __slots__ = (
-        "_force",
-        "_pos",
-        "_origin",
-        "_axes",
-        "_rel",
-        "_g",
-        "_xy",
-        "_x",
-        "_y",
-        "_xy_prod",
-        "_lo",
-        "_hi",
-        "_mom",
-        "_map",
-        "_out",
-        "_found",
-        "_sensordata",
-    )
+    __slots__ = ("_ctx", "_keep", "_found", "_sensordata", "update")
 
     def __init__(
         self, model, data, foot_geoms: tuple[str, str], sensors: tuple[str, str], out: np.ndarray
     ) -> None:
         ids = [int(model.geom(n).id) for n in foot_geoms]
-        stride = ids[1] - ids[0]
-        if stride <= 0:
-            raise RuntimeError("the left foot's geom must come before the right foot's")
-        feet = slice(ids[0], ids[1] + 1, stride)
-        # The sole frames, as views of MjData's arrays (they live as long as the data).
-        self._origin = data.geom_xpos[feet][:, None, :]  # (2, 1, 3)
-        axes = data.geom_xmat[feet].reshape(2, 3, 3)
-        if not np.shares_memory(axes, data.geom_xmat):
-            raise RuntimeError("cannot view the feet's frames in place")
-        self._axes = axes[:, :, 0:2]  # columns: the sole's x and y axes in the world frame
-
         adr = [int(model.sensor_adr[model.sensor(n).id]) for n in sensors]
         dims = [int(model.sensor_dim[model.sensor(n).id]) for n in sensors]
-        if dims != [CONTACT_SLOTS * _SLOT] * 2 or adr[1] != adr[0] + dims[0]:
-            raise RuntimeError("the feet's contact sensors are not two adjacent blocks")
-        sd = data.sensordata
-        block = sd[adr[0] : adr[0] + 2 * dims[0]].reshape(2, CONTACT_SLOTS, _SLOT)
-        if not np.shares_memory(block, sd):
-            raise RuntimeError("cannot view the contact sensors in place")
-        self._sensordata = sd
-        self._found = (adr[0] + _FOUND, adr[1] + _FOUND)  # slot 0's count; see overflow()
-        self._force = block[:, None, :, _NORMAL]  # (2, 1, N)
-        self._pos = block[:, :, _POS]  # (2, N, 3)
-
+        if dims != [CONTACT_SLOTS * _SLOT] * 2:
+            raise RuntimeError("the feet's contact sensors are not the load cells' layout")
         half = [model.geom_size[i][:2] for i in ids]
         if not np.array_equal(half[0], half[1]):
             raise RuntimeError("the two soles differ in size")
-        hx, hy = (float(v) for v in half[0])
-        n = CONTACT_SLOTS
-        # The bounds in the arrays' full shape: broadcasting them costs more than the clamp.
-        self._hi = np.broadcast_to(np.array([hx, hy]), (2, n, 2)).copy()
-        self._lo = -self._hi
-        self._map = corner_map(hx, hy)
-        self._rel = np.empty((2, n, 3))
-        # Per slot (1, x, y, x·y): the force-weighted sum over slots is a sole's load moments.
-        self._g = np.ones((2, n, 4))
-        self._xy = self._g[:, :, 1:3]
-        self._x, self._y, self._xy_prod = self._g[:, :, 1], self._g[:, :, 2], self._g[:, :, 3]
-        self._mom = np.empty((2, 1, 4))
-        if out.shape != (2, 4):
-            raise ValueError(f"out must be 2 × 4, got {out.shape}")
-        self._out = out.reshape(2, 1, 4)
-        if not np.shares_memory(self._out, out):
-            raise ValueError("out must be reshapeable in place")
-
-    def update(self) -> None:
-        """Recompute the corners from the contacts of the step just taken (cheap: 7 ufuncs).
-
-        Empty slots are zero in both force and position, so they add nothing.
-        """
-        xy = self._xy
-        np.subtract(self._pos, self._origin, out=self._rel)
-        np.matmul(self._rel, self._axes, out=xy)  # (x, y) of each contact in the sole frame
-        np.minimum(xy, self._hi, out=xy)
-        np.maximum(xy, self._lo, out=xy)
-        np.multiply(self._x, self._y, out=self._xy_prod)
-        np.matmul(self._force, self._g, out=self._mom)
-        np.matmul(self._mom, self._map, out=self._out)
+        if out.shape != (2, 4) or not out.flags["C_CONTIGUOUS"] or out.dtype != np.float64:
+            raise ValueError("out must be a contiguous 2 × 4 float64 array")
+        sd, xpos, xmat = data.sensordata, data.geom_xpos, data.geom_xmat
+        for a in (sd, xpos, xmat):
+            if not a.flags["C_CONTIGUOUS"] or a.dtype != np.float64:
+                raise RuntimeError("MjData's arrays are not contiguous float64")
+        c = _Cells()
+        for f in (0, 1):
+            c.contacts[f] = sd.ctypes.data + 8 * adr[f]
+            c.origin[f] = xpos.ctypes.data + 8 * 3 * ids[f]
+            c.frame[f] = xmat.ctypes.data + 8 * 9 * ids[f]
+        c.out = out.ctypes.data
+        c.hx, c.hy = (float(v) for v in half[0])
+        c.slots, c.slot_size = CONTACT_SLOTS, _SLOT
+        c.found, c.normal, c.pos = _FOUND, _NORMAL, _POS
+        self._ctx = c
+        # The pointers are into these: keep them alive as long as the cells.
+        self._keep = (data, out)
+        self._sensordata = sd
+        self._found = (adr[0] + _FOUND, adr[1] + _FOUND)  # slot 0's count; see overflow()
+        kernel, ctx = _load_kernel(), ctypes.addressof(c)
+        #: Recompute the corners from the contacts of the step just taken (a few tenths of a µs).
+        self.update = lambda: kernel(ctx)
 
     def overflow(self) -> bool:
         """Whether either foot had more contacts than the sensor reports (then cells miss some).
 
-        Not checked per step (it costs as much as a tenth of :meth:`update`); the tests check
-        it on the terrain that makes the most contacts.
+        Not checked per step; the tests check it on the terrain that makes the most contacts.
         """
         sd = self._sensordata
         return any(sd[a] > CONTACT_SLOTS for a in self._found)
