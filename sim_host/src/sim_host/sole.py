@@ -27,6 +27,7 @@ and the kernel read the physics; they do not change it.
 from __future__ import annotations
 
 import ctypes
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -132,9 +133,8 @@ class SoleLoadCells:
         self._keep = (data, out)
         self._sensordata = sd
         self._found = (adr[0] + _FOUND, adr[1] + _FOUND)  # slot 0's count; see overflow()
-        kernel, ctx = _load_kernel(), ctypes.addressof(c)
         #: Recompute the corners from the contacts of the step just taken (a few tenths of a µs).
-        self.update = lambda: kernel(ctx)
+        self.update = functools.partial(_load_kernel(), ctypes.addressof(c))
 
     def overflow(self) -> bool:
         """Whether either foot had more contacts than the sensor reports (then cells miss some).
