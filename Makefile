@@ -49,11 +49,32 @@ demo: setup
 	@echo "  feet_measured.csv + feet_target.csv (t,left_x,...,right_z), feet_tracking.png, walk.gif,"
 	@echo "  telemetry.csv (every tick)"
 
-lint: venv
+lint: venv check-layers
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --release --workspace --all-targets -- -D warnings
 	$(VENV)/bin/ruff check sim_host
 	$(VENV)/bin/ruff format --check sim_host
+
+# The layering rule: the pure core (controller/core) depends on none of CORE_FORBIDDEN and opens
+# no file, process or socket. Its tree is resolved with `-p dmpwalk-core` alone: with the runtime
+# selected too, cargo unifies ipc_schema's `iceoryx2` feature into it, and iceoryx2 would show up
+# under ipc_schema (and compile into the core) although the core never asks for it. The last step
+# builds the core by itself the same way, so a core that needs the feature does not compile.
+CORE_FORBIDDEN := iceoryx2 serde_json mcap indicatif rtrb sd-notify signal-hook
+.PHONY: check-layers
+check-layers:
+	@tree="$$($(CARGO) tree -p dmpwalk-core -e normal --prefix none)"; \
+	for c in $(CORE_FORBIDDEN); do \
+	  if grep -q "^$$c v" <<<"$$tree"; then \
+	    echo "layering: dmpwalk-core depends on $$c (cargo tree -p dmpwalk-core -e normal -i $$c)"; \
+	    exit 1; \
+	  fi; \
+	done
+	@if grep -rnE 'std::(fs|process|net|env|thread)\b|File::|Command::' controller/core/src; then \
+	  echo "layering: dmpwalk-core does file, process, thread or environment I/O (above)"; exit 1; \
+	fi
+	$(CARGO) check --release -q -p dmpwalk-core
+	@echo "layering: dmpwalk-core is pure (no $(CORE_FORBIDDEN); no file or process I/O)"
 
 test-rust: build
 	$(CARGO) test --release --workspace --exclude dmpwalk-tests

@@ -13,7 +13,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dmpwalk::dmp::{
+use dmpwalk_core::dmp::{
     learn, BasisActivation, BipedPrimitives, DemoChannel, DmpParams, Formulation, GaitOscillator,
     LearnOptions, LearnedModel, Leg, PeriodSpec,
 };

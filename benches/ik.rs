@@ -10,8 +10,9 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dmpwalk::ik::{FootTarget, FootVelocity, LegKinematics, Side};
-use dmpwalk::robot::RobotModel;
+use dmpwalk_core::ik::{FootTarget, FootVelocity, LegKinematics, Side};
+use dmpwalk_core::robot::RobotModel;
+use dmpwalk_runtime::files::LoadFile;
 
 const N: usize = 64;
 

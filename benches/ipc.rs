@@ -34,7 +34,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use criterion::Criterion;
-use dmpwalk::ipc::{create_node, open_stream, ControllerPorts};
+use dmpwalk_runtime::ipc::{create_node, open_stream, ControllerPorts};
 use ipc_schema::services::ServiceNames;
 use ipc_schema::{CommandSample, SensorSample, SCHEMA_VERSION};
 

@@ -19,8 +19,8 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dmpwalk::run::{fill_tick_record, guard_command};
-use dmpwalk::telemetry::TickRecord;
+use dmpwalk_runtime::run::{fill_tick_record, guard_command};
+use dmpwalk_runtime::telemetry::TickRecord;
 use ipc_schema::controller_state;
 
 #[path = "support/walking.rs"]

@@ -11,10 +11,11 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use dmpwalk::ik::LegKinematics;
-use dmpwalk::robot::RobotModel;
-use dmpwalk::run::{fill_tick_record, guard_command};
-use dmpwalk::telemetry::{self, TickRecord};
+use dmpwalk_core::ik::LegKinematics;
+use dmpwalk_core::robot::RobotModel;
+use dmpwalk_runtime::files::LoadFile;
+use dmpwalk_runtime::run::{fill_tick_record, guard_command};
+use dmpwalk_runtime::telemetry::{self, TickRecord};
 use dmpwalk_tests::{config, Scratch};
 use ipc_schema::controller_state;
 

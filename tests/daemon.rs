@@ -237,22 +237,25 @@ fn sigterm_mid_walk_ramps_down_holds_and_exits_in_time_with_mcap_telemetry() {
     let mut states = Vec::<String>::new();
     let mut last_seq = None;
     let mut nulls = 0;
-    let n = dmpwalk::telemetry::read_mcap(&out.path().join(dmpwalk::telemetry::MCAP_FILE), |m| {
-        assert_eq!(m.topic, dmpwalk::telemetry::MCAP_TOPIC);
-        let v: serde_json::Value = serde_json::from_slice(m.data).unwrap();
-        let seq = v["seq"].as_u64().unwrap();
-        if let Some(l) = last_seq {
-            assert_eq!(seq, l + 1);
-        }
-        last_seq = Some(seq);
-        let name = v["state_name"].as_str().unwrap().to_string();
-        if states.last() != Some(&name) {
-            states.push(name);
-        }
-        for q in v["q_des"].as_object().unwrap().values() {
-            nulls += q.is_null() as u32;
-        }
-    })
+    let n = dmpwalk_runtime::telemetry::read_mcap(
+        &out.path().join(dmpwalk_runtime::telemetry::MCAP_FILE),
+        |m| {
+            assert_eq!(m.topic, dmpwalk_runtime::telemetry::MCAP_TOPIC);
+            let v: serde_json::Value = serde_json::from_slice(m.data).unwrap();
+            let seq = v["seq"].as_u64().unwrap();
+            if let Some(l) = last_seq {
+                assert_eq!(seq, l + 1);
+            }
+            last_seq = Some(seq);
+            let name = v["state_name"].as_str().unwrap().to_string();
+            if states.last() != Some(&name) {
+                states.push(name);
+            }
+            for q in v["q_des"].as_object().unwrap().values() {
+                nulls += q.is_null() as u32;
+            }
+        },
+    )
     .unwrap();
     assert_eq!(n, records);
     assert_eq!(nulls, 0);
@@ -478,7 +481,7 @@ fn soak_ten_minutes_realtime() {
     let rss_first = rss().unwrap();
     let mut rss_max = rss_first;
     let mut samples = vec![(0.0, rss_first)];
-    let client = dmpwalk::ipc::OperatorClient::new(&prefix).unwrap();
+    let client = dmpwalk_runtime::ipc::OperatorClient::new(&prefix).unwrap();
     let request = |kind| {
         let mut r = ipc_schema::GaitRequest::zeroed();
         r.kind = kind;
@@ -518,9 +521,9 @@ fn soak_ten_minutes_realtime() {
     let s = read_json(&out.join("summary.json"));
     let mut nulls = 0u64;
     let mut messages = 0u64;
-    let mcap = out.join(dmpwalk::telemetry::MCAP_FILE);
+    let mcap = out.join(dmpwalk_runtime::telemetry::MCAP_FILE);
     if mcap.exists() {
-        dmpwalk::telemetry::read_mcap(&mcap, |m| {
+        dmpwalk_runtime::telemetry::read_mcap(&mcap, |m| {
             messages += 1;
             // serde_json writes a non-finite float as null.
             nulls += m.data.windows(4).filter(|w| w == b"null").count() as u64;

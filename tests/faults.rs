@@ -38,7 +38,7 @@ fn request(
     fields: u32,
     set: impl Fn(&mut GaitRequest),
 ) -> ipc_schema::GaitReply {
-    let client = dmpwalk::ipc::OperatorClient::new(prefix).unwrap();
+    let client = dmpwalk_runtime::ipc::OperatorClient::new(prefix).unwrap();
     let mut r = GaitRequest::zeroed();
     r.id = 7;
     r.kind = kind;
@@ -393,10 +393,13 @@ fn corrupt_sensor_samples_are_rejected_and_counted_and_no_command_is_non_finite(
     status.connect(Duration::from_secs(5));
     let names = ipc_schema::services::ServiceNames::new(&prefix).unwrap();
     let node = node("test-fake-sim");
-    let sensor_svc =
-        dmpwalk::ipc::open_stream::<SensorSample>(&node, &names.sensor(), SensorSample::TYPE_NAME)
-            .unwrap();
-    let command_svc = dmpwalk::ipc::open_stream::<CommandSample>(
+    let sensor_svc = dmpwalk_runtime::ipc::open_stream::<SensorSample>(
+        &node,
+        &names.sensor(),
+        SensorSample::TYPE_NAME,
+    )
+    .unwrap();
+    let command_svc = dmpwalk_runtime::ipc::open_stream::<CommandSample>(
         &node,
         &names.command(),
         CommandSample::TYPE_NAME,

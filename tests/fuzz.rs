@@ -9,10 +9,11 @@
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::path::PathBuf;
 
-use dmpwalk::config::{Config, ConfigError};
-use dmpwalk::dmp::{DmpParams, LearnedModel, PeriodSpec, Provenance};
-use dmpwalk::gait::demo_csv::{read_demo, write_demo, DemoRequirements, Demonstration};
-use dmpwalk::gait::pattern::{GaitParameters, ReferencePattern};
+use dmpwalk_core::dmp::{DmpParams, LearnedModel, PeriodSpec, Provenance};
+use dmpwalk_core::gait::demo_csv::{read_demo, write_demo, DemoRequirements, Demonstration};
+use dmpwalk_core::gait::pattern::{GaitParameters, ReferencePattern};
+use dmpwalk_runtime::config::{Config, ConfigError};
+use dmpwalk_runtime::files::LoadFile;
 use dmpwalk_tests::{config, repo_root};
 
 /// SplitMix64: small, seedable, good enough to pick mutations.
@@ -292,7 +293,7 @@ fn fuzz_controller_config_parser() {
 }
 
 fn demonstration() -> Demonstration {
-    let robot = dmpwalk::robot::RobotModel::load(config("robot.toml")).unwrap();
+    let robot = dmpwalk_core::robot::RobotModel::load(config("robot.toml")).unwrap();
     let hip = 0.56;
     let params = GaitParameters {
         step_length: 0.2,
@@ -326,7 +327,7 @@ fn fuzz_demonstration_csv_parser() {
 
 #[test]
 fn fuzz_model_file_loader() {
-    let learned = dmpwalk::gait::model::learn_gait(
+    let learned = dmpwalk_core::gait::model::learn_gait(
         &demonstration(),
         &DmpParams::with_basis_count(15),
         PeriodSpec::SinglePeriod,
@@ -337,13 +338,13 @@ fn fuzz_model_file_loader() {
     )
     .unwrap();
     let text = learned.to_toml_string().unwrap();
-    let robot = dmpwalk::robot::RobotModel::load(config("robot.toml")).unwrap();
+    let robot = dmpwalk_core::robot::RobotModel::load(config("robot.toml")).unwrap();
     let com = robot.com_height_above_hip(0.56);
     fuzz("model", &[text.into_bytes()], |bytes| {
         let text = String::from_utf8_lossy(bytes);
         match LearnedModel::from_toml_str(&text) {
             // An accepted model is one the gait can be built from, or refuse with its own error.
-            Ok(m) => match dmpwalk::gait::model::GaitModel::new(m, com) {
+            Ok(m) => match dmpwalk_core::gait::model::GaitModel::new(m, com) {
                 Ok(_) => None,
                 Err(e) => Some(e.to_string()),
             },

@@ -71,9 +71,9 @@ fn feet_track_the_dmp_targets() {
     assert_eq!(t.fell_at(HIP), None);
     // Measured feet (FK of the measured joints) against the DMP targets while walking.
     let read = |name: &str| {
-        dmpwalk::gait::demo_csv::read_demo_file(
+        dmpwalk_runtime::files::read_demo_file(
             out.path().join(name),
-            &dmpwalk::gait::demo_csv::DemoRequirements::default(),
+            &dmpwalk_core::gait::demo_csv::DemoRequirements::default(),
         )
         .unwrap()
     };

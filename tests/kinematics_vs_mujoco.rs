@@ -14,8 +14,9 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{mpsc, Mutex};
 use std::time::{Duration, Instant};
 
-use dmpwalk::ik::{FootTarget, LegKinematics, Side};
-use dmpwalk::robot::RobotModel;
+use dmpwalk_core::ik::{FootTarget, LegKinematics, Side};
+use dmpwalk_core::robot::RobotModel;
+use dmpwalk_runtime::files::LoadFile;
 use ipc_schema::{JOINT_COUNT, LEG_JOINTS};
 
 /// Largest allowed distance between a point from the Rust FK and MuJoCo's (m).

@@ -197,14 +197,14 @@ pub fn controller(config: &Path, prefix: &str, args: &[&str], env: &[(&str, &str
 
 /// The test's own iceoryx2 node (iceoryx2's signal handling off, dead nodes cleaned first).
 pub fn node(name: &str) -> Node<ipc::Service> {
-    dmpwalk::ipc::create_node(name).unwrap().0
+    dmpwalk_runtime::ipc::create_node(name).unwrap().0
 }
 
 /// A persistent subscriber of the controller's status (one connection for the whole test).
 pub struct StatusReader {
     node: Node<ipc::Service>,
     names: ServiceNames,
-    port: Option<dmpwalk::ipc::StatusSubscriber>,
+    port: Option<dmpwalk_runtime::ipc::StatusSubscriber>,
     last: Option<ControllerStatus>,
 }
 
@@ -235,9 +235,10 @@ impl StatusReader {
     /// The newest status, if the service exists and published one.
     pub fn latest(&mut self) -> Option<ControllerStatus> {
         if self.port.is_none() {
-            self.port = match dmpwalk::ipc::StatusSubscriber::open(&self.node, &self.names) {
+            self.port = match dmpwalk_runtime::ipc::StatusSubscriber::open(&self.node, &self.names)
+            {
                 Ok(p) => Some(p),
-                Err(e @ dmpwalk::ipc::IpcError::Port { .. }) => panic!("{e}"),
+                Err(e @ dmpwalk_runtime::ipc::IpcError::Port { .. }) => panic!("{e}"),
                 Err(_) => None,
             };
         }
@@ -291,7 +292,7 @@ where
         let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let handle = std::thread::spawn(move || {
             let node = node("test-recorder");
-            let svc = dmpwalk::ipc::open_stream::<T>(&node, &name, type_name).unwrap();
+            let svc = dmpwalk_runtime::ipc::open_stream::<T>(&node, &name, type_name).unwrap();
             let sub = svc.subscriber_builder().create().unwrap();
             ready_tx.send(()).unwrap();
             while !d.load(Ordering::Relaxed) {
@@ -392,7 +393,7 @@ pub fn command_finite(c: &CommandSample) -> bool {
 /// (again, if a lost link made it stand up anew), until it walks.
 pub fn start_walking(prefix: &str, status: &mut StatusReader, timeout: Duration) {
     use ipc_schema::controller_state::{STAND, WALK};
-    let client = dmpwalk::ipc::OperatorClient::new(prefix).unwrap();
+    let client = dmpwalk_runtime::ipc::OperatorClient::new(prefix).unwrap();
     let start = Instant::now();
     let mut asked: Option<Instant> = None;
     loop {

@@ -12,10 +12,12 @@
 
 use std::path::Path;
 
-use dmpwalk::config::Config;
-use dmpwalk::control::Controller;
-use dmpwalk::ik::{LegKinematics, Side};
-use dmpwalk::robot::RobotModel;
+use dmpwalk_core::control::Controller;
+use dmpwalk_core::ik::{LegKinematics, Side};
+use dmpwalk_core::robot::RobotModel;
+use dmpwalk_runtime::config::Config;
+use dmpwalk_runtime::files::LoadFile;
+use dmpwalk_runtime::stack::build_controller;
 use ipc_schema::{
     controller_state, controller_state_name, gait_request_kind, CommandSample, GaitRequest,
     SensorSample, LEG_JOINTS, SCHEMA_VERSION,
@@ -49,7 +51,7 @@ impl Walking {
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/walk.toml");
         let config = Config::load(&file).expect("configs/walk.toml loads");
         let robot = RobotModel::load(&config.robot).expect("the robot model loads");
-        let controller = Controller::new(&config, &robot).expect("the walk controller builds");
+        let controller = build_controller(&config, &robot).expect("the walk controller builds");
         let mut sample = SensorSample::zeroed();
         sample.schema_version = SCHEMA_VERSION;
         sample.pelvis_orientation = [1.0, 0.0, 0.0, 0.0];

@@ -1,11 +1,12 @@
 //! dmpwalk's wire: the iceoryx2 payloads exchanged by the controller, the sim host (or a robot's
 //! hardware interface) and the operator tools, and the service names they meet on.
 //!
-//! Every payload is `#[repr(C)]`, derives [`ZeroCopySend`] and carries an explicit, versioned
-//! type name (`"dmpwalk.<Type>.v<N>"`): iceoryx2 matches publishers and subscribers on the service
-//! name *and* the payload's type name, size and alignment, so a peer built against another
-//! version of this crate is refused when it opens the service, not at the first strange value.
-//! A change to any payload bumps [`SCHEMA_VERSION`] and the `.vN` suffix of the changed types.
+//! Every payload is `#[repr(C)]`, derives `ZeroCopySend` (with the `iceoryx2` feature) and
+//! carries an explicit, versioned type name (`"dmpwalk.<Type>.v<N>"`): iceoryx2 matches
+//! publishers and subscribers on the service name *and* the payload's type name, size and
+//! alignment, so a peer built against another version of this crate is refused when it opens the
+//! service, not at the first strange value. A change to any payload bumps [`SCHEMA_VERSION`] and
+//! the `.vN` suffix of the changed types.
 //!
 //! The Python sim host uses a ctypes mirror, `sim_host/src/sim_host/wire.py`, generated from the
 //! layout tables here ([`python_module`]); tests fail if the committed file differs from the
@@ -18,7 +19,12 @@
 //! let sample = SensorSample::zeroed();
 //! assert_eq!(sample.seq, 0);
 //! ```
+//!
+//! Without the `iceoryx2` feature the payloads are the same plain `#[repr(C)]` structs with no
+//! dependency at all: the controller's pure core (`dmpwalk-core`) computes on them, and only the
+//! runtime, which sends them, turns the feature on.
 
+#[cfg(feature = "iceoryx2")]
 pub use iceoryx2::prelude::ZeroCopySend;
 
 mod layout;
@@ -69,8 +75,8 @@ macro_rules! wire_structs {
     )*) => {
         $(
             $(#[doc = $doc])*
-            #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-            #[type_name($tn)]
+            #[derive(Debug, Clone, Copy, PartialEq)]
+            #[cfg_attr(feature = "iceoryx2", derive(ZeroCopySend), type_name($tn))]
             #[repr(C)]
             pub struct $name {
                 $(

@@ -11,11 +11,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use ipc_schema::{command_mode, controller_state, CommandSample, ControllerStatus, SensorSample};
 
 use crate::config::Pacing;
-use crate::control::Controller;
 use crate::ipc::ControllerPorts;
 use crate::rt::{now_ns, LoopStats, Pacer, Percentiles};
 use crate::sample_check::{SampleChecker, SampleVerdict};
 use crate::telemetry::{TelemetrySink, TickRecord};
+use dmpwalk_core::control::Controller;
 
 /// How long a lockstep wait busy-polls before it starts yielding the CPU (ns): the sim host
 /// usually answers within a physics step (~20 µs).

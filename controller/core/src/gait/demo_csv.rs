@@ -28,9 +28,8 @@
 //! gives the same numbers bit for bit.
 
 use std::fmt;
-use std::fs::File;
 use std::io::{self, BufRead, BufReader, BufWriter, Read, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use super::pattern::{Feet, Leg};
 
@@ -495,17 +494,6 @@ pub fn write_demo<W: Write>(writer: W, demo: &Demonstration) -> io::Result<()> {
     out.flush()
 }
 
-/// Writes a demonstration to a CSV file, replacing it.
-pub fn write_demo_file(path: impl AsRef<Path>, demo: &Demonstration) -> Result<(), DemoFileError> {
-    let path = path.as_ref();
-    let io_error = |error| DemoFileError::Io {
-        path: path.to_path_buf(),
-        error,
-    };
-    let file = File::create(path).map_err(io_error)?;
-    write_demo(file, demo).map_err(io_error)
-}
-
 /// Reads a demonstration from CSV and checks it against `requirements`. Errors name the line
 /// (1-based, header = 1) and, for a value, the column.
 pub fn read_demo<R: Read>(
@@ -586,22 +574,6 @@ pub fn read_demo<R: Read>(
     let demo = Demonstration { time, feet };
     demo.check(requirements)?;
     Ok(demo)
-}
-
-/// Reads a demonstration from a CSV file (see [`read_demo`]).
-pub fn read_demo_file(
-    path: impl AsRef<Path>,
-    requirements: &DemoRequirements,
-) -> Result<Demonstration, DemoFileError> {
-    let path = path.as_ref();
-    let file = File::open(path).map_err(|error| DemoFileError::Io {
-        path: path.to_path_buf(),
-        error,
-    })?;
-    read_demo(file, requirements).map_err(|error| DemoFileError::Format {
-        path: path.to_path_buf(),
-        error,
-    })
 }
 
 /// A field without surrounding whitespace and one pair of surrounding double quotes.
@@ -731,34 +703,6 @@ mod tests {
         let mut bytes = Vec::new();
         write_demo(&mut bytes, &odd).unwrap();
         assert_eq!(read_demo(bytes.as_slice(), &lenient()).unwrap(), odd);
-    }
-
-    #[test]
-    fn files_round_trip_through_the_file_system() {
-        let dir = std::env::temp_dir().join(format!("dmpwalk-gait-demo-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("demo.csv");
-        let demo = ReferencePattern::new(GaitParameters::PROTOTYPE)
-            .unwrap()
-            .sample(100.0, 2)
-            .unwrap();
-        write_demo_file(&path, &demo).unwrap();
-        let requirements = DemoRequirements {
-            period: PeriodClaim::AtLeast { period: 1.4 },
-            ..DemoRequirements::default()
-        };
-        assert_eq!(read_demo_file(&path, &requirements).unwrap(), demo);
-        let missing = dir.join("absent.csv");
-        let error = read_demo_file(&missing, &requirements).unwrap_err();
-        assert!(matches!(&error, DemoFileError::Io { path, .. } if *path == missing));
-        assert!(error.to_string().contains("absent.csv"));
-        std::fs::write(&path, "t,left_x\n0,1\n").unwrap();
-        let error = read_demo_file(&path, &requirements).unwrap_err();
-        assert!(matches!(error, DemoFileError::Format { .. }));
-        assert!(error
-            .to_string()
-            .contains("demo.csv: line 1: missing column(s) left_y"));
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -5,9 +5,10 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use dmpwalk::config::{Config, Pacing};
-use dmpwalk::hil::{format_summary, run_hil, HilOptions};
-use dmpwalk::tools::TaskOverrides;
+use dmpwalk_lab::tools::TaskOverrides;
+use dmpwalk_runtime::config::{Config, Pacing};
+use dmpwalk_runtime::files::{LoadFile, SaveFile};
+use dmpwalk_runtime::hil::{format_summary, run_hil, HilOptions};
 
 /// Exit code of a refused configuration or command line (nothing was started).
 const EXIT_CONFIG: u8 = 2;
@@ -218,8 +219,8 @@ enum TelemetryChoice {
 }
 
 impl TelemetryChoice {
-    fn formats(self) -> dmpwalk::telemetry::TelemetryFormats {
-        dmpwalk::telemetry::TelemetryFormats {
+    fn formats(self) -> dmpwalk_runtime::telemetry::TelemetryFormats {
+        dmpwalk_runtime::telemetry::TelemetryFormats {
             csv: matches!(self, Self::All | Self::Csv),
             mcap: matches!(self, Self::All | Self::Mcap),
         }
@@ -310,7 +311,7 @@ fn main() -> ExitCode {
                 Err(code) => return code,
             };
             if let Some(path) = script {
-                match dmpwalk::config::load_script(&path) {
+                match dmpwalk_runtime::config::load_script(&path) {
                     Ok(s) => cfg.script = s,
                     Err(e) => return usage(&e.to_string()),
                 }
@@ -351,7 +352,7 @@ fn main() -> ExitCode {
                 Err(e) => {
                     eprintln!("dmpwalk hil: {e}");
                     match e {
-                        dmpwalk::hil::HilError::SimHostExited { code: Some(2), .. } => {
+                        dmpwalk_runtime::hil::HilError::SimHostExited { code: Some(2), .. } => {
                             ExitCode::from(EXIT_CONFIG)
                         }
                         _ => ExitCode::FAILURE,
@@ -390,7 +391,7 @@ fn main() -> ExitCode {
                 }
             }
             let formats = telemetry.formats();
-            let opts = dmpwalk::daemon::DaemonOptions {
+            let opts = dmpwalk_runtime::daemon::DaemonOptions {
                 service_prefix,
                 pacing: realtime.then_some(Pacing::Realtime),
                 connect_timeout,
@@ -398,11 +399,11 @@ fn main() -> ExitCode {
                 out: out.clone().filter(|_| formats.csv || formats.mcap),
                 telemetry: formats,
             };
-            match dmpwalk::daemon::run_daemon(&cfg, &opts) {
+            match dmpwalk_runtime::daemon::run_daemon(&cfg, &opts) {
                 Ok(summary) => {
                     println!("{}", format_summary(&summary, cfg.stance.hip_height));
                     if let Some(dir) = out {
-                        if let Err(e) = dmpwalk::hil::write_summary(&dir, &summary) {
+                        if let Err(e) = dmpwalk_runtime::hil::write_summary(&dir, &summary) {
                             eprintln!("dmpwalk run: {e}");
                             return ExitCode::FAILURE;
                         }
@@ -416,8 +417,8 @@ fn main() -> ExitCode {
             }
         }
         Cmd::CheckConfig { file } => match load_config(&file) {
-            Ok(cfg) => match dmpwalk::robot::RobotModel::load(&cfg.robot) {
-                Ok(robot) => match dmpwalk::control::Controller::new(&cfg, &robot) {
+            Ok(cfg) => match dmpwalk_core::robot::RobotModel::load(&cfg.robot) {
+                Ok(robot) => match dmpwalk_runtime::stack::build_controller(&cfg, &robot) {
                     Ok(_) => {
                         println!("{}: ok", file.display());
                         ExitCode::SUCCESS
@@ -447,17 +448,20 @@ fn main() -> ExitCode {
                 Ok(o) => o,
                 Err(e) => return usage(&e),
             };
-            let robot = match dmpwalk::robot::RobotModel::load(&robot) {
+            let robot = match dmpwalk_core::robot::RobotModel::load(&robot) {
                 Ok(r) => r,
                 Err(e) => return usage(&e.to_string()),
             };
-            let params =
-                match dmpwalk::tools::pattern_parameters(&robot, &over, step_width, double_support)
-                {
-                    Ok(p) => p,
-                    Err(e) => return usage(&e.to_string()),
-                };
-            match dmpwalk::tools::write_demonstration(params, periods, rate, &out) {
+            let params = match dmpwalk_lab::tools::pattern_parameters(
+                &robot,
+                &over,
+                step_width,
+                double_support,
+            ) {
+                Ok(p) => p,
+                Err(e) => return usage(&e.to_string()),
+            };
+            match dmpwalk_lab::tools::write_demonstration(params, periods, rate, &out) {
                 Ok(demo) => {
                     println!(
                         "wrote {} samples ({} cycles of {:.4} s) to {}",
@@ -477,11 +481,11 @@ fn main() -> ExitCode {
             basis,
             out,
         } => {
-            let params = dmpwalk::dmp::DmpParams::with_basis_count(basis);
+            let params = dmpwalk_core::dmp::DmpParams::with_basis_count(basis);
             if let Err(e) = params.validate() {
                 return usage(&format!("--basis {basis}: {e}"));
             }
-            match dmpwalk::tools::learn_file(&demo, period, &params) {
+            match dmpwalk_lab::tools::learn_file(&demo, period, &params) {
                 Ok(report) => {
                     if let Err(e) = report.model.save(&out) {
                         return fail(&e.to_string());
@@ -509,11 +513,11 @@ fn main() -> ExitCode {
                 Ok(o) => o,
                 Err(e) => return usage(&e),
             };
-            let robot = match dmpwalk::robot::RobotModel::load(&robot) {
+            let robot = match dmpwalk_core::robot::RobotModel::load(&robot) {
                 Ok(r) => r,
                 Err(e) => return usage(&e.to_string()),
             };
-            let learned = match dmpwalk::dmp::LearnedModel::load(&model) {
+            let learned = match dmpwalk_core::dmp::LearnedModel::load(&model) {
                 Ok(m) => m,
                 Err(e) => return usage(&e.to_string()),
             };
@@ -521,14 +525,14 @@ fn main() -> ExitCode {
                 .primitive("left_z")
                 .map(|p| -(p.goal - p.amplitude))
                 .unwrap_or(0.56);
-            let gait = match dmpwalk::gait::model::GaitModel::new(
+            let gait = match dmpwalk_core::gait::model::GaitModel::new(
                 learned,
                 robot.com_height_above_hip(base_hip),
             ) {
                 Ok(g) => g,
                 Err(e) => return usage(&format!("{}: {e}", model.display())),
             };
-            match dmpwalk::tools::rollout_file(&gait, &over, periods, &out) {
+            match dmpwalk_lab::tools::rollout_file(&gait, &over, periods, &out) {
                 Ok((req, traj)) => {
                     let b = gait.base();
                     println!(
@@ -546,9 +550,9 @@ fn main() -> ExitCode {
             }
         }
         Cmd::Plot { demo, traj, out } => {
-            let period = dmpwalk::gait::demo_csv::read_demo_file(
+            let period = dmpwalk_runtime::files::read_demo_file(
                 &demo,
-                &dmpwalk::gait::demo_csv::DemoRequirements::default(),
+                &dmpwalk_core::gait::demo_csv::DemoRequirements::default(),
             )
             .map(|d| d.duration());
             let period = match period {
@@ -567,7 +571,7 @@ fn main() -> ExitCode {
                 "--period".as_ref(),
                 p.as_ref(),
             ];
-            match dmpwalk::tools::draw(&args, &out) {
+            match dmpwalk_lab::tools::draw(&args, &out) {
                 Ok(()) => {
                     println!("figure written to {}", out.display());
                     ExitCode::SUCCESS
@@ -614,7 +618,7 @@ fn fail(message: &str) -> ExitCode {
 
 fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
     use ipc_schema::{refusal, task_field, GaitRequest, TaskVariables};
-    let client = match dmpwalk::ipc::OperatorClient::new(&ipc.service_prefix) {
+    let client = match dmpwalk_runtime::ipc::OperatorClient::new(&ipc.service_prefix) {
         Ok(c) => c,
         Err(e) => return usage(&e.to_string()),
     };
@@ -671,7 +675,7 @@ fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
 }
 
 fn status(ipc: &IpcArgs) -> ExitCode {
-    let client = match dmpwalk::ipc::OperatorClient::new(&ipc.service_prefix) {
+    let client = match dmpwalk_runtime::ipc::OperatorClient::new(&ipc.service_prefix) {
         Ok(c) => c,
         Err(e) => return usage(&e.to_string()),
     };
@@ -718,7 +722,7 @@ fn status(ipc: &IpcArgs) -> ExitCode {
 }
 
 fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> ExitCode {
-    use dmpwalk::generalize::{summary, write_errors, Experiment, GeneralizeConfig};
+    use dmpwalk_lab::generalize::{summary, write_errors, Experiment, GeneralizeConfig};
     let started = std::time::Instant::now();
     let cfg = match GeneralizeConfig::load(config) {
         Ok(c) => c,
@@ -813,7 +817,7 @@ fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> Exi
             "--title".as_ref(),
             title.as_ref(),
         ];
-        if let Err(e) = dmpwalk::tools::draw(&args, &png) {
+        if let Err(e) = dmpwalk_lab::tools::draw(&args, &png) {
             return fail(&e.to_string());
         }
     }
@@ -831,7 +835,7 @@ fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> Exi
 fn uneven(config: &std::path::Path, out: &std::path::Path, prefix: Option<String>) -> ExitCode {
     let started = std::time::Instant::now();
     let prefix = prefix.unwrap_or_else(|| format!("uneven-{}", std::process::id()));
-    match dmpwalk::uneven::run(config, out, &prefix) {
+    match dmpwalk_lab::uneven::run(config, out, &prefix) {
         Ok(report) => {
             println!("{}", report.summary);
             println!(

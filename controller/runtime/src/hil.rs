@@ -6,9 +6,10 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::config::{Config, Pacing};
-use crate::control::Controller;
 use crate::ipc::ControllerPorts;
-use crate::robot::RobotModel;
+use dmpwalk_core::robot::RobotModel;
+
+use crate::files::LoadFile;
 use crate::run::{run, RunOptions, RunSummary};
 
 /// Why a HIL run failed.
@@ -32,7 +33,7 @@ pub enum HilError {
     },
     /// The robot model could not be loaded.
     #[error(transparent)]
-    Robot(#[from] crate::robot::RobotModelError),
+    Robot(#[from] dmpwalk_core::robot::RobotModelError),
     /// The controller's ports could not be opened.
     #[error(transparent)]
     Ipc(#[from] crate::ipc::IpcError),
@@ -41,7 +42,7 @@ pub enum HilError {
     Run(#[from] crate::run::RunError),
     /// The controller could not be built.
     #[error(transparent)]
-    Controller(#[from] crate::control::ControllerError),
+    Controller(#[from] dmpwalk_core::control::ControllerError),
     /// Telemetry could not be written.
     #[error(transparent)]
     Telemetry(#[from] crate::telemetry::TelemetryError),
@@ -177,7 +178,7 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
         .service_prefix
         .clone()
         .unwrap_or_else(|| config.ipc.service_prefix.clone());
-    let mut controller = Controller::new(config, &robot)?;
+    let mut controller = crate::stack::build_controller(config, &robot)?;
     // Open our ports first, so the sim host finds the services ready and nothing is lost.
     let ports = ControllerPorts::open(&prefix)?;
     if ports.cleaned_dead_nodes > 0 {
@@ -198,7 +199,7 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
         Some(dir) if opts.telemetry.csv || opts.telemetry.mcap => {
             Some(crate::telemetry::start_with(
                 dir,
-                crate::ik::LegKinematics::new(&robot),
+                dmpwalk_core::ik::LegKinematics::new(&robot),
                 TELEMETRY_RING,
                 opts.telemetry,
             )?)

@@ -11,7 +11,7 @@
 //! the daemon's supervisor thread, never in the tick.
 //!
 //! ```no_run
-//! let n = dmpwalk::notify::Notifier::from_env();
+//! let n = dmpwalk_runtime::notify::Notifier::from_env();
 //! n.status("waiting for the sim host");
 //! n.ready();
 //! ```

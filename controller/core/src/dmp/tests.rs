@@ -887,7 +887,7 @@ fn the_biped_tick_and_settle_are_consistent_with_single_dmps() {
 }
 
 /// Measurements quoted in the module docs; run with
-/// `cargo test --release -p dmpwalk --lib dmp::tests::measure -- --ignored --nocapture`.
+/// `cargo test --release -p dmpwalk-core --lib dmp::tests::measure -- --ignored --nocapture`.
 mod measure {
     use super::*;
 

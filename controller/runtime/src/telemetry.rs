@@ -27,96 +27,12 @@ use ipc_schema::{JOINT_COUNT, JOINT_NAMES, LEG_JOINTS};
 use rtrb::{Consumer, Producer, RingBuffer};
 use serde::Serialize;
 
-use crate::ik::{LegKinematics, Side};
+use dmpwalk_core::ik::{LegKinematics, Side};
 
 /// The foot-trajectory CSV header used by every file of this project that holds feet positions.
 pub const FEET_HEADER: &str = "t,left_x,left_y,left_z,right_x,right_y,right_z";
 
-/// One tick, as the loop saw it. Plain data, `Copy`: filled in place in the tick.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TickRecord {
-    /// Sensor sequence number answered.
-    pub seq: u64,
-    /// Sensor time (s).
-    pub time: f64,
-    /// Controller state (`ipc_schema::controller_state`).
-    pub state: u32,
-    /// Left-leg oscillator phase φ (rad).
-    pub phase: f64,
-    /// Oscillator frequency ω (rad/s).
-    pub omega: f64,
-    /// The six DMPs' outputs y: left x, y, z, right x, y, z (m).
-    pub dmp_y: [f64; 6],
-    /// The six DMPs' offsets g (m).
-    pub dmp_g: [f64; 6],
-    /// The six DMPs' amplitudes r (m).
-    pub dmp_r: [f64; 6],
-    /// Foot targets in the hip frame, [left, right] (m).
-    pub foot_target: [[f64; 3]; 2],
-    /// Joint position setpoints (rad).
-    pub q_des: [f64; JOINT_COUNT],
-    /// Measured joint positions (rad).
-    pub q: [f64; JOINT_COUNT],
-    /// Contact flags, [left, right].
-    pub contact: [u32; 2],
-    /// Normal foot forces (N).
-    pub foot_force: [f64; 2],
-    /// Pelvis position, world (m).
-    pub pelvis: [f64; 3],
-    /// Torso tilt (rad).
-    pub tilt: f64,
-    /// Pelvis orientation, world from pelvis (w, x, y, z); the writer turns it into roll,
-    /// pitch and yaw.
-    pub orientation: [f64; 4],
-    /// IK flags per leg (bits of `crate::ik::IkFlags`).
-    pub ik_flags: [u16; 2],
-    /// The foot whose Z DMP the ground adaptation adjusted at this tick, or -1.
-    pub adjust_foot: i32,
-    /// That DMP's offset g before and after (m).
-    pub adjust_g: [f64; 2],
-    /// That DMP's amplitude r before and after (m).
-    pub adjust_r: [f64; 2],
-    /// Estimated ground height under each foot relative to the nominal level (m).
-    pub ground: [f64; 2],
-    /// The body's shift towards the support's ground (m).
-    pub body: f64,
-    /// Wake-up lateness (ns; 0 in lockstep).
-    pub lateness_ns: u64,
-    /// Compute time of the previous tick (ns).
-    pub compute_ns: u64,
-}
-
-impl TickRecord {
-    /// All zero.
-    pub const fn zeroed() -> Self {
-        Self {
-            seq: 0,
-            time: 0.0,
-            state: 0,
-            phase: 0.0,
-            omega: 0.0,
-            dmp_y: [0.0; 6],
-            dmp_g: [0.0; 6],
-            dmp_r: [0.0; 6],
-            foot_target: [[0.0; 3]; 2],
-            q_des: [0.0; JOINT_COUNT],
-            q: [0.0; JOINT_COUNT],
-            contact: [0; 2],
-            foot_force: [0.0; 2],
-            pelvis: [0.0; 3],
-            tilt: 0.0,
-            orientation: [1.0, 0.0, 0.0, 0.0],
-            ik_flags: [0; 2],
-            adjust_foot: -1,
-            adjust_g: [0.0; 2],
-            adjust_r: [0.0; 2],
-            ground: [0.0; 2],
-            body: 0.0,
-            lateness_ns: 0,
-            compute_ns: 0,
-        }
-    }
-}
+pub use dmpwalk_core::record::TickRecord;
 
 /// Why telemetry could not be set up, written or read.
 #[derive(Debug, thiserror::Error)]
@@ -962,12 +878,14 @@ pub fn read_mcap(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::robot::RobotModel;
+    use crate::files::LoadFile;
+    use dmpwalk_core::robot::RobotModel;
 
     fn kin() -> LegKinematics {
-        let robot =
-            RobotModel::load(Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/robot.toml"))
-                .unwrap();
+        let robot = RobotModel::load(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/robot.toml"),
+        )
+        .unwrap();
         LegKinematics::new(&robot)
     }
 

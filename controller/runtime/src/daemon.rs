@@ -25,10 +25,11 @@ use std::time::{Duration, Instant};
 use ipc_schema::{controller_state, gait_request_kind, task_field, ControllerStatus, GaitRequest};
 
 use crate::config::{Config, GaitLimits, GaitTarget, Pacing};
-use crate::control::Controller;
 use crate::ipc::ControllerPorts;
 use crate::notify::{status_line, upright, walking, Heartbeat, Notifier, StatusView};
-use crate::robot::RobotModel;
+use dmpwalk_core::robot::RobotModel;
+
+use crate::files::LoadFile;
 use crate::run::{run, LoopShared, RunOptions, RunSummary};
 use crate::telemetry::TelemetryFormats;
 
@@ -37,10 +38,10 @@ use crate::telemetry::TelemetryFormats;
 pub enum DaemonError {
     /// The robot model could not be loaded.
     #[error(transparent)]
-    Robot(#[from] crate::robot::RobotModelError),
+    Robot(#[from] dmpwalk_core::robot::RobotModelError),
     /// The controller could not be built.
     #[error(transparent)]
-    Controller(#[from] crate::control::ControllerError),
+    Controller(#[from] dmpwalk_core::control::ControllerError),
     /// The ports could not be opened.
     #[error(transparent)]
     Ipc(#[from] crate::ipc::IpcError),
@@ -103,7 +104,7 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
     ])
     .map_err(DaemonError::Signals)?;
     let robot = RobotModel::load(&config.robot)?;
-    let mut controller = Controller::new(config, &robot)?;
+    let mut controller = crate::stack::build_controller(config, &robot)?;
     let prefix = opts
         .service_prefix
         .clone()
@@ -126,7 +127,7 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
     let mut telemetry = match &opts.out {
         Some(dir) => Some(crate::telemetry::start_with(
             dir,
-            crate::ik::LegKinematics::new(&robot),
+            dmpwalk_core::ik::LegKinematics::new(&robot),
             TELEMETRY_RING,
             opts.telemetry,
         )?),
@@ -623,7 +624,7 @@ mod tests {
     use super::*;
 
     fn committed() -> PathBuf {
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/walk.toml")
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/walk.toml")
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! The paper's second experiment (Section III.B, Fig. 4): walking over ground the controller is
 //! not told about, a single step up or down, with and without the impact-triggered adaptation
-//! of [`crate::walk`].
+//! of [`dmpwalk_core::walk`].
 //!
 //! For each step height of the sweep and each adaptation setting, a lockstep HIL run: the sim
 //! host gets a generated sim config with the terrain (flat ground, then from `step_x` on a level
@@ -36,10 +36,11 @@ use std::process::Command;
 
 use serde::Deserialize;
 
-use crate::config::{Config, ConfigError};
-use crate::gait::task::TaskRequest;
-use crate::ik::{FootTarget, LegKinematics, Side};
-use crate::robot::RobotModel;
+use dmpwalk_core::gait::task::TaskRequest;
+use dmpwalk_core::ik::{FootTarget, LegKinematics, Side};
+use dmpwalk_core::robot::RobotModel;
+use dmpwalk_runtime::config::{Config, ConfigError};
+use dmpwalk_runtime::files::LoadFile;
 
 /// Why the experiment failed.
 #[derive(Debug, thiserror::Error)]
@@ -57,10 +58,10 @@ pub enum UnevenError {
     Controller(#[from] ConfigError),
     /// The robot model is bad.
     #[error(transparent)]
-    Robot(#[from] crate::robot::RobotModelError),
+    Robot(#[from] dmpwalk_core::robot::RobotModelError),
     /// The gait could not be built (figure poses).
     #[error(transparent)]
-    Gait(#[from] crate::control::ControllerError),
+    Gait(#[from] dmpwalk_core::control::ControllerError),
     /// A figure pose could not be rolled out.
     #[error("figure pose {label:?}: {message}")]
     Pose {
@@ -462,13 +463,13 @@ impl Track {
 pub fn analyse(
     telemetry: &Path,
     case: Case,
-    summary: &crate::run::RunSummary,
+    summary: &dmpwalk_runtime::run::RunSummary,
     config: &UnevenConfig,
     hip_height: f64,
     weight: f64,
 ) -> Result<(Outcome, Track), String> {
     use ipc_schema::controller_state as cs;
-    let cols = crate::telemetry::read_csv_columns(telemetry, &COLUMNS)?;
+    let cols = dmpwalk_runtime::telemetry::read_csv_columns(telemetry, &COLUMNS)?;
     let [t, state, omega, px, pz, tilt, fl, fr, adj, g_old, g_new, r_old, r_new, gl, gr] = [
         &cols[0], &cols[1], &cols[2], &cols[3], &cols[4], &cols[5], &cols[6], &cols[7], &cols[8],
         &cols[9], &cols[10], &cols[11], &cols[12], &cols[13], &cols[14],
@@ -804,19 +805,19 @@ pub fn run(config_file: &Path, out: &Path, prefix: &str) -> Result<Report, Uneve
         cfg.sim.config = sim.clone();
         cfg.gait.target.clearance = config.clearance;
         cfg.gait.adaptation.enabled = case.mode == Mode::On;
-        let opts = crate::hil::HilOptions {
+        let opts = dmpwalk_runtime::hil::HilOptions {
             duration: config.duration,
-            pacing: crate::config::Pacing::Lockstep,
+            pacing: dmpwalk_runtime::config::Pacing::Lockstep,
             service_prefix: Some(format!("{prefix}-{i}")),
             out: Some(dir.clone()),
             sim_args: Vec::new(),
-            telemetry: crate::telemetry::TelemetryFormats::ALL,
+            telemetry: dmpwalk_runtime::telemetry::TelemetryFormats::ALL,
         };
         let run_err = |message: String| UnevenError::Run {
             run: name.clone(),
             message,
         };
-        let summary = match crate::hil::run_hil(&cfg, &opts) {
+        let summary = match dmpwalk_runtime::hil::run_hil(&cfg, &opts) {
             Ok(s) => s,
             Err(e) => {
                 bar.abandon();
@@ -874,7 +875,7 @@ fn pose_csv(
     robot: &RobotModel,
     path: &Path,
 ) -> Result<(), UnevenError> {
-    let model = crate::control::gait_model(controller, robot)?;
+    let model = dmpwalk_runtime::stack::load_gait_model(controller, robot)?;
     let kin = LegKinematics::new(robot);
     let mut s = String::from("t,pelvis_x,pelvis_y,pelvis_z,roll,pitch,yaw");
     for n in ipc_schema::JOINT_NAMES {
@@ -1041,7 +1042,7 @@ mod tests {
     use super::*;
 
     fn committed() -> UnevenConfig {
-        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/uneven.toml");
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/uneven.toml");
         UnevenConfig::load(&file).unwrap()
     }
 
@@ -1065,7 +1066,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("uneven-cfg-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let base = std::fs::read_to_string(
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/uneven.toml"),
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/uneven.toml"),
         )
         .unwrap();
         for (edit, needle) in [

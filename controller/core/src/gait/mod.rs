@@ -9,21 +9,22 @@
 //! - [`demo_csv`]: [`Demonstration`] (a validated time series) and its CSV file,
 //!   `t,left_x,left_y,left_z,right_x,right_y,right_z`, with errors that name the line and column.
 //!
-//! ```no_run
-//! use dmpwalk::gait::{read_demo_file, write_demo_file, DemoRequirements, GaitParameters,
-//!                     PeriodClaim, ReferencePattern};
+//! ```
+//! use dmpwalk_core::gait::{read_demo, write_demo, DemoRequirements, GaitParameters,
+//!                          PeriodClaim, ReferencePattern};
 //!
 //! let pattern = ReferencePattern::new(GaitParameters::PROTOTYPE)?;
 //! let feet = pattern.feet_at(0.35); // mid-swing of the left foot
 //! assert!((feet.left[2] - (-0.56 + 0.04)).abs() < 1e-12);
 //!
 //! let demo = pattern.sample(200.0, 1)?; // one closed cycle at 200 Hz
-//! write_demo_file("demo.csv", &demo)?;
+//! let mut csv = Vec::new();
+//! write_demo(&mut csv, &demo)?; // files: dmpwalk_runtime::files::write_demo_file
 //! let one_period = DemoRequirements {
 //!     period: PeriodClaim::ExactlyOne { tolerance: 1e-6 },
 //!     ..DemoRequirements::default()
 //! };
-//! let back = read_demo_file("demo.csv", &one_period)?;
+//! let back = read_demo(csv.as_slice(), &one_period)?;
 //! assert_eq!(back, demo);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
@@ -34,9 +35,9 @@ pub mod pattern;
 pub mod task;
 
 pub use demo_csv::{
-    line_of_sample, read_demo, read_demo_file, write_demo, write_demo_file, DemoFileError,
-    DemoFormatError, DemoRequirements, Demonstration, DemonstrationError, FootCoordinate,
-    PeriodClaim, DEFAULT_MIN_SAMPLES, DEMO_HEADER,
+    line_of_sample, read_demo, write_demo, DemoFileError, DemoFormatError, DemoRequirements,
+    Demonstration, DemonstrationError, FootCoordinate, PeriodClaim, DEFAULT_MIN_SAMPLES,
+    DEMO_HEADER,
 };
 pub use pattern::{
     lipm_stance_excursion, lipm_sway_amplitude, pendulum_rate, ComState, Feet, FeetMotion,

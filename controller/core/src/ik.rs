@@ -17,10 +17,11 @@
 //! makes it panic. Every call is a few dozen floating-point operations on stack arrays: no
 //! allocation, no locks.
 //!
-//! ```no_run
-//! use dmpwalk::ik::{FootTarget, LegKinematics, Side};
-//! use dmpwalk::robot::RobotModel;
-//! let robot = RobotModel::load("configs/robot.toml").unwrap();
+//! ```
+//! use dmpwalk_core::ik::{FootTarget, LegKinematics, Side};
+//! use dmpwalk_core::robot::RobotModel;
+//! let text = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/robot.toml"));
+//! let robot = RobotModel::from_toml_str(text, "configs/robot.toml").unwrap();
 //! let legs = LegKinematics::new(&robot);
 //! let sol = legs.ik(Side::Left, &FootTarget::flat([0.05, 0.09, -0.56]));
 //! assert!(sol.flags.is_empty());
@@ -616,7 +617,7 @@ mod tests {
     const TOL: f64 = 1e-9;
 
     fn legs() -> LegKinematics {
-        let text = include_str!("../../configs/robot.toml");
+        let text = include_str!("../../../configs/robot.toml");
         LegKinematics::new(&RobotModel::from_toml_str(text, "configs/robot.toml").unwrap())
     }
 

@@ -2,17 +2,18 @@
 //!
 //! `configs/robot.toml` is the single source of truth of the biped; the sim host builds its MJCF
 //! from the same file and a cross-process test checks MuJoCo's forward kinematics against
-//! [`crate::ik`]. This module reads it once at start-up ([`RobotModel::load`]), rejects unknown
-//! fields, checks every value against the range the controller relies on, and hands out a
-//! [`RobotModel`] the 1 kHz loop can trust without further checks. Errors name the file, the field
-//! and the allowed range.
+//! [`crate::ik`]. This module parses it once at start-up ([`RobotModel::from_toml_str`]; the
+//! runtime's `files::LoadFile` reads the file), rejects unknown fields, checks every value
+//! against the range the controller relies on, and hands out a [`RobotModel`] the 1 kHz loop can
+//! trust without further checks. Errors name the file, the field and the allowed range.
 //!
 //! Frames and signs are those of the file's header: the pelvis frame has its origin midway between
 //! the hip centres, x forward, y left, z up; at q = 0 each leg hangs straight down.
 //!
-//! ```no_run
-//! use dmpwalk::robot::RobotModel;
-//! let robot = RobotModel::load("configs/robot.toml").unwrap();
+//! ```
+//! use dmpwalk_core::robot::RobotModel;
+//! let text = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/robot.toml"));
+//! let robot = RobotModel::from_toml_str(text, "configs/robot.toml").unwrap();
 //! let zc = 0.56 + robot.com_height_above_hip(0.56);
 //! println!("{}: {:.1} kg, CoM {:.3} m above the sole", robot.name, robot.total_mass(), zc);
 //! ```
@@ -45,7 +46,7 @@ pub mod leg_joint {
 /// and the allowed range.
 #[derive(Debug, thiserror::Error)]
 pub enum RobotModelError {
-    /// The file could not be read.
+    /// The file could not be read (by the runtime's loader: this crate reads no files).
     #[error("robot model {}: cannot read: {source}", path.display())]
     Read {
         /// The file.
@@ -239,16 +240,6 @@ const MAX_MASS: f64 = 1000.0;
 const MAX_TORQUE: f64 = 10_000.0;
 
 impl RobotModel {
-    /// Reads and validates a robot file.
-    pub fn load(path: impl AsRef<Path>) -> Result<Self, RobotModelError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| RobotModelError::Read {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        Self::from_toml_str(&text, path)
-    }
-
     /// Parses and validates robot-file text; `origin` names the file in error messages.
     ///
     /// Beyond "positive and finite", the checks are the preconditions of [`crate::ik`]: the knee
@@ -540,7 +531,7 @@ impl Validator<'_> {
 mod tests {
     use super::*;
 
-    const COMMITTED: &str = include_str!("../../configs/robot.toml");
+    const COMMITTED: &str = include_str!("../../../configs/robot.toml");
     const ORIGIN: &str = "configs/robot.toml";
 
     fn load_err(text: &str) -> String {
@@ -559,8 +550,8 @@ mod tests {
 
     #[test]
     fn committed_robot_toml_loads() {
-        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robot.toml");
-        let robot = RobotModel::load(path).expect("committed robot.toml is valid");
+        let robot =
+            RobotModel::from_toml_str(COMMITTED, ORIGIN).expect("committed robot.toml is valid");
         assert_eq!(robot.name, "dmpwalk-biped");
         assert_eq!(robot.joints.map(|j| j.name), JOINT_NAMES);
         assert_eq!(robot.geometry.thigh_length, 0.30);
@@ -759,12 +750,5 @@ mod tests {
         let text = COMMITTED.replace("format_version = 1", "format_version = 2");
         let msg = load_err(&text);
         assert!(msg.contains("format_version"), "{msg}");
-    }
-
-    #[test]
-    fn missing_file_names_the_file() {
-        let err = RobotModel::load("/nonexistent/robot.toml").unwrap_err();
-        assert!(matches!(err, RobotModelError::Read { .. }));
-        assert!(err.to_string().contains("/nonexistent/robot.toml"));
     }
 }

@@ -7,14 +7,13 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use crate::dmp::{DemoError, DmpParams, LearnedModel, PeriodSpec, Provenance};
-use crate::gait::demo_csv::{
-    read_demo_file, write_demo_file, DemoFileError, DemoRequirements, Demonstration, PeriodClaim,
-};
-use crate::gait::model::{learn_gait, GaitModel, GaitModelError};
-use crate::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
-use crate::gait::task::TaskRequest;
-use crate::robot::{RobotModel, RobotModelError};
+use dmpwalk_core::dmp::{DemoError, DmpParams, LearnedModel, PeriodSpec, Provenance};
+use dmpwalk_core::gait::demo_csv::{DemoFileError, DemoRequirements, Demonstration, PeriodClaim};
+use dmpwalk_core::gait::model::{learn_gait, GaitModel, GaitModelError};
+use dmpwalk_core::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
+use dmpwalk_core::gait::task::TaskRequest;
+use dmpwalk_core::robot::{RobotModel, RobotModelError};
+use dmpwalk_runtime::files::{read_demo_file, write_demo_file};
 
 /// Why a tool failed.
 #[derive(Debug, thiserror::Error)]
@@ -38,7 +37,7 @@ pub enum ToolError {
     Model(#[from] GaitModelError),
     /// The model file is bad.
     #[error(transparent)]
-    ModelFile(#[from] crate::dmp::ModelFileError),
+    ModelFile(#[from] dmpwalk_core::dmp::ModelFileError),
     /// The robot model is bad.
     #[error(transparent)]
     Robot(#[from] RobotModelError),
@@ -130,7 +129,7 @@ pub fn write_demonstration(
 
 /// A DMP-core error about a demonstration file, with its sample indices as file lines.
 fn with_lines(e: &DemoError) -> String {
-    let line = |i: usize| crate::gait::demo_csv::line_of_sample(i);
+    let line = |i: usize| dmpwalk_core::gait::demo_csv::line_of_sample(i);
     match e {
         DemoError::EndsDoNotMeet { last_sample, .. } => {
             format!("{e} (line {} against line 2)", line(*last_sample))
@@ -225,7 +224,7 @@ pub fn python() -> PathBuf {
     if let Some(p) = std::env::var_os("DMPWALK_PYTHON") {
         return PathBuf::from(p);
     }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../.venv/bin/python")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python")
 }
 
 /// Runs `python -m sim_host.figures <args>` and checks that `out` is a PNG afterwards.

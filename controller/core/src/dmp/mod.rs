@@ -113,13 +113,15 @@
 //! [`learn`] fits one DMP per channel of a demonstration (any sample rate,
 //! period given, declared or estimated; see [`learn`] for the
 //! procedure) into a [`LearnedModel`], which reads and writes a versioned,
-//! human-readable TOML file ([`LearnedModel::save`], [`LearnedModel::load`]).
+//! human-readable TOML text ([`LearnedModel::to_toml_string`],
+//! [`LearnedModel::from_toml_str`]; the runtime's `files` module reads and
+//! writes the files).
 //! Bad demonstrations are [`DemoError`]s naming the sample index; bad files
 //! are [`ModelFileError`]s naming the line and column.
 //!
 //! # Example
 //! ```
-//! use dmpwalk::dmp::{
+//! use dmpwalk_core::dmp::{
 //!     learn, BipedPrimitives, DemoChannel, DmpParams, Formulation, Leg, LearnOptions, PeriodSpec,
 //!     Axis,
 //! };
@@ -142,7 +144,7 @@
 //! let formulation = Formulation::new(DmpParams::default())?;
 //! let model = learn(&formulation, &times, &channels, PeriodSpec::SinglePeriod,
 //!                   &LearnOptions::default())?;
-//! let text = model.to_toml_string()?; // or model.save(path)
+//! let text = model.to_toml_string()?; // a file: dmpwalk_runtime::files::SaveFile
 //!
 //! let names = [["left_x", "left_y", "left_z"], ["right_x", "right_y", "right_z"]];
 //! let mut pattern = BipedPrimitives::from_model(&model, names)?;

@@ -21,13 +21,14 @@ use ipc_schema::{
     SCHEMA_VERSION,
 };
 
-use crate::config::{Config, GaitLimits, ScriptAction, ScriptEvent};
-use crate::dmp::{DmpParams, PeriodSpec, Provenance};
+use crate::dmp::{DmpParams, LearnedModel, PeriodSpec, Provenance};
 use crate::gait::model::{learn_gait, GaitModel, GaitModelError};
 use crate::gait::pattern::{GaitParameters, ReferencePattern};
 use crate::gait::task::TaskRequest;
 use crate::ik::{FootTarget, FootVelocity, IkFlags, LegKinematics, Side};
+use crate::record::TickRecord;
 use crate::robot::RobotModel;
+use crate::settings::{ControllerSettings, GaitLimits, ScriptAction, ScriptEvent};
 use crate::walk::{Adjustment, ContactInput, FeetTargets, WalkPhase, WalkTiming, Walker};
 
 /// Why a controller could not be built.
@@ -84,19 +85,19 @@ pub fn min_jerk(x: f64) -> (f64, f64) {
 /// Joint damping of the controller's damping commands (N·m·s/rad).
 const DAMPING: f64 = 20.0;
 
-/// Builds the gait model a config asks for: a learned model file, or the DMPs learned now from
-/// the reference pattern's demonstration.
-pub fn gait_model(config: &Config, robot: &RobotModel) -> Result<GaitModel, ControllerError> {
-    let file = config.file.display().to_string();
+/// Builds the gait model the settings ask for: `learned` (the model file of `gait.model`, read
+/// by the caller), or, without one, the DMPs learned now from the reference pattern's
+/// demonstration.
+pub fn gait_model(
+    config: &ControllerSettings,
+    robot: &RobotModel,
+    learned: Option<LearnedModel>,
+) -> Result<GaitModel, ControllerError> {
+    let file = config.origin.clone();
     let hip = config.stance.hip_height;
     let com_above_hip = robot.com_height_above_hip(hip);
-    let learned = match &config.gait.model {
-        Some(path) => {
-            crate::dmp::LearnedModel::load(path).map_err(|source| ControllerError::ModelFile {
-                file: file.clone(),
-                source,
-            })?
-        }
+    let learned = match learned {
+        Some(model) => model,
         None => {
             let g = &config.gait;
             let params = GaitParameters {
@@ -174,15 +175,10 @@ fn to_wire(t: &TaskRequest) -> TaskVariables {
 }
 
 impl Controller {
-    /// A controller for `robot` configured by `config`.
-    pub fn new(config: &Config, robot: &RobotModel) -> Result<Self, ControllerError> {
-        let model = gait_model(config, robot)?;
-        Self::with_model(config, robot, &model)
-    }
-
-    /// As [`Controller::new`] with a gait model built by the caller.
-    pub fn with_model(
-        config: &Config,
+    /// A controller for `robot` configured by `config`, walking with `model` (see
+    /// [`gait_model`]).
+    pub fn new(
+        config: &ControllerSettings,
         robot: &RobotModel,
         model: &GaitModel,
     ) -> Result<Self, ControllerError> {
@@ -211,7 +207,7 @@ impl Controller {
         };
         let mut walker = Walker::new(model, timing, initial, s.foot_x).map_err(|source| {
             ControllerError::Gait {
-                file: config.file.display().to_string(),
+                file: config.origin.clone(),
                 source,
             }
         })?;
@@ -221,7 +217,7 @@ impl Controller {
             let sol = kin.ik(side, &FootTarget::flat(stance[side.index()]));
             if !sol.flags.is_empty() {
                 return Err(ControllerError::UnreachableStance {
-                    file: config.file.display().to_string(),
+                    file: config.origin.clone(),
                     hip_height: s.hip_height,
                     step_width: s.step_width,
                     why: format!("{:?} ({:?} leg)", sol.flags, side),
@@ -245,7 +241,7 @@ impl Controller {
             script: config.script.clone(),
             next_event: 0,
             ik_flags: [IkFlags::NONE; 2],
-            period: config.period(),
+            period: config.period,
             ik_clamped_ticks: 0,
             refused_requests: 0,
             adjustments: 0,
@@ -581,7 +577,7 @@ impl Controller {
     }
 
     /// Fills the controller's part of a telemetry record.
-    pub fn fill_record(&self, r: &mut crate::telemetry::TickRecord) {
+    pub fn fill_record(&self, r: &mut TickRecord) {
         r.state = self.state;
         r.foot_target = self.last_feet;
         r.ik_flags = [self.ik_flags[0].bits(), self.ik_flags[1].bits()];

@@ -3,7 +3,7 @@
 
 use std::f64::consts::TAU;
 use std::fmt;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
@@ -119,7 +119,7 @@ impl fmt::Display for TextLocation {
 /// A model file could not be read, parsed, or accepted.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelFileError {
-    /// Reading or writing the file failed.
+    /// Reading or writing the file failed (in the runtime's loader: this crate reads no files).
     #[error("{}: {source}", path.display())]
     Io {
         /// The file.
@@ -369,24 +369,6 @@ impl LearnedModel {
         }
         Ok(model)
     }
-
-    /// Writes the model to `path` as TOML.
-    pub fn save(&self, path: &Path) -> Result<(), ModelFileError> {
-        let text = self.to_toml_string()?;
-        std::fs::write(path, text).map_err(|source| ModelFileError::Io {
-            path: path.to_owned(),
-            source,
-        })
-    }
-
-    /// Reads and validates a model file.
-    pub fn load(path: &Path) -> Result<Self, ModelFileError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ModelFileError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
-        Self::from_toml_str(&text)
-    }
 }
 
 /// The file's layout; see [`LearnedModel`].
@@ -442,10 +424,6 @@ mod tests {
         // toml writes the shortest representation that reads back to the
         // same f64, so equality is bitwise.
         assert_eq!(back, m);
-        let path = std::env::temp_dir().join(format!("dmpwalk-model-{}.toml", std::process::id()));
-        m.save(&path).unwrap();
-        assert_eq!(LearnedModel::load(&path).unwrap(), m);
-        std::fs::remove_file(&path).unwrap();
     }
 
     #[test]
@@ -551,9 +529,5 @@ mod tests {
             let err = LearnedModel::from_toml_str(&broken).unwrap_err();
             assert!(check(&err), "unexpected error {err:?}");
         }
-        assert!(matches!(
-            LearnedModel::load(Path::new("/nonexistent/dmpwalk/model.toml")),
-            Err(ModelFileError::Io { .. })
-        ));
     }
 }

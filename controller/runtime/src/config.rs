@@ -8,7 +8,12 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use ipc_schema::{services::ServiceNames, LEG_JOINTS};
+use ipc_schema::services::ServiceNames;
+
+pub use dmpwalk_core::settings::{
+    ControllerSettings, GainsConfig, GaitConfig, GaitLimits, GaitTarget, ScriptAction, ScriptEvent,
+    StanceConfig,
+};
 
 /// Why a configuration was refused.
 #[derive(Debug, thiserror::Error)]
@@ -86,31 +91,6 @@ pub struct IpcConfig {
     pub service_prefix: String,
 }
 
-/// `[stance]`: the standing pose.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StanceConfig {
-    /// Height of the pelvis origin above the soles (m).
-    pub hip_height: f64,
-    /// Lateral distance between the two feet's reference points (m).
-    pub step_width: f64,
-    /// Forward offset of both feet in the hip frame (m).
-    pub foot_x: f64,
-    /// Time to move from the initial pose into the stance (s).
-    pub stand_up_time: f64,
-}
-
-/// `[gains]`: joint servo gains per leg joint (hip yaw, roll, pitch, knee, ankle pitch, roll),
-/// the same for both legs.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GainsConfig {
-    /// Position gains (N·m/rad).
-    pub kp: [f64; LEG_JOINTS],
-    /// Velocity gains (N·m·s/rad).
-    pub kd: [f64; LEG_JOINTS],
-}
-
 /// `[sim]`: how `dmpwalk hil` starts the sim host.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -150,87 +130,6 @@ impl Default for DaemonConfig {
             stop_timeout_s: 2.0,
         }
     }
-}
-
-/// `[gait]`: the single demonstration, the walk's ramps and initial targets, and the ranges an
-/// operator may ask for.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GaitConfig {
-    /// A learned model file to walk with; if absent, the DMPs are learned at start-up from the
-    /// reference pattern with the `demo_*` parameters (hip height and step width of `[stance]`).
-    #[serde(default)]
-    pub model: Option<PathBuf>,
-    /// Demonstration: step length (m).
-    pub demo_step_length: f64,
-    /// Demonstration: step period (s).
-    pub demo_step_period: f64,
-    /// Demonstration: swing clearance (m).
-    pub demo_clearance: f64,
-    /// Demonstration: double-support fraction of a step.
-    pub demo_double_support: f64,
-    /// Steps over which the amplitudes ramp up at start.
-    pub start_steps: f64,
-    /// Steps over which they ramp down at stop.
-    pub stop_steps: f64,
-    /// Time constant of the frequency filter (s).
-    pub omega_time_constant: f64,
-    /// The walk's targets at start-up.
-    pub target: GaitTarget,
-    /// What an operator may ask for.
-    pub limits: GaitLimits,
-    /// Impact-triggered adaptation to uneven ground.
-    pub adaptation: crate::walk::AdaptationConfig,
-}
-
-/// `[gait.target]`
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct GaitTarget {
-    /// Step length (m).
-    pub step_length: f64,
-    /// Forward speed (m/s).
-    pub speed: f64,
-    /// Swing clearance (m).
-    pub clearance: f64,
-}
-
-/// `[gait.limits]`: allowed ranges `[lo, hi]` of the task variables.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct GaitLimits {
-    /// Step length (m).
-    pub step_length: [f64; 2],
-    /// Forward speed (m/s).
-    pub speed: [f64; 2],
-    /// Swing clearance (m).
-    pub clearance: [f64; 2],
-    /// Hip height (m).
-    pub hip_height: [f64; 2],
-    /// Step period s/v (s).
-    pub step_period: [f64; 2],
-}
-
-/// One timed operator action of a scripted run (`[[script]]`), at sensor time `at`.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct ScriptEvent {
-    /// Sensor time since the first sample (s).
-    pub at: f64,
-    /// What to do.
-    pub action: ScriptAction,
-    /// New step length (m), for `set`.
-    #[serde(default)]
-    pub step_length: Option<f64>,
-    /// New speed (m/s), for `set`.
-    #[serde(default)]
-    pub speed: Option<f64>,
-    /// New clearance (m), for `set`.
-    #[serde(default)]
-    pub clearance: Option<f64>,
-    /// New hip height (m), for `set`.
-    #[serde(default)]
-    pub hip_height: Option<f64>,
 }
 
 /// A script file (`dmpwalk hil --script FILE`): `[[script]]` entries only, replacing the
@@ -273,18 +172,6 @@ fn check_script(c: &Checker<'_>, script: &[ScriptEvent]) -> Result<(), ConfigErr
         }
     }
     Ok(())
-}
-
-/// A scripted action.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum ScriptAction {
-    /// Start walking.
-    Start,
-    /// Stop walking.
-    Stop,
-    /// Change targets.
-    Set,
 }
 
 /// The file as written.
@@ -526,6 +413,18 @@ impl Config {
     pub fn period(&self) -> f64 {
         1.0 / self.loop_.rate_hz
     }
+
+    /// What the controller is built from: the sections the control law reads.
+    pub fn settings(&self) -> ControllerSettings {
+        ControllerSettings {
+            origin: self.file.display().to_string(),
+            period: self.period(),
+            stance: self.stance.clone(),
+            gains: self.gains.clone(),
+            gait: self.gait.clone(),
+            script: self.script.clone(),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -533,7 +432,7 @@ mod tests {
     use super::*;
 
     fn committed() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/stand.toml")
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/stand.toml")
     }
 
     fn with(edit: impl Fn(String) -> String) -> Result<Config, ConfigError> {

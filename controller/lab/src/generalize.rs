@@ -18,12 +18,13 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::config::Config;
-use crate::gait::demo_csv::Demonstration;
-use crate::gait::model::{learn_gait, GaitModel, GaitModelError};
-use crate::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
-use crate::gait::task::TaskRequest;
-use crate::robot::RobotModel;
+use dmpwalk_core::gait::demo_csv::Demonstration;
+use dmpwalk_core::gait::model::{learn_gait, GaitModel, GaitModelError};
+use dmpwalk_core::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
+use dmpwalk_core::gait::task::TaskRequest;
+use dmpwalk_core::robot::RobotModel;
+use dmpwalk_runtime::config::Config;
+use dmpwalk_runtime::files::LoadFile;
 
 /// Why the experiment failed.
 #[derive(Debug, thiserror::Error)]
@@ -252,9 +253,9 @@ impl Experiment {
         let demo = pattern.sample(1000.0, 1).expect("valid pattern samples");
         let learned = learn_gait(
             &demo,
-            &crate::dmp::DmpParams::default(),
-            crate::dmp::PeriodSpec::SinglePeriod,
-            crate::dmp::Provenance {
+            &dmpwalk_core::dmp::DmpParams::default(),
+            dmpwalk_core::dmp::PeriodSpec::SinglePeriod,
+            dmpwalk_core::dmp::Provenance {
                 source: "reference pattern, base gait of the generalisation experiment".into(),
                 created: "dmpwalk generalize".into(),
             },
@@ -374,16 +375,16 @@ impl Experiment {
         let ramp = cfg.gait.start_steps * s / v;
         let start_at = cfg.script[0].at;
         let duration = start_at + ramp + self.config.sim_walk_seconds;
-        let opts = crate::hil::HilOptions {
+        let opts = dmpwalk_runtime::hil::HilOptions {
             duration,
-            pacing: crate::config::Pacing::Lockstep,
+            pacing: dmpwalk_runtime::config::Pacing::Lockstep,
             service_prefix: Some(prefix.to_string()),
             out: Some(dir.to_path_buf()),
             sim_args: Vec::new(),
-            telemetry: crate::telemetry::TelemetryFormats::CSV,
+            telemetry: dmpwalk_runtime::telemetry::TelemetryFormats::CSV,
         };
-        crate::hil::run_hil(&cfg, &opts).map_err(|e| sim_err(e.to_string()))?;
-        let cols = crate::telemetry::read_csv_columns(
+        dmpwalk_runtime::hil::run_hil(&cfg, &opts).map_err(|e| sim_err(e.to_string()))?;
+        let cols = dmpwalk_runtime::telemetry::read_csv_columns(
             &dir.join("telemetry.csv"),
             &["t", "state", "phase", "pelvis_x", "pelvis_z", "tilt"],
         )
@@ -416,9 +417,9 @@ impl Experiment {
                 t[i - 1] + a * (t[i] - t[i - 1])
             })
             .ok_or_else(|| sim_err("no steady period to measure".into()))?;
-        let measured = crate::gait::demo_csv::read_demo_file(
+        let measured = dmpwalk_runtime::files::read_demo_file(
             dir.join("feet_measured.csv"),
-            &crate::gait::demo_csv::DemoRequirements::default(),
+            &dmpwalk_core::gait::demo_csv::DemoRequirements::default(),
         )
         .map_err(|e| sim_err(e.to_string()))?;
         let reference = original.sample(1000.0, 1).expect("a valid pattern samples");
@@ -628,9 +629,9 @@ pub fn sim_config(base: &Config, step_length: f64, speed: f64) -> Config {
     l.speed = [l.speed[0].min(speed), l.speed[1].max(speed)];
     let period = step_length / speed;
     l.step_period = [l.step_period[0].min(period), l.step_period[1].max(period)];
-    c.script = vec![crate::config::ScriptEvent {
+    c.script = vec![dmpwalk_runtime::config::ScriptEvent {
         at: base.stance.stand_up_time + 0.5,
-        action: crate::config::ScriptAction::Start,
+        action: dmpwalk_runtime::config::ScriptAction::Start,
         step_length: None,
         speed: None,
         clearance: None,
@@ -642,7 +643,7 @@ pub fn sim_config(base: &Config, step_length: f64, speed: f64) -> Config {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::gait::pattern::Feet;
+    use dmpwalk_core::gait::pattern::Feet;
 
     fn demo(f: impl Fn(f64) -> f64, n: usize, dt: f64, shift: f64) -> Demonstration {
         let time: Vec<f64> = (0..n).map(|i| i as f64 * dt).collect();
@@ -697,7 +698,7 @@ mod tests {
     }
 
     fn experiment() -> Experiment {
-        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/generalize.toml");
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/generalize.toml");
         Experiment::new(GeneralizeConfig::load(&file).unwrap()).unwrap()
     }
 
