@@ -116,8 +116,9 @@ def main(argv: list[str] | None = None) -> int:
     height = r.standing_hip_height + r.geometry.torso_height + r.geometry.head_height
     mode = "sim-alone" if args.sim_alone else ("realtime" if realtime else "lockstep")
     log.info(
-        "model %.1f kg, %.2f m (%s); %s; prefix %s; config %s",
+        "model %.1f kg%s, %.2f m (%s); %s; prefix %s; config %s",
         sim.mass,
+        f" + {sim.payload_mass:g} kg payload" if sim.payload_mass else "",
         height,
         setup.robot_path,
         mode,
