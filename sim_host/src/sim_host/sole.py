@@ -81,7 +81,10 @@ def _load_kernel():
                 f"{KERNEL} is missing: build it with `make venv` "
                 f"(cc -O2 -shared -fPIC -o {KERNEL} {KERNEL.with_name('sole.c')})"
             )
-        lib = ctypes.CDLL(str(KERNEL))
+        # PyDLL: the call keeps the GIL. The kernel takes a fraction of a microsecond; releasing
+        # and retaking the GIL around it would cost more, and could hand the interpreter to
+        # another thread for a whole switch interval (5 ms) in the middle of a step.
+        lib = ctypes.PyDLL(str(KERNEL))
         fn = lib.sole_update
         fn.argtypes = [ctypes.c_void_p]
         fn.restype = None
