@@ -80,10 +80,27 @@ bench: setup
 	$(CARGO) bench -p dmpwalk-benches
 	$(PY) benches/report.py
 
-# The HIL loop: lockstep full loop vs the sim host alone (20 s each), realtime 60 s; then the report.
-bench-hil: setup
-	$(PY) benches/hil.py
+# The HIL loop: lockstep full loop vs the sim host alone (20 s each), realtime 60 s, each realtime
+# run next to cyclictest with the same period, policy and duration (the machine's own floor);
+# then the report. HIL_ARGS passes options to benches/hil.py (e.g. --realtime 10).
+HIL_ARGS ?=
+bench-hil: setup rt-tests
+	$(PY) benches/hil.py $(HIL_ARGS)
 	$(PY) benches/report.py
+
+# cyclictest (Debian's rt-tests), the wake-up lateness floor bench-hil compares the loop with.
+# Installed when missing and running as root with apt-get (as CI does); otherwise bench-hil
+# stops with the install hint.
+.PHONY: rt-tests
+rt-tests:
+	@command -v cyclictest >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    echo "installing rt-tests (for cyclictest)"; \
+	    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+	      --no-install-recommends rt-tests >/dev/null; \
+	  else \
+	    echo "bench-hil needs cyclictest: apt-get install rt-tests (as root)" >&2; exit 1; \
+	  fi; }
 
 # BENCHMARKS.md again from the last results (target/criterion, target/bench-results).
 bench-report: venv
@@ -93,17 +110,20 @@ bench-report: venv
 .PHONY: soak fuzz systemd-analyze
 
 # systemd-analyze, for the unit-file test (tests/daemon.rs: `systemd-analyze verify` on
-# configs/dmpwalk.service). Installed from Debian's packages when missing and running as root;
-# otherwise (or if that fails) the test prints a note and skips the verify step.
+# configs/dmpwalk.service). Installed from Debian's packages when missing and running as root
+# (as CI does); otherwise, or if the install fails, a note says so: the unit-file test then
+# fails with the same install hint (it never skips).
 systemd-analyze:
 	@command -v systemd-analyze >/dev/null 2>&1 || { \
 	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
 	    echo "installing systemd (for systemd-analyze)"; \
 	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
 	        --no-install-recommends systemd >/dev/null; } \
-	      || echo "note: could not install systemd: the unit-file test skips verify"; \
+	      || echo "note: could not install systemd: the unit-file test will fail until \
+	systemd-analyze is installed (apt-get install systemd)"; \
 	  else \
-	    echo "note: no systemd-analyze (apt-get install systemd): the unit-file test skips verify"; \
+	    echo "note: no systemd-analyze: the unit-file test will fail until it is installed \
+	(as root: apt-get install systemd)"; \
 	  fi; }
 
 # Ten minutes of realtime running next to the realtime sim host (600,000 ticks; standing with a

@@ -386,19 +386,17 @@ fn unit_file_passes_systemd_analyze_verify() {
     assert!(directive("DynamicUser").is_none_or(|v| v == "no"));
     assert!(directive("RemoveIPC").is_none_or(|v| v == "no"));
 
-    let Ok(which) = std::process::Command::new("sh")
-        .args(["-c", "command -v systemd-analyze"])
+    // No silent skip: without systemd-analyze the unit is not verified, so the test fails and
+    // says how to get it (`make setup` installs it where it can: as root with apt-get).
+    let found = std::process::Command::new("systemd-analyze")
+        .arg("--version")
         .output()
-    else {
-        println!("note: no sh; systemd-analyze verify skipped");
-        return;
-    };
-    if !which.status.success() {
-        println!(
-            "note: systemd-analyze is not installed (apt-get install systemd); verify skipped"
-        );
-        return;
-    }
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        found,
+        "systemd-analyze is not installed, so configs/dmpwalk.service cannot be verified: \
+         install it with `apt-get install systemd` (as root; `make setup` does this where it can)"
+    );
     // verify checks that ExecStart's program exists: point it at this build, in a copy.
     let scratch = Scratch::new("unit");
     let bin = dmpwalk_tests::dmpwalk_bin();

@@ -12,7 +12,8 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 
 use dmpwalk_tests::{
-    config, dmpwalk_bin, iceoryx_shm_files, read_json, run_bounded, unique_prefix, Scratch,
+    config, dmpwalk_bin, iceoryx_shm_files, read_json, run_bounded, shm_file_pids, unique_prefix,
+    Scratch,
 };
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
@@ -26,11 +27,15 @@ use support::{
 };
 
 const START: Duration = Duration::from_secs(40);
-/// `[loop] link_timeout_ms` and the sim host's `command_timeout` in the committed configs.
+/// `[loop] link_timeout_ms` in the committed configs: the link is reported lost.
 const TIMEOUT_MS: f64 = 15.0;
-/// The issue's bound on noticing a dead peer; the 15 ms timeouts leave 5 ms for the first tick
-/// after the timeout and for scheduling on a shared two-core machine.
-const NOTICE_MS: f64 = 20.0;
+/// `[loop] ride_through_ms` and the sim host's `command_timeout` in the committed configs: a
+/// gap is ridden through this long before the safe stop (issue 16), and the sim host keeps the
+/// last command as long before its damping hold.
+const RIDE_THROUGH_MS: f64 = 50.0;
+/// Noticing a dead peer: the bound, plus 10 ms for the first tick after it and for scheduling
+/// on a shared two-core machine.
+const NOTICE_MS: f64 = RIDE_THROUGH_MS + 10.0;
 
 fn request(
     prefix: &str,
@@ -50,17 +55,6 @@ fn request(
 /// Waits for the stance, then starts the walk (as an operator would) and waits for it.
 fn walk_on_command(prefix: &str, status: &mut StatusReader) {
     support::start_walking(prefix, status, START);
-}
-
-/// The pids an iceoryx2 shared-memory file name holds: its ids (services, ports) are a
-/// creator's `UniqueSystemId`, a u128 of (seconds, nanoseconds, pid, counter) words.
-fn shm_file_pids(file: &str) -> Vec<u32> {
-    let stem = file.rsplit_once('.').map_or(file, |(s, _)| s);
-    stem.split('_')
-        .skip(2)
-        .filter_map(|n| n.parse::<u128>().ok())
-        .map(|v| (v >> 64) as u32)
-        .collect()
 }
 
 #[test]
@@ -95,24 +89,50 @@ fn sim_host_killed_mid_walk_controller_notices_stops_then_resumes() {
     let s = status.wait("the link reported lost", Duration::from_secs(3), |s| {
         s.sim_link == 0
     });
-    assert_eq!(s.state, controller_state::LINK_LOST, "{s:?}");
+    assert_eq!(s.sim_link, 0);
     ctl.wait_for_from(mark, "sensor link lost", Duration::from_secs(2));
+    let s = status.wait("the safe stop", Duration::from_secs(3), |s| {
+        s.state == controller_state::SAFE_STOP
+    });
+    assert!(s.safe_stops >= 1, "{s:?}");
+    assert_eq!(
+        s.safe_stop_reason,
+        ipc_schema::safe_stop_reason::LINK_GAP,
+        "{s:?}"
+    );
+    ctl.wait_for_from(mark, "safe stop (", Duration::from_secs(2));
     std::thread::sleep(Duration::from_millis(200));
     let cmds = commands.snapshot();
-    let (last_cmd, _) = *cmds.last().unwrap();
     let (last_sample, _) = *samples.snapshot().last().unwrap();
-    // No motion targets once the link is lost.
-    let after = cmds.iter().filter(|(t, _)| *t > last_cmd).count();
-    assert_eq!(after, 0);
+    // Walking targets (ACTIVE) until the bound, then the stance hold (HOLD) of the safe stop.
+    let first_hold = cmds
+        .iter()
+        .find(|(t, c)| *t > last_sample && c.mode == ipc_schema::command_mode::HOLD)
+        .map(|(t, _)| *t)
+        .unwrap();
+    let active_after = cmds
+        .iter()
+        .filter(|(t, c)| *t > first_hold && c.mode != ipc_schema::command_mode::HOLD)
+        .count();
+    assert_eq!(active_after, 0);
+    // Within the bound the walk went on, blind, on the last sample.
+    let ridden = cmds
+        .iter()
+        .filter(|(t, c)| {
+            *t > last_sample && *t < first_hold && c.mode == ipc_schema::command_mode::ACTIVE
+        })
+        .count();
+    assert!(ridden > 0, "no walking targets after the last sample");
     assert!(cmds.iter().all(|(_, c)| command_finite(c)));
-    let since_kill = ms(last_cmd.saturating_duration_since(killed));
-    let since_sample = ms(last_cmd.saturating_duration_since(last_sample));
+    let since_kill = ms(first_hold.saturating_duration_since(killed));
+    let since_sample = ms(first_hold.saturating_duration_since(last_sample));
     println!(
-        "sim host SIGKILLed: the controller stopped sending {since_kill:.1} ms after the kill, \
-         {since_sample:.1} ms after the last sample (link timeout {TIMEOUT_MS} ms)"
+        "sim host SIGKILLed: the controller rode through, then its safe stop (stance hold) \
+         {since_kill:.1} ms after the kill, {since_sample:.1} ms after the last sample, \
+         {ridden} walking commands between (ride-through bound {RIDE_THROUGH_MS} ms, link reported lost after {TIMEOUT_MS} ms)"
     );
-    // It waits out its timeout (no false alarm) and notices at its first tick after it.
-    assert!(since_sample >= TIMEOUT_MS - 1.0, "{since_sample} ms");
+    // It waits out its bound (no false alarm) and stops at its first tick after it.
+    assert!(since_sample >= RIDE_THROUGH_MS - 1.0, "{since_sample} ms");
     assert!(since_kill <= NOTICE_MS, "{since_kill} ms");
     drop(commands);
     drop(samples);
@@ -167,6 +187,9 @@ fn controller_killed_mid_walk_sim_host_holds_then_a_new_controller_stands_it_up(
     sim.wait_for_from(mark, "damping hold", Duration::from_secs(1));
     let latency = ms(hold - killed);
     println!("controller SIGKILLed: the sim host's damping hold {latency:.1} ms after the kill");
+    // The last command is kept for the ride-through bound (the last one came at most a tick
+    // before the kill), then the hold.
+    assert!(latency >= RIDE_THROUGH_MS - 2.0, "{latency} ms");
     assert!(latency <= NOTICE_MS, "{latency} ms");
 
     // A new controller cleans what the killed one left, connects and stands the robot up from
@@ -578,7 +601,28 @@ fn bad_operator_commands_are_refused_and_the_walk_goes_on() {
     // From the command line.
     for (args, code, needle) in [
         (vec!["set", "--step-length", "5"], 2, "out of range"),
-        (vec!["set", "--speed", "nan"], 2, "finite"),
+        // Negative and non-finite numbers reach the controller's range check (not the
+        // argument parser) and come back with the allowed range.
+        (
+            vec!["set", "--step-length", "-1"],
+            2,
+            "refused: step_length = -1 is out of range (allowed 0.05 to 0.3)",
+        ),
+        (
+            vec!["set", "--speed", "nan"],
+            2,
+            "refused: speed = NaN is not a finite number (allowed 0.05 to 0.5)",
+        ),
+        (
+            vec!["set", "--clearance", "-inf"],
+            2,
+            "refused: clearance = -inf is not a finite number (allowed 0.01 to 0.07)",
+        ),
+        (
+            vec!["set", "--hip-height=inf"],
+            2,
+            "refused: hip_height = inf is not a finite number (allowed 0.52 to 0.6)",
+        ),
         (vec!["set", "--speed", "fast"], 2, "invalid value"),
         (vec!["set"], 2, "give at least one"),
     ] {
@@ -596,4 +640,73 @@ fn bad_operator_commands_are_refused_and_the_walk_goes_on() {
     ctl.signal(libc::SIGTERM);
     assert!(ctl.wait_exit(Duration::from_secs(5)).success());
     sim.kill();
+}
+
+/// Runs `dmpwalk ARGS --service-prefix PREFIX`, bounded in time.
+fn operator_cli(prefix: &str, args: &[&str]) -> dmpwalk_tests::Output {
+    let mut cmd = Command::new(dmpwalk_bin());
+    cmd.args(args).args(["--service-prefix", prefix]);
+    run_bounded(cmd, Duration::from_secs(20))
+}
+
+#[test]
+fn start_and_stop_refusals_name_the_state_and_what_would_make_them_possible() {
+    // Realtime: the loop ticks (and answers requests) before the first sensor sample.
+    let prefix = unique_prefix("refusals");
+    let mut ctl = controller(&config("stand.toml"), &prefix, &["--realtime"], &[]);
+    ctl.wait_for("controller up on service prefix", START);
+    let mut status = StatusReader::new(&prefix);
+    status.wait("the loop waiting for samples", START, |s| {
+        s.state == controller_state::WAITING && s.ticks > 0
+    });
+    for (args, needle) in [
+        (
+            ["start"],
+            "refused: start is not possible in state waiting: no sensor sample has arrived yet: \
+             start the sim host",
+        ),
+        (
+            ["stop"],
+            "refused: stop is not possible in state waiting: the robot is not walking",
+        ),
+    ] {
+        let o = operator_cli(&prefix, &args);
+        assert_eq!(o.code(), 2, "{args:?}: {}", o.stderr);
+        assert!(
+            o.stderr.contains(needle),
+            "{args:?}: {needle:?} not in {}",
+            o.stderr
+        );
+        println!("{args:?} before the sim host: {}", o.stderr.trim());
+    }
+    // Out-of-range values are refused in any state, by the controller.
+    let o = operator_cli(&prefix, &["set", "--step-length", "-1"]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(o.stderr.contains("allowed 0.05 to 0.3"), "{}", o.stderr);
+
+    // While the robot stands up (1.5 s of wall time in realtime) a START is refused with that
+    // state in the reply; sent in-process, so it arrives well inside the 1.5 s.
+    let _sim = sim_host(&prefix, true);
+    status.wait("standing up", START, |s| {
+        s.state == controller_state::STAND_UP
+    });
+    let r = request(&prefix, gait_request_kind::START, 0, |_| {});
+    assert_eq!(r.accepted, 0, "{r:?}");
+    assert_eq!(
+        (r.reason, r.state),
+        (refusal::WRONG_STATE, controller_state::STAND_UP),
+        "{r:?}"
+    );
+    // Once it stands, the same command is accepted and the robot walks.
+    status.wait("standing", Duration::from_secs(20), |s| {
+        s.state == controller_state::STAND
+    });
+    let o = operator_cli(&prefix, &["start"]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert!(o.stdout.contains("accepted"), "{}", o.stdout);
+    status.wait("walking", Duration::from_secs(10), |s| {
+        s.state == controller_state::WALK
+    });
+    ctl.signal(libc::SIGTERM);
+    assert!(ctl.wait_exit(Duration::from_secs(5)).success());
 }

@@ -73,7 +73,7 @@ pub struct Proc {
 }
 
 impl Proc {
-    fn spawn(name: &'static str, mut cmd: Command) -> Self {
+    pub fn spawn(name: &'static str, mut cmd: Command) -> Self {
         cmd.current_dir(repo_root())
             .stdin(Stdio::null())
             .stdout(Stdio::piped())

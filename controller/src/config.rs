@@ -72,10 +72,32 @@ pub struct LoopConfig {
     pub rate_hz: f64,
     /// Lockstep or realtime.
     pub pacing: Pacing,
-    /// A sensor link with no fresh sample for this long is lost (ms).
+    /// A sensor link with no fresh sample for this long is reported lost (ms): `status` shows
+    /// it and the monitor logs it; the walk goes on riding through up to `ride_through_ms`.
     pub link_timeout_ms: f64,
+    /// The longest gap in the sensor samples the walk rides through (ms): the phase keeps
+    /// running and the DMP targets go out on the last good estimate. A longer gap ends in a
+    /// safe stop (stance hold, state SAFE_STOP) until samples return and the robot stands up.
+    /// The robot side should keep the last command for the same time before its own damping
+    /// hold (the sim host's `pacing.command_timeout`). Optional: [`DEFAULT_RIDE_THROUGH_MS`].
+    #[serde(default = "default_ride_through_ms")]
+    pub ride_through_ms: f64,
     /// How long to wait for the first sensor sample before giving up (s).
     pub connect_timeout_s: f64,
+}
+
+/// The default ride-through bound (ms): a few dropped frames of a hardware interface and the
+/// scheduling stalls of a loaded machine (up to ~40 ms measured here, issue 16) are ridden
+/// through; a robot left without fresh commands for longer than 50 ms (about 1/14 of a step)
+/// should be stopped.
+pub const DEFAULT_RIDE_THROUGH_MS: f64 = 50.0;
+
+/// The allowed range of `loop.ride_through_ms` (ms): at least one 1 ms period, at most one
+/// second (longer, and a blind walk could go a whole step without seeing the robot).
+const RIDE_THROUGH_RANGE_MS: (f64, f64) = (1.0, 1000.0);
+
+fn default_ride_through_ms() -> f64 {
+    DEFAULT_RIDE_THROUGH_MS
 }
 
 /// `[ipc]`
@@ -398,7 +420,21 @@ impl Config {
         let c = Checker { file };
         let l = &raw.loop_;
         c.range("loop.rate_hz", l.rate_hz, 50.0, 10_000.0)?;
-        c.range("loop.link_timeout_ms", l.link_timeout_ms, 1.0, 10_000.0)?;
+        c.range(
+            "loop.ride_through_ms",
+            l.ride_through_ms,
+            RIDE_THROUGH_RANGE_MS.0,
+            RIDE_THROUGH_RANGE_MS.1,
+        )?;
+        // The link is reported lost no later than the walk stops riding through it.
+        if !(l.link_timeout_ms >= 1.0 && l.link_timeout_ms <= l.ride_through_ms) {
+            return Err(ConfigError::OutOfRange {
+                file: file.to_path_buf(),
+                field: "loop.link_timeout_ms".into(),
+                value: l.link_timeout_ms.to_string(),
+                allowed: format!("1 to loop.ride_through_ms = {}", l.ride_through_ms),
+            });
+        }
         c.range("loop.connect_timeout_s", l.connect_timeout_s, 0.1, 3600.0)?;
         ServiceNames::new(&raw.ipc.service_prefix).map_err(|e| ConfigError::OutOfRange {
             file: file.to_path_buf(),
@@ -597,6 +633,62 @@ mod tests {
         assert_eq!(c.daemon.stop_timeout_s, 2.0);
         let e = with(|t| t.replace("stop_timeout_s = 2.0", "stop_timeout_s = 0.0")).unwrap_err();
         assert!(e.to_string().contains("daemon.stop_timeout_s"), "{e}");
+    }
+
+    #[test]
+    fn ride_through_is_optional_checked_and_bounds_the_link_timeout() {
+        const COMMITTED: &str = "ride_through_ms = 50.0";
+        let set = |v: &str| with(|t| t.replace(COMMITTED, &format!("ride_through_ms = {v}")));
+        assert_eq!(set("80.0").unwrap().loop_.ride_through_ms, 80.0);
+        // Optional: without it, the default.
+        let c = with(|t| t.replace(COMMITTED, "")).unwrap();
+        assert_eq!(c.loop_.ride_through_ms, DEFAULT_RIDE_THROUGH_MS);
+        for bad in ["0.5", "5000.0", "nan"] {
+            let m = set(bad).unwrap_err().to_string();
+            assert!(
+                m.contains("loop.ride_through_ms") && m.contains("1 to 1000"),
+                "{bad}: {m}"
+            );
+        }
+        let m = set("10.0").unwrap_err().to_string();
+        assert!(
+            m.contains("loop.link_timeout_ms") && m.contains("loop.ride_through_ms = 10"),
+            "{m}"
+        );
+        let e = with(|t| t.replace(COMMITTED, "ride_through = 50.0")).unwrap_err();
+        assert!(e.to_string().contains("ride_through"), "{e}");
+    }
+
+    #[test]
+    fn committed_configs_ride_through_as_long_as_their_sim_host_keeps_the_command() {
+        // The sim host (the robot's side) holds the last command for its `command_timeout`
+        // before its damping hold: the same bound, or a gap the controller rides through
+        // would meet a robot that has already gone limp.
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut checked = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            // Hidden files are the tests' and benchmarks' variants.
+            if path
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with('.'))
+            {
+                continue;
+            }
+            let Ok(c) = Config::load(&path) else { continue };
+            let sim: toml::Value =
+                toml::from_str(&std::fs::read_to_string(&c.sim.config).unwrap()).unwrap();
+            let timeout = sim["pacing"]["command_timeout"].as_float().unwrap();
+            assert_eq!(
+                timeout * 1e3,
+                c.loop_.ride_through_ms,
+                "{}: ride_through_ms against {}'s command_timeout",
+                path.display(),
+                c.sim.config.display()
+            );
+            checked += 1;
+        }
+        assert!(checked >= 2, "{checked} controller configs found");
     }
 
     #[test]

@@ -6,8 +6,13 @@
 //! - STAND: hold the standing pose (the walk's pose at rest, λ = 0);
 //! - START → WALK → STOP → STAND on operator command: the six DMPs on their shared
 //!   oscillator give the feet's targets every tick (see [`crate::walk`]);
-//! - LINK_LOST: no motion targets; when samples return the robot stands up again from where it
-//!   is.
+//! - a gap in the sensor samples up to the ride-through bound changes nothing here: the loop
+//!   keeps ticking on the last good sample, so the phase runs on (see [`crate::run`]);
+//! - SAFE_STOP after a longer gap ([`Controller::safe_stop`]): the walk ends at once and the
+//!   feet move from their last targets into the standing pose (a minimum-jerk blend, HOLD
+//!   commands); when samples return the robot stands up from where the measured joints are
+//!   ([`Controller::samples_returned`]) and `start` works again once it stands. LINK_LOST (the
+//!   wire keeps it) is no longer entered: a lost link is a gap past the bound.
 //!
 //! The walk is the paper's open-loop setting: DMP targets, leg IK and joint PD only; there is no
 //! balance feedback.
@@ -16,9 +21,9 @@
 //! sample held (the loop's final guard checks once more).
 
 use ipc_schema::{
-    command_mode, controller_state, gait_request_kind, refusal, task_field, CommandSample,
-    ControllerStatus, GaitReply, GaitRequest, SensorSample, TaskVariables, JOINT_COUNT, LEG_JOINTS,
-    SCHEMA_VERSION,
+    command_mode, controller_state, gait_request_kind, refusal, safe_stop_reason, task_field,
+    CommandSample, ControllerStatus, GaitReply, GaitRequest, SensorSample, TaskVariables,
+    JOINT_COUNT, LEG_JOINTS, SCHEMA_VERSION,
 };
 
 use crate::config::{Config, GaitLimits, ScriptAction, ScriptEvent};
@@ -162,6 +167,11 @@ pub struct Controller {
     pub adjustments: u64,
     /// The latest adaptation: the sensor seq (tick) it was made at, and what changed.
     pub last_adjustment: Option<(u64, Adjustment)>,
+    /// Safe stops so far: link gaps past the ride-through bound, swing feet that found no
+    /// ground, steps the DMPs refused.
+    pub safe_stops: u64,
+    /// Why the last one happened (`ipc_schema::safe_stop_reason`; NONE before the first).
+    pub safe_stop_reason: u32,
 }
 
 fn to_wire(t: &TaskRequest) -> TaskVariables {
@@ -250,6 +260,8 @@ impl Controller {
             refused_requests: 0,
             adjustments: 0,
             last_adjustment: None,
+            safe_stops: 0,
+            safe_stop_reason: safe_stop_reason::NONE,
         })
     }
 
@@ -273,10 +285,29 @@ impl Controller {
         DAMPING
     }
 
-    /// The sensor link was lost: stop sending motion targets until samples return.
-    pub fn link_lost(&mut self) {
-        self.state = controller_state::LINK_LOST;
-        self.walker.stop();
+    /// A safe stop (`reason`: one of `ipc_schema::safe_stop_reason`), e.g. a gap in the sensor
+    /// samples past the ride-through bound: the walk ends at once (no stop ramp: the robot is
+    /// not being seen) and the feet blend from their last targets into the standing pose, held.
+    /// Before the first sample there is nothing to stop. Allocation-free.
+    pub fn safe_stop(&mut self, reason: u32) {
+        if self.state == controller_state::WAITING {
+            return;
+        }
+        self.safe_stops += 1;
+        self.safe_stop_reason = reason;
+        self.walker.abort();
+        self.stance = self.walker.standing_feet();
+        self.from = self.last_feet;
+        self.state = controller_state::SAFE_STOP;
+        self.t_state = 0.0;
+    }
+
+    /// Fresh samples after a safe stop: stand up from where the measured joints are (the robot
+    /// may have moved, or sagged in its own damping hold, while it was not seen).
+    pub fn samples_returned(&mut self, s: &SensorSample) {
+        if self.state == controller_state::SAFE_STOP {
+            self.begin_stand_up(s);
+        }
     }
 
     fn begin_stand_up(&mut self, s: &SensorSample) {
@@ -394,7 +425,10 @@ impl Controller {
                     self.last_adjustment = Some((s.seq, a));
                 }
                 if self.walker.safe_stop() && self.state != controller_state::STOP {
+                    // The walk's own safe stop: its stop ramp, since the robot is still seen.
                     self.state = controller_state::STOP;
+                    self.safe_stops += 1;
+                    self.safe_stop_reason = safe_stop_reason::NO_GROUND;
                 }
                 match self.walker.tick(dt) {
                     Ok(f) => {
@@ -410,6 +444,8 @@ impl Controller {
                     }
                     Err(_) => {
                         // The DMPs refused the step (non-finite dt or state): hold where we are.
+                        self.safe_stops += 1;
+                        self.safe_stop_reason = safe_stop_reason::DMP_FAULT;
                         self.state = controller_state::STAND;
                         self.stance = self.last_feet;
                         FeetTargets {
@@ -418,6 +454,10 @@ impl Controller {
                         }
                     }
                 }
+            }
+            controller_state::SAFE_STOP => {
+                self.t_state += dt;
+                self.stand_up_feet()
             }
             _ => {
                 self.t_state += dt;
@@ -430,10 +470,9 @@ impl Controller {
         self.last_feet = feet.position;
         out.seq = s.seq;
         out.schema_version = SCHEMA_VERSION;
-        out.mode = if self.state == controller_state::STAND {
-            command_mode::HOLD
-        } else {
-            command_mode::ACTIVE
+        out.mode = match self.state {
+            controller_state::STAND | controller_state::SAFE_STOP => command_mode::HOLD,
+            _ => command_mode::ACTIVE,
         };
         let mut clamped = false;
         for side in Side::BOTH {
@@ -613,6 +652,8 @@ impl Controller {
     /// Fills the controller's part of the status sample.
     pub fn fill_status(&self, st: &mut ControllerStatus) {
         st.state = self.state;
+        st.safe_stops = self.safe_stops;
+        st.safe_stop_reason = self.safe_stop_reason;
         let (phase, omega) = self.walker.phase_and_omega();
         st.phase = phase;
         st.omega = omega;

@@ -113,6 +113,7 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
         period: config.period(),
         duration: opts.duration,
         link_timeout: config.loop_.link_timeout_ms * 1e-3,
+        ride_through: config.loop_.ride_through_ms * 1e-3,
         connect_timeout: opts
             .connect_timeout
             .unwrap_or(config.loop_.connect_timeout_s),

@@ -222,6 +222,12 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
             Pacing::Lockstep => (config.loop_.link_timeout_ms * 1e-3).max(LOCKSTEP_LINK_TIMEOUT),
             Pacing::Realtime => config.loop_.link_timeout_ms * 1e-3,
         },
+        // The same for the ride-through bound: the sim host waits as long (`--command-timeout`
+        // above), so a stalled machine neither stops nor changes a deterministic run.
+        ride_through: match opts.pacing {
+            Pacing::Lockstep => (config.loop_.ride_through_ms * 1e-3).max(LOCKSTEP_LINK_TIMEOUT),
+            Pacing::Realtime => config.loop_.ride_through_ms * 1e-3,
+        },
         connect_timeout: config.loop_.connect_timeout_s,
     };
     let result = run(
@@ -283,6 +289,7 @@ pub fn format_summary(s: &RunSummary, hip_height: f64) -> String {
          ({rtf:.1}x real time)\n\
          samples: {fresh} fresh, {dup} resent, {rej} rejected; commands sent: {sent} \
          (non-finite replaced: {nf}); link losses: {ll}\n\
+         link gaps: {gaps} ({ridden} ticks ridden through); safe stops: {stops} (last: {why})\n\
          lateness p50/p99/p99.9/max: {lp50:.1}/{lp99:.1}/{lp999:.1}/{lmax:.1} us; \
          compute p50/max: {cp50:.1}/{cmax:.1} us\n\
          pelvis height: final {hf:.4} m (target {hip_height:.3}), min {hmin:.4}, max {hmax:.4}; \
@@ -308,6 +315,10 @@ pub fn format_summary(s: &RunSummary, hip_height: f64) -> String {
         sent = s.commands_sent,
         nf = s.nonfinite_commands_replaced,
         ll = s.link_losses,
+        gaps = s.link_gaps,
+        ridden = s.ridden_through_ticks,
+        stops = s.safe_stops,
+        why = s.safe_stop_reason,
         lp50 = s.lateness_ns.p50 as f64 * 1e-3,
         lp99 = s.lateness_ns.p99 as f64 * 1e-3,
         lp999 = s.lateness_ns.p999 as f64 * 1e-3,

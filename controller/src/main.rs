@@ -226,24 +226,38 @@ impl TelemetryChoice {
     }
 }
 
-/// Task variables on the command line.
+/// Task variables on the command line. Values may start with a hyphen (`-1`, `-inf`): a
+/// number out of range is the controller's (or the tool's) to refuse, with the allowed range,
+/// not the argument parser's.
 #[derive(clap::Args, Clone, Copy)]
 struct TaskArgs {
     /// Step length (m).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     step_length: Option<f64>,
     /// Forward speed (m/s).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     speed: Option<f64>,
     /// Swing foot clearance (m).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     clearance: Option<f64>,
     /// Hip height (m).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     hip_height: Option<f64>,
 }
 
 impl TaskArgs {
+    /// The values as given, unchecked: `dmpwalk set` sends them to the controller, whose range
+    /// check answers NaN, infinities and out-of-range values with the allowed range.
+    fn raw(&self) -> TaskOverrides {
+        TaskOverrides {
+            step_length: self.step_length,
+            speed: self.speed,
+            clearance: self.clearance,
+            hip_height: self.hip_height,
+        }
+    }
+
+    /// The values for an offline tool (no controller to ask): each must be finite.
     fn overrides(&self) -> Result<TaskOverrides, String> {
         for (name, v) in [
             ("--step-length", self.step_length),
@@ -583,10 +597,9 @@ fn main() -> ExitCode {
         } => uneven(&config, &out, service_prefix),
         Cmd::Start { ipc } => operator(&ipc, ipc_schema::gait_request_kind::START, None),
         Cmd::Stop { ipc } => operator(&ipc, ipc_schema::gait_request_kind::STOP, None),
-        Cmd::Set { task, ipc } => match task.overrides() {
-            Ok(o) => operator(&ipc, ipc_schema::gait_request_kind::SET, Some(o)),
-            Err(e) => usage(&e),
-        },
+        Cmd::Set { task, ipc } => {
+            operator(&ipc, ipc_schema::gait_request_kind::SET, Some(task.raw()))
+        }
         Cmd::Status { ipc } => status(&ipc),
         Cmd::Schema { python, json } => {
             if python {
@@ -613,7 +626,7 @@ fn fail(message: &str) -> ExitCode {
 }
 
 fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
-    use ipc_schema::{refusal, task_field, GaitRequest, TaskVariables};
+    use ipc_schema::{task_field, GaitRequest, TaskVariables};
     let client = match dmpwalk::ipc::OperatorClient::new(&ipc.service_prefix) {
         Ok(c) => c,
         Err(e) => return usage(&e.to_string()),
@@ -647,26 +660,67 @@ fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
             ExitCode::SUCCESS
         }
         Ok(reply) => {
-            let field = TaskVariables::field_name(reply.field);
-            let why = match reply.reason {
-                refusal::NOT_FINITE => format!("{field} is not a finite number"),
-                refusal::OUT_OF_RANGE => format!(
-                    "{field} = {} is out of range (allowed {} to {})",
-                    reply.value, reply.lo, reply.hi
-                ),
-                refusal::INFEASIBLE => format!(
-                    "step length / speed = {:.3} s per step is outside {} to {} s",
-                    reply.value, reply.lo, reply.hi
-                ),
-                refusal::WRONG_STATE => {
-                    "not possible in the controller's current state".to_string()
-                }
-                _ => "unknown request".to_string(),
-            };
-            eprintln!("dmpwalk: refused: {why}; the walk goes on unchanged");
+            eprintln!(
+                "dmpwalk: refused: {}; the walk goes on unchanged",
+                refusal_text(kind, &reply)
+            );
             ExitCode::from(EXIT_CONFIG)
         }
         Err(e) => fail(&e.to_string()),
+    }
+}
+
+/// What a refused request was refused for, in the controller's words: the field, its value
+/// and the allowed range, or the state it was in and what would make the request possible.
+fn refusal_text(kind: u32, reply: &ipc_schema::GaitReply) -> String {
+    use ipc_schema::{controller_state as st, gait_request_kind, refusal, TaskVariables};
+    let field = TaskVariables::field_name(reply.field);
+    let state = ipc_schema::controller_state_name(reply.state);
+    match reply.reason {
+        refusal::NOT_FINITE => format!(
+            "{field} = {} is not a finite number (allowed {} to {})",
+            reply.value, reply.lo, reply.hi
+        ),
+        refusal::OUT_OF_RANGE => format!(
+            "{field} = {} is out of range (allowed {} to {})",
+            reply.value, reply.lo, reply.hi
+        ),
+        refusal::INFEASIBLE => format!(
+            "step length / speed = {:.3} s per step is outside {} to {} s",
+            reply.value, reply.lo, reply.hi
+        ),
+        refusal::WRONG_STATE => {
+            let when = match reply.state {
+                _ if kind == gait_request_kind::STOP => {
+                    "the robot is not walking, so there is nothing to stop".to_string()
+                }
+                st::WAITING => "no sensor sample has arrived yet: start the sim host (or the \
+                                robot's interface) with the same service prefix; the robot then \
+                                stands up"
+                    .to_string(),
+                st::STAND_UP => "the robot is standing up: wait until `dmpwalk status` shows \
+                                 state stand (a few seconds)"
+                    .to_string(),
+                st::LINK_LOST | st::SAFE_STOP => "the controller is in a safe stop after a \
+                                                  fault or a gap in the sensor samples: once \
+                                                  samples arrive again the robot stands up, \
+                                                  then it can walk"
+                    .to_string(),
+                _ if kind == gait_request_kind::START => {
+                    "the walk could not be started from here: stop it, let the robot stand, \
+                     then start"
+                        .to_string()
+                }
+                _ => format!("not possible in state {state}"),
+            };
+            let what = match kind {
+                gait_request_kind::START => "start",
+                gait_request_kind::STOP => "stop",
+                _ => "the request",
+            };
+            format!("{what} is not possible in state {state}: {when}")
+        }
+        _ => format!("unknown request kind {kind}"),
     }
 }
 
@@ -684,7 +738,8 @@ fn status(ipc: &IpcArgs) -> ExitCode {
                  task target: step {:.3} m, speed {:.3} m/s, clearance {:.3} m, hip {:.3} m\n\
                  loop: {} ticks, {} missed; lateness p50/p99/p99.9/max {:.1}/{:.1}/{:.1}/{:.1} us; \
                  compute p50/max {:.1}/{:.1} us\n\
-                 rejected samples {}; telemetry dropped {}; pelvis {:.3} m, tilt {:.1} deg",
+                 rejected samples {}; telemetry dropped {}; pelvis {:.3} m, tilt {:.1} deg\n\
+                 link gaps {} ({} ticks ridden through); safe stops {} (last: {})",
                 ipc_schema::controller_state_name(s.state),
                 if s.sim_link == 1 { "up" } else { "LOST" },
                 s.time,
@@ -709,7 +764,11 @@ fn status(ipc: &IpcArgs) -> ExitCode {
                 s.rejected_samples,
                 s.telemetry_dropped,
                 s.pelvis_height,
-                s.tilt.to_degrees()
+                s.tilt.to_degrees(),
+                s.link_gaps,
+                s.ridden_through_ticks,
+                s.safe_stops,
+                ipc_schema::safe_stop_reason_name(s.safe_stop_reason)
             );
             ExitCode::SUCCESS
         }

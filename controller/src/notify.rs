@@ -153,11 +153,9 @@ pub struct StatusView {
 /// The one-line status: e.g.
 /// `walk | link up | t 12.345 s | 12345 ticks, 0 missed | 0 rejected, 0 link losses | pelvis 0.560 m, tilt 1.2°`.
 pub fn status_line(v: &StatusView) -> String {
-    let state = if v.ever_linked && !v.linked {
-        "link-lost"
-    } else {
-        ipc_schema::controller_state_name(v.state)
-    };
+    // The controller's own state: a lost link is ridden through (the state stays `walk`) or
+    // ends in `safe-stop`; the link has its own field.
+    let state = ipc_schema::controller_state_name(v.state);
     let mut s = String::with_capacity(128);
     if v.stopping {
         s.push_str("stopping: ");
@@ -240,7 +238,7 @@ mod tests {
         );
         assert!(!s.contains('\n'));
         let lost = status_line(&StatusView { linked: false, ..v });
-        assert!(lost.starts_with("link-lost | link LOST"), "{lost}");
+        assert!(lost.starts_with("walk | link LOST"), "{lost}");
         let waiting = status_line(&StatusView::default());
         assert!(waiting.contains("waiting for the sim host"), "{waiting}");
     }

@@ -2,13 +2,25 @@
 //! keep statistics. Lockstep mode ticks on each sensor sample; realtime mode ticks on absolute
 //! 1 kHz deadlines and answers the newest sample it has.
 //!
+//! Gaps in the sensor samples ([`GapWatch`]): a gap shorter than the ride-through bound does not
+//! end the walk. In realtime the loop keeps ticking on its clock with the last good sample, so
+//! the phase runs on and the DMP targets go out as before (those ticks count as ridden through);
+//! the next fresh sample is taken up where the walk is, without a jump. A gap past the bound is
+//! a safe stop ([`Controller::safe_stop`]): stance hold until samples return, then the robot
+//! stands up and `start` works again. In lockstep the loop does not tick without a sample (the
+//! sim waits too), so a gap there is a stalled machine, measured on the wall clock like the
+//! rest; `dmpwalk hil` gives lockstep runs a bound of a second or more, so a loaded machine does
+//! not change a deterministic run.
+//!
 //! Inside a tick there is no allocation, lock, logging or syscall other than the iceoryx2 calls
 //! and the deadline sleep. Waiting for a sample in lockstep is a bounded spin followed by short
 //! sleeps, never an unbounded busy loop (the sim host and the controller share two cores).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use ipc_schema::{command_mode, controller_state, CommandSample, ControllerStatus, SensorSample};
+use ipc_schema::{
+    command_mode, controller_state, safe_stop_reason, CommandSample, ControllerStatus, SensorSample,
+};
 
 use crate::config::Pacing;
 use crate::control::Controller;
@@ -29,6 +41,112 @@ const MAX_NAP_NS: u64 = 1_000_000;
 const STATUS_EVERY: u64 = 20;
 /// Operator requests are polled every this many ticks.
 const REQUESTS_EVERY: u64 = 10;
+/// In realtime a gap in the samples starts once none has come for this many periods: the
+/// sensor side runs on its own clock, so a sample may land just after the tick that expected
+/// it; half a period of slack keeps that jitter out of the count.
+const GAP_AFTER_PERIODS: f64 = 1.5;
+
+/// What a tick (or a lockstep wait) without a fresh sample means for the walk.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum GapEvent {
+    /// Not (yet) a gap: within the sensor side's jitter.
+    None,
+    /// Inside a gap shorter than the bound: tick on the last good sample.
+    RideThrough,
+    /// The gap has just passed the bound: make the safe stop.
+    SafeStop,
+    /// Past the bound, the safe stop already made.
+    Stopped,
+}
+
+/// The gaps in the sensor stream, on the wall clock (ns): counted, ridden through up to the
+/// bound, past it a safe stop. Plain counters, allocation-free.
+#[derive(Debug, Clone)]
+struct GapWatch {
+    /// A gap starts after this long without a fresh sample.
+    gap_ns: u64,
+    /// Gaps up to this long are ridden through.
+    ride_through_ns: u64,
+    /// When the last fresh sample came (None before the first).
+    last_fresh_ns: Option<u64>,
+    /// Inside a gap now.
+    in_gap: bool,
+    /// The current gap went past the bound.
+    stopped: bool,
+    /// Gaps so far.
+    gaps: u64,
+    /// Ticks run on the last good sample inside gaps (counted by the loop).
+    ridden: u64,
+}
+
+/// What a fresh sample ends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+struct GapEnd {
+    /// The gap it ends went past the bound unseen (the loop itself was stalled): make the safe
+    /// stop now.
+    safe_stop: bool,
+    /// Samples are back after a safe stop: stand up from where the robot is.
+    returned: bool,
+}
+
+impl GapWatch {
+    fn new(gap_ns: u64, ride_through_ns: u64) -> Self {
+        Self {
+            gap_ns,
+            ride_through_ns,
+            last_fresh_ns: None,
+            in_gap: false,
+            stopped: false,
+            gaps: 0,
+            ridden: 0,
+        }
+    }
+
+    /// No fresh sample at `now`.
+    #[inline]
+    fn without_sample(&mut self, now: u64) -> GapEvent {
+        let Some(last) = self.last_fresh_ns else {
+            return GapEvent::None;
+        };
+        let since = now.saturating_sub(last);
+        if since <= self.gap_ns {
+            return GapEvent::None;
+        }
+        if !self.in_gap {
+            self.in_gap = true;
+            self.gaps += 1;
+        }
+        if self.stopped {
+            GapEvent::Stopped
+        } else if since > self.ride_through_ns {
+            self.stopped = true;
+            GapEvent::SafeStop
+        } else {
+            GapEvent::RideThrough
+        }
+    }
+
+    /// A fresh sample at `now`: the end of any gap.
+    #[inline]
+    fn fresh(&mut self, now: u64) -> GapEnd {
+        let Some(last) = self.last_fresh_ns.replace(now) else {
+            return GapEnd::default();
+        };
+        let since = now.saturating_sub(last);
+        if !self.in_gap && since > self.gap_ns {
+            // Seen only at its end: the loop itself did not run meanwhile.
+            self.gaps += 1;
+        }
+        let safe_stop = !self.stopped && since > self.ride_through_ns;
+        let end = GapEnd {
+            safe_stop,
+            returned: self.stopped || safe_stop,
+        };
+        self.in_gap = false;
+        self.stopped = false;
+        end
+    }
+}
 
 /// State the loop shares with non-realtime threads (a monitor that logs, the daemon's
 /// watchdog and readiness notifications): plain atomics, written with relaxed stores in the
@@ -43,6 +161,16 @@ pub struct LoopShared {
     pub linked: std::sync::atomic::AtomicU32,
     /// Times the link was lost.
     pub link_losses: std::sync::atomic::AtomicU64,
+    /// Gaps in the sensor samples.
+    pub link_gaps: std::sync::atomic::AtomicU64,
+    /// Ticks ridden through on the last good sample.
+    pub ridden_through: std::sync::atomic::AtomicU64,
+    /// Safe stops made.
+    pub safe_stops: std::sync::atomic::AtomicU64,
+    /// Why the last one was made (`ipc_schema::safe_stop_reason`).
+    pub safe_stop_reason: std::sync::atomic::AtomicU32,
+    /// The ride-through bound (µs), for the monitor's messages.
+    pub ride_through_us: std::sync::atomic::AtomicU64,
     /// Samples rejected.
     pub rejected: std::sync::atomic::AtomicU64,
     /// Sensor time of the last fresh sample (f64 bits).
@@ -65,21 +193,57 @@ pub fn spawn_monitor(shared: std::sync::Arc<LoopShared>) -> std::thread::JoinHan
         let mut linked = 0;
         let mut state = u32::MAX;
         let mut rejected = 0;
+        let mut safe_stops = 0;
+        let mut ridden_at_loss = 0;
         loop {
             let done = shared.finished.load(Ordering::Relaxed);
             let l = shared.linked.load(Ordering::Relaxed);
             let st = shared.state.load(Ordering::Relaxed);
             let r = shared.rejected.load(Ordering::Relaxed);
+            let stops = shared.safe_stops.load(Ordering::Relaxed);
+            let ridden = shared.ridden_through.load(Ordering::Relaxed);
+            let bound_ms = shared.ride_through_us.load(Ordering::Relaxed) as f64 * 1e-3;
             let t = shared.time();
             if l != linked {
                 if l == 1 {
-                    tracing::info!("sensor link up at t = {t:.3} s");
+                    if ridden > ridden_at_loss {
+                        tracing::info!(
+                            "sensor link up at t = {t:.3} s ({} ticks ridden through since it \
+                             was lost)",
+                            ridden - ridden_at_loss
+                        );
+                    } else {
+                        tracing::info!("sensor link up at t = {t:.3} s");
+                    }
                 } else if shared.link_losses.load(Ordering::Relaxed) > 0 {
                     tracing::warn!(
-                        "sensor link lost at t = {t:.3} s: no motion targets until samples return"
+                        "sensor link lost at t = {t:.3} s: riding through on the last sample for \
+                         up to {bound_ms} ms"
                     );
+                    ridden_at_loss = ridden;
                 }
                 linked = l;
+            }
+            if stops != safe_stops {
+                let reason = shared.safe_stop_reason.load(Ordering::Relaxed);
+                let why = match reason {
+                    ipc_schema::safe_stop_reason::LINK_GAP => format!(
+                        "no sensor sample for more than the ride-through bound of {bound_ms} ms \
+                         (last at t = {t:.3} s): stance hold; the robot stands up when samples \
+                         return, then `dmpwalk start` walks again"
+                    ),
+                    ipc_schema::safe_stop_reason::NO_GROUND => {
+                        "a swing foot found no ground within the adaptation's search depth: \
+                         the walk ramps down to standing"
+                            .to_string()
+                    }
+                    ipc_schema::safe_stop_reason::DMP_FAULT => {
+                        "the DMPs refused a step: holding the last pose".to_string()
+                    }
+                    _ => format!("reason {reason}"),
+                };
+                tracing::warn!("safe stop ({} so far): {why}", stops);
+                safe_stops = stops;
             }
             if st != state {
                 tracing::info!(
@@ -113,8 +277,11 @@ pub struct RunOptions {
     /// Stop after this much sensor time (lockstep) or wall time (realtime) since the first
     /// sample, if given (s).
     pub duration: Option<f64>,
-    /// A link with no fresh sample for this long is lost (s).
+    /// A link with no fresh sample for this long is reported lost (s).
     pub link_timeout: f64,
+    /// Gaps in the samples up to this long are ridden through; longer ones end in a safe stop
+    /// (s).
+    pub ride_through: f64,
     /// Give up if no first sample arrives within this (s).
     pub connect_timeout: f64,
 }
@@ -199,8 +366,17 @@ pub struct RunSummary {
     /// Commands with a non-finite value that the final guard replaced by a damping command
     /// (never sent as such).
     pub nonfinite_commands_replaced: u64,
-    /// Times the sensor link was lost.
+    /// Times the sensor link was lost (no fresh sample for the link timeout).
     pub link_losses: u64,
+    /// Gaps in the sensor samples (realtime: none for more than 1.5 periods; lockstep: a wait
+    /// longer than the link timeout).
+    pub link_gaps: u64,
+    /// Ticks run on the last good sample inside gaps, within the ride-through bound.
+    pub ridden_through_ticks: u64,
+    /// Safe stops (gaps past the ride-through bound, swing feet without ground, DMP faults).
+    pub safe_stops: u64,
+    /// Why the last safe stop was made ("none" before the first).
+    pub safe_stop_reason: String,
     /// Pelvis extremes.
     pub pelvis: PelvisSummary,
     /// The walk: time spent walking, distance and mean speed against the commanded.
@@ -419,6 +595,16 @@ pub fn run(
     let mut status = ControllerStatus::zeroed();
     let link_timeout_ns = (opts.link_timeout * 1e9) as u64;
     let connect_timeout_ns = (opts.connect_timeout * 1e9) as u64;
+    let mut gaps = GapWatch::new(
+        match opts.pacing {
+            Pacing::Lockstep => link_timeout_ns,
+            Pacing::Realtime => (GAP_AFTER_PERIODS * opts.period * 1e9) as u64,
+        },
+        (opts.ride_through * 1e9) as u64,
+    );
+    shared
+        .ride_through_us
+        .store((opts.ride_through * 1e6) as u64, Ordering::Relaxed);
     let started = now_ns();
     let mut last_fresh_ns = started;
     let mut linked = false;
@@ -475,12 +661,23 @@ pub fn run(
                         if linked && now - last_fresh_ns > link_timeout_ns {
                             linked = false;
                             tracker.summary.link_losses += 1;
-                            controller.link_lost();
                             // A restarted peer counts from 0 again.
                             checker.reset_sequence();
                             shared.link_losses.fetch_add(1, Ordering::Relaxed);
                             shared.linked.store(0, Ordering::Relaxed);
+                        }
+                        // No tick without a sample in lockstep: nothing is ridden through,
+                        // but a wait past the bound is a safe stop all the same.
+                        if gaps.without_sample(now) == GapEvent::SafeStop {
+                            controller.safe_stop(safe_stop_reason::LINK_GAP);
                             shared.state.store(controller.state(), Ordering::Relaxed);
+                            shared.link_gaps.store(gaps.gaps, Ordering::Relaxed);
+                            shared
+                                .safe_stop_reason
+                                .store(controller.safe_stop_reason, Ordering::Relaxed);
+                            shared
+                                .safe_stops
+                                .store(controller.safe_stops, Ordering::Relaxed);
                         }
                         crate::rt::sleep_until_ns(now + nap);
                         nap = (nap * 2).min(MAX_NAP_NS);
@@ -514,7 +711,15 @@ pub fn run(
                 SampleVerdict::Rejected(_) => {}
             }
         }
+        let mut ridden_through = false;
         if fresh {
+            let end = gaps.fresh(tick_start);
+            if end.safe_stop {
+                controller.safe_stop(safe_stop_reason::LINK_GAP);
+            }
+            if end.returned {
+                controller.samples_returned(&latest);
+            }
             if !linked {
                 linked = true;
                 shared.linked.store(1, Ordering::Relaxed);
@@ -527,10 +732,17 @@ pub fn run(
             tracker.observe(&latest);
         } else if opts.pacing == Pacing::Realtime {
             tracker.summary.stale_ticks += 1;
+            match gaps.without_sample(tick_start) {
+                GapEvent::RideThrough => {
+                    gaps.ridden += 1;
+                    ridden_through = true;
+                }
+                GapEvent::SafeStop => controller.safe_stop(safe_stop_reason::LINK_GAP),
+                GapEvent::None | GapEvent::Stopped => {}
+            }
             if linked && tick_start - last_fresh_ns > link_timeout_ns {
                 linked = false;
                 tracker.summary.link_losses += 1;
-                controller.link_lost();
                 checker.reset_sequence();
                 shared.link_losses.fetch_add(1, Ordering::Relaxed);
                 shared.linked.store(0, Ordering::Relaxed);
@@ -564,13 +776,14 @@ pub fn run(
             );
             have_command = true;
             true
+        } else if have_command && opts.pacing == Pacing::Realtime {
+            // Realtime without a new sample: keep integrating on our clock with the last good
+            // sample (riding a gap through), or holding the stance of a safe stop.
+            let dt = (tick_start - last_wake_ns) as f64 * 1e-9;
+            controller.tick(&latest, dt, &mut cmd);
+            true
         } else if linked && have_command {
             // Lockstep duplicate (the peer resends while it waits): answer it again, unchanged.
-            // Realtime without a new sample: keep integrating on our clock.
-            if opts.pacing == Pacing::Realtime {
-                let dt = (tick_start - last_wake_ns) as f64 * 1e-9;
-                controller.tick(&latest, dt, &mut cmd);
-            }
             true
         } else {
             false
@@ -588,6 +801,9 @@ pub fn run(
                 fill_tick_record(&mut record, controller, &latest, &cmd);
                 record.lateness_ns = lateness;
                 record.compute_ns = last_compute;
+                record.ridden_through = ridden_through as u32;
+                record.link_gaps = gaps.gaps;
+                record.safe_stops = controller.safe_stops;
                 sink.push(&record);
             }
         }
@@ -611,6 +827,14 @@ pub fn run(
         shared.ticks.store(stats.ticks, Ordering::Relaxed);
         shared.state.store(controller.state(), Ordering::Relaxed);
         shared.rejected.store(checker.rejected, Ordering::Relaxed);
+        shared.link_gaps.store(gaps.gaps, Ordering::Relaxed);
+        shared.ridden_through.store(gaps.ridden, Ordering::Relaxed);
+        shared
+            .safe_stop_reason
+            .store(controller.safe_stop_reason, Ordering::Relaxed);
+        shared
+            .safe_stops
+            .store(controller.safe_stops, Ordering::Relaxed);
         if stats.ticks.is_multiple_of(STATUS_EVERY) {
             controller.fill_status(&mut status);
             status.ticks = stats.ticks;
@@ -618,9 +842,8 @@ pub fn run(
             status.rejected_samples = checker.rejected;
             status.time = latest.time;
             status.sim_link = linked as u32;
-            if !linked && tracker.first_time.is_some() {
-                status.state = controller_state::LINK_LOST;
-            }
+            status.link_gaps = gaps.gaps;
+            status.ridden_through_ticks = gaps.ridden;
             status.lateness_ns = stats.lateness().as_array();
             status.compute_ns = stats.compute().as_array();
             status.pelvis_height = latest.pelvis_position[2];
@@ -660,6 +883,10 @@ pub fn run(
     s.samples_fresh = checker.fresh;
     s.samples_duplicate = checker.duplicates;
     s.samples_rejected = checker.rejected;
+    s.link_gaps = gaps.gaps;
+    s.ridden_through_ticks = gaps.ridden;
+    s.safe_stops = controller.safe_stops;
+    s.safe_stop_reason = ipc_schema::safe_stop_reason_name(controller.safe_stop_reason).into();
     s.pelvis.height_min = if tracker.hmin.is_finite() {
         tracker.hmin
     } else {

@@ -84,6 +84,12 @@ pub struct TickRecord {
     pub lateness_ns: u64,
     /// Compute time of the previous tick (ns).
     pub compute_ns: u64,
+    /// 1 if this tick ran on the last good sample inside a gap in the samples (ridden through).
+    pub ridden_through: u32,
+    /// Gaps in the sensor samples so far.
+    pub link_gaps: u64,
+    /// Safe stops so far.
+    pub safe_stops: u64,
 }
 
 impl TickRecord {
@@ -114,6 +120,9 @@ impl TickRecord {
             body: 0.0,
             lateness_ns: 0,
             compute_ns: 0,
+            ridden_through: 0,
+            link_gaps: 0,
+            safe_stops: 0,
         }
     }
 }
@@ -277,6 +286,7 @@ fn all_header() -> String {
     h.push_str(",ik_flags_left,ik_flags_right,lateness_ns,compute_ns");
     h.push_str(",adjust_foot,adjust_g_old,adjust_g_new,adjust_r_old,adjust_r_new");
     h.push_str(",ground_left,ground_right,body_shift");
+    h.push_str(",ridden_through,link_gaps,safe_stops");
     h
 }
 
@@ -353,7 +363,7 @@ impl CsvFiles {
         let [roll, pitch, yaw] = d.rpy;
         writeln!(
             w,
-            ",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            ",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.contact[0],
             r.contact[1],
             r.foot_force[0],
@@ -376,7 +386,10 @@ impl CsvFiles {
             r.adjust_r[1],
             r.ground[0],
             r.ground[1],
-            r.body
+            r.body,
+            r.ridden_through,
+            r.link_gaps,
+            r.safe_stops
         )
         .map_err(&e)?;
         let [l, rt] = r.foot_target;
@@ -508,6 +521,9 @@ struct TickMessage<'a> {
     ik_flags: LeftRight<u16>,
     lateness_ns: u64,
     compute_ns: u64,
+    ridden_through: u32,
+    link_gaps: u64,
+    safe_stops: u64,
 }
 
 impl<'a> TickMessage<'a> {
@@ -540,6 +556,9 @@ impl<'a> TickMessage<'a> {
             ik_flags: LeftRight::of(&r.ik_flags),
             lateness_ns: r.lateness_ns,
             compute_ns: r.compute_ns,
+            ridden_through: r.ridden_through,
+            link_gaps: r.link_gaps,
+            safe_stops: r.safe_stops,
         }
     }
 }
@@ -634,6 +653,12 @@ pub fn tick_json_schema() -> serde_json::Value {
             ),
             ("lateness_ns", int("wake-up lateness (ns; 0 in lockstep)")),
             ("compute_ns", int("compute time of the previous tick (ns)")),
+            (
+                "ridden_through",
+                int("1 if the tick ran on the last good sample inside a gap in the samples"),
+            ),
+            ("link_gaps", int("gaps in the sensor samples so far")),
+            ("safe_stops", int("safe stops so far")),
         ],
         "One tick of the dmpwalk controller. Non-finite values appear as null.",
     );

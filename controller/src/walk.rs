@@ -565,6 +565,21 @@ impl Walker {
         Ok(())
     }
 
+    /// Ends the walk at once, without the stop ramp (a safe stop: the controller takes the
+    /// feet from here): the DMPs rest at the target's λ = 0 offsets, phase 0, and the next
+    /// `start` begins a new walk. Allocation-free.
+    pub fn abort(&mut self) {
+        // The target was checked when it was set, so its offsets are finite and `rest` does
+        // not refuse; should it, the walk is over all the same.
+        let _ = self.rest();
+        self.lambda = 0.0;
+        self.lambda_target = 0.0;
+        self.staged = StagedRamp::REST;
+        self.phase = WalkPhase::Stopped;
+        self.adapt.safe_stop = false;
+        self.adapt.foot = [FootStep::default(); 2];
+    }
+
     /// Ramps the walk down to standing.
     pub fn stop(&mut self) {
         if self.phase != WalkPhase::Stopped {

@@ -442,6 +442,18 @@ pub fn controller_state_name(state: u32) -> &'static str {
     }
 }
 
+/// A short lower-case name for a [`safe_stop_reason`] value.
+pub fn safe_stop_reason_name(reason: u32) -> &'static str {
+    use safe_stop_reason::*;
+    match reason {
+        NONE => "none",
+        LINK_GAP => "link-gap",
+        NO_GROUND => "no-ground",
+        DMP_FAULT => "dmp-fault",
+        _ => "unknown",
+    }
+}
+
 const _: () = assert!(
     task_field::ALL
         == task_field::STEP_LENGTH

@@ -23,7 +23,7 @@ def test_shipped_configs_load(name):
 
 def test_flat_defaults():
     cfg = load_config(SIM_CONFIGS / "flat.toml").config
-    assert cfg.pacing.command_timeout == 0.015
+    assert cfg.pacing.command_timeout == 0.050
     assert cfg.contact.debounce == 3
     assert cfg.initial.q == (0.0,) * 12
     assert cfg.terrain.profile() == [(-5.0, 20.0, 0.0)]

@@ -183,6 +183,17 @@ pub fn iceoryx_shm_files() -> Vec<String> {
     v
 }
 
+/// The pids an iceoryx2 shared-memory file name holds: its ids (services, ports) are a
+/// creator's `UniqueSystemId`, a u128 of (seconds, nanoseconds, pid, counter) words.
+pub fn shm_file_pids(file: &str) -> Vec<u32> {
+    let stem = file.rsplit_once('.').map_or(file, |(s, _)| s);
+    stem.split('_')
+        .skip(2)
+        .filter_map(|n| n.parse::<u128>().ok())
+        .map(|v| (v >> 64) as u32)
+        .collect()
+}
+
 /// A field of a JSON object as f64, with a clear failure.
 pub fn f(v: &serde_json::Value, path: &str) -> f64 {
     let mut cur = v;

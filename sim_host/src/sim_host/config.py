@@ -32,8 +32,10 @@ class Pacing:
     #: as both sides go). "realtime": 1 kHz by the wall clock, zero-order hold of the last
     #: command. `--realtime` on the command line overrides it.
     mode: Literal["lockstep", "realtime"] = "lockstep"
-    #: Wall time without a fresh command before the joints go into the damping hold (s).
-    command_timeout: float = bounded(0.001, 10.0, unit="s", default=0.015)
+    #: Wall time without a fresh command before the joints go into the damping hold (s); until
+    #: then the last command is kept. The same bound as the controller's ride-through
+    #: (`[loop] ride_through_ms`), so a gap it rides through meets a robot still servoing.
+    command_timeout: float = bounded(0.001, 10.0, unit="s", default=0.050)
     #: Wall time to wait for the controller's first command before giving up (s).
     connect_timeout: float = bounded(0.0, 3600.0, lo_open=True, unit="s", default=30.0)
 
