@@ -11,7 +11,12 @@ In one run, one process at a time:
 3. realtime: ``dmpwalk hil --realtime`` for 60 s of walking with telemetry, as an ordinary
    process (the config's default: no realtime set-up), then 60 s more with ``[realtime]``
    SCHED_FIFO priority 80, mlockall and the control thread pinned to CPU 1 (a config variant,
-   ``configs/.bench-fifo.toml``): wake-up lateness, compute time, missed ticks.
+   ``configs/.bench-fifo.toml``): wake-up lateness, compute time, missed ticks;
+4. the machine's floor: right before each realtime run, ``cyclictest`` (Debian's rt-tests) with
+   the same period, policy (SCHED_OTHER, or SCHED_FIFO at the run's priority with ``-p``, on the
+   run's CPU with ``-a``) and duration: its wake-up lateness percentiles and the share of
+   wake-ups at least one period late, the floor the loop's lateness and missed ticks are judged
+   against (``benches/report.py``).
 
 Every run has its own service prefix and a timeout; on a timeout the run's process group (the
 process started here and the sim host it started) is killed. The figures go to
@@ -25,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import statistics
 import subprocess
@@ -162,6 +168,97 @@ def sim_alone(duration: float) -> dict[str, Any]:
     return {"command": " ".join(cmd), "loadavg_before": load} | lines[-1]
 
 
+#: cyclictest's histogram range (µs): 20 ms, past every stall seen on this machine; later
+#: wake-ups are counted as overflows (and as late by more than a period).
+CYCLICTEST_HISTOGRAM_US = 20000
+
+
+def realtime_setup(config: Path) -> dict[str, Any]:
+    """The control period (µs) and ``[realtime]`` set-up of a controller config."""
+    with (ROOT / config).open("rb") as f:
+        cfg = tomllib.load(f)
+    return {
+        "period_us": round(1e6 / cfg["loop"]["rate_hz"]),
+        "fifo_priority": cfg["realtime"]["fifo_priority"],
+        "cpu": cfg["realtime"]["cpu"],
+    }
+
+
+def quantile(hist: dict[int, int], total: int, q: float, overflow_at: int) -> int:
+    """The smallest value v with at least q of the samples at or below it (as hdrhistogram's
+    ``value_at_quantile``); samples past the histogram count as ``overflow_at``."""
+    need = q * total
+    seen = 0
+    for v in sorted(hist):
+        seen += hist[v]
+        if seen >= need:
+            return v
+    return overflow_at
+
+
+def parse_cyclictest(text: str, period_us: int) -> dict[str, Any]:
+    """Figures from ``cyclictest -q -h N`` output (one thread): a histogram of wake-up
+    latencies in 1 µs buckets (``NNNNNN count`` lines), then ``# Total:``, ``# Max Latencies:``
+    and ``# Histogram Overflows:`` (wake-ups later than the histogram's range)."""
+    hist: dict[int, int] = {}
+    fields: dict[str, int] = {}
+    for line in text.splitlines():
+        line = line.strip()
+        if line.startswith("#"):
+            key, _, value = line[1:].partition(":")
+            words = value.split()
+            if words and words[0].isdigit():
+                fields[key.strip()] = int(words[0])
+            continue
+        parts = line.split()
+        if len(parts) == 2 and parts[0].isdigit() and parts[1].isdigit() and int(parts[1]):
+            hist[int(parts[0])] = int(parts[1])
+    for key in ("Total", "Max Latencies", "Histogram Overflows"):
+        if key not in fields:
+            raise ValueError(f"cyclictest output has no `# {key}:` line:\n{text[-2000:]}")
+    overflows = fields["Histogram Overflows"]
+    in_range = fields["Total"]
+    if sum(hist.values()) != in_range:
+        raise ValueError(
+            f"cyclictest histogram sums to {sum(hist.values())}, its `# Total:` says {in_range}"
+        )
+    total = in_range + overflows
+    max_us = fields["Max Latencies"]
+    late = overflows + sum(n for v, n in hist.items() if v >= period_us)
+    return {
+        "wakeups": total,
+        "p50_us": quantile(hist, total, 0.50, max_us),
+        "p99_us": quantile(hist, total, 0.99, max_us),
+        "p999_us": quantile(hist, total, 0.999, max_us),
+        "max_us": max_us,
+        "overflows": overflows,
+        "late_by_a_period": late,
+        "late_share": late / total if total else float("nan"),
+    }
+
+
+def cyclictest(duration: float, config: Path) -> dict[str, Any]:
+    """cyclictest with the period, policy, CPU and duration of a realtime run of ``config``."""
+    rt = realtime_setup(config)
+    loops = round(duration * 1e6 / rt["period_us"])
+    cmd = ["cyclictest", "-m", "-i", str(rt["period_us"]), "-l", str(loops), "-q"]
+    cmd += ["-h", str(CYCLICTEST_HISTOGRAM_US)]
+    if rt["fifo_priority"] > 0:
+        cmd += ["-p", str(rt["fifo_priority"])]
+    if rt["cpu"] >= 0:
+        cmd += ["-a", str(rt["cpu"])]
+    load = loadavg()
+    print(f"bench-hil: {' '.join(cmd)}", flush=True)
+    code, out, err, wall = run_bounded(cmd, timeout=3 * duration + 60)
+    if code != 0:
+        sys.exit(f"bench-hil: exit {code}: {' '.join(cmd)}\n{err[-3000:]}")
+    try:
+        figures = parse_cyclictest(out, rt["period_us"])
+    except ValueError as e:
+        sys.exit(f"bench-hil: {' '.join(cmd)}: {e}")
+    return {"command": " ".join(cmd), "loadavg_before": load, "wall": wall} | rt | figures
+
+
 def median(values: list[float]) -> float:
     return statistics.median(values) if values else float("nan")
 
@@ -180,8 +277,15 @@ def main() -> int:
     lockstep = [hil(args.lockstep, False, f"lockstep-{k}", "none") for k in range(args.runs)]
     logged = hil(args.lockstep, False, "lockstep-telemetry", "all")
     alone = [sim_alone(args.lockstep) for _ in range(args.runs)]
+    if shutil.which("cyclictest") is None:
+        sys.exit("bench-hil: no cyclictest: apt-get install rt-tests (make bench-hil does as root)")
+    floor = cyclictest(args.realtime, CONFIG)
     realtime = hil(args.realtime, True, "realtime")
-    fifo = hil(args.realtime, True, "realtime-fifo", config=fifo_config())
+    fifo_cfg = fifo_config()
+    floor_fifo = cyclictest(args.realtime, fifo_cfg)
+    fifo = hil(args.realtime, True, "realtime-fifo", config=fifo_cfg)
+    realtime["cyclictest"] = floor
+    fifo["cyclictest"] = floor_fifo
 
     doc = {
         "started": started,
@@ -205,6 +309,8 @@ def main() -> int:
         f"{doc['sim_alone_host_rtf_median']:.1f}x; realtime missed "
         f"{realtime['summary']['missed_ticks']} of {realtime['summary']['slots']} slots, with "
         f"SCHED_FIFO {fifo['summary']['missed_ticks']} of {fifo['summary']['slots']}; "
+        f"cyclictest late by a period {floor['late_share'] * 100:.3f}% "
+        f"(SCHED_FIFO {floor_fifo['late_share'] * 100:.3f}%); "
         f"figures in {path.relative_to(ROOT)}"
     )
     return 0

@@ -41,7 +41,12 @@ ONE_WAY_TARGET_NS = 1000.0
 IOX_VS_UDS_TARGET = 0.5
 LOOP_VS_ALONE_TARGET = 0.7
 LOOP_RTF_TARGET = 5.0
-MISSED_TARGET = 0.001
+#: Realtime targets against the machine's own floor, cyclictest with the same period, policy and
+#: duration in the same `make bench-hil` (issue 16): the loop's missed ticks at most 1.5x
+#: cyclictest's share of wake-ups late by at least one period; its lateness p99 at most 1.2x
+#: cyclictest's.
+MISSED_VS_FLOOR_TARGET = 1.5
+P99_VS_FLOOR_TARGET = 1.2
 
 
 # --------------------------------------------------------------------------------------------
@@ -568,8 +573,10 @@ def lockstep_section(hil: dict[str, Any] | None, ipc_rtt: float | None) -> tuple
 def realtime_section(hil: dict[str, Any] | None) -> tuple:
     lines = ["## 4. HIL, realtime: the 1 kHz loop on the wall clock", ""]
     verdicts: list[Verdict] = []
+    goal_missed = f"≤ {MISSED_VS_FLOOR_TARGET:g}× cyclictest's late share"
+    goal_p99 = f"≤ {P99_VS_FLOOR_TARGET:g}× cyclictest's p99"
     if not hil:
-        verdicts.append(Verdict("realtime missed ticks", "≤ 0.1%", "n/a", None))
+        verdicts.append(Verdict("realtime missed ticks", goal_missed, "n/a", None))
         return lines + ["Not measured yet: run `make bench-hil`.", ""], verdicts
     runs = [("ordinary process", hil["realtime"])]
     if hil.get("realtime_fifo"):
@@ -578,6 +585,11 @@ def realtime_section(hil: dict[str, Any] | None) -> tuple:
         f"Command: `make bench-hil` (`benches/hil.py`), {hil['started']}:",
         "",
         *[f"- {what}: `{rt['command']}`" for what, rt in runs],
+        *[
+            f"- the machine's floor, right before the {what} run: `{rt['cyclictest']['command']}`"
+            for what, rt in runs
+            if rt.get("cyclictest")
+        ],
         "",
         "Both processes paced by the clock at 1 kHz (the controller on absolute "
         "`clock_nanosleep` deadlines, skipping a slot after an overrun rather than catching "
@@ -589,6 +601,7 @@ def realtime_section(hil: dict[str, Any] | None) -> tuple:
         "",
     ]
     rows = []
+    floor_rows = []
     for what, rt in runs:
         s = rt["summary"]
         lat, comp = s["lateness_ns"], s["compute_ns"]
@@ -606,29 +619,53 @@ def realtime_section(hil: dict[str, Any] | None) -> tuple:
                 fmt_ns(comp["max"]),
                 f"{missed} of {slots} ({frac * 100:.3f}%)",
                 str(s.get("link_losses", 0)),
+                str(s.get("link_gaps", "n/a")),
+                str(s.get("safe_stops", "n/a")),
             ]
         )
-        why = ""
-        if frac > MISSED_TARGET:
-            why = (
-                f"{missed} slots of {slots} were skipped after late wake-ups (lateness max "
-                f"{fmt_ns(lat['max'])}, compute max {fmt_ns(comp['max'])}): "
-                + (
-                    "without SCHED_FIFO the control thread shares two cores with the sim host "
-                    "and everything else on the machine, and a wake-up delayed past the next "
-                    "deadline loses that slot."
-                    if what == "ordinary process"
-                    else "even at SCHED_FIFO priority the thread is delayed on this virtual "
-                    "machine (its vCPUs are themselves scheduled by the host)."
-                )
-            )
+        floor = rt.get("cyclictest")
+        if not floor:
+            for kind, goal in (("missed ticks", goal_missed), ("lateness p99", goal_p99)):
+                verdicts.append(Verdict(f"realtime {kind} ({what})", goal, "no cyclictest", None))
+            continue
+        share = floor["late_share"]
+        missed_ratio = frac / share if share > 0 else (0.0 if frac == 0 else float("inf"))
+        p99_ratio = lat["p99"] / (floor["p99_us"] * 1e3) if floor["p99_us"] else float("inf")
+        floor_rows.append(
+            [
+                what,
+                f"{fmt_ns(lat['p50'])} / {fmt_ns(floor['p50_us'] * 1e3)}",
+                f"{fmt_ns(lat['p99'])} / {fmt_ns(floor['p99_us'] * 1e3)} ({p99_ratio:.2f}×)",
+                f"{fmt_ns(lat['p999'])} / {fmt_ns(floor['p999_us'] * 1e3)}",
+                f"{fmt_ns(lat['max'])} / {fmt_ns(floor['max_us'] * 1e3)}",
+                f"{frac * 100:.3f}% / {share * 100:.3f}% ({missed_ratio:.2f}×)",
+            ]
+        )
+        why_missed = (
+            f"{missed} slots of {slots} were skipped after late wake-ups, {missed_ratio:.2f}× "
+            f"the share of cyclictest's wake-ups at least a period late in the same run "
+            f"({floor['late_by_a_period']} of {floor['wakeups']}): the loop was delayed more "
+            "often than a bare timer thread is on this machine (the sim host and the telemetry "
+            "writer share its two cores)."
+        )
         verdicts.append(
             Verdict(
                 f"realtime missed ticks ({what})",
-                f"≤ {MISSED_TARGET * 100:.1f}%",
-                f"{frac * 100:.3f}% ({missed} of {slots})",
-                frac <= MISSED_TARGET,
-                why,
+                goal_missed,
+                f"{missed_ratio:.2f}× ({frac * 100:.3f}% vs {share * 100:.3f}%)",
+                missed_ratio <= MISSED_VS_FLOOR_TARGET,
+                why_missed,
+            )
+        )
+        verdicts.append(
+            Verdict(
+                f"realtime lateness p99 ({what})",
+                goal_p99,
+                f"{p99_ratio:.2f}× ({fmt_ns(lat['p99'])} vs {fmt_ns(floor['p99_us'] * 1e3)})",
+                p99_ratio <= P99_VS_FLOOR_TARGET,
+                f"the loop's p99 wake-up lateness is {p99_ratio:.2f}× cyclictest's in the same "
+                "run: beyond the timer's own lateness, the loop's wake-ups wait for the sim "
+                "host's and the telemetry writer's turns on the two cores.",
             )
         )
     lines += table(
@@ -642,10 +679,27 @@ def realtime_section(hil: dict[str, Any] | None) -> tuple:
             "max",
             "missed ticks",
             "link losses",
+            "link gaps",
+            "safe stops",
         ],
         rows,
     )
     lines.append("")
+    if floor_rows:
+        lines += [
+            "The machine's floor: `cyclictest` (rt-tests) alone, with the same period, policy, "
+            "CPU and duration, right before each run. Loop / cyclictest; missed ticks against "
+            "the share of cyclictest's wake-ups at least one period late (what makes the loop "
+            "skip a slot). Targets: missed ticks at most "
+            f"{MISSED_VS_FLOOR_TARGET:g}× that share, lateness p99 at most "
+            f"{P99_VS_FLOOR_TARGET:g}× cyclictest's.",
+            "",
+        ]
+        lines += table(
+            ["", "lateness p50", "p99 (ratio)", "p99.9", "max", "missed / late share (ratio)"],
+            floor_rows,
+        )
+        lines.append("")
     for what, rt in runs:
         host = rt.get("sim_host") or {}
         setup = "; ".join(line.split("realtime set-up: ", 1)[-1] for line in rt.get("log", []))
@@ -657,6 +711,12 @@ def realtime_section(hil: dict[str, Any] | None) -> tuple:
                 f"; sim host: {host.get('steps')} steps, missed slots "
                 f"{host.get('missed_slots')}, stale commands {host.get('stale')}, damping holds "
                 f"{host.get('holds')}"
+            )
+        s = rt["summary"]
+        if "link_gaps" in s:
+            text += (
+                f"; link gaps {s['link_gaps']} ({s['ridden_through_ticks']} ticks ridden "
+                f"through), safe stops {s['safe_stops']} (last: {s['safe_stop_reason']})"
             )
         lines += [text + ".", ""]
     return lines, verdicts
