@@ -125,12 +125,13 @@ fn wait_for_sim_time(samples: &support::Recorder<SensorSample>, since: Option<In
     let start = Instant::now();
     loop {
         let v = samples.snapshot();
-        let mut times = v
+        let times: Vec<f64> = v
             .iter()
             .filter(|(t, _)| since.is_none_or(|s| *t > s))
-            .map(|(_, s)| s.time);
-        if let Some(first) = times.next() {
-            if times.last().is_some_and(|last| last - first >= span) {
+            .map(|(_, s)| s.time)
+            .collect();
+        if let (Some(first), Some(last)) = (times.first(), times.last()) {
+            if last - first >= span {
                 return;
             }
         }
