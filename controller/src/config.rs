@@ -303,6 +303,8 @@ struct RawConfig {
     daemon: DaemonConfig,
     gait: GaitConfig,
     #[serde(default)]
+    feedback: Option<crate::feedback::FeedbackConfig>,
+    #[serde(default)]
     script: Vec<ScriptEvent>,
 }
 
@@ -329,6 +331,8 @@ pub struct Config {
     pub daemon: DaemonConfig,
     /// `[gait]` (model path resolved)
     pub gait: GaitConfig,
+    /// `[feedback]`: balance feedback; absent, every term is off (the open-loop walk).
+    pub feedback: crate::feedback::FeedbackConfig,
     /// `[[script]]`, sorted by time.
     pub script: Vec<ScriptEvent>,
 }
@@ -486,6 +490,13 @@ impl Config {
             lim.step_period[0],
             lim.step_period[1],
         )?;
+        let feedback = raw.feedback.unwrap_or(crate::feedback::FeedbackConfig::OFF);
+        feedback.check().map_err(|e| ConfigError::OutOfRange {
+            file: file.to_path_buf(),
+            field: format!("feedback.{}", e.field),
+            value: e.value.to_string(),
+            allowed: format!("{} to {} {}", e.lo, e.hi, e.unit),
+        })?;
         check_script(&c, &raw.script)?;
         let mut script = raw.script.clone();
         script.sort_by(|a, b| a.at.total_cmp(&b.at));
@@ -518,6 +529,7 @@ impl Config {
             realtime: raw.realtime,
             daemon: raw.daemon,
             gait,
+            feedback,
             script,
         })
     }

@@ -23,6 +23,7 @@ use ipc_schema::{
 
 use crate::config::{Config, GaitLimits, ScriptAction, ScriptEvent};
 use crate::dmp::{DmpParams, PeriodSpec, Provenance};
+use crate::feedback::Feedback;
 use crate::gait::model::{learn_gait, GaitModel, GaitModelError};
 use crate::gait::pattern::{GaitParameters, ReferencePattern};
 use crate::gait::task::TaskRequest;
@@ -162,6 +163,8 @@ pub struct Controller {
     pub adjustments: u64,
     /// The latest adaptation: the sensor seq (tick) it was made at, and what changed.
     pub last_adjustment: Option<(u64, Adjustment)>,
+    /// Balance feedback, when any of its terms is on.
+    feedback: Option<Feedback>,
 }
 
 fn to_wire(t: &TaskRequest) -> TaskVariables {
@@ -216,6 +219,9 @@ impl Controller {
             }
         })?;
         walker.set_adaptation(Some(g.adaptation));
+        let fb = &config.feedback;
+        walker.set_coupling(fb.placement.enabled || fb.phase.enabled);
+        let feedback = fb.any().then(|| Feedback::new(*fb, robot, s.hip_height));
         let stance = walker.standing_feet();
         for side in Side::BOTH {
             let sol = kin.ik(side, &FootTarget::flat(stance[side.index()]));
@@ -250,6 +256,7 @@ impl Controller {
             refused_requests: 0,
             adjustments: 0,
             last_adjustment: None,
+            feedback,
         })
     }
 
@@ -369,6 +376,8 @@ impl Controller {
             self.t_run += dt;
         }
         self.run_script();
+        // The attitude feedback's corrections of the IK's setpoints, `[left, right]`.
+        let mut joint_offsets: Option<[[f64; LEG_JOINTS]; 2]> = None;
         let feet = match self.state {
             controller_state::WAITING | controller_state::LINK_LOST => {
                 self.begin_stand_up(s);
@@ -383,10 +392,15 @@ impl Controller {
                 self.stand_up_feet()
             }
             controller_state::START | controller_state::WALK | controller_state::STOP => {
+                let estimate = self.feedback.as_ref().map(|f| f.estimate(s, &self.kin));
+                let sole_height = match (&self.feedback, &estimate) {
+                    (Some(f), Some(e)) if f.ground_on() => f.contact_heights(e, s),
+                    _ => self.sole_heights(s),
+                };
                 let contacts = ContactInput {
                     touchdowns: s.touchdown_count,
                     contact: [s.foot_contact[0] == 1, s.foot_contact[1] == 1],
-                    sole_height: self.sole_heights(s),
+                    sole_height,
                 };
                 self.walker.observe_contacts(&contacts, dt);
                 if let Some(a) = self.walker.last_adjustment() {
@@ -396,8 +410,14 @@ impl Controller {
                 if self.walker.safe_stop() && self.state != controller_state::STOP {
                     self.state = controller_state::STOP;
                 }
+                if let (Some(f), Some(e)) = (self.feedback.as_mut(), &estimate) {
+                    f.before_walk(e, s, &mut self.walker);
+                }
                 match self.walker.tick(dt) {
-                    Ok(f) => {
+                    Ok(mut f) => {
+                        if let (Some(fb), Some(e)) = (self.feedback.as_mut(), &estimate) {
+                            joint_offsets = Some(fb.after_walk(e, s, &self.walker, &mut f, dt));
+                        }
                         match self.walker.phase() {
                             WalkPhase::Walking => self.state = controller_state::WALK,
                             WalkPhase::Stopped => {
@@ -453,6 +473,12 @@ impl Controller {
             self.ik_flags[i] = sol.flags;
             clamped |= !sol.flags.is_empty();
             out.q_des[o..o + LEG_JOINTS].copy_from_slice(&sol.q);
+            if let Some(dq) = &joint_offsets {
+                let lim = self.kin.limits(side);
+                for j in 0..LEG_JOINTS {
+                    out.q_des[o + j] = (sol.q[j] + dq[i][j]).clamp(lim[j][0], lim[j][1]);
+                }
+            }
             out.qd_des[o..o + LEG_JOINTS].copy_from_slice(&qd);
         }
         if clamped {
@@ -536,6 +562,9 @@ impl Controller {
             gait_request_kind::START => {
                 if self.state == controller_state::STAND || self.state == controller_state::STOP {
                     if self.walker.start().is_ok() {
+                        if let Some(f) = self.feedback.as_mut() {
+                            f.reset();
+                        }
                         self.state = controller_state::START;
                         Ok(())
                     } else {
@@ -599,6 +628,10 @@ impl Controller {
         let (ground, body) = self.walker.ground_estimate();
         r.ground = ground;
         r.body = body;
+        r.feedback = match &self.feedback {
+            Some(f) => f.telemetry(),
+            None => [0.0; crate::feedback::TELEMETRY_COLUMNS.len()],
+        };
         let (g, rr) = self.walker.parameters_now();
         let f = self.walker.feet();
         for leg in 0..2 {

@@ -7,6 +7,7 @@ pub mod config;
 pub mod control;
 pub mod daemon;
 pub mod dmp;
+pub mod feedback;
 pub mod gait;
 pub mod generalize;
 pub mod hil;

@@ -80,6 +80,8 @@ pub struct TickRecord {
     pub ground: [f64; 2],
     /// The body's shift towards the support's ground (m).
     pub body: f64,
+    /// Balance feedback, columns [`crate::feedback::TELEMETRY_COLUMNS`] (zero when off).
+    pub feedback: [f64; crate::feedback::TELEMETRY_COLUMNS.len()],
     /// Wake-up lateness (ns; 0 in lockstep).
     pub lateness_ns: u64,
     /// Compute time of the previous tick (ns).
@@ -112,6 +114,7 @@ impl TickRecord {
             adjust_r: [0.0; 2],
             ground: [0.0; 2],
             body: 0.0,
+            feedback: [0.0; crate::feedback::TELEMETRY_COLUMNS.len()],
             lateness_ns: 0,
             compute_ns: 0,
         }
@@ -277,6 +280,10 @@ fn all_header() -> String {
     h.push_str(",ik_flags_left,ik_flags_right,lateness_ns,compute_ns");
     h.push_str(",adjust_foot,adjust_g_old,adjust_g_new,adjust_r_old,adjust_r_new");
     h.push_str(",ground_left,ground_right,body_shift");
+    for c in crate::feedback::TELEMETRY_COLUMNS {
+        h.push(',');
+        h.push_str(c);
+    }
     h
 }
 
@@ -351,7 +358,7 @@ impl CsvFiles {
             write!(w, ",{v}").map_err(&e)?;
         }
         let [roll, pitch, yaw] = d.rpy;
-        writeln!(
+        write!(
             w,
             ",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.contact[0],
@@ -379,6 +386,10 @@ impl CsvFiles {
             r.body
         )
         .map_err(&e)?;
+        for v in &r.feedback {
+            write!(w, ",{v}").map_err(&e)?;
+        }
+        writeln!(w).map_err(&e)?;
         let [l, rt] = r.foot_target;
         writeln!(
             self.target,

@@ -254,6 +254,17 @@ pub struct Walker {
     phase: WalkPhase,
     adapt_config: Option<AdaptationConfig>,
     adapt: Adaptation,
+    coupling: Option<Coupling>,
+}
+
+/// Coupling terms from balance feedback ([`crate::feedback`]) on the walk's DMPs: shifts of the
+/// X and Y goals per leg and an offset of the ω target. Absent, the walk is the open-loop one.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Coupling {
+    /// Goal shifts `[leg][x, y]` (m), scaled by the axes' start/stop ramps.
+    placement: [[f64; 2]; 2],
+    /// Added to the ω target (rad/s).
+    omega_offset: f64,
 }
 
 impl Walker {
@@ -280,6 +291,7 @@ impl Walker {
             phase: WalkPhase::Stopped,
             adapt_config: None,
             adapt: Adaptation::default(),
+            coupling: None,
         };
         w.rest()?;
         Ok(w)
@@ -309,6 +321,56 @@ impl Walker {
     /// Turns the impact-triggered adaptation on (or off with `None`).
     pub fn set_adaptation(&mut self, config: Option<AdaptationConfig>) {
         self.adapt_config = config.filter(|c| c.enabled);
+    }
+
+    /// Turns the feedback's coupling terms on (goal shifts and ω offset, initially zero) or off.
+    pub fn set_coupling(&mut self, on: bool) {
+        self.coupling = on.then(Coupling::default);
+    }
+
+    /// Shifts of the X and Y goals `[leg][x, y]` (m) from the next tick on, scaled by the axes'
+    /// ramps (so they fade with the walk's amplitude). Ignored without coupling.
+    pub fn set_placement(&mut self, shift: [[f64; 2]; 2]) {
+        if let Some(c) = self.coupling.as_mut() {
+            c.placement = shift;
+        }
+    }
+
+    /// An offset of the ω target (rad/s), through the ω filter. Ignored without coupling.
+    pub fn set_omega_offset(&mut self, offset: f64) {
+        if let Some(c) = self.coupling.as_mut() {
+            c.omega_offset = offset;
+        }
+    }
+
+    /// Moves the shared oscillator's phase by `shift` (rad): a phase reset, both legs alike.
+    pub fn shift_phase(&mut self, shift: f64) {
+        let (phi, _) = self.phase_and_omega();
+        // A finite shift of a phase in [0, 2π) is finite: the oscillator accepts it.
+        let _ = self.prims.oscillator_mut().set_phase(phi + shift);
+    }
+
+    /// The phase of `leg` (0 left, 1 right) in [0, 2π): φ, or φ + π for the right leg. Its swing
+    /// is [0, [`Walker::swing_span`]).
+    pub fn leg_phase(&self, leg: usize) -> f64 {
+        let (phi, _) = self.phase_and_omega();
+        (phi + leg as f64 * core::f64::consts::PI).rem_euclid(core::f64::consts::TAU)
+    }
+
+    /// The phase span of a swing, π(1 − double-support fraction) (rad): a leg's planned
+    /// touchdown is at this phase.
+    pub fn swing_span(&self) -> f64 {
+        core::f64::consts::PI * (1.0 - self.mapping.base.double_support_fraction)
+    }
+
+    /// The commanded ω of the target (rad/s).
+    pub fn nominal_omega(&self) -> f64 {
+        core::f64::consts::PI * self.target.speed / self.target.step_length
+    }
+
+    /// Whether the walk is at full amplitude (λ = 1).
+    pub fn walking_fully(&self) -> bool {
+        self.phase == WalkPhase::Walking
     }
 
     /// The ground heights under the feet as the adaptation estimates them (m), and the body's
@@ -598,9 +660,19 @@ impl Walker {
             .advance(self.lambda, falling, STAGE_SLOPE * rate * dt);
         let p = self.mapping.parameters_per_axis(&self.target, axes);
         let a = (dt / self.timing.omega_time_constant.max(dt)).min(1.0);
-        self.omega += a * (p.omega - self.omega);
+        let omega_target = match self.coupling {
+            Some(c) => p.omega + c.omega_offset,
+            None => p.omega,
+        };
+        self.omega += a * (omega_target - self.omega);
         let mut filtered = p;
         filtered.omega = self.omega;
+        if let Some(c) = self.coupling {
+            for leg in 0..2 {
+                filtered.g[leg][0] += axes[0] * c.placement[leg][0];
+                filtered.g[leg][1] += axes[1] * c.placement[leg][1];
+            }
+        }
         if let Some(cfg) = self.adapt_config {
             self.adapt.ramp_z = axes[2];
             for leg in 0..2 {

@@ -1,0 +1,143 @@
+//! Torso attitude: hip and ankle strategy from the IMU's tilt and rate.
+//!
+//! The torso is rigid on the pelvis, so the torso's attitude is the pelvis tilt (roll ψ, pitch
+//! θ, [`BodyEstimate`]). With the stance sole on the ground, the leg's chain fixes the pelvis
+//! attitude: for pitch, θ = θ_foot − (q_hip + q_knee + q_ankle), and for roll
+//! ψ = ψ_foot − (q_hip_roll + q_ankle_roll). A tilt is undone by turning the stance leg's joints
+//! by it: at the ankle (the whole body turns about the ankle: ankle strategy) or at the hip
+//! (the torso turns about the hip: hip strategy). The term adds, to the stance leg's IK
+//! setpoints,
+//!
+//! Δq_ankle = k_a ∘ (ψ, θ) + d_a ∘ (ψ̇, θ̇),   Δq_hip = k_h ∘ (ψ, θ) + d_h ∘ (ψ̇, θ̇)
+//!
+//! (roll joints get the roll part, pitch joints the pitch part; both legs' roll axes point
+//! along +x, so the signs are the same on both sides), clamped to `max_correction`. k = 1
+//! removes the tilt within one servo response if the sole stays put. "Stance" is weighted by
+//! the share of the body's weight each sole carries (normal forces), so the correction moves
+//! from one leg to the other through the load transfer.
+//!
+//! The swing leg's targets are meant in the gravity-aligned heading frame (the DMPs' hip frame
+//! with the pelvis upright). With `swing_level` = s, a share s of the tilt is turned out of the
+//! swing foot's target (its position rotated by R(sψ, sθ)ᵀ into the pelvis frame) and the foot
+//! is tilted back by the same angles at its ankle, so that it lands level and where the
+//! pattern meant it even when the body leans. The stance leg's targets are left in the pelvis
+//! frame (its sole is on the ground).
+
+use nalgebra::{Rotation3, Vector3};
+
+use ipc_schema::LEG_JOINTS;
+
+use super::{bounded, BodyEstimate, RangeError};
+use crate::robot::leg_joint;
+use crate::walk::FeetTargets;
+
+/// `[feedback.attitude]`
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AttitudeConfig {
+    /// Whether the term acts.
+    pub enabled: bool,
+    /// k_a: stance ankle correction per tilt, `[roll, pitch]` (rad/rad).
+    pub ankle_kp: [f64; 2],
+    /// d_a: per tilt rate, `[roll, pitch]` (rad per rad/s).
+    pub ankle_kd: [f64; 2],
+    /// k_h: stance hip correction per tilt, `[roll, pitch]` (rad/rad).
+    pub hip_kp: [f64; 2],
+    /// d_h: per tilt rate, `[roll, pitch]` (rad per rad/s).
+    pub hip_kd: [f64; 2],
+    /// s: share of the tilt turned out of the swing foot's target (0 to 1).
+    pub swing_level: f64,
+    /// Largest correction of any joint (rad).
+    pub max_correction: f64,
+}
+
+impl AttitudeConfig {
+    /// Off.
+    pub const OFF: Self = Self {
+        enabled: false,
+        ankle_kp: [0.0; 2],
+        ankle_kd: [0.0; 2],
+        hip_kp: [0.0; 2],
+        hip_kd: [0.0; 2],
+        swing_level: 0.0,
+        max_correction: 0.0,
+    };
+
+    pub(crate) fn check(&self) -> Result<(), RangeError> {
+        const KP: &str = "rad/rad";
+        const KD: &str = "rad per rad/s";
+        bounded("attitude.ankle_kp[0]", self.ankle_kp[0], 0.0, 5.0, KP)?;
+        bounded("attitude.ankle_kp[1]", self.ankle_kp[1], 0.0, 5.0, KP)?;
+        bounded("attitude.ankle_kd[0]", self.ankle_kd[0], 0.0, 1.0, KD)?;
+        bounded("attitude.ankle_kd[1]", self.ankle_kd[1], 0.0, 1.0, KD)?;
+        bounded("attitude.hip_kp[0]", self.hip_kp[0], 0.0, 5.0, KP)?;
+        bounded("attitude.hip_kp[1]", self.hip_kp[1], 0.0, 5.0, KP)?;
+        bounded("attitude.hip_kd[0]", self.hip_kd[0], 0.0, 1.0, KD)?;
+        bounded("attitude.hip_kd[1]", self.hip_kd[1], 0.0, 1.0, KD)?;
+        bounded(
+            "attitude.swing_level",
+            self.swing_level,
+            0.0,
+            1.0,
+            "share of the tilt",
+        )?;
+        bounded(
+            "attitude.max_correction",
+            self.max_correction,
+            0.0,
+            0.5,
+            "rad",
+        )
+    }
+}
+
+/// The term's state: the last correction, for telemetry.
+#[derive(Debug, Clone, Default)]
+pub struct Attitude {
+    correction: [f64; 2],
+}
+
+impl Attitude {
+    /// The last stance ankle correction `[roll, pitch]` of a fully loaded leg (rad).
+    pub fn correction(&self) -> [f64; 2] {
+        self.correction
+    }
+
+    /// One tick: rotates the swing targets in `feet` and returns the joint corrections.
+    pub fn tick(
+        &mut self,
+        cfg: &AttitudeConfig,
+        est: &BodyEstimate,
+        load: [f64; 2],
+        feet: &mut FeetTargets,
+    ) -> [[f64; LEG_JOINTS]; 2] {
+        let tilt = [est.roll, est.pitch];
+        let rate = [est.rate.x, est.rate.y];
+        let m = cfg.max_correction;
+        let ankle: [f64; 2] = core::array::from_fn(|k| {
+            (cfg.ankle_kp[k] * tilt[k] + cfg.ankle_kd[k] * rate[k]).clamp(-m, m)
+        });
+        let hip: [f64; 2] = core::array::from_fn(|k| {
+            (cfg.hip_kp[k] * tilt[k] + cfg.hip_kd[k] * rate[k]).clamp(-m, m)
+        });
+        self.correction = ankle;
+        let mut dq = [[0.0; LEG_JOINTS]; 2];
+        for leg in 0..2 {
+            let w = load[leg];
+            let level = cfg.swing_level * (1.0 - w);
+            dq[leg][leg_joint::ANKLE_ROLL] = w * ankle[0] - level * tilt[0];
+            dq[leg][leg_joint::ANKLE_PITCH] = w * ankle[1] - level * tilt[1];
+            dq[leg][leg_joint::HIP_ROLL] = w * hip[0];
+            dq[leg][leg_joint::HIP_PITCH] = w * hip[1];
+            if level > 0.0 {
+                // Heading frame → pelvis frame for a share `level` of the tilt.
+                let r = Rotation3::from_euler_angles(level * tilt[0], level * tilt[1], 0.0);
+                let p = r.inverse() * Vector3::from(feet.position[leg]);
+                let v = r.inverse() * Vector3::from(feet.velocity[leg]);
+                feet.position[leg] = p.into();
+                feet.velocity[leg] = v.into();
+            }
+        }
+        dq
+    }
+}
