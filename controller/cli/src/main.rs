@@ -1,0 +1,856 @@
+//! `dmpwalk`: the controller daemon and its tools.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+use dmpwalk_lab::tools::TaskOverrides;
+use dmpwalk_runtime::config::{Config, Pacing};
+use dmpwalk_runtime::files::{LoadFile, SaveFile};
+use dmpwalk_runtime::hil::{format_summary, run_hil, HilOptions};
+
+/// Exit code of a refused configuration or command line (nothing was started).
+const EXIT_CONFIG: u8 = 2;
+
+#[derive(Parser)]
+#[command(
+    name = "dmpwalk",
+    version,
+    about = "Realtime biped walking with rhythmic DMPs learned in task space"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Start the MuJoCo sim host and the controller as two processes, run, stop both, summarise.
+    Hil {
+        /// Controller config (TOML).
+        #[arg(long)]
+        config: PathBuf,
+        /// Duration: simulated seconds in lockstep, wall-clock seconds with --realtime.
+        #[arg(long)]
+        duration: f64,
+        /// Pace both processes by the wall clock at the control rate instead of lockstep.
+        #[arg(long)]
+        realtime: bool,
+        /// Service-name prefix (default: the config's).
+        #[arg(long)]
+        service_prefix: Option<String>,
+        /// Directory for summary.json and the telemetry files.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// A script of timed operator actions (`[[script]]` entries) replacing the config's.
+        #[arg(long)]
+        script: Option<PathBuf>,
+        /// Telemetry files written into --out.
+        #[arg(long, value_enum, default_value_t = TelemetryChoice::All, requires = "out")]
+        telemetry: TelemetryChoice,
+    },
+    /// Run the controller in the foreground next to a separately started sim host or robot.
+    Run {
+        /// Controller config (TOML).
+        #[arg(long)]
+        config: PathBuf,
+        /// Service-name prefix (default: the config's).
+        #[arg(long)]
+        service_prefix: Option<String>,
+        /// Tick on the wall clock (default: the config's pacing).
+        #[arg(long)]
+        realtime: bool,
+        /// Give up after this many seconds without a first sensor sample (default: the config's).
+        #[arg(long)]
+        connect_timeout: Option<f64>,
+        /// Stop after this many seconds (default: run until SIGTERM/SIGINT).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Directory for summary.json and the telemetry files.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Telemetry files written into --out.
+        #[arg(long, value_enum, default_value_t = TelemetryChoice::All, requires = "out")]
+        telemetry: TelemetryChoice,
+    },
+    /// Validate a controller config without starting anything.
+    CheckConfig {
+        /// Controller config (TOML).
+        file: PathBuf,
+    },
+    /// Write a demonstration (both feet in the hip frame) from the reference walking pattern.
+    Demo {
+        #[command(flatten)]
+        task: TaskArgs,
+        /// Lateral distance between the feet (m).
+        #[arg(long, default_value_t = 0.18)]
+        step_width: f64,
+        /// Double-support fraction of a step.
+        #[arg(long, default_value_t = 0.0)]
+        double_support: f64,
+        /// Gait cycles to write.
+        #[arg(long, default_value_t = 1)]
+        periods: u32,
+        /// Sample rate (Hz).
+        #[arg(long, default_value_t = 1000.0)]
+        rate: f64,
+        /// Robot model (for the centre-of-mass height of the pendulum).
+        #[arg(long, default_value = "configs/robot.toml")]
+        robot: PathBuf,
+        /// Output CSV.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Learn the six DMPs from one demonstration CSV.
+    Learn {
+        /// Demonstration CSV (t,left_x,left_y,left_z,right_x,right_y,right_z).
+        #[arg(long)]
+        demo: PathBuf,
+        /// The gait cycle's period (s); default: the file is one closed period, or the period
+        /// is estimated from several cycles.
+        #[arg(long)]
+        period: Option<f64>,
+        /// Number of basis functions N.
+        #[arg(long, default_value_t = 50)]
+        basis: usize,
+        /// Output model (TOML).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Generalise a learned model to other task variables and roll it out.
+    Rollout {
+        /// Learned model (TOML).
+        #[arg(long)]
+        model: PathBuf,
+        #[command(flatten)]
+        task: TaskArgs,
+        /// Gait cycles to roll out.
+        #[arg(long, default_value_t = 2)]
+        periods: u32,
+        /// Robot model (for the pendulum's sway).
+        #[arg(long, default_value = "configs/robot.toml")]
+        robot: PathBuf,
+        /// Output CSV.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Draw a demonstration against a DMP rollout over one period (the paper's Fig. 1 and 2).
+    Plot {
+        /// Demonstration CSV.
+        #[arg(long)]
+        demo: PathBuf,
+        /// Rollout CSV.
+        #[arg(long)]
+        traj: PathBuf,
+        /// Output PNG.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Reproduce the paper's Fig. 3: generalisation over step length x speed.
+    Generalize {
+        /// Experiment config.
+        #[arg(long, default_value = "configs/generalize.toml")]
+        config: PathBuf,
+        /// Output directory (errors.csv, fig3.png, summary.md).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also walk every grid point in lockstep HIL and measure the simulated feet.
+        #[arg(long)]
+        sim: bool,
+    },
+    /// Reproduce the paper's Fig. 4: walk over a sweep of step heights, with and without the
+    /// ground adaptation, in lockstep HIL.
+    Uneven {
+        /// Experiment config.
+        #[arg(long, default_value = "configs/uneven.toml")]
+        config: PathBuf,
+        /// Output directory (uneven.csv, summary.md, fig4.png, runs/).
+        #[arg(long)]
+        out: PathBuf,
+        /// Service-name prefix of the runs (each run appends its index).
+        #[arg(long)]
+        service_prefix: Option<String>,
+    },
+    /// Start walking (a running controller).
+    Start {
+        #[command(flatten)]
+        ipc: IpcArgs,
+    },
+    /// Stop walking and stand (a running controller).
+    Stop {
+        #[command(flatten)]
+        ipc: IpcArgs,
+    },
+    /// Change target task variables of a running controller.
+    Set {
+        #[command(flatten)]
+        task: TaskArgs,
+        #[command(flatten)]
+        ipc: IpcArgs,
+    },
+    /// Show a running controller's state at a glance.
+    Status {
+        #[command(flatten)]
+        ipc: IpcArgs,
+    },
+    /// Print the wire schema: the generated Python mirror or a JSON layout summary.
+    Schema {
+        /// Print the Python ctypes module (sim_host/src/sim_host/wire.py).
+        #[arg(long, conflicts_with = "json")]
+        python: bool,
+        /// Print the JSON layout summary.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Which telemetry files `dmpwalk run --out` and `dmpwalk hil --out` write.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum TelemetryChoice {
+    /// telemetry.mcap and the CSV files.
+    All,
+    /// telemetry.mcap only.
+    Mcap,
+    /// telemetry.csv, feet_target.csv and feet_measured.csv only.
+    Csv,
+    /// no telemetry (summary.json only).
+    None,
+}
+
+impl TelemetryChoice {
+    fn formats(self) -> dmpwalk_runtime::telemetry::TelemetryFormats {
+        dmpwalk_runtime::telemetry::TelemetryFormats {
+            csv: matches!(self, Self::All | Self::Csv),
+            mcap: matches!(self, Self::All | Self::Mcap),
+        }
+    }
+}
+
+/// Task variables on the command line.
+#[derive(clap::Args, Clone, Copy)]
+struct TaskArgs {
+    /// Step length (m).
+    #[arg(long)]
+    step_length: Option<f64>,
+    /// Forward speed (m/s).
+    #[arg(long)]
+    speed: Option<f64>,
+    /// Swing foot clearance (m).
+    #[arg(long)]
+    clearance: Option<f64>,
+    /// Hip height (m).
+    #[arg(long)]
+    hip_height: Option<f64>,
+}
+
+impl TaskArgs {
+    fn overrides(&self) -> Result<TaskOverrides, String> {
+        for (name, v) in [
+            ("--step-length", self.step_length),
+            ("--speed", self.speed),
+            ("--clearance", self.clearance),
+            ("--hip-height", self.hip_height),
+        ] {
+            if let Some(v) = v {
+                if !v.is_finite() {
+                    return Err(format!("{name} must be a finite number, got {v}"));
+                }
+            }
+        }
+        Ok(TaskOverrides {
+            step_length: self.step_length,
+            speed: self.speed,
+            clearance: self.clearance,
+            hip_height: self.hip_height,
+        })
+    }
+}
+
+/// Where the running controller is.
+#[derive(clap::Args, Clone)]
+struct IpcArgs {
+    /// Service-name prefix of the controller.
+    #[arg(long, default_value = ipc_schema::services::DEFAULT_PREFIX)]
+    service_prefix: String,
+}
+
+fn init_logging() {
+    let filter = tracing_subscriber::EnvFilter::try_from_env("DMPWALK_LOG")
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+}
+
+fn load_config(path: &std::path::Path) -> Result<Config, ExitCode> {
+    Config::load(path).map_err(|e| {
+        eprintln!("dmpwalk: {e}");
+        ExitCode::from(EXIT_CONFIG)
+    })
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_logging();
+    match cli.command {
+        Cmd::Hil {
+            config,
+            duration,
+            realtime,
+            service_prefix,
+            out,
+            script,
+            telemetry,
+        } => {
+            let mut cfg = match load_config(&config) {
+                Ok(c) => c,
+                Err(code) => return code,
+            };
+            if let Some(path) = script {
+                match dmpwalk_runtime::config::load_script(&path) {
+                    Ok(s) => cfg.script = s,
+                    Err(e) => return usage(&e.to_string()),
+                }
+            }
+            if !(duration.is_finite() && duration > 0.0) {
+                eprintln!(
+                    "dmpwalk: --duration must be a positive number of seconds, got {duration}"
+                );
+                return ExitCode::from(EXIT_CONFIG);
+            }
+            if let Some(p) = &service_prefix {
+                if let Err(e) = ipc_schema::services::ServiceNames::new(p) {
+                    eprintln!("dmpwalk: --service-prefix {p:?}: {e}");
+                    return ExitCode::from(EXIT_CONFIG);
+                }
+            }
+            let pacing = if realtime {
+                Pacing::Realtime
+            } else {
+                cfg.loop_.pacing
+            };
+            let opts = HilOptions {
+                duration,
+                pacing,
+                service_prefix,
+                out: out.clone(),
+                sim_args: Vec::new(),
+                telemetry: telemetry.formats(),
+            };
+            match run_hil(&cfg, &opts) {
+                Ok(summary) => {
+                    println!("{}", format_summary(&summary, cfg.stance.hip_height));
+                    if let Some(dir) = out {
+                        println!("summary written to {}", dir.join("summary.json").display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("dmpwalk hil: {e}");
+                    match e {
+                        dmpwalk_runtime::hil::HilError::SimHostExited { code: Some(2), .. } => {
+                            ExitCode::from(EXIT_CONFIG)
+                        }
+                        _ => ExitCode::FAILURE,
+                    }
+                }
+            }
+        }
+        Cmd::Run {
+            config,
+            service_prefix,
+            realtime,
+            connect_timeout,
+            duration,
+            out,
+            telemetry,
+        } => {
+            let cfg = match load_config(&config) {
+                Ok(c) => c,
+                Err(code) => return code,
+            };
+            for (name, v) in [
+                ("--connect-timeout", connect_timeout),
+                ("--duration", duration),
+            ] {
+                if let Some(v) = v {
+                    if !(v.is_finite() && v > 0.0) {
+                        eprintln!("dmpwalk: {name} must be a positive number of seconds, got {v}");
+                        return ExitCode::from(EXIT_CONFIG);
+                    }
+                }
+            }
+            if let Some(p) = &service_prefix {
+                if let Err(e) = ipc_schema::services::ServiceNames::new(p) {
+                    eprintln!("dmpwalk: --service-prefix {p:?}: {e}");
+                    return ExitCode::from(EXIT_CONFIG);
+                }
+            }
+            let formats = telemetry.formats();
+            let opts = dmpwalk_runtime::daemon::DaemonOptions {
+                service_prefix,
+                pacing: realtime.then_some(Pacing::Realtime),
+                connect_timeout,
+                duration,
+                out: out.clone().filter(|_| formats.csv || formats.mcap),
+                telemetry: formats,
+            };
+            match dmpwalk_runtime::daemon::run_daemon(&cfg, &opts) {
+                Ok(summary) => {
+                    println!("{}", format_summary(&summary, cfg.stance.hip_height));
+                    if let Some(dir) = out {
+                        if let Err(e) = dmpwalk_runtime::hil::write_summary(&dir, &summary) {
+                            eprintln!("dmpwalk run: {e}");
+                            return ExitCode::FAILURE;
+                        }
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => {
+                    eprintln!("dmpwalk run: {e}");
+                    ExitCode::FAILURE
+                }
+            }
+        }
+        Cmd::CheckConfig { file } => match load_config(&file) {
+            Ok(cfg) => match dmpwalk_core::robot::RobotModel::load(&cfg.robot) {
+                Ok(robot) => match dmpwalk_runtime::stack::build_controller(&cfg, &robot) {
+                    Ok(_) => {
+                        println!("{}: ok", file.display());
+                        ExitCode::SUCCESS
+                    }
+                    Err(e) => {
+                        eprintln!("dmpwalk: {e}");
+                        ExitCode::from(EXIT_CONFIG)
+                    }
+                },
+                Err(e) => {
+                    eprintln!("dmpwalk: {e}");
+                    ExitCode::from(EXIT_CONFIG)
+                }
+            },
+            Err(code) => code,
+        },
+        Cmd::Demo {
+            task,
+            step_width,
+            double_support,
+            periods,
+            rate,
+            robot,
+            out,
+        } => {
+            let over = match task.overrides() {
+                Ok(o) => o,
+                Err(e) => return usage(&e),
+            };
+            let robot = match dmpwalk_core::robot::RobotModel::load(&robot) {
+                Ok(r) => r,
+                Err(e) => return usage(&e.to_string()),
+            };
+            let params = match dmpwalk_lab::tools::pattern_parameters(
+                &robot,
+                &over,
+                step_width,
+                double_support,
+            ) {
+                Ok(p) => p,
+                Err(e) => return usage(&e.to_string()),
+            };
+            match dmpwalk_lab::tools::write_demonstration(params, periods, rate, &out) {
+                Ok(demo) => {
+                    println!(
+                        "wrote {} samples ({} cycles of {:.4} s) to {}",
+                        demo.len(),
+                        periods,
+                        params.cycle_period(),
+                        out.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(&e.to_string()),
+            }
+        }
+        Cmd::Learn {
+            demo,
+            period,
+            basis,
+            out,
+        } => {
+            let params = dmpwalk_core::dmp::DmpParams::with_basis_count(basis);
+            if let Err(e) = params.validate() {
+                return usage(&format!("--basis {basis}: {e}"));
+            }
+            match dmpwalk_lab::tools::learn_file(&demo, period, &params) {
+                Ok(report) => {
+                    if let Err(e) = report.model.save(&out) {
+                        return fail(&e.to_string());
+                    }
+                    println!(
+                        "learned 6 DMPs (N = {basis}) from {}: period {:.4} s ({}); model written to {}",
+                        demo.display(),
+                        report.model.period(),
+                        report.period_source,
+                        out.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => usage(&e.to_string()),
+            }
+        }
+        Cmd::Rollout {
+            model,
+            task,
+            periods,
+            robot,
+            out,
+        } => {
+            let over = match task.overrides() {
+                Ok(o) => o,
+                Err(e) => return usage(&e),
+            };
+            let robot = match dmpwalk_core::robot::RobotModel::load(&robot) {
+                Ok(r) => r,
+                Err(e) => return usage(&e.to_string()),
+            };
+            let learned = match dmpwalk_core::dmp::LearnedModel::load(&model) {
+                Ok(m) => m,
+                Err(e) => return usage(&e.to_string()),
+            };
+            let base_hip = learned
+                .primitive("left_z")
+                .map(|p| -(p.goal - p.amplitude))
+                .unwrap_or(0.56);
+            let gait = match dmpwalk_core::gait::model::GaitModel::new(
+                learned,
+                robot.com_height_above_hip(base_hip),
+            ) {
+                Ok(g) => g,
+                Err(e) => return usage(&format!("{}: {e}", model.display())),
+            };
+            match dmpwalk_lab::tools::rollout_file(&gait, &over, periods, &out) {
+                Ok((req, traj)) => {
+                    let b = gait.base();
+                    println!(
+                        "demonstration: step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m\n\
+                         rollout:       step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m\n\
+                         wrote {} samples to {}",
+                        b.step_length, b.speed, b.clearance, b.hip_height,
+                        req.step_length, req.speed, req.clearance, req.hip_height,
+                        traj.len(),
+                        out.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(&e.to_string()),
+            }
+        }
+        Cmd::Plot { demo, traj, out } => {
+            let period = dmpwalk_runtime::files::read_demo_file(
+                &demo,
+                &dmpwalk_core::gait::demo_csv::DemoRequirements::default(),
+            )
+            .map(|d| d.duration());
+            let period = match period {
+                Ok(p) => p,
+                Err(e) => return usage(&e.to_string()),
+            };
+            let p = period.to_string();
+            let args: Vec<&std::ffi::OsStr> = vec![
+                "feet".as_ref(),
+                "--demo".as_ref(),
+                demo.as_os_str(),
+                "--traj".as_ref(),
+                traj.as_os_str(),
+                "--out".as_ref(),
+                out.as_os_str(),
+                "--period".as_ref(),
+                p.as_ref(),
+            ];
+            match dmpwalk_lab::tools::draw(&args, &out) {
+                Ok(()) => {
+                    println!("figure written to {}", out.display());
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(&e.to_string()),
+            }
+        }
+        Cmd::Generalize { config, out, sim } => generalize(&config, &out, sim),
+        Cmd::Uneven {
+            config,
+            out,
+            service_prefix,
+        } => uneven(&config, &out, service_prefix),
+        Cmd::Start { ipc } => operator(&ipc, ipc_schema::gait_request_kind::START, None),
+        Cmd::Stop { ipc } => operator(&ipc, ipc_schema::gait_request_kind::STOP, None),
+        Cmd::Set { task, ipc } => match task.overrides() {
+            Ok(o) => operator(&ipc, ipc_schema::gait_request_kind::SET, Some(o)),
+            Err(e) => usage(&e),
+        },
+        Cmd::Status { ipc } => status(&ipc),
+        Cmd::Schema { python, json } => {
+            if python {
+                print!("{}", ipc_schema::python_module());
+            } else if json {
+                print!("{}", ipc_schema::schema_json());
+            } else {
+                eprintln!("dmpwalk schema: give --python or --json");
+                return ExitCode::from(EXIT_CONFIG);
+            }
+            ExitCode::SUCCESS
+        }
+    }
+}
+
+fn usage(message: &str) -> ExitCode {
+    eprintln!("dmpwalk: {message}");
+    ExitCode::from(EXIT_CONFIG)
+}
+
+fn fail(message: &str) -> ExitCode {
+    eprintln!("dmpwalk: {message}");
+    ExitCode::FAILURE
+}
+
+fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
+    use ipc_schema::{refusal, task_field, GaitRequest, TaskVariables};
+    let client = match dmpwalk_runtime::ipc::OperatorClient::new(&ipc.service_prefix) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let mut req = GaitRequest::zeroed();
+    req.id = std::process::id() as u64;
+    req.kind = kind;
+    if let Some(t) = task {
+        let mut v = TaskVariables::zeroed();
+        for (bit, value, slot) in [
+            (task_field::STEP_LENGTH, t.step_length, &mut v.step_length),
+            (task_field::SPEED, t.speed, &mut v.speed),
+            (task_field::CLEARANCE, t.clearance, &mut v.clearance),
+            (task_field::HIP_HEIGHT, t.hip_height, &mut v.hip_height),
+        ] {
+            if let Some(x) = value {
+                req.fields |= bit;
+                *slot = x;
+            }
+        }
+        if req.fields == 0 {
+            return usage(
+                "set: give at least one of --step-length, --speed, --clearance, --hip-height",
+            );
+        }
+        req.targets = v;
+    }
+    match client.request(req, std::time::Duration::from_secs(2)) {
+        Ok(reply) if reply.accepted == 1 => {
+            println!("accepted");
+            ExitCode::SUCCESS
+        }
+        Ok(reply) => {
+            let field = TaskVariables::field_name(reply.field);
+            let why = match reply.reason {
+                refusal::NOT_FINITE => format!("{field} is not a finite number"),
+                refusal::OUT_OF_RANGE => format!(
+                    "{field} = {} is out of range (allowed {} to {})",
+                    reply.value, reply.lo, reply.hi
+                ),
+                refusal::INFEASIBLE => format!(
+                    "step length / speed = {:.3} s per step is outside {} to {} s",
+                    reply.value, reply.lo, reply.hi
+                ),
+                refusal::WRONG_STATE => {
+                    "not possible in the controller's current state".to_string()
+                }
+                _ => "unknown request".to_string(),
+            };
+            eprintln!("dmpwalk: refused: {why}; the walk goes on unchanged");
+            ExitCode::from(EXIT_CONFIG)
+        }
+        Err(e) => fail(&e.to_string()),
+    }
+}
+
+fn status(ipc: &IpcArgs) -> ExitCode {
+    let client = match dmpwalk_runtime::ipc::OperatorClient::new(&ipc.service_prefix) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    match client.status(std::time::Duration::from_secs(2)) {
+        Ok(s) => {
+            let us = |ns: u64| ns as f64 * 1e-3;
+            println!(
+                "state {} | sim link {} | t = {:.3} s | phase {:.2} rad, omega {:.3} rad/s\n\
+                 task now:    step {:.3} m, speed {:.3} m/s, clearance {:.3} m, hip {:.3} m\n\
+                 task target: step {:.3} m, speed {:.3} m/s, clearance {:.3} m, hip {:.3} m\n\
+                 loop: {} ticks, {} missed; lateness p50/p99/p99.9/max {:.1}/{:.1}/{:.1}/{:.1} us; \
+                 compute p50/max {:.1}/{:.1} us\n\
+                 rejected samples {}; telemetry dropped {}; pelvis {:.3} m, tilt {:.1} deg",
+                ipc_schema::controller_state_name(s.state),
+                if s.sim_link == 1 { "up" } else { "LOST" },
+                s.time,
+                s.phase,
+                s.omega,
+                s.current.step_length,
+                s.current.speed,
+                s.current.clearance,
+                s.current.hip_height,
+                s.target.step_length,
+                s.target.speed,
+                s.target.clearance,
+                s.target.hip_height,
+                s.ticks,
+                s.missed_ticks,
+                us(s.lateness_ns[0]),
+                us(s.lateness_ns[1]),
+                us(s.lateness_ns[2]),
+                us(s.lateness_ns[3]),
+                us(s.compute_ns[0]),
+                us(s.compute_ns[3]),
+                s.rejected_samples,
+                s.telemetry_dropped,
+                s.pelvis_height,
+                s.tilt.to_degrees()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(&e.to_string()),
+    }
+}
+
+fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> ExitCode {
+    use dmpwalk_lab::generalize::{summary, write_errors, Experiment, GeneralizeConfig};
+    let started = std::time::Instant::now();
+    let cfg = match GeneralizeConfig::load(config) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let controller = if sim {
+        match Config::load(&cfg.sim_controller) {
+            Ok(c) => Some(c),
+            Err(e) => return usage(&e.to_string()),
+        }
+    } else {
+        None
+    };
+    if let Err(e) = std::fs::create_dir_all(out) {
+        return fail(&format!("cannot create {}: {e}", out.display()));
+    }
+    let x = match Experiment::new(cfg.clone()) {
+        Ok(x) => x,
+        Err(e) => return fail(&e.to_string()),
+    };
+    let grid: Vec<(f64, f64)> = cfg
+        .step_lengths
+        .iter()
+        .flat_map(|&s| cfg.speeds.iter().map(move |&v| (s, v)))
+        .collect();
+    let bar = indicatif::ProgressBar::new(grid.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>28} [{bar:30}] {pos}/{len} ({elapsed})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut points = Vec::with_capacity(grid.len());
+    for (i, &(s, v)) in grid.iter().enumerate() {
+        bar.set_message(format!("step {s} m, speed {v} m/s"));
+        let mut p = match x.kinematic(s, v) {
+            Ok(p) => p,
+            Err(e) => {
+                bar.abandon();
+                return fail(&e.to_string());
+            }
+        };
+        if let Some(ctl) = &controller {
+            let dir = out.join("sim").join(format!("s{s}_v{v}"));
+            let prefix = format!("gen-{}-{i}", std::process::id());
+            if let Err(e) = x.simulate(ctl, &mut p, &dir, &prefix) {
+                bar.abandon();
+                return fail(&e.to_string());
+            }
+        }
+        points.push(p);
+        bar.inc(1);
+    }
+    bar.finish_with_message("done");
+    let errors = out.join("errors.csv");
+    if let Err(e) = write_errors(&errors, &points) {
+        return fail(&e.to_string());
+    }
+    let text = summary(&cfg, &points, sim);
+    if let Err(e) = std::fs::write(out.join("summary.md"), &text) {
+        return fail(&format!("cannot write summary.md: {e}"));
+    }
+    let mut figures = vec![(
+        "kin_rmse_mean",
+        "fig3.png",
+        "Kinematic generalisation error (DMP vs reference pattern)",
+    )];
+    if sim {
+        figures.push((
+            "sim_rmse_mean",
+            "fig3_sim.png",
+            "Simulated robot: measured feet vs reference pattern",
+        ));
+    }
+    for (column, name, title) in figures {
+        let png = out.join(name);
+        let scale = cfg.figure_scale.to_string();
+        let bs = cfg.base.step_length.to_string();
+        let bv = cfg.base.speed.to_string();
+        let args: Vec<&std::ffi::OsStr> = vec![
+            "fig3".as_ref(),
+            "--errors".as_ref(),
+            errors.as_os_str(),
+            "--out".as_ref(),
+            png.as_os_str(),
+            "--column".as_ref(),
+            column.as_ref(),
+            "--scale".as_ref(),
+            scale.as_ref(),
+            "--base-step".as_ref(),
+            bs.as_ref(),
+            "--base-speed".as_ref(),
+            bv.as_ref(),
+            "--title".as_ref(),
+            title.as_ref(),
+        ];
+        if let Err(e) = dmpwalk_lab::tools::draw(&args, &png) {
+            return fail(&e.to_string());
+        }
+    }
+    println!("{text}");
+    println!(
+        "wrote {}, {}, {} in {:.1} s",
+        errors.display(),
+        out.join("fig3.png").display(),
+        out.join("summary.md").display(),
+        started.elapsed().as_secs_f64()
+    );
+    ExitCode::SUCCESS
+}
+
+fn uneven(config: &std::path::Path, out: &std::path::Path, prefix: Option<String>) -> ExitCode {
+    let started = std::time::Instant::now();
+    let prefix = prefix.unwrap_or_else(|| format!("uneven-{}", std::process::id()));
+    match dmpwalk_lab::uneven::run(config, out, &prefix) {
+        Ok(report) => {
+            println!("{}", report.summary);
+            println!(
+                "wrote {}, {}{} in {:.1} s",
+                out.join("uneven.csv").display(),
+                out.join("summary.md").display(),
+                report
+                    .figure
+                    .map(|f| format!(", {}", f.display()))
+                    .unwrap_or_default(),
+                started.elapsed().as_secs_f64()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) if e.is_config() => usage(&e.to_string()),
+        Err(e) => fail(&e.to_string()),
+    }
+}
