@@ -368,6 +368,11 @@ impl Walker {
         core::f64::consts::PI * self.target.speed / self.target.step_length
     }
 
+    /// The axes' start/stop ramp factors `[x, y, z]` of the last tick, each in [0, 1].
+    pub fn axis_ramps(&self) -> [f64; 3] {
+        self.staged.axes()
+    }
+
     /// Whether the walk is at full amplitude (λ = 1).
     pub fn walking_fully(&self) -> bool {
         self.phase == WalkPhase::Walking

@@ -45,6 +45,13 @@ pub struct AttitudeConfig {
     pub hip_kp: [f64; 2],
     /// d_h: per tilt rate, `[roll, pitch]` (rad per rad/s).
     pub hip_kd: [f64; 2],
+    /// Tilts within this of upright ask for no stance correction (rad): the walk's own sway
+    /// of the pelvis (about ±1.5° on level ground, the stance leg giving under the body's
+    /// weight) is not a disturbance.
+    pub tilt_dead_band: f64,
+    /// Tilt rates within this ask for none either (rad/s; the level walk stays within
+    /// ±0.3 rad/s).
+    pub rate_dead_band: f64,
     /// s: share of the tilt turned out of the swing foot's target (0 to 1).
     pub swing_level: f64,
     /// Largest correction of any joint (rad).
@@ -59,6 +66,8 @@ impl AttitudeConfig {
         ankle_kd: [0.0; 2],
         hip_kp: [0.0; 2],
         hip_kd: [0.0; 2],
+        tilt_dead_band: 0.0,
+        rate_dead_band: 0.0,
         swing_level: 0.0,
         max_correction: 0.0,
     };
@@ -112,26 +121,30 @@ impl Attitude {
         feet: &mut FeetTargets,
     ) -> [[f64; LEG_JOINTS]; 2] {
         let tilt = [est.roll, est.pitch];
-        let rate = [est.rate.x, est.rate.y];
         let m = cfg.max_correction;
+        let beyond = |v: f64, band: f64| v - v.clamp(-band, band);
+        let dev = tilt.map(|t| beyond(t, cfg.tilt_dead_band));
+        let rate = [est.rate.x, est.rate.y].map(|r| beyond(r, cfg.rate_dead_band));
         let ankle: [f64; 2] = core::array::from_fn(|k| {
-            (cfg.ankle_kp[k] * tilt[k] + cfg.ankle_kd[k] * rate[k]).clamp(-m, m)
+            (cfg.ankle_kp[k] * dev[k] + cfg.ankle_kd[k] * rate[k]).clamp(-m, m)
         });
         let hip: [f64; 2] = core::array::from_fn(|k| {
-            (cfg.hip_kp[k] * tilt[k] + cfg.hip_kd[k] * rate[k]).clamp(-m, m)
+            (cfg.hip_kp[k] * dev[k] + cfg.hip_kd[k] * rate[k]).clamp(-m, m)
         });
+        let level_tilt = tilt.map(|t| t.clamp(-m, m));
         self.correction = ankle;
         let mut dq = [[0.0; LEG_JOINTS]; 2];
         for leg in 0..2 {
             let w = load[leg];
             let level = cfg.swing_level * (1.0 - w);
-            dq[leg][leg_joint::ANKLE_ROLL] = w * ankle[0] - level * tilt[0];
-            dq[leg][leg_joint::ANKLE_PITCH] = w * ankle[1] - level * tilt[1];
+            dq[leg][leg_joint::ANKLE_ROLL] = w * ankle[0] - level * level_tilt[0];
+            dq[leg][leg_joint::ANKLE_PITCH] = w * ankle[1] - level * level_tilt[1];
             dq[leg][leg_joint::HIP_ROLL] = w * hip[0];
             dq[leg][leg_joint::HIP_PITCH] = w * hip[1];
             if level > 0.0 {
                 // Heading frame → pelvis frame for a share `level` of the tilt.
-                let r = Rotation3::from_euler_angles(level * tilt[0], level * tilt[1], 0.0);
+                let r =
+                    Rotation3::from_euler_angles(level * level_tilt[0], level * level_tilt[1], 0.0);
                 let p = r.inverse() * Vector3::from(feet.position[leg]);
                 let v = r.inverse() * Vector3::from(feet.velocity[leg]);
                 feet.position[leg] = p.into();

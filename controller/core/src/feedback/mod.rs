@@ -276,3 +276,6 @@ impl Feedback {
         ]
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -48,7 +48,8 @@ pub struct PlacementConfig {
     /// subtracted before the gain. Measured on level ground with the gain at 0 (README,
     /// "Balance feedback").
     pub bias: [f64; 2],
-    /// Errors smaller than this (per axis, predicted at touchdown) move nothing (m).
+    /// Measured errors within this (per axis) move nothing, and larger ones by their excess
+    /// (m): the walk's own residuals after the bias are a few millimetres.
     pub dead_band: f64,
     /// Largest shift of a goal, `[x, y]` (m).
     pub max_shift: [f64; 2],
@@ -165,13 +166,8 @@ impl Placement {
             let t_rest = (1.0 - share) * swing / omega;
             let grow = (self.omega0 * t_rest).exp();
             for k in 0..2 {
-                let e_td = e[k] * grow;
-                let e_td = if e_td.abs() <= cfg.dead_band {
-                    0.0
-                } else {
-                    e_td - cfg.dead_band * e_td.signum()
-                };
-                let shift = cfg.gain[k] * e_td;
+                let excess = e[k] - e[k].clamp(-cfg.dead_band, cfg.dead_band);
+                let shift = cfg.gain[k] * excess * grow;
                 let (lo, hi) = if k == 1 {
                     let inward = cfg.max_inward.min(cfg.max_shift[1]);
                     if outward > 0.0 {

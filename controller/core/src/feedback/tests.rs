@@ -1,0 +1,326 @@
+//! The feedback terms on a kinematic walk: the walker's targets turned into measured joints by
+//! the leg IK (a perfect servo), so that "measured" equals "what the pattern implies" unless a
+//! test disturbs it.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use ipc_schema::{SensorSample, LEG_JOINTS};
+
+use super::*;
+use crate::dmp::{DmpParams, PeriodSpec, Provenance};
+use crate::gait::model::{learn_gait, GaitModel};
+use crate::gait::pattern::{GaitParameters, ReferencePattern};
+use crate::gait::task::TaskRequest;
+use crate::ik::{FootTarget, FootVelocity, Side};
+use crate::walk::{WalkTiming, Walker};
+
+fn robot() -> RobotModel {
+    RobotModel::from_toml_str(
+        include_str!("../../../../configs/robot.toml"),
+        "configs/robot.toml",
+    )
+    .unwrap()
+}
+
+/// A walker at hip height 0.56 m with the robot's step width, walking at full amplitude.
+fn walking(robot: &RobotModel) -> Walker {
+    let params = GaitParameters {
+        com_height: 0.56 + robot.com_height_above_hip(0.56),
+        ..GaitParameters::PROTOTYPE
+    };
+    let demo = ReferencePattern::new(params)
+        .unwrap()
+        .sample(1000.0, 1)
+        .unwrap();
+    let learned = learn_gait(
+        &demo,
+        &DmpParams::default(),
+        PeriodSpec::SinglePeriod,
+        Provenance::default(),
+    )
+    .unwrap();
+    let model = GaitModel::new(learned, robot.com_height_above_hip(0.56)).unwrap();
+    let timing = WalkTiming {
+        start_steps: 1.0,
+        stop_steps: 1.0,
+        omega_time_constant: 0.3,
+    };
+    let mut w = Walker::new(&model, timing, TaskRequest::of(model.base()), 0.0).unwrap();
+    w.set_coupling(true);
+    w.start().unwrap();
+    while !w.walking_fully() {
+        w.tick(1e-3).unwrap();
+    }
+    w
+}
+
+/// The sample a perfect servo gives for the walker's current targets: joints by IK, joint rates
+/// by the IK's differences, the pelvis at `attitude`, both soles loaded as the pattern says.
+fn sample_of(w: &Walker, kin: &LegKinematics, attitude: UnitQuaternion<f64>) -> SensorSample {
+    let mut s = SensorSample::zeroed();
+    let f = w.feet();
+    for side in Side::BOTH {
+        let i = side.index();
+        let target = FootTarget::flat(f.position[i]);
+        let q = kin.ik(side, &target).q;
+        let velocity = FootVelocity {
+            linear: f.velocity[i],
+            yaw_rate: 0.0,
+        };
+        let (qd, _) = kin.joint_velocities(side, &target, &velocity, 1e-3);
+        let o = side.joint_offset();
+        s.q[o..o + LEG_JOINTS].copy_from_slice(&q);
+        s.qd[o..o + LEG_JOINTS].copy_from_slice(&qd);
+        let stance = w.leg_phase(i) >= w.swing_span();
+        s.foot_force[i] = if stance { 480.0 } else { 0.0 };
+    }
+    let q = attitude.quaternion();
+    s.pelvis_orientation = [q.w, q.i, q.j, q.k];
+    s
+}
+
+#[test]
+fn an_upright_pelvis_and_its_soles() {
+    let robot = robot();
+    let kin = LegKinematics::new(&robot);
+    let w = walking(&robot);
+    let s = sample_of(&w, &kin, UnitQuaternion::identity());
+    let e = BodyEstimate::of(&s, &kin);
+    assert_eq!((e.roll, e.pitch), (0.0, 0.0));
+    let f = w.feet();
+    for leg in 0..2 {
+        let p = Vector3::from(f.position[leg]);
+        assert!(
+            (e.sole[leg] - p).norm() < 1e-9,
+            "{leg}: {:?} vs {p:?}",
+            e.sole[leg]
+        );
+        // The legs' own motion: the DMPs' velocity, to the difference quotient's accuracy.
+        let v = Vector3::from(f.velocity[leg]);
+        assert!((e.sole_velocity[leg] - v).norm() < 1e-5, "{leg}");
+        assert!((e.foot[leg] * Vector3::z() - Vector3::z()).norm() < 1e-9);
+    }
+}
+
+#[test]
+fn the_tilt_is_the_imus_without_its_yaw() {
+    let robot = robot();
+    let kin = LegKinematics::new(&robot);
+    let w = walking(&robot);
+    let attitude = UnitQuaternion::from_euler_angles(0.03, 0.1, 0.7);
+    let e = BodyEstimate::of(&sample_of(&w, &kin, attitude), &kin);
+    assert!((e.roll - 0.03).abs() < 1e-12 && (e.pitch - 0.1).abs() < 1e-12);
+    let (_, _, yaw) = e.tilt.euler_angles();
+    assert!(yaw.abs() < 1e-12);
+}
+
+#[test]
+fn the_unperturbed_pattern_has_no_dcm_error_and_a_lean_has_one() {
+    let robot = robot();
+    let kin = LegKinematics::new(&robot);
+    let w = walking(&robot);
+    let com = robot.com_height_above_hip(0.56);
+    let z_c = 0.56 + com;
+    let p = placement::Placement::new(com, (GRAVITY / z_c).sqrt());
+    let stance = if w.leg_phase(0) < w.swing_span() {
+        1
+    } else {
+        0
+    };
+    let upright = BodyEstimate::of(&sample_of(&w, &kin, UnitQuaternion::identity()), &kin);
+    let e = p.error(&upright, &w, stance);
+    assert!(e.norm() < 1e-5, "{e:?}");
+    // Leaning forward by θ about the stance sole moves the centre of mass forward by about
+    // its height above the sole times θ.
+    let theta = 0.05;
+    let lean = UnitQuaternion::from_euler_angles(0.0, theta, 0.0);
+    let leaning = BodyEstimate::of(&sample_of(&w, &kin, lean), &kin);
+    let e = p.error(&leaning, &w, stance);
+    assert!(
+        (e.x - z_c * theta).abs() < 0.01 * z_c * theta + 0.004,
+        "{e:?}"
+    );
+    assert!(e.y.abs() < 2e-3, "{e:?}");
+    // Falling forward at θ̇ adds the pendulum's velocity term: z_c·θ̇/ω₀.
+    let mut s = sample_of(&w, &kin, UnitQuaternion::identity());
+    s.imu_angular_velocity = [0.0, 0.2, 0.0];
+    let falling = BodyEstimate::of(&s, &kin);
+    let e = p.error(&falling, &w, stance);
+    let omega0 = (GRAVITY / z_c).sqrt();
+    assert!(
+        (e.x - 0.2 * z_c / omega0).abs() < 0.2 * 0.2 * z_c / omega0,
+        "{e:?}"
+    );
+}
+
+#[test]
+fn placement_shifts_the_swing_goal_once_per_step_within_its_bounds() {
+    let robot = robot();
+    let kin = LegKinematics::new(&robot);
+    let mut w = walking(&robot);
+    let cfg = PlacementConfig {
+        enabled: true,
+        gain: [1.0, 1.0],
+        sample_share: 0.5,
+        bias: [0.0; 2],
+        dead_band: 0.002,
+        max_shift: [0.05, 0.04],
+        max_inward: 0.01,
+    };
+    let com = robot.com_height_above_hip(0.56);
+    let mut p = placement::Placement::new(com, (GRAVITY / (0.56 + com)).sqrt());
+    // Lean forward and to the left (roll < 0: the left side down) throughout: every swing foot
+    // goes forward and left.
+    let lean = UnitQuaternion::from_euler_angles(-0.03, 0.03, 0.0);
+    let mut changes = [0; 2];
+    let mut last = p.offsets();
+    for _ in 0..3000 {
+        let e = BodyEstimate::of(&sample_of(&w, &kin, lean), &kin);
+        p.tick(&cfg, &e, &mut w);
+        for leg in 0..2 {
+            if p.offsets()[leg] != last[leg] {
+                // Only in that leg's swing, once it has gone `sample_share` of its way.
+                let share = w.leg_phase(leg) / w.swing_span();
+                assert!((cfg.sample_share..1.0).contains(&share), "{leg}: {share}");
+                changes[leg] += 1;
+            }
+        }
+        last = p.offsets();
+        w.tick(1e-3).unwrap();
+    }
+    // Three seconds at 0.7 s a step: at most one shift per swing, two or three swings a foot.
+    assert!(changes.iter().all(|&c| (1..=3).contains(&c)), "{changes:?}");
+    for leg in 0..2 {
+        assert_eq!(last[leg][0], cfg.max_shift[0], "{last:?}");
+    }
+    // To the left: outward for the left foot (up to max_shift), inward for the right (up to
+    // max_inward).
+    assert_eq!(last[0][1], cfg.max_shift[1], "{last:?}");
+    assert_eq!(last[1][1], cfg.max_inward, "{last:?}");
+}
+
+#[test]
+fn attitude_turns_the_loaded_ankle_and_levels_the_swing_foot() {
+    let cfg = AttitudeConfig {
+        enabled: true,
+        ankle_kp: [1.0, 2.0],
+        ankle_kd: [0.0, 0.0],
+        hip_kp: [0.5, 0.5],
+        hip_kd: [0.0, 0.0],
+        tilt_dead_band: 0.02,
+        rate_dead_band: 0.3,
+        swing_level: 1.0,
+        max_correction: 0.3,
+    };
+    let robot = robot();
+    let kin = LegKinematics::new(&robot);
+    let w = walking(&robot);
+    let pitch = 0.06;
+    let s = sample_of(&w, &kin, UnitQuaternion::from_euler_angles(0.0, pitch, 0.0));
+    let e = BodyEstimate::of(&s, &kin);
+    let mut a = attitude::Attitude::default();
+    let mut feet = w.feet();
+    let before = w.feet();
+    let load = [1.0, 0.0];
+    let dq = a.tick(&cfg, &e, load, &mut feet);
+    // Stance (left, loaded): k·(θ − dead band) at the ankle and the hip, nothing in roll.
+    let excess = pitch - cfg.tilt_dead_band;
+    assert!((dq[0][leg_joint::ANKLE_PITCH] - 2.0 * excess).abs() < 1e-12);
+    assert!((dq[0][leg_joint::HIP_PITCH] - 0.5 * excess).abs() < 1e-12);
+    assert_eq!(dq[0][leg_joint::ANKLE_ROLL], 0.0);
+    assert_eq!(feet.position[0], before.position[0]);
+    // Swing (right): the foot tilted back by the whole tilt, its target turned into the pelvis
+    // frame, so that the pelvis' tilt puts it where the pattern meant it.
+    assert!((dq[1][leg_joint::ANKLE_PITCH] + pitch).abs() < 1e-12);
+    let back = e.tilt * Vector3::from(feet.position[1]);
+    assert!((back - Vector3::from(before.position[1])).norm() < 1e-12);
+}
+
+#[test]
+fn phase_resets_part_of_a_touchdowns_error_and_keeps_the_legs_apart() {
+    let cfg = PhaseConfig {
+        enabled: true,
+        reset_gain: 0.5,
+        frequency_gain: 0.5,
+        max_frequency_change: 0.1,
+        window: 0.6,
+    };
+    let robot = robot();
+    let mut w = walking(&robot);
+    // Run to 0.3 rad before the left foot's planned touchdown.
+    while (w.leg_phase(0) - (w.swing_span() - 0.3)).abs() > 2e-3 {
+        w.tick(1e-3).unwrap();
+    }
+    let mut ph = phase::Phase::default();
+    let mut s = SensorSample::zeroed();
+    ph.tick(&cfg, &s, &mut w);
+    let before = w.leg_phase(0);
+    s.touchdown_count[0] += 1;
+    ph.tick(&cfg, &s, &mut w);
+    let delta = w.swing_span() - before;
+    assert!((w.leg_phase(0) - (before + 0.5 * delta)).abs() < 1e-12);
+    let apart = (w.leg_phase(1) - w.leg_phase(0)).rem_euclid(core::f64::consts::TAU);
+    assert!((apart - core::f64::consts::PI).abs() < 1e-12);
+    // The step came early: faster, by the averaged frequency error, within the bound.
+    let expected = 0.5 * w.nominal_omega() * delta / core::f64::consts::PI;
+    assert!((ph.omega_offset() - expected).abs() < 1e-12);
+    // A touchdown far from the planned one (a stumble in mid-swing) moves nothing.
+    while (w.leg_phase(1) - 0.5).abs() > 2e-3 {
+        w.tick(1e-3).unwrap();
+    }
+    let at = w.leg_phase(1);
+    s.touchdown_count[1] += 1;
+    ph.tick(&cfg, &s, &mut w);
+    assert_eq!(w.leg_phase(1), at);
+}
+
+#[test]
+fn the_contact_is_where_the_sole_meets_the_ground() {
+    let robot = robot();
+    let kin = LegKinematics::new(&robot);
+    let w = walking(&robot);
+    let g = ground::Ground::new(&robot.geometry);
+    let cfg = GroundConfig {
+        enabled: true,
+        min_corner_force: 50.0,
+        conform: 0.0,
+        conform_time_constant: 0.05,
+        max_conform: 0.3,
+    };
+    let flat = sample_of(&w, &kin, UnitQuaternion::identity());
+    let e = BodyEstimate::of(&flat, &kin);
+    let h = g.contact_heights(&cfg, &e, &flat);
+    for leg in 0..2 {
+        assert!((h[leg] - e.sole[leg].z).abs() < 1e-12);
+    }
+    // Pitched toe-down by 0.1 rad (the pelvis, the sole with it) and unloaded: the toe is the
+    // lowest point, foot_centre_x + foot_length/2 ahead of the reference point.
+    let tilted = sample_of(&w, &kin, UnitQuaternion::from_euler_angles(0.0, 0.1, 0.0));
+    let e = BodyEstimate::of(&tilted, &kin);
+    let geo = &robot.geometry;
+    let toe = geo.foot_centre_x + 0.5 * geo.foot_length;
+    let h = g.contact_heights(&cfg, &e, &tilted);
+    assert!((h[1] - (e.sole[1].z - toe * 0.1f64.sin())).abs() < 1e-9);
+    // Loaded at the heel only: the centre of pressure, on the heel's edge.
+    let mut heel = tilted;
+    heel.foot_corner_force[4..8].copy_from_slice(&[0.0, 0.0, 200.0, 200.0]);
+    let heel_x = geo.foot_centre_x - 0.5 * geo.foot_length;
+    let h = g.contact_heights(&cfg, &e, &heel);
+    assert!((h[1] - (e.sole[1].z - heel_x * 0.1f64.sin())).abs() < 1e-9);
+}
+
+#[test]
+fn the_defaults_of_off_are_within_range_and_a_bad_gain_is_named() {
+    assert_eq!(FeedbackConfig::OFF.check(), Ok(()));
+    assert!(!FeedbackConfig::OFF.any());
+    let mut c = FeedbackConfig::OFF;
+    c.placement.gain[1] = 7.0;
+    let e = c.check().unwrap_err();
+    assert_eq!(
+        (e.field, e.value, e.lo, e.hi),
+        ("placement.gain[1]", 7.0, 0.0, 3.0)
+    );
+    let mut c = FeedbackConfig::OFF;
+    c.attitude.swing_level = f64::NAN;
+    assert_eq!(c.check().unwrap_err().field, "attitude.swing_level");
+}
