@@ -27,6 +27,7 @@ use ipc_schema::{
 };
 
 use crate::dmp::{DmpParams, LearnedModel, PeriodSpec, Provenance};
+use crate::feedback::Feedback;
 use crate::gait::model::{learn_gait, GaitModel, GaitModelError};
 use crate::gait::pattern::{GaitParameters, ReferencePattern};
 use crate::gait::task::TaskRequest;
@@ -173,6 +174,8 @@ pub struct Controller {
     pub safe_stops: u64,
     /// Why the last one happened (`ipc_schema::safe_stop_reason`; NONE before the first).
     pub safe_stop_reason: u32,
+    /// Balance feedback, when any of its terms is on.
+    feedback: Option<Feedback>,
 }
 
 fn to_wire(t: &TaskRequest) -> TaskVariables {
@@ -222,6 +225,9 @@ impl Controller {
             }
         })?;
         walker.set_adaptation(Some(g.adaptation));
+        let fb = &config.feedback;
+        walker.set_coupling(fb.placement.enabled || fb.phase.enabled);
+        let feedback = fb.any().then(|| Feedback::new(*fb, robot, s.hip_height));
         let stance = walker.standing_feet();
         for side in Side::BOTH {
             let sol = kin.ik(side, &FootTarget::flat(stance[side.index()]));
@@ -258,6 +264,7 @@ impl Controller {
             last_adjustment: None,
             safe_stops: 0,
             safe_stop_reason: safe_stop_reason::NONE,
+            feedback,
         })
     }
 
@@ -396,6 +403,8 @@ impl Controller {
             self.t_run += dt;
         }
         self.run_script();
+        // The attitude feedback's corrections of the IK's setpoints, `[left, right]`.
+        let mut joint_offsets: Option<[[f64; LEG_JOINTS]; 2]> = None;
         let feet = match self.state {
             controller_state::WAITING | controller_state::LINK_LOST => {
                 self.begin_stand_up(s);
@@ -410,10 +419,15 @@ impl Controller {
                 self.stand_up_feet()
             }
             controller_state::START | controller_state::WALK | controller_state::STOP => {
+                let estimate = self.feedback.as_ref().map(|f| f.estimate(s, &self.kin));
+                let sole_height = match (&self.feedback, &estimate) {
+                    (Some(f), Some(e)) if f.ground_on() => f.contact_heights(e, s),
+                    _ => self.sole_heights(s),
+                };
                 let contacts = ContactInput {
                     touchdowns: s.touchdown_count,
                     contact: [s.foot_contact[0] == 1, s.foot_contact[1] == 1],
-                    sole_height: self.sole_heights(s),
+                    sole_height,
                 };
                 self.walker.observe_contacts(&contacts, dt);
                 if let Some(a) = self.walker.last_adjustment() {
@@ -426,8 +440,14 @@ impl Controller {
                     self.safe_stops += 1;
                     self.safe_stop_reason = safe_stop_reason::NO_GROUND;
                 }
+                if let (Some(f), Some(e)) = (self.feedback.as_mut(), &estimate) {
+                    f.before_walk(e, s, &mut self.walker);
+                }
                 match self.walker.tick(dt) {
-                    Ok(f) => {
+                    Ok(mut f) => {
+                        if let (Some(fb), Some(e)) = (self.feedback.as_mut(), &estimate) {
+                            joint_offsets = Some(fb.after_walk(e, s, &self.walker, &mut f, dt));
+                        }
                         match self.walker.phase() {
                             WalkPhase::Walking => self.state = controller_state::WALK,
                             WalkPhase::Stopped => {
@@ -488,6 +508,12 @@ impl Controller {
             self.ik_flags[i] = sol.flags;
             clamped |= !sol.flags.is_empty();
             out.q_des[o..o + LEG_JOINTS].copy_from_slice(&sol.q);
+            if let Some(dq) = &joint_offsets {
+                let lim = self.kin.limits(side);
+                for j in 0..LEG_JOINTS {
+                    out.q_des[o + j] = (sol.q[j] + dq[i][j]).clamp(lim[j][0], lim[j][1]);
+                }
+            }
             out.qd_des[o..o + LEG_JOINTS].copy_from_slice(&qd);
         }
         if clamped {
@@ -571,6 +597,9 @@ impl Controller {
             gait_request_kind::START => {
                 if self.state == controller_state::STAND || self.state == controller_state::STOP {
                     if self.walker.start().is_ok() {
+                        if let Some(f) = self.feedback.as_mut() {
+                            f.reset();
+                        }
                         self.state = controller_state::START;
                         Ok(())
                     } else {
@@ -634,6 +663,10 @@ impl Controller {
         let (ground, body) = self.walker.ground_estimate();
         r.ground = ground;
         r.body = body;
+        r.feedback = match &self.feedback {
+            Some(f) => f.telemetry(),
+            None => [0.0; crate::feedback::TELEMETRY_COLUMNS.len()],
+        };
         let (g, rr) = self.walker.parameters_now();
         let f = self.walker.feet();
         for leg in 0..2 {

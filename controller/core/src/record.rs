@@ -52,6 +52,8 @@ pub struct TickRecord {
     pub ground: [f64; 2],
     /// The body's shift towards the support's ground (m).
     pub body: f64,
+    /// Balance feedback, columns [`crate::feedback::TELEMETRY_COLUMNS`] (zero when off).
+    pub feedback: [f64; crate::feedback::TELEMETRY_COLUMNS.len()],
     /// Wake-up lateness (ns; 0 in lockstep).
     pub lateness_ns: u64,
     /// Compute time of the previous tick (ns).
@@ -90,6 +92,7 @@ impl TickRecord {
             adjust_r: [0.0; 2],
             ground: [0.0; 2],
             body: 0.0,
+            feedback: [0.0; crate::feedback::TELEMETRY_COLUMNS.len()],
             lateness_ns: 0,
             compute_ns: 0,
             ridden_through: 0,

@@ -1,5 +1,5 @@
 //! The controller's settings: the sections of a controller config file that the control law
-//! reads (`[stance]`, `[gains]`, `[gait]`, `[[script]]`) and the control period.
+//! reads (`[stance]`, `[gains]`, `[gait]`, `[feedback]`, `[[script]]`) and the control period.
 //!
 //! The runtime reads the file, rejects unknown fields and checks every range
 //! (`dmpwalk_runtime::config`), then hands these over as [`ControllerSettings`]; nothing here
@@ -10,6 +10,7 @@ use std::path::PathBuf;
 use ipc_schema::LEG_JOINTS;
 use serde::Deserialize;
 
+use crate::feedback::FeedbackConfig;
 use crate::walk::AdaptationConfig;
 
 /// `[stance]`: the standing pose.
@@ -143,6 +144,9 @@ pub struct ControllerSettings {
     pub gains: GainsConfig,
     /// `[gait]`
     pub gait: GaitConfig,
+    /// `[feedback]`: balance feedback ([`crate::feedback`]); [`FeedbackConfig::OFF`] is the
+    /// paper's open-loop walk.
+    pub feedback: FeedbackConfig,
     /// `[[script]]`, sorted by time.
     pub script: Vec<ScriptEvent>,
 }

@@ -212,6 +212,8 @@ struct RawConfig {
     daemon: DaemonConfig,
     gait: GaitConfig,
     #[serde(default)]
+    feedback: Option<dmpwalk_core::feedback::FeedbackConfig>,
+    #[serde(default)]
     script: Vec<ScriptEvent>,
 }
 
@@ -238,6 +240,8 @@ pub struct Config {
     pub daemon: DaemonConfig,
     /// `[gait]` (model path resolved)
     pub gait: GaitConfig,
+    /// `[feedback]`: balance feedback; absent, every term is off (the open-loop walk).
+    pub feedback: dmpwalk_core::feedback::FeedbackConfig,
     /// `[[script]]`, sorted by time.
     pub script: Vec<ScriptEvent>,
 }
@@ -409,6 +413,15 @@ impl Config {
             lim.step_period[0],
             lim.step_period[1],
         )?;
+        let feedback = raw
+            .feedback
+            .unwrap_or(dmpwalk_core::feedback::FeedbackConfig::OFF);
+        feedback.check().map_err(|e| ConfigError::OutOfRange {
+            file: file.to_path_buf(),
+            field: format!("feedback.{}", e.field),
+            value: e.value.to_string(),
+            allowed: format!("{} to {} {}", e.lo, e.hi, e.unit),
+        })?;
         check_script(&c, &raw.script)?;
         let mut script = raw.script.clone();
         script.sort_by(|a, b| a.at.total_cmp(&b.at));
@@ -441,6 +454,7 @@ impl Config {
             realtime: raw.realtime,
             daemon: raw.daemon,
             gait,
+            feedback,
             script,
         })
     }
@@ -458,6 +472,7 @@ impl Config {
             stance: self.stance.clone(),
             gains: self.gains.clone(),
             gait: self.gait.clone(),
+            feedback: self.feedback,
             script: self.script.clone(),
         }
     }

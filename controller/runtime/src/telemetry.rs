@@ -194,6 +194,10 @@ fn all_header() -> String {
     h.push_str(",adjust_foot,adjust_g_old,adjust_g_new,adjust_r_old,adjust_r_new");
     h.push_str(",ground_left,ground_right,body_shift");
     h.push_str(",ridden_through,link_gaps,safe_stops");
+    for c in dmpwalk_core::feedback::TELEMETRY_COLUMNS {
+        h.push(',');
+        h.push_str(c);
+    }
     h
 }
 
@@ -268,7 +272,7 @@ impl CsvFiles {
             write!(w, ",{v}").map_err(&e)?;
         }
         let [roll, pitch, yaw] = d.rpy;
-        writeln!(
+        write!(
             w,
             ",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             r.contact[0],
@@ -299,6 +303,10 @@ impl CsvFiles {
             r.safe_stops
         )
         .map_err(&e)?;
+        for v in &r.feedback {
+            write!(w, ",{v}").map_err(&e)?;
+        }
+        writeln!(w).map_err(&e)?;
         let [l, rt] = r.foot_target;
         writeln!(
             self.target,
