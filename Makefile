@@ -91,6 +91,13 @@ test-python: venv
 test-hil: setup
 	$(CARGO) test --release -p dmpwalk-tests -- --test-threads=1
 
+# The long-gap ride-through tests (issue 16): a 300 ms stop of either process ends in a safe stop;
+# the stand-up from mid-step afterwards still falls in about half of the runs, so they are kept
+# out of `make test` until that recovery is fixed. Realtime: run them on an idle machine.
+.PHONY: test-ride-through
+test-ride-through: setup
+	$(CARGO) test --release -p dmpwalk-tests --test ride_through -- --ignored --test-threads=1
+
 test: setup lint test-rust test-python test-hil
 
 clean:
