@@ -578,7 +578,7 @@ mod tests {
         // The sim host (the robot's side) holds the last command for its `command_timeout`
         // before its damping hold: the same bound, or a gap the controller rides through
         // would meet a robot that has already gone limp.
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs");
         let mut checked = 0;
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
