@@ -19,17 +19,19 @@ all: build
 
 setup: venv build systemd-analyze
 
-# The sim host's Python environment, pinned (sim_host/requirements.txt), and its one compiled
-# kernel (the sole load cells' per-step arithmetic, called through ctypes).
+# The sim host's Python environment, pinned (sim_host/requirements.txt), with the trial
+# runner's optional Ray executor (sim_host/requirements-ray.txt: `--ray ADDRESS`), and its one
+# compiled kernel (the sole load cells' per-step arithmetic, called through ctypes).
 SOLE_KERNEL := sim_host/src/sim_host/_sole.so
 venv: $(VENV)/.installed $(SOLE_KERNEL)
 
 $(SOLE_KERNEL): sim_host/src/sim_host/sole.c
 	$(CC) -O2 -shared -fPIC -Wall -Wextra -Werror -o $@ $<
 
-$(VENV)/.installed: sim_host/requirements.txt sim_host/pyproject.toml
+$(VENV)/.installed: sim_host/requirements.txt sim_host/requirements-ray.txt sim_host/pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -r sim_host/requirements.txt
+	$(PY) -m pip install --quiet --disable-pip-version-check -r sim_host/requirements.txt \
+		-r sim_host/requirements-ray.txt
 	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e sim_host
 	touch $@
 

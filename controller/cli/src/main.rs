@@ -30,6 +30,10 @@ struct SweepArgs {
     /// Worker processes running trials at once (default: the number of cores).
     #[arg(long, value_parser = dmpwalk_lab::sweep::parse_jobs, allow_hyphen_values = true)]
     jobs: Option<std::num::NonZeroUsize>,
+    /// Run each trial as a Ray task on the cluster whose head is at ADDRESS (HOST:PORT, or
+    /// `auto`: RAY_ADDRESS or the cluster started on this machine) instead of the local pool.
+    #[arg(long, value_name = "ADDRESS", conflicts_with = "jobs")]
+    ray: Option<String>,
     /// Skip the trials already in the output's results file (same spec hash).
     #[arg(long)]
     resume: bool,
@@ -50,6 +54,7 @@ impl SweepArgs {
             trials_dir,
             jobs: self.jobs.unwrap_or_else(dmpwalk_lab::sweep::default_jobs),
             resume: self.resume,
+            ray: self.ray.clone(),
             prefix,
             exe,
             label: label.to_string(),
@@ -64,9 +69,8 @@ fn sweep_failed(e: &dmpwalk_lab::sweep::SweepError) -> ExitCode {
     eprintln!("dmpwalk: {e}");
     match e {
         dmpwalk_lab::sweep::SweepError::Interrupted { .. } => ExitCode::from(EXIT_INTERRUPTED),
-        dmpwalk_lab::sweep::SweepError::Specs(_)
-        | dmpwalk_lab::sweep::SweepError::Results { .. } => ExitCode::from(EXIT_CONFIG),
-        dmpwalk_lab::sweep::SweepError::Io { .. } => ExitCode::FAILURE,
+        e if e.is_refusal() => ExitCode::from(EXIT_CONFIG),
+        _ => ExitCode::FAILURE,
     }
 }
 
@@ -267,6 +271,10 @@ enum Cmd {
         /// Service-name prefix (default: `trial-<key>-<pid>`).
         #[arg(long)]
         service_prefix: Option<String>,
+        /// Stop as on SIGTERM (no record) when process PID, the one that started this trial,
+        /// ends (Linux's parent-death signal).
+        #[arg(long, value_name = "PID")]
+        parent_pid: Option<u32>,
     },
     /// Start walking (a running controller).
     Start {
@@ -705,7 +713,8 @@ fn main() -> ExitCode {
             spec,
             out,
             service_prefix,
-        } => trial(&spec, &out, service_prefix),
+            parent_pid,
+        } => trial(&spec, &out, service_prefix, parent_pid),
         Cmd::Sweep {
             specs,
             out,
@@ -1083,7 +1092,12 @@ fn uneven(
     }
 }
 
-fn trial(spec: &std::path::Path, out: &std::path::Path, prefix: Option<String>) -> ExitCode {
+fn trial(
+    spec: &std::path::Path,
+    out: &std::path::Path,
+    prefix: Option<String>,
+    parent: Option<u32>,
+) -> ExitCode {
     let spec = match dmpwalk_lab::trial::TrialSpec::load(spec) {
         Ok(s) => s,
         Err(e) => return usage(&e.to_string()),
@@ -1093,6 +1107,12 @@ fn trial(spec: &std::path::Path, out: &std::path::Path, prefix: Option<String>) 
         return usage(&format!("--service-prefix {prefix:?}: {e}"));
     }
     let stop = dmpwalk_runtime::signals::termination_flag();
+    if let Some(pid) = parent {
+        if let Err(e) = dmpwalk_lab::trial::stop_with_parent(pid) {
+            eprintln!("dmpwalk trial: {e}; no record written");
+            return ExitCode::from(EXIT_INTERRUPTED);
+        }
+    }
     match dmpwalk_lab::trial::run_trial(&spec, out, &prefix, &stop) {
         Ok(Some(r)) if r.core.status == dmpwalk_lab::trial::Status::Ok => {
             println!(

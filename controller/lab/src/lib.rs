@@ -8,6 +8,7 @@
 //! | [`uneven`] | the paper's Fig. 4: a step up or down with and without the ground adaptation |
 //! | [`trial`] | one trial: a lockstep HIL run from a JSON spec to a result record |
 //! | [`sweep`] | the trial runner: worker processes, the streamed, resumable results file |
+//! | [`ray`] | the runner's Ray executor: one Ray task per trial on a cluster's nodes |
 //! | [`robustness`] | issue 15.3's seeded Monte Carlo over terrain and disturbances, feedback off/on |
 //!
 //! ```no_run
@@ -21,6 +22,7 @@
 //! ```
 
 pub mod generalize;
+pub mod ray;
 pub mod robustness;
 pub mod sweep;
 pub mod tools;

@@ -57,6 +57,23 @@ pub enum SweepError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// The Ray cluster could not be reached (nothing was started or written).
+    #[error("cannot reach the Ray cluster at {address}: {message}")]
+    RayUnreachable {
+        /// The `--ray` address.
+        address: String,
+        /// Why.
+        message: String,
+    },
+    /// The Ray driver failed during the sweep (the trials it did not report are left for
+    /// `--resume`).
+    #[error("the Ray executor (cluster at {address}) failed: {message}")]
+    RayDriver {
+        /// The `--ray` address.
+        address: String,
+        /// What happened.
+        message: String,
+    },
     /// Stopped by SIGINT/SIGTERM.
     #[error(
         "interrupted: {finished} of {total} trials are in {results}; run again with --resume \
@@ -72,6 +89,17 @@ pub enum SweepError {
         /// The results file.
         results: PathBuf,
     },
+}
+
+impl SweepError {
+    /// Whether the sweep was refused before any trial ran (its input or its cluster): a usage
+    /// error, not a failed run.
+    pub fn is_refusal(&self) -> bool {
+        matches!(
+            self,
+            SweepError::Specs(_) | SweepError::Results { .. } | SweepError::RayUnreachable { .. }
+        )
+    }
 }
 
 /// Parses `--jobs`: a positive number of worker processes.
@@ -317,8 +345,11 @@ pub struct SweepOptions {
     pub results: PathBuf,
     /// Each trial runs in `trials_dir/<name>/`.
     pub trials_dir: PathBuf,
-    /// Worker processes.
+    /// Worker processes of the local pool.
     pub jobs: NonZeroUsize,
+    /// Run the trials as tasks on the Ray cluster at this address (`HOST:PORT` of its head, or
+    /// `auto`) instead of the local pool ([`crate::ray`]).
+    pub ray: Option<String>,
     /// Skip the trials already in the results file (same spec hash); without it the file is
     /// started afresh.
     pub resume: bool,
@@ -407,6 +438,16 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
             }
         }
     }
+    let todo: VecDeque<usize> = (0..specs.len()).filter(|&i| done[i].is_none()).collect();
+    // The cluster answers before the results file is touched: a refused address leaves it as
+    // it was.
+    let driver = match (&opts.ray, todo.front()) {
+        (Some(address), Some(&first)) => Some(crate::ray::Driver::connect(
+            address,
+            &crate::ray::driver_python(&specs[first])?,
+        )?),
+        _ => None,
+    };
     let file = std::fs::OpenOptions::new()
         .create(true)
         .append(resuming)
@@ -429,7 +470,6 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
         append(&header)?;
     }
     let skipped = done.iter().filter(|d| d.is_some()).count();
-    let todo: VecDeque<usize> = (0..specs.len()).filter(|&i| done[i].is_none()).collect();
     let journal_path = journal(results);
     let journal = Mutex::new(
         std::fs::OpenOptions::new()
@@ -448,12 +488,42 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
     bar.set_prefix(opts.label.clone());
     bar.set_position(skipped as u64);
     let stop = dmpwalk_runtime::signals::termination_flag();
-    let queue = Mutex::new(todo);
     let (tx, rx) = mpsc::channel::<(usize, TrialRecord)>();
     let mut ran = 0;
     let mut failure: Option<SweepError> = None;
+    let mut executor_failure: Option<SweepError> = None;
+    let local_workers = if driver.is_some() {
+        0
+    } else {
+        opts.jobs.get().min(specs.len().max(1))
+    };
+    let ray_todo: Vec<usize> = todo.iter().copied().collect();
+    let queue = Mutex::new(todo);
     std::thread::scope(|scope| {
-        for _ in 0..opts.jobs.get().min(specs.len().max(1)) {
+        let ray = driver.map(|d| {
+            if let Ok(mut j) = journal.lock() {
+                // The cluster starts them as it has CPUs; the journal says when they were
+                // handed over.
+                for &i in &ray_todo {
+                    let _ = writeln!(j, "start {} {}", specs[i].key(), specs[i].name);
+                }
+            }
+            let tx = tx.clone();
+            let stop = &stop;
+            let ray_todo = &ray_todo;
+            scope.spawn(move || {
+                d.run(
+                    specs,
+                    ray_todo,
+                    &opts.trials_dir,
+                    &opts.prefix,
+                    &opts.exe,
+                    &tx,
+                    stop,
+                )
+            })
+        });
+        for _ in 0..local_workers {
             let tx = tx.clone();
             let (queue, stop, journal) = (&queue, &stop, &journal);
             scope.spawn(move || loop {
@@ -489,8 +559,16 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
             ran += 1;
             bar.inc(1);
         }
+        if let Some(handle) = ray {
+            executor_failure = match handle.join() {
+                Ok(result) => result.err(),
+                Err(_) => Some(SweepError::Specs(
+                    "the Ray executor's thread panicked".into(),
+                )),
+            };
+        }
     });
-    if let Some(e) = failure {
+    if let Some(e) = failure.or(executor_failure) {
         bar.abandon();
         return Err(e);
     }
@@ -594,21 +672,7 @@ fn run_one(
         .stdin(Stdio::null())
         .stdout(log_file)
         .stderr(err_file);
-    // Its own process group: a terminal's ^C reaches the runner only, which interrupts the
-    // trials itself (and so knows which were cut short). If the runner dies, so does the trial.
-    {
-        use std::os::unix::process::CommandExt;
-        cmd.process_group(0);
-        // SAFETY: prctl is async-signal-safe and touches no memory of the parent.
-        unsafe {
-            cmd.pre_exec(|| {
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                    return Err(std::io::Error::last_os_error());
-                }
-                Ok(())
-            });
-        }
-    }
+    own_group_dying_with_parent(&mut cmd);
     let mut child = match cmd.spawn() {
         Ok(c) => c,
         Err(e) => return fail(format!("cannot start {} trial: {e}", exe.display())),
@@ -630,26 +694,51 @@ fn run_one(
     if signalled {
         return None;
     }
-    if status.code() == Some(crate::trial::EXIT_INTERRUPTED) {
+    let record = std::fs::read_to_string(&record_path).ok();
+    Some(record_of(
+        spec,
+        &dir,
+        log,
+        status.code(),
+        &status.to_string(),
+        record,
+    ))
+}
+
+/// The record of a trial that ended by itself: its `record.json` text (None: there was none),
+/// checked against its spec, or an error record naming its log. `exit` describes the exit
+/// status (`code`) in words.
+pub(crate) fn record_of(
+    spec: &TrialSpec,
+    dir: &Path,
+    log: PathBuf,
+    code: Option<i32>,
+    exit: &str,
+    record: Option<String>,
+) -> TrialRecord {
+    let fail = |message: String| {
+        let mut r = TrialRecord::error(spec, dir, message);
+        r.core.log = log.clone();
+        r
+    };
+    if code == Some(crate::trial::EXIT_INTERRUPTED) {
         // Interrupted from outside the runner (someone signalled the trial): not a result.
         return fail(format!(
-            "the trial was interrupted by a signal sent to it (exit {status}); see {}",
+            "the trial was interrupted by a signal sent to it ({exit}); see {}",
             log.display()
         ));
     }
-    let text = match std::fs::read_to_string(&record_path) {
-        Ok(t) => t,
-        Err(_) => {
-            return fail(format!(
-                "the trial exited ({status}) without a record; see {}",
-                log.display()
-            ))
-        }
+    let record_path = dir.join(RECORD_FILE);
+    let Some(text) = record else {
+        return fail(format!(
+            "the trial exited ({exit}) without a record; see {}",
+            log.display()
+        ));
     };
     match serde_json::from_str::<TrialRecord>(&text) {
         Ok(mut r) if r.core.spec_hash == spec.hash() => {
             r.core.log = log;
-            Some(r)
+            r
         }
         Ok(r) => fail(format!(
             "{} is for spec hash {}, not {}",
@@ -658,6 +747,22 @@ fn run_one(
             spec.hash()
         )),
         Err(e) => fail(format!("{}: {e}", record_path.display())),
+    }
+}
+
+/// A child in its own process group (a terminal's ^C reaches the runner only, which stops its
+/// children itself and so knows which were cut short) that gets SIGTERM when the runner dies.
+pub(crate) fn own_group_dying_with_parent(cmd: &mut Command) {
+    use std::os::unix::process::CommandExt;
+    cmd.process_group(0);
+    // SAFETY: prctl is async-signal-safe and touches no memory of the parent.
+    unsafe {
+        cmd.pre_exec(|| {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
     }
 }
 

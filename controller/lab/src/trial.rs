@@ -474,6 +474,28 @@ pub fn run_trial(
     Ok(Some(record))
 }
 
+/// Asks for SIGTERM (which the termination flag turns into a stop without a record) when the
+/// parent, process `parent`, ends; Err when it already has (this process was re-parented).
+pub fn stop_with_parent(parent: u32) -> Result<(), String> {
+    // SAFETY: prctl and getppid only read and set this process's own attributes.
+    unsafe {
+        if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+            return Err(format!(
+                "cannot ask for the parent-death signal: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+        // Checked after the request: a parent that ended before it is seen here.
+        let now = libc::getppid();
+        if u32::try_from(now).ok() != Some(parent) {
+            return Err(format!(
+                "the parent process {parent} has already ended (parent now {now})"
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Writes a record as JSON (through a temporary file, so a reader never sees half of one).
 pub fn write_record(path: &Path, record: &TrialRecord) -> Result<(), TrialError> {
     let tmp = path.with_extension("json.tmp");

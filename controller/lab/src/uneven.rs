@@ -105,13 +105,8 @@ impl UnevenError {
     pub fn is_config(&self) -> bool {
         matches!(
             self,
-            UnevenError::Config { .. }
-                | UnevenError::Controller(_)
-                | UnevenError::Robot(_)
-                | UnevenError::Sweep(
-                    crate::sweep::SweepError::Specs(_) | crate::sweep::SweepError::Results { .. }
-                )
-        )
+            UnevenError::Config { .. } | UnevenError::Controller(_) | UnevenError::Robot(_)
+        ) || matches!(self, UnevenError::Sweep(e) if e.is_refusal())
     }
 }
 
