@@ -1,6 +1,7 @@
 //! Issue 17's runner and issue 15.3's `dmpwalk robustness`, end to end: worker processes each
 //! running `dmpwalk trial` (sim host + controller over iceoryx2, lockstep), the streamed
-//! results file, resume after SIGINT, error rows, refused input.
+//! results file, resume after SIGINT, error rows, refused input; the Ray executor against a
+//! real local Ray head (started and stopped here).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -196,11 +197,16 @@ fn robustness_writes_rows_rates_figure_and_resumes_after_sigint_without_rerunnin
 }
 
 fn spec(name: &str, duration: f64, sim_toml: &str) -> serde_json::Value {
-    let walk = config("walk.toml");
+    spec_of(name, "walk.toml", duration, sim_toml)
+}
+
+/// A trial spec of a committed controller config.
+fn spec_of(name: &str, controller: &str, duration: f64, sim_toml: &str) -> serde_json::Value {
+    let file = config(controller);
     serde_json::json!({
         "version": 1,
         "name": name,
-        "controller": { "file": walk, "toml": std::fs::read_to_string(&walk).unwrap() },
+        "controller": { "file": file, "toml": std::fs::read_to_string(&file).unwrap() },
         "sim": { "toml": sim_toml },
         "duration": duration,
         "seed": 0,
@@ -291,4 +297,313 @@ fn zero_or_negative_jobs_and_bad_protocols_are_refused_before_anything_starts() 
         o.stderr
     );
     assert!(!dir.exists());
+}
+
+/// Bound on starting a local Ray head (Python, GCS, raylet) on a loaded 2-core machine.
+const RAY_START_TIMEOUT: Duration = Duration::from_secs(120);
+/// Bound on a Ray head's processes ending after SIGTERM to its process group.
+const RAY_STOP_TIMEOUT: Duration = Duration::from_secs(20);
+/// The Ray executor's bound on reaching a cluster (lab's `ray::CONNECT_TIMEOUT` and the start
+/// margin on top of it), with slack for a loaded machine.
+const RAY_REFUSAL_TIMEOUT: Duration = Duration::from_secs(75);
+
+/// Free TCP ports on the loopback, all bound at once so they differ (released on return).
+fn free_ports(n: usize) -> Vec<u16> {
+    let socks: Vec<std::net::TcpListener> = (0..n)
+        .map(|_| std::net::TcpListener::bind("127.0.0.1:0").unwrap())
+        .collect();
+    socks
+        .iter()
+        .map(|s| s.local_addr().unwrap().port())
+        .collect()
+}
+
+/// Processes whose command line mentions `needle` (a path only ours contain).
+fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(raw) = std::fs::read(e.path().join("cmdline")) else {
+            continue;
+        };
+        let cmd = String::from_utf8_lossy(&raw).replace('\0', " ");
+        if cmd.contains(needle) && pid != std::process::id() {
+            out.push((pid, cmd));
+        }
+    }
+    out
+}
+
+/// A local Ray head (`ray start --head --block`, 2 CPUs), its own temp dir and ports on the
+/// loopback, in its own process group; stopped by [`RayHead::stop`] (or on drop).
+struct RayHead {
+    child: Option<std::process::Child>,
+    temp: std::path::PathBuf,
+    address: String,
+}
+
+impl RayHead {
+    fn start() -> Self {
+        static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        // Short: Ray's Unix sockets live under it (a socket path has at most 107 bytes).
+        let temp = std::path::PathBuf::from(format!(
+            "/tmp/dmpwalk-ray-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+        ));
+        let _ = std::fs::remove_dir_all(&temp);
+        std::fs::create_dir_all(&temp).unwrap();
+        // Every port Ray would otherwise take from its fixed defaults, so that a head of another
+        // test or person on this machine does not collide with this one.
+        let p = free_ports(18);
+        let workers: Vec<String> = p[9..].iter().map(u16::to_string).collect();
+        let ray = dmpwalk_tests::python().with_file_name("ray");
+        let log = std::fs::File::create(temp.join("head.log")).unwrap();
+        let mut cmd = Command::new(ray);
+        cmd.args(["start", "--head", "--block", "--disable-usage-stats"])
+            .args(["--node-ip-address", "127.0.0.1", "--num-cpus", "2"])
+            .args(["--include-dashboard", "false"])
+            .arg(format!("--port={}", p[0]))
+            .arg(format!("--node-manager-port={}", p[1]))
+            .arg(format!("--object-manager-port={}", p[2]))
+            .arg(format!("--dashboard-port={}", p[3]))
+            .arg(format!("--dashboard-agent-listen-port={}", p[4]))
+            .arg(format!("--dashboard-agent-grpc-port={}", p[5]))
+            .arg(format!("--runtime-env-agent-port={}", p[6]))
+            .arg(format!("--metrics-export-port={}", p[7]))
+            .arg(format!("--dashboard-grpc-port={}", p[8]))
+            .arg(format!("--worker-port-list={}", workers.join(",")))
+            .arg(format!("--temp-dir={}", temp.display()))
+            .env("RAY_USAGE_STATS_ENABLED", "0")
+            .stdin(std::process::Stdio::null())
+            .stdout(log.try_clone().unwrap())
+            .stderr(log);
+        std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+        let child = cmd.spawn().unwrap();
+        let mut head = RayHead {
+            child: Some(child),
+            temp,
+            address: format!("127.0.0.1:{}", p[0]),
+        };
+        let start = Instant::now();
+        loop {
+            let text = std::fs::read_to_string(head.temp.join("head.log")).unwrap_or_default();
+            // `--block` prints this once every process of the head is up.
+            if text.contains("block forever") {
+                break;
+            }
+            let exited = head.child.as_mut().unwrap().try_wait().unwrap();
+            if exited.is_some() || start.elapsed() > RAY_START_TIMEOUT {
+                let left = head.stop();
+                panic!("the Ray head did not start ({exited:?}; left {left:?}):\n{text}");
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        head
+    }
+
+    /// Stops the head's process group and removes its temp dir; what was still running after
+    /// the bound (then killed).
+    fn stop(&mut self) -> Vec<(u32, String)> {
+        let Some(mut child) = self.child.take() else {
+            return Vec::new();
+        };
+        let group = child.id() as i32;
+        // SAFETY: signals to the process group this test started (its leader is our child).
+        unsafe { libc::kill(-group, libc::SIGTERM) };
+        let needle = self.temp.to_string_lossy().to_string();
+        let start = Instant::now();
+        let mut reaped = false;
+        while start.elapsed() < RAY_STOP_TIMEOUT {
+            reaped = reaped || child.try_wait().unwrap().is_some();
+            if reaped && processes_mentioning(&needle).is_empty() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let left = processes_mentioning(&needle);
+        // SAFETY: as above; then each straggler by its pid (found by our own temp dir).
+        unsafe { libc::kill(-group, libc::SIGKILL) };
+        for (pid, _) in &left {
+            unsafe { libc::kill(*pid as i32, libc::SIGKILL) };
+        }
+        let _ = child.wait();
+        let _ = std::fs::remove_dir_all(&self.temp);
+        left
+    }
+}
+
+impl Drop for RayHead {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+/// Session directories a Ray head started by process `pid` left in Ray's default temp dir.
+fn default_ray_sessions_of(pid: u32) -> Vec<String> {
+    std::fs::read_dir("/tmp/ray")
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().to_string())
+                .filter(|n| n.starts_with("session_") && n.ends_with(&format!("_{pid}")))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// A record's figures: everything but where and how long it ran.
+fn figures(r: &dmpwalk_lab::trial::TrialRecord) -> dmpwalk_lab::trial::TrialRecord {
+    let mut r = r.clone();
+    r.core.wall_time_s = None;
+    r.core.dir = Default::default();
+    r.core.log = Default::default();
+    r.core.error = String::new();
+    r
+}
+
+fn sweep(specs: &Path, out: &Path, prefix: &str, extra: &[&str]) -> Command {
+    let mut cmd = Command::new(dmpwalk_bin());
+    cmd.arg("sweep")
+        .arg("--specs")
+        .arg(specs)
+        .arg("--out")
+        .arg(out)
+        .arg("--service-prefix")
+        .arg(prefix)
+        .args(extra)
+        .current_dir(repo_root());
+    cmd
+}
+
+#[test]
+fn ray_records_equal_the_local_pool_s_and_resume_skips_them() {
+    let scratch = Scratch::new("ray");
+    let flat = std::fs::read_to_string(config("sim/flat.toml")).unwrap();
+    let rough = std::fs::read_to_string(config("sim/rough.toml")).unwrap();
+    // The sim host refuses this one (friction beyond 5): an error record on both executors.
+    let bad = "robot = \"robot.toml\"\n[physics]\nfriction = 99.0\n";
+    let specs = scratch.path().join("specs.jsonl");
+    let lines: Vec<String> = [
+        spec_of("stand5", "stand.toml", 5.0, &flat),
+        spec_of("walk4", "walk.toml", 4.0, &flat),
+        spec_of("rough4", "walk.toml", 4.0, &rough),
+        spec_of("bad", "walk.toml", 4.0, bad),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    std::fs::write(&specs, lines.join("\n")).unwrap();
+
+    let local = scratch.path().join("local");
+    let o = run_bounded(
+        sweep(&specs, &local, &unique_prefix("rl"), &["--jobs", "2"]),
+        RUN_TIMEOUT,
+    );
+    assert_eq!(o.code(), 1, "one error row:\n{}\n{}", o.stdout, o.stderr);
+
+    let mut head = RayHead::start();
+    let on_ray = scratch.path().join("ray");
+    let o = run_bounded(
+        sweep(
+            &specs,
+            &on_ray,
+            &unique_prefix("rr"),
+            &["--ray", &head.address],
+        ),
+        RUN_TIMEOUT,
+    );
+    assert_eq!(o.code(), 1, "one error row:\n{}\n{}", o.stdout, o.stderr);
+    assert!(
+        o.stdout
+            .contains("4 trials run, 0 already recorded, 1 errors"),
+        "{}",
+        o.stdout
+    );
+    // Resumed through the cluster: every trial is recorded, none runs again.
+    let o = run_bounded(
+        sweep(
+            &specs,
+            &on_ray,
+            &unique_prefix("rs"),
+            &["--ray", &head.address, "--resume"],
+        ),
+        RUN_TIMEOUT,
+    );
+    assert!(
+        o.stdout.contains("0 trials run, 4 already recorded"),
+        "{}\n{}",
+        o.stdout,
+        o.stderr
+    );
+    let head_pid = head.child.as_ref().unwrap().id();
+    let temp = head.temp.clone();
+    let left = head.stop();
+    assert!(left.is_empty(), "Ray processes left running: {left:?}");
+    assert!(!temp.exists(), "{} left", temp.display());
+    let sessions = default_ray_sessions_of(head_pid);
+    assert!(sessions.is_empty(), "left in /tmp/ray: {sessions:?}");
+
+    let (_, local_rows) = dmpwalk_lab::sweep::read_results(&local.join("results.csv")).unwrap();
+    let (_, ray_rows) = dmpwalk_lab::sweep::read_results(&on_ray.join("results.csv")).unwrap();
+    assert_eq!(ray_rows.len(), 4);
+    let by_name = |rows: &[dmpwalk_lab::trial::TrialRecord], name: &str| {
+        rows.iter()
+            .find(|r| r.core.name == name)
+            .unwrap_or_else(|| panic!("no row {name}"))
+            .clone()
+    };
+    use dmpwalk_lab::trial::Status;
+    for name in ["stand5", "walk4", "rough4", "bad"] {
+        let l = by_name(&local_rows, name);
+        let r = by_name(&ray_rows, name);
+        // Same spec, same run: every figure and the digest, bit for bit.
+        assert_eq!(figures(&r), figures(&l), "{name}");
+        if name == "bad" {
+            assert_eq!(r.core.status, Status::Error);
+            // The error names the node it happened on, and the log there says why.
+            assert!(r.core.error.starts_with("on node "), "{}", r.core.error);
+            let log = std::fs::read_to_string(&r.core.log).unwrap();
+            assert!(log.contains("friction"), "{log}");
+        } else {
+            assert_eq!(r.core.status, Status::Ok, "{name}: {}", r.core.error);
+            assert_eq!(r.core.digest.len(), 16);
+            assert!(on_ray
+                .join("trials")
+                .join(name)
+                .join("record.json")
+                .exists());
+        }
+    }
+    // The open-loop stand through a spec, on the cluster, is the baseline run (TEAM.md).
+    assert_eq!(by_name(&ray_rows, "stand5").core.digest, "f87db6bca97f5c53");
+    // Handed over once each, in the first run only.
+    let journal = std::fs::read_to_string(on_ray.join("results.journal")).unwrap();
+    assert_eq!(journal.lines().count(), 4, "{journal}");
+}
+
+#[test]
+fn an_unreachable_ray_address_exits_2_naming_it_before_anything_is_written() {
+    let scratch = Scratch::new("ray-refused");
+    let flat = std::fs::read_to_string(config("sim/flat.toml")).unwrap();
+    let specs = scratch.path().join("specs.jsonl");
+    std::fs::write(&specs, spec("walk4", 4.0, &flat).to_string()).unwrap();
+    // A port nothing listens on (just released), and an address that is not one.
+    let nobody = format!("127.0.0.1:{}", free_ports(1)[0]);
+    for address in [nobody.as_str(), "no-port-here"] {
+        let out = scratch.path().join("never");
+        let o = run_bounded(
+            sweep(&specs, &out, &unique_prefix("rn"), &["--ray", address]),
+            RAY_REFUSAL_TIMEOUT,
+        );
+        assert_eq!(o.code(), 2, "{address}: {}\n{}", o.stdout, o.stderr);
+        assert!(
+            o.stderr
+                .contains(&format!("cannot reach the Ray cluster at {address}")),
+            "{}",
+            o.stderr
+        );
+        assert!(!out.exists(), "nothing is written for {address}");
+    }
 }

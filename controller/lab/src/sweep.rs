@@ -405,9 +405,6 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
         .collect();
     let mut done: Vec<Option<TrialRecord>> = vec![None; specs.len()];
     let results = &opts.results;
-    if let Some(dir) = results.parent() {
-        std::fs::create_dir_all(dir).map_err(io(dir))?;
-    }
     let resuming = opts.resume && results.exists();
     if resuming {
         let (have, records) = read_results(results)?;
@@ -439,8 +436,8 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
         }
     }
     let todo: VecDeque<usize> = (0..specs.len()).filter(|&i| done[i].is_none()).collect();
-    // The cluster answers before the results file is touched: a refused address leaves it as
-    // it was.
+    // The cluster answers before the results file (or its directory) is touched: a refused
+    // address leaves everything as it was.
     let driver = match (&opts.ray, todo.front()) {
         (Some(address), Some(&first)) => Some(crate::ray::Driver::connect(
             address,
@@ -448,6 +445,9 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
         )?),
         _ => None,
     };
+    if let Some(dir) = results.parent() {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+    }
     let file = std::fs::OpenOptions::new()
         .create(true)
         .append(resuming)
