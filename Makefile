@@ -187,7 +187,10 @@ robustness: setup
 # Trials per minute of the runner with --jobs 1 and --jobs 2 for the same BENCH_TRIALS trials
 # (the tiny protocol's level and friction draws), and the overhead per trial (the trial's wall
 # time against its simulated loop time); results in target/bench-results/sweep/. Loads both
-# cores for minutes: run it on a quiet machine.
-BENCH_TRIALS ?= 10
+# cores for minutes: run it on a quiet machine. BENCH_RAY=ADDRESS adds a run on that Ray cluster
+# (e.g. a local head with 2 CPUs, README "On a Ray cluster").
+BENCH_TRIALS ?= 20
+BENCH_RAY ?=
 bench-sweep: setup
-	$(PY) benches/sweep.py --bin $(BIN) --trials $(BENCH_TRIALS) --out target/bench-results/sweep
+	$(PY) benches/sweep.py --bin $(BIN) --trials $(BENCH_TRIALS) --out target/bench-results/sweep \
+		$(if $(BENCH_RAY),--ray $(BENCH_RAY),)

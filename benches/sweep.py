@@ -1,7 +1,12 @@
 """Trial-runner benchmark (issue 17.6): trials per minute with ``--jobs 1`` and ``--jobs 2`` for
-the same trials, and each executor's overhead per trial.
+the same trials (and through a Ray cluster with ``--ray ADDRESS``), and each executor's overhead
+per trial.
 
-``python benches/sweep.py --bin target/release/dmpwalk --trials 20 --out DIR``
+``python benches/sweep.py --bin target/release/dmpwalk --trials 20 --out DIR [--ray ADDRESS]``
+
+With ``--ray``, a third run sends the same trials to the Ray cluster at ADDRESS (e.g. a local
+head with 2 CPUs, README "On a Ray cluster"); its wall time includes the driver's start and
+connection, and its digests must equal the local runs'.
 
 The trials are the tiny robustness protocol's (``configs/robustness_tiny.toml``: level changes
 and friction, feedback off and on), ``--trials`` of them in all (a multiple of 4). Per run: the
@@ -26,12 +31,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run(binary: Path, out: Path, draws: int, jobs: int) -> dict:
+def run(binary: Path, out: Path, draws: int, jobs: int | None, ray: str | None = None) -> dict:
+    """One sweep with the local pool of ``jobs`` workers, or on the Ray cluster at ``ray``."""
     if out.exists():
         shutil.rmtree(out)
+    executor = ["--ray", ray] if ray is not None else ["--jobs", str(jobs)]
     cmd = [
         str(binary), "robustness", "--config", str(ROOT / "configs/robustness_tiny.toml"),
-        "--out", str(out), "--trials", str(draws), "--jobs", str(jobs),
+        "--out", str(out), "--trials", str(draws), *executor,
     ]  # fmt: skip
     start = time.monotonic()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
@@ -43,6 +50,7 @@ def run(binary: Path, out: Path, draws: int, jobs: int) -> dict:
         summary = json.loads((Path(r["dir"]) / "summary.json").read_text())
         overheads.append(float(r["wall_time_s"]) - float(summary["wall_time"]))
     return {
+        "executor": f"ray {ray}" if ray is not None else f"jobs {jobs}",
         "jobs": jobs,
         "trials": len(rows),
         "wall_s": wall,
@@ -59,17 +67,21 @@ def main() -> int:
     p.add_argument("--bin", type=Path, required=True)
     p.add_argument("--trials", type=int, default=20)
     p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--ray", help="also run the trials on the Ray cluster at this address")
     a = p.parse_args()
     if a.trials < 4 or a.trials % 4:
         raise SystemExit("--trials must be a positive multiple of 4 (2 categories x off/on)")
     a.out.mkdir(parents=True, exist_ok=True)
     runs = [run(a.bin, a.out / f"jobs{j}", a.trials // 4, j) for j in (1, 2)]
-    same = runs[0]["digests"] == runs[1]["digests"]
+    if a.ray is not None:
+        runs.append(run(a.bin, a.out / "ray", a.trials // 4, None, a.ray))
+    same = all(r["digests"] == runs[0]["digests"] for r in runs)
     result = {
         "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "command": " ".join(sys.argv),
         "runs": [{k: v for k, v in r.items() if k != "digests"} for r in runs],
         "speedup_jobs2": runs[0]["wall_s"] / runs[1]["wall_s"],
+        **({"speedup_ray": runs[0]["wall_s"] / runs[2]["wall_s"]} if a.ray is not None else {}),
         "digests_equal": same,
     }
     (a.out / "sweep.json").write_text(json.dumps(result, indent=2) + "\n")
