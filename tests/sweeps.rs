@@ -453,10 +453,13 @@ fn default_ray_sessions_of(pid: u32) -> Vec<String> {
         .unwrap_or_default()
 }
 
-/// A record's figures: everything but where and how long it ran.
+/// A record's figures: everything but where and how long it ran. The controller's tick count
+/// goes too: on a loaded machine the lockstep loop can tick a few more times while a sample is
+/// late (4001 against 4006 for the same 4 s walk, seen here), with the same trajectory digest.
 fn figures(r: &dmpwalk_lab::trial::TrialRecord) -> dmpwalk_lab::trial::TrialRecord {
     let mut r = r.clone();
     r.core.wall_time_s = None;
+    r.core.ticks = None;
     r.core.dir = Default::default();
     r.core.log = Default::default();
     r.core.error = String::new();
