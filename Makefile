@@ -3,7 +3,7 @@
 #   make demo    build everything, create the Python environment, run the main job headless
 #   make test    the same set-up, then lint and every Rust and Python test (what CI runs)
 #   make bench   criterion benchmarks          make bench-hil   HIL loop figures
-#   make wire    regenerate the Python mirror of the wire types from ipc_schema
+#   make wire    regenerate the sim host's generated modules (wire types, robot rules)
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 PYTHON ?= python3
@@ -31,8 +31,12 @@ $(VENV)/.installed: sim_host/requirements.txt sim_host/pyproject.toml
 build:
 	$(CARGO) build --release --workspace --all-targets
 
+# The sim host's generated modules: the wire's ctypes mirror and robot.toml's rules (the
+# controller's are the truth); tests fail when either is stale.
 wire:
 	$(CARGO) run --release -q -p dmpwalk --bin dmpwalk -- schema --python > sim_host/src/sim_host/wire.py
+	$(CARGO) run --release -q -p dmpwalk --bin dmpwalk -- schema --robot-limits \
+		> sim_host/src/sim_host/robot_limits.py
 
 # The main job: stand, start, walk, change speed and step length once, stop, stand (lockstep,
 # headless); then the feet's tracking plot and an animated GIF rendered offscreen.

@@ -17,6 +17,7 @@ use dmpwalk_core::dmp::{
     learn, BasisActivation, BipedPrimitives, DemoChannel, DmpParams, Formulation, GaitOscillator,
     LearnOptions, LearnedModel, Leg, PeriodSpec,
 };
+use dmpwalk_core::leg::PerLeg;
 
 /// Counts allocations so the bench can prove the tick does none.
 struct Counting;
@@ -41,10 +42,7 @@ static GLOBAL: Counting = Counting;
 
 const PERIOD: f64 = 1.4;
 const DT: f64 = 0.001;
-const NAMES: [[&str; 3]; 2] = [
-    ["left_x", "left_y", "left_z"],
-    ["right_x", "right_y", "right_z"],
-];
+const NAMES: PerLeg<[&str; 3]> = dmpwalk_core::gait::learned::DMP_NAMES;
 
 /// A gait-like foot trajectory (hip frame) as in the module's tests.
 fn foot(axis: usize, t: f64) -> f64 {
@@ -74,8 +72,8 @@ fn model() -> LearnedModel {
         .iter()
         .enumerate()
         .map(|(c, v)| {
-            let leg = if c < 3 { Leg::Left } else { Leg::Right };
-            DemoChannel::for_leg(NAMES[c / 3][c % 3], v, leg)
+            let leg = Leg::BOTH[c / 3];
+            DemoChannel::for_leg(NAMES[leg][c % 3], v, leg)
         })
         .collect();
     learn(

@@ -10,7 +10,8 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dmpwalk_core::ik::{FootTarget, FootVelocity, LegKinematics, Side};
+use dmpwalk_core::ik::{FootTarget, FootVelocity, LegKinematics};
+use dmpwalk_core::leg::{Leg, PerLeg};
 use dmpwalk_core::robot::RobotModel;
 use dmpwalk_runtime::files::LoadFile;
 
@@ -22,7 +23,7 @@ fn kinematics() -> LegKinematics {
 }
 
 /// One foot's targets over a gait cycle, in the pelvis frame.
-fn targets(side: Side) -> [FootTarget; N] {
+fn targets(side: Leg) -> [FootTarget; N] {
     core::array::from_fn(|i| {
         let phase = i as f64 / N as f64 * std::f64::consts::TAU;
         FootTarget {
@@ -38,15 +39,15 @@ fn targets(side: Side) -> [FootTarget; N] {
 
 fn bench(c: &mut Criterion) {
     let kin = kinematics();
-    let left = targets(Side::Left);
-    let right = targets(Side::Right);
+    let left = targets(Leg::Left);
+    let right = targets(Leg::Right);
     let mut g = c.benchmark_group("ik");
 
     let mut i = 0;
     g.bench_function("one_leg", |b| {
         b.iter(|| {
             i = (i + 1) % N;
-            kin.ik(black_box(Side::Left), black_box(&left[i]))
+            kin.ik(black_box(Leg::Left), black_box(&left[i]))
         })
     });
 
@@ -54,17 +55,21 @@ fn bench(c: &mut Criterion) {
     g.bench_function("both_legs", |b| {
         b.iter(|| {
             i = (i + 1) % N;
-            let flags = kin.ik_both(black_box(&[left[i], right[i]]), &mut q);
+            let targets = PerLeg {
+                left: left[i],
+                right: right[i],
+            };
+            let flags = kin.ik_both(black_box(&targets), &mut q);
             black_box(&q);
             flags
         })
     });
 
-    let joints: Vec<[f64; 6]> = left.iter().map(|t| kin.ik(Side::Left, t).q).collect();
+    let joints: Vec<[f64; 6]> = left.iter().map(|t| kin.ik(Leg::Left, t).q).collect();
     g.bench_function("fk_one_leg", |b| {
         b.iter(|| {
             i = (i + 1) % N;
-            kin.fk(black_box(Side::Left), black_box(&joints[i]))
+            kin.fk(black_box(Leg::Left), black_box(&joints[i]))
         })
     });
 
@@ -76,7 +81,7 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             i = (i + 1) % N;
             kin.joint_velocities(
-                black_box(Side::Left),
+                black_box(Leg::Left),
                 black_box(&left[i]),
                 black_box(&v),
                 1e-3,

@@ -19,9 +19,9 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use dmpwalk_runtime::run::{fill_tick_record, guard_command};
+use dmpwalk_core::state::ControllerState;
+use dmpwalk_runtime::control_loop::{fill_tick_record, guard_command};
 use dmpwalk_runtime::telemetry::TickRecord;
-use ipc_schema::controller_state;
 
 #[path = "support/walking.rs"]
 mod walking;
@@ -51,7 +51,7 @@ fn bench(c: &mut Criterion) {
             })
         })
     });
-    assert_eq!(w.controller.state(), controller_state::WALK);
+    assert_eq!(w.controller.state(), ControllerState::Walk);
 
     let mut w = Walking::new();
     let mut record = TickRecord::zeroed();
@@ -68,7 +68,7 @@ fn bench(c: &mut Criterion) {
     });
     assert_eq!(
         w.controller.state(),
-        controller_state::WALK,
+        ControllerState::Walk,
         "the walk stopped during the benchmark ({} ticks to start walking)",
         w.ticks_to_walk
     );

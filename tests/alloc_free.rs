@@ -13,11 +13,11 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use dmpwalk_core::ik::LegKinematics;
 use dmpwalk_core::robot::RobotModel;
+use dmpwalk_core::state::ControllerState;
+use dmpwalk_runtime::control_loop::{fill_tick_record, guard_command};
 use dmpwalk_runtime::files::LoadFile;
-use dmpwalk_runtime::run::{fill_tick_record, guard_command};
 use dmpwalk_runtime::telemetry::{self, TickRecord};
 use dmpwalk_tests::{config, Scratch};
-use ipc_schema::controller_state;
 
 // The walking controller and its kinematic stand-in robot, shared with the tick benchmark.
 #[path = "../benches/support/walking.rs"]
@@ -124,7 +124,7 @@ fn ten_thousand_walking_ticks_allocate_nothing() {
             guard_command(cmd, c.damping());
             fill_tick_record(&mut record, c, s, cmd);
             sink.push(&record);
-            walking += usize::from(c.state() == controller_state::WALK);
+            walking += usize::from(c.state() == ControllerState::Walk);
         }
         walking
     });

@@ -285,6 +285,7 @@ fn fuzz_controller_config_parser() {
                     ConfigError::Read { .. } => panic!("a parse read a file it should not"),
                     ConfigError::Parse { .. }
                     | ConfigError::OutOfRange { .. }
+                    | ConfigError::Task { .. }
                     | ConfigError::MissingFile { .. } => Some(m),
                 }
             }
@@ -327,7 +328,7 @@ fn fuzz_demonstration_csv_parser() {
 
 #[test]
 fn fuzz_model_file_loader() {
-    let learned = dmpwalk_core::gait::model::learn_gait(
+    let learned = dmpwalk_core::gait::learned::learn_gait(
         &demonstration(),
         &DmpParams::with_basis_count(15),
         PeriodSpec::SinglePeriod,
@@ -344,7 +345,7 @@ fn fuzz_model_file_loader() {
         let text = String::from_utf8_lossy(bytes);
         match LearnedModel::from_toml_str(&text) {
             // An accepted model is one the gait can be built from, or refuse with its own error.
-            Ok(m) => match dmpwalk_core::gait::model::GaitModel::new(m, com) {
+            Ok(m) => match dmpwalk_core::gait::learned::LearnedGait::new(m, com) {
                 Ok(_) => None,
                 Err(e) => Some(e.to_string()),
             },

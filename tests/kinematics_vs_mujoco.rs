@@ -14,7 +14,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::{mpsc, Mutex};
 use std::time::{Duration, Instant};
 
-use dmpwalk_core::ik::{FootTarget, LegKinematics, Side};
+use dmpwalk_core::ik::{FootTarget, LegKinematics};
+use dmpwalk_core::leg::{Leg, PerLeg};
 use dmpwalk_core::robot::RobotModel;
 use dmpwalk_runtime::files::LoadFile;
 use ipc_schema::{JOINT_COUNT, LEG_JOINTS};
@@ -169,7 +170,7 @@ fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
 
-fn leg(q: &[f64; JOINT_COUNT], side: Side) -> [f64; LEG_JOINTS] {
+fn leg(q: &[f64; JOINT_COUNT], side: Leg) -> [f64; LEG_JOINTS] {
     let o = side.joint_offset();
     core::array::from_fn(|k| q[o + k])
 }
@@ -196,7 +197,7 @@ fn rust_fk_equals_mujoco_fk() {
 
     let mut worst = 0.0f64;
     for (n, (q, mj)) in configs.iter().zip(&mujoco).enumerate() {
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let pose = kin.fk(side, &leg(q, side));
             let s = side.index();
             let e_sole = dist(&pose.sole, &mj.sole[s]);
@@ -226,8 +227,8 @@ fn ik_solutions_put_mujocos_soles_on_the_targets() {
     let mut targets = Vec::new();
     let mut configs = Vec::new();
     while configs.len() < 200 {
-        let t: [FootTarget; 2] = core::array::from_fn(|s| {
-            let hip = kin.hip(Side::BOTH[s]);
+        let t = PerLeg::from_fn(|leg| {
+            let hip = kin.hip(leg);
             FootTarget {
                 position: [
                     -0.08 + 0.23 * rng.next(),
@@ -238,20 +239,20 @@ fn ik_solutions_put_mujocos_soles_on_the_targets() {
             }
         });
         let mut q = [0.0; JOINT_COUNT];
-        if kin.ik_both(&t, &mut q).iter().all(|f| f.is_empty()) {
+        if kin.ik_both(&t, &mut q).iter().all(|(_, f)| f.is_empty()) {
             targets.push(t);
             configs.push(q);
         }
     }
     let mujoco = mujoco_fk(&configs);
     for (n, (t, mj)) in targets.iter().zip(&mujoco).enumerate() {
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let s = side.index();
-            let e = dist(&t[s].position, &mj.sole[s]);
+            let e = dist(&t[side].position, &mj.sole[s]);
             assert!(
                 e < TOL,
                 "target {n} {side:?}: {:?}, MuJoCo sole {:?}",
-                t[s],
+                t[side],
                 mj.sole[s]
             );
         }

@@ -13,14 +13,15 @@
 use std::path::Path;
 
 use dmpwalk_core::control::Controller;
-use dmpwalk_core::ik::{LegKinematics, Side};
+use dmpwalk_core::ik::LegKinematics;
+use dmpwalk_core::leg::{Leg, PerLeg};
 use dmpwalk_core::robot::RobotModel;
+use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::Config;
 use dmpwalk_runtime::files::LoadFile;
 use dmpwalk_runtime::stack::build_controller;
 use ipc_schema::{
-    controller_state, controller_state_name, gait_request_kind, CommandSample, GaitRequest,
-    SensorSample, LEG_JOINTS, SCHEMA_VERSION,
+    gait_request_kind, CommandSample, GaitRequest, SensorSample, LEG_JOINTS, SCHEMA_VERSION,
 };
 
 /// A sole within this of the ground level is in contact (m).
@@ -38,7 +39,7 @@ pub struct Walking {
     pub dt: f64,
     kin: LegKinematics,
     /// Sole height of each foot on the ground, in the pelvis frame (m).
-    ground: Option<[f64; 2]>,
+    ground: Option<PerLeg<f64>>,
     /// Ticks from the first one to the WALK state.
     pub ticks_to_walk: u64,
 }
@@ -79,10 +80,10 @@ impl Walking {
         for k in 0..60_000 {
             self.world();
             self.tick();
-            if self.controller.state() == controller_state::STAND {
+            if self.controller.state() == ControllerState::Stand {
                 self.controller.handle_request(&start);
             }
-            if self.controller.state() == controller_state::WALK {
+            if self.controller.state() == ControllerState::Walk {
                 self.ticks_to_walk = k + 1;
                 for _ in 0..1000 {
                     self.world();
@@ -90,7 +91,7 @@ impl Walking {
                 }
                 assert_eq!(
                     self.controller.state(),
-                    controller_state::WALK,
+                    ControllerState::Walk,
                     "the walk stopped a second after it started"
                 );
                 return;
@@ -98,7 +99,7 @@ impl Walking {
         }
         panic!(
             "the walk controller is not walking after 60 s of ticks (state {})",
-            controller_state_name(self.controller.state())
+            self.controller.state().name()
         );
     }
 
@@ -111,17 +112,12 @@ impl Walking {
         s.q = self.cmd.q_des;
         s.qd = self.cmd.qd_des;
         s.applied_cmd_seq = self.cmd.seq;
-        let state = self.controller.state();
-        let walking = matches!(
-            state,
-            controller_state::START | controller_state::WALK | controller_state::STOP
-        );
-        let mut sole = [0.0; 2];
-        for side in Side::BOTH {
-            let o = side.joint_offset();
+        let walking = self.controller.state().is_walking();
+        let sole = PerLeg::from_fn(|leg| {
+            let o = leg.joint_offset();
             let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
-            sole[side.index()] = self.kin.fk(side, &q).sole[2];
-        }
+            self.kin.fk(leg, &q).sole[2]
+        });
         if !walking {
             // Standing (or standing up): both feet are on the ground, which is where they are;
             // where they end up is the level the walk starts on.
@@ -130,13 +126,14 @@ impl Walking {
             return;
         }
         let ground = self.ground.unwrap_or(sole);
-        for leg in 0..2 {
+        for leg in Leg::BOTH {
+            let i = leg.index();
             let contact = sole[leg] <= ground[leg] + CONTACT_BAND;
-            if contact && s.foot_contact[leg] == 0 {
-                s.touchdown_count[leg] += 1;
-                s.touchdown_seq[leg] = s.seq;
+            if contact && s.foot_contact[i] == 0 {
+                s.touchdown_count[i] += 1;
+                s.touchdown_seq[i] = s.seq;
             }
-            s.foot_contact[leg] = u32::from(contact);
+            s.foot_contact[i] = u32::from(contact);
         }
     }
 

@@ -226,14 +226,13 @@ impl Telemetry {
         self.rows.iter().map(|r| r[i]).collect()
     }
 
-    /// When the robot fell, if it did: pelvis lower than 70% of the hip height, or torso tilt
-    /// over 30°.
+    /// When the robot fell, if it did (the project's one fall rule, `dmpwalk_core::fall`).
     pub fn fell_at(&self, hip_height: f64) -> Option<f64> {
         let time = self.col("t");
         let z = self.col("pelvis_z");
         let tilt = self.col("tilt");
         (0..time.len())
-            .find(|&i| z[i] < 0.7 * hip_height || tilt[i] > 30f64.to_radians())
+            .find(|&i| dmpwalk_core::fall::fallen(z[i], tilt[i], hip_height))
             .map(|i| time[i])
     }
 }

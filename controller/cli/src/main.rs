@@ -5,13 +5,17 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use dmpwalk_lab::tools::TaskOverrides;
+use dmpwalk_core::gait::task::{LimitError, TaskUpdate};
 use dmpwalk_runtime::config::{Config, Pacing};
 use dmpwalk_runtime::files::{LoadFile, SaveFile};
 use dmpwalk_runtime::hil::{format_summary, run_hil, HilOptions};
 
 /// Exit code of a refused configuration or command line (nothing was started).
 const EXIT_CONFIG: u8 = 2;
+
+/// How long `start`, `stop`, `set` and `status` wait for a running controller's answer: it
+/// serves requests every 10 ticks and publishes its status at 50 Hz.
+const OPERATOR_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
 
 #[derive(Parser)]
 #[command(
@@ -194,14 +198,18 @@ enum Cmd {
         #[command(flatten)]
         ipc: IpcArgs,
     },
-    /// Print the wire schema: the generated Python mirror or a JSON layout summary.
+    /// Print the wire schema (the generated Python mirror or a JSON layout summary), or the
+    /// robot model's rules for the sim host.
     Schema {
         /// Print the Python ctypes module (sim_host/src/sim_host/wire.py).
-        #[arg(long, conflicts_with = "json")]
+        #[arg(long, conflicts_with_all = ["json", "robot_limits"])]
         python: bool,
         /// Print the JSON layout summary.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "robot_limits")]
         json: bool,
+        /// Print robot.toml's numeric rules as Python (sim_host/src/sim_host/robot_limits.py).
+        #[arg(long)]
+        robot_limits: bool,
     },
 }
 
@@ -245,25 +253,21 @@ struct TaskArgs {
 }
 
 impl TaskArgs {
-    fn overrides(&self) -> Result<TaskOverrides, String> {
-        for (name, v) in [
-            ("--step-length", self.step_length),
-            ("--speed", self.speed),
-            ("--clearance", self.clearance),
-            ("--hip-height", self.hip_height),
-        ] {
-            if let Some(v) = v {
-                if !v.is_finite() {
-                    return Err(format!("{name} must be a finite number, got {v}"));
-                }
-            }
-        }
-        Ok(TaskOverrides {
+    /// The change of task variables the arguments ask for; each given value finite.
+    fn update(&self) -> Result<TaskUpdate, String> {
+        let update = TaskUpdate {
             step_length: self.step_length,
             speed: self.speed,
             clearance: self.clearance,
             hip_height: self.hip_height,
-        })
+        };
+        for (variable, v) in update.given() {
+            if !v.is_finite() {
+                let flag = variable.name().replace('_', "-");
+                return Err(format!("--{flag} must be a finite number, got {v}"));
+            }
+        }
+        Ok(update)
     }
 }
 
@@ -444,7 +448,7 @@ fn main() -> ExitCode {
             robot,
             out,
         } => {
-            let over = match task.overrides() {
+            let over = match task.update() {
                 Ok(o) => o,
                 Err(e) => return usage(&e),
             };
@@ -509,7 +513,7 @@ fn main() -> ExitCode {
             robot,
             out,
         } => {
-            let over = match task.overrides() {
+            let over = match task.update() {
                 Ok(o) => o,
                 Err(e) => return usage(&e),
             };
@@ -517,20 +521,9 @@ fn main() -> ExitCode {
                 Ok(r) => r,
                 Err(e) => return usage(&e.to_string()),
             };
-            let learned = match dmpwalk_core::dmp::LearnedModel::load(&model) {
-                Ok(m) => m,
-                Err(e) => return usage(&e.to_string()),
-            };
-            let base_hip = learned
-                .primitive("left_z")
-                .map(|p| -(p.goal - p.amplitude))
-                .unwrap_or(0.56);
-            let gait = match dmpwalk_core::gait::model::GaitModel::new(
-                learned,
-                robot.com_height_above_hip(base_hip),
-            ) {
+            let gait = match dmpwalk_lab::tools::gait_from_file(&model, &robot) {
                 Ok(g) => g,
-                Err(e) => return usage(&format!("{}: {e}", model.display())),
+                Err(e) => return usage(&e.to_string()),
             };
             match dmpwalk_lab::tools::rollout_file(&gait, &over, periods, &out) {
                 Ok((req, traj)) => {
@@ -549,36 +542,14 @@ fn main() -> ExitCode {
                 Err(e) => fail(&e.to_string()),
             }
         }
-        Cmd::Plot { demo, traj, out } => {
-            let period = dmpwalk_runtime::files::read_demo_file(
-                &demo,
-                &dmpwalk_core::gait::demo_csv::DemoRequirements::default(),
-            )
-            .map(|d| d.duration());
-            let period = match period {
-                Ok(p) => p,
-                Err(e) => return usage(&e.to_string()),
-            };
-            let p = period.to_string();
-            let args: Vec<&std::ffi::OsStr> = vec![
-                "feet".as_ref(),
-                "--demo".as_ref(),
-                demo.as_os_str(),
-                "--traj".as_ref(),
-                traj.as_os_str(),
-                "--out".as_ref(),
-                out.as_os_str(),
-                "--period".as_ref(),
-                p.as_ref(),
-            ];
-            match dmpwalk_lab::tools::draw(&args, &out) {
-                Ok(()) => {
-                    println!("figure written to {}", out.display());
-                    ExitCode::SUCCESS
-                }
-                Err(e) => fail(&e.to_string()),
+        Cmd::Plot { demo, traj, out } => match dmpwalk_lab::tools::plot(&demo, &traj, &out) {
+            Ok(()) => {
+                println!("figure written to {}", out.display());
+                ExitCode::SUCCESS
             }
-        }
+            Err(e @ dmpwalk_lab::tools::ToolError::DemoFile(_)) => usage(&e.to_string()),
+            Err(e) => fail(&e.to_string()),
+        },
         Cmd::Generalize { config, out, sim } => generalize(&config, &out, sim),
         Cmd::Uneven {
             config,
@@ -587,18 +558,24 @@ fn main() -> ExitCode {
         } => uneven(&config, &out, service_prefix),
         Cmd::Start { ipc } => operator(&ipc, ipc_schema::gait_request_kind::START, None),
         Cmd::Stop { ipc } => operator(&ipc, ipc_schema::gait_request_kind::STOP, None),
-        Cmd::Set { task, ipc } => match task.overrides() {
+        Cmd::Set { task, ipc } => match task.update() {
             Ok(o) => operator(&ipc, ipc_schema::gait_request_kind::SET, Some(o)),
             Err(e) => usage(&e),
         },
         Cmd::Status { ipc } => status(&ipc),
-        Cmd::Schema { python, json } => {
+        Cmd::Schema {
+            python,
+            json,
+            robot_limits,
+        } => {
             if python {
                 print!("{}", ipc_schema::python_module());
             } else if json {
                 print!("{}", ipc_schema::schema_json());
+            } else if robot_limits {
+                print!("{}", dmpwalk_core::robot::robot_limits_python());
             } else {
-                eprintln!("dmpwalk schema: give --python or --json");
+                eprintln!("dmpwalk schema: give --python, --json or --robot-limits");
                 return ExitCode::from(EXIT_CONFIG);
             }
             ExitCode::SUCCESS
@@ -616,8 +593,8 @@ fn fail(message: &str) -> ExitCode {
     ExitCode::FAILURE
 }
 
-fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
-    use ipc_schema::{refusal, task_field, GaitRequest, TaskVariables};
+fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskUpdate>) -> ExitCode {
+    use ipc_schema::{refusal, GaitRequest};
     let client = match dmpwalk_runtime::ipc::OperatorClient::new(&ipc.service_prefix) {
         Ok(c) => c,
         Err(e) => return usage(&e.to_string()),
@@ -626,46 +603,25 @@ fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
     req.id = std::process::id() as u64;
     req.kind = kind;
     if let Some(t) = task {
-        let mut v = TaskVariables::zeroed();
-        for (bit, value, slot) in [
-            (task_field::STEP_LENGTH, t.step_length, &mut v.step_length),
-            (task_field::SPEED, t.speed, &mut v.speed),
-            (task_field::CLEARANCE, t.clearance, &mut v.clearance),
-            (task_field::HIP_HEIGHT, t.hip_height, &mut v.hip_height),
-        ] {
-            if let Some(x) = value {
-                req.fields |= bit;
-                *slot = x;
-            }
-        }
-        if req.fields == 0 {
+        if t.is_empty() {
             return usage(
                 "set: give at least one of --step-length, --speed, --clearance, --hip-height",
             );
         }
-        req.targets = v;
+        (req.fields, req.targets) = t.to_wire();
     }
-    match client.request(req, std::time::Duration::from_secs(2)) {
+    match client.request(req, OPERATOR_TIMEOUT) {
         Ok(reply) if reply.accepted == 1 => {
             println!("accepted");
             ExitCode::SUCCESS
         }
         Ok(reply) => {
-            let field = TaskVariables::field_name(reply.field);
-            let why = match reply.reason {
-                refusal::NOT_FINITE => format!("{field} is not a finite number"),
-                refusal::OUT_OF_RANGE => format!(
-                    "{field} = {} is out of range (allowed {} to {})",
-                    reply.value, reply.lo, reply.hi
-                ),
-                refusal::INFEASIBLE => format!(
-                    "step length / speed = {:.3} s per step is outside {} to {} s",
-                    reply.value, reply.lo, reply.hi
-                ),
-                refusal::WRONG_STATE => {
+            let why = match (LimitError::from_reply(&reply), reply.reason) {
+                (Some(limit), _) => limit.to_string(),
+                (None, refusal::WRONG_STATE) => {
                     "not possible in the controller's current state".to_string()
                 }
-                _ => "unknown request".to_string(),
+                (None, _) => "unknown request".to_string(),
             };
             eprintln!("dmpwalk: refused: {why}; the walk goes on unchanged");
             ExitCode::from(EXIT_CONFIG)
@@ -679,7 +635,7 @@ fn status(ipc: &IpcArgs) -> ExitCode {
         Ok(c) => c,
         Err(e) => return usage(&e.to_string()),
     };
-    match client.status(std::time::Duration::from_secs(2)) {
+    match client.status(OPERATOR_TIMEOUT) {
         Ok(s) => {
             let us = |ns: u64| ns as f64 * 1e-3;
             println!(
@@ -722,120 +678,29 @@ fn status(ipc: &IpcArgs) -> ExitCode {
 }
 
 fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> ExitCode {
-    use dmpwalk_lab::generalize::{summary, write_errors, Experiment, GeneralizeConfig};
+    use dmpwalk_lab::generalize::{run_experiment, GeneralizeError};
     let started = std::time::Instant::now();
-    let cfg = match GeneralizeConfig::load(config) {
-        Ok(c) => c,
-        Err(e) => return usage(&e.to_string()),
-    };
-    let controller = if sim {
-        match Config::load(&cfg.sim_controller) {
-            Ok(c) => Some(c),
-            Err(e) => return usage(&e.to_string()),
+    match run_experiment(config, out, sim) {
+        Ok(report) => {
+            println!("{}", report.summary);
+            println!(
+                "wrote {}, {}, {} in {:.1} s",
+                report.errors.display(),
+                out.join("fig3.png").display(),
+                out.join("summary.md").display(),
+                started.elapsed().as_secs_f64()
+            );
+            ExitCode::SUCCESS
         }
-    } else {
-        None
-    };
-    if let Err(e) = std::fs::create_dir_all(out) {
-        return fail(&format!("cannot create {}: {e}", out.display()));
+        Err(e @ GeneralizeError::Config { .. }) => usage(&e.to_string()),
+        Err(e) => fail(&e.to_string()),
     }
-    let x = match Experiment::new(cfg.clone()) {
-        Ok(x) => x,
-        Err(e) => return fail(&e.to_string()),
-    };
-    let grid: Vec<(f64, f64)> = cfg
-        .step_lengths
-        .iter()
-        .flat_map(|&s| cfg.speeds.iter().map(move |&v| (s, v)))
-        .collect();
-    let bar = indicatif::ProgressBar::new(grid.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>28} [{bar:30}] {pos}/{len} ({elapsed})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let mut points = Vec::with_capacity(grid.len());
-    for (i, &(s, v)) in grid.iter().enumerate() {
-        bar.set_message(format!("step {s} m, speed {v} m/s"));
-        let mut p = match x.kinematic(s, v) {
-            Ok(p) => p,
-            Err(e) => {
-                bar.abandon();
-                return fail(&e.to_string());
-            }
-        };
-        if let Some(ctl) = &controller {
-            let dir = out.join("sim").join(format!("s{s}_v{v}"));
-            let prefix = format!("gen-{}-{i}", std::process::id());
-            if let Err(e) = x.simulate(ctl, &mut p, &dir, &prefix) {
-                bar.abandon();
-                return fail(&e.to_string());
-            }
-        }
-        points.push(p);
-        bar.inc(1);
-    }
-    bar.finish_with_message("done");
-    let errors = out.join("errors.csv");
-    if let Err(e) = write_errors(&errors, &points) {
-        return fail(&e.to_string());
-    }
-    let text = summary(&cfg, &points, sim);
-    if let Err(e) = std::fs::write(out.join("summary.md"), &text) {
-        return fail(&format!("cannot write summary.md: {e}"));
-    }
-    let mut figures = vec![(
-        "kin_rmse_mean",
-        "fig3.png",
-        "Kinematic generalisation error (DMP vs reference pattern)",
-    )];
-    if sim {
-        figures.push((
-            "sim_rmse_mean",
-            "fig3_sim.png",
-            "Simulated robot: measured feet vs reference pattern",
-        ));
-    }
-    for (column, name, title) in figures {
-        let png = out.join(name);
-        let scale = cfg.figure_scale.to_string();
-        let bs = cfg.base.step_length.to_string();
-        let bv = cfg.base.speed.to_string();
-        let args: Vec<&std::ffi::OsStr> = vec![
-            "fig3".as_ref(),
-            "--errors".as_ref(),
-            errors.as_os_str(),
-            "--out".as_ref(),
-            png.as_os_str(),
-            "--column".as_ref(),
-            column.as_ref(),
-            "--scale".as_ref(),
-            scale.as_ref(),
-            "--base-step".as_ref(),
-            bs.as_ref(),
-            "--base-speed".as_ref(),
-            bv.as_ref(),
-            "--title".as_ref(),
-            title.as_ref(),
-        ];
-        if let Err(e) = dmpwalk_lab::tools::draw(&args, &png) {
-            return fail(&e.to_string());
-        }
-    }
-    println!("{text}");
-    println!(
-        "wrote {}, {}, {} in {:.1} s",
-        errors.display(),
-        out.join("fig3.png").display(),
-        out.join("summary.md").display(),
-        started.elapsed().as_secs_f64()
-    );
-    ExitCode::SUCCESS
 }
 
 fn uneven(config: &std::path::Path, out: &std::path::Path, prefix: Option<String>) -> ExitCode {
     let started = std::time::Instant::now();
     let prefix = prefix.unwrap_or_else(|| format!("uneven-{}", std::process::id()));
-    match dmpwalk_lab::uneven::run(config, out, &prefix) {
+    match dmpwalk_lab::uneven::run_experiment(config, out, &prefix) {
         Ok(report) => {
             println!("{}", report.summary);
             println!(

@@ -1,12 +1,14 @@
 //! The control law of one tick: from a validated sensor sample to a joint command.
 //!
-//! States (`ipc_schema::controller_state`):
-//! - WAITING for the first sample → STAND_UP: the feet move in the hip frame from where the
+//! States ([`ControllerState`]):
+//! - Waiting for the first sample → StandUp: the feet move in the hip frame from where the
 //!   measured joints put them to the standing pose, on a minimum-jerk profile, through the IK;
-//! - STAND: hold the standing pose (the walk's pose at rest, λ = 0);
-//! - START → WALK → STOP → STAND on operator command: the six DMPs on their shared
+//! - Stand: hold the standing pose (the walk's pose at rest, λ = 0);
+//! - Start → Walk → Stop → Stand on operator command: the six DMPs on their shared
 //!   oscillator give the feet's targets every tick (see [`crate::walk`]);
-//! - LINK_LOST: no motion targets; when samples return the robot stands up again from where it
+//! - SafeStop: the ground adaptation found no ground (the stop ramp, then the stance held) or
+//!   the DMPs refused a step (the stance held where it is); an operator's start walks again;
+//! - LinkLost: no motion targets; when samples return the robot stands up again from where it
 //!   is.
 //!
 //! The walk is the paper's open-loop setting: DMP targets, leg IK and joint PD only; there is no
@@ -16,19 +18,21 @@
 //! sample held (the loop's final guard checks once more).
 
 use ipc_schema::{
-    command_mode, controller_state, gait_request_kind, refusal, task_field, CommandSample,
-    ControllerStatus, GaitReply, GaitRequest, SensorSample, TaskVariables, JOINT_COUNT, LEG_JOINTS,
-    SCHEMA_VERSION,
+    command_mode, gait_request_kind, refusal, CommandSample, ControllerStatus, GaitReply,
+    GaitRequest, SensorSample, TaskVariables, JOINT_COUNT, LEG_JOINTS, SCHEMA_VERSION,
 };
 
 use crate::dmp::{DmpParams, LearnedModel, PeriodSpec, Provenance};
-use crate::gait::model::{learn_gait, GaitModel, GaitModelError};
+use crate::gait::learned::{learn_gait, LearnedGait, LearnedGaitError};
+use crate::gait::pattern::Feet;
 use crate::gait::pattern::{GaitParameters, ReferencePattern};
-use crate::gait::task::TaskRequest;
-use crate::ik::{FootTarget, FootVelocity, IkFlags, LegKinematics, Side};
+use crate::gait::task::{self, TaskLimits, TaskUpdate};
+use crate::ik::{FootTarget, FootVelocity, IkFlags, LegKinematics};
+use crate::leg::{Leg, PerLeg};
 use crate::record::TickRecord;
 use crate::robot::RobotModel;
-use crate::settings::{ControllerSettings, GaitLimits, ScriptAction, ScriptEvent};
+use crate::settings::{ControllerSettings, ScriptAction, ScriptEvent};
+use crate::state::{ControllerState, SafeStopReason};
 use crate::walk::{Adjustment, ContactInput, FeetTargets, WalkPhase, WalkTiming, Walker};
 
 /// Why a controller could not be built.
@@ -60,7 +64,7 @@ pub enum ControllerError {
         /// The config file.
         file: String,
         /// Why.
-        source: GaitModelError,
+        source: LearnedGaitError,
     },
     /// The model file could not be loaded.
     #[error("{file}: gait.model: {source}")]
@@ -82,17 +86,32 @@ pub fn min_jerk(x: f64) -> (f64, f64) {
     (s, ds)
 }
 
-/// Joint damping of the controller's damping commands (N·m·s/rad).
+/// Joint damping of a damping command (N·m·s/rad), the loop's last resort when a command
+/// would not be finite: about the lowest kd of the committed gains, so the joints are slowed
+/// without the position servo's stiffness, and the robot sinks instead of dropping.
 const DAMPING: f64 = 20.0;
 
-/// Builds the gait model the settings ask for: `learned` (the model file of `gait.model`, read
+/// The longest tick the controller integrates (s): after a stall of the machine the DMPs,
+/// ramps and filters step by at most this (ω·dt stays far below one turn), so a stall does not
+/// turn into a jump of the targets.
+const MAX_TICK: f64 = 0.1;
+
+/// A scripted event this close before the controller's clock is due now (s): the sensor time
+/// accumulates rounding over many ticks.
+const SCRIPT_TIME_SLACK: f64 = 1e-9;
+
+/// Sample rate of the reference pattern the DMPs are learned from at start-up (Hz): the
+/// control rate.
+const DEMO_RATE_HZ: f64 = 1000.0;
+
+/// Builds the learned gait the settings ask for: `learned` (the model file of `gait.model`, read
 /// by the caller), or, without one, the DMPs learned now from the reference pattern's
 /// demonstration.
-pub fn gait_model(
+pub fn learned_gait(
     config: &ControllerSettings,
     robot: &RobotModel,
     learned: Option<LearnedModel>,
-) -> Result<GaitModel, ControllerError> {
+) -> Result<LearnedGait, ControllerError> {
     let file = config.origin.clone();
     let hip = config.stance.hip_height;
     let com_above_hip = robot.com_height_above_hip(hip);
@@ -115,7 +134,7 @@ pub fn gait_model(
                     source,
                 })?;
             let demo = pattern
-                .sample(1000.0, 1)
+                .sample(DEMO_RATE_HZ, 1)
                 .expect("a validated pattern samples at 1 kHz");
             learn_gait(
                 &demo,
@@ -132,7 +151,8 @@ pub fn gait_model(
             })?
         }
     };
-    GaitModel::new(learned, com_above_hip).map_err(|source| ControllerError::Gait { file, source })
+    LearnedGait::new(learned, com_above_hip)
+        .map_err(|source| ControllerError::Gait { file, source })
 }
 
 /// The controller of one robot.
@@ -140,20 +160,22 @@ pub struct Controller {
     kin: LegKinematics,
     kp: [f64; JOINT_COUNT],
     kd: [f64; JOINT_COUNT],
-    stance: [[f64; 3]; 2],
+    stance: Feet,
     stand_up_time: f64,
-    state: u32,
+    state: ControllerState,
     t_state: f64,
     t_run: f64,
-    from: [[f64; 3]; 2],
+    from: Feet,
     last_q_des: [f64; JOINT_COUNT],
-    last_feet: [[f64; 3]; 2],
+    last_feet: Feet,
     walker: Walker,
-    limits: GaitLimits,
+    limits: TaskLimits,
     script: Vec<ScriptEvent>,
     next_event: usize,
+    /// Whether a safe stop is still ramping the walk down (else it holds the stance).
+    safe_stop_ramping: bool,
     /// IK flags of the last tick, per leg.
-    pub ik_flags: [IkFlags; 2],
+    pub ik_flags: PerLeg<IkFlags>,
     period: f64,
     /// Ticks whose IK clamped a target.
     pub ik_clamped_ticks: u64,
@@ -163,43 +185,32 @@ pub struct Controller {
     pub adjustments: u64,
     /// The latest adaptation: the sensor seq (tick) it was made at, and what changed.
     pub last_adjustment: Option<(u64, Adjustment)>,
-}
-
-fn to_wire(t: &TaskRequest) -> TaskVariables {
-    TaskVariables {
-        step_length: t.step_length,
-        speed: t.speed,
-        clearance: t.clearance,
-        hip_height: t.hip_height,
-    }
+    /// Safe stops since start.
+    pub safe_stops: u64,
+    /// Why the last safe stop happened.
+    pub safe_stop_reason: Option<SafeStopReason>,
 }
 
 impl Controller {
     /// A controller for `robot` configured by `config`, walking with `model` (see
-    /// [`gait_model`]).
+    /// [`learned_gait`]).
     pub fn new(
         config: &ControllerSettings,
         robot: &RobotModel,
-        model: &GaitModel,
+        model: &LearnedGait,
     ) -> Result<Self, ControllerError> {
         let kin = LegKinematics::new(robot);
         let mut kp = [0.0; JOINT_COUNT];
         let mut kd = [0.0; JOINT_COUNT];
-        for leg in 0..2 {
+        for leg in Leg::BOTH {
             for j in 0..LEG_JOINTS {
-                kp[leg * LEG_JOINTS + j] = config.gains.kp[j];
-                kd[leg * LEG_JOINTS + j] = config.gains.kd[j];
+                kp[leg.joint_offset() + j] = config.gains.kp[j];
+                kd[leg.joint_offset() + j] = config.gains.kd[j];
             }
         }
         let s = &config.stance;
         let g = &config.gait;
-        let initial = TaskRequest {
-            step_length: g.target.step_length,
-            speed: g.target.speed,
-            clearance: g.target.clearance,
-            hip_height: s.hip_height,
-            step_width: s.step_width,
-        };
+        let initial = config.initial_target();
         let timing = WalkTiming {
             start_steps: g.start_steps,
             stop_steps: g.stop_steps,
@@ -213,14 +224,14 @@ impl Controller {
         })?;
         walker.set_adaptation(Some(g.adaptation));
         let stance = walker.standing_feet();
-        for side in Side::BOTH {
-            let sol = kin.ik(side, &FootTarget::flat(stance[side.index()]));
+        for leg in Leg::BOTH {
+            let sol = kin.ik(leg, &FootTarget::flat(stance[leg]));
             if !sol.flags.is_empty() {
                 return Err(ControllerError::UnreachableStance {
                     file: config.origin.clone(),
                     hip_height: s.hip_height,
                     step_width: s.step_width,
-                    why: format!("{:?} ({:?} leg)", sol.flags, side),
+                    why: format!("{:?} ({:?} leg)", sol.flags, leg),
                 });
             }
         }
@@ -230,7 +241,7 @@ impl Controller {
             kd,
             stance,
             stand_up_time: s.stand_up_time,
-            state: controller_state::WAITING,
+            state: ControllerState::Waiting,
             t_state: 0.0,
             t_run: 0.0,
             from: stance,
@@ -240,17 +251,20 @@ impl Controller {
             limits: g.limits,
             script: config.script.clone(),
             next_event: 0,
-            ik_flags: [IkFlags::NONE; 2],
+            safe_stop_ramping: false,
+            ik_flags: PerLeg::splat(IkFlags::NONE),
             period: config.period,
             ik_clamped_ticks: 0,
             refused_requests: 0,
             adjustments: 0,
             last_adjustment: None,
+            safe_stops: 0,
+            safe_stop_reason: None,
         })
     }
 
-    /// The current state (`ipc_schema::controller_state`).
-    pub fn state(&self) -> u32 {
+    /// The current state.
+    pub fn state(&self) -> ControllerState {
         self.state
     }
 
@@ -259,7 +273,7 @@ impl Controller {
         self.walker.target().hip_height
     }
 
-    /// The walking pattern.
+    /// The walker.
     pub fn walker(&self) -> &Walker {
         &self.walker
     }
@@ -271,23 +285,48 @@ impl Controller {
 
     /// The sensor link was lost: stop sending motion targets until samples return.
     pub fn link_lost(&mut self) {
-        self.state = controller_state::LINK_LOST;
+        self.state = ControllerState::LinkLost;
         self.walker.stop();
     }
 
-    fn begin_stand_up(&mut self, s: &SensorSample) {
-        for side in Side::BOTH {
-            let o = side.joint_offset();
-            let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
-            self.from[side.index()] = self.kin.fk(side, &q).sole;
+    /// Whether the stance is held (HOLD commands): standing, or a safe stop past its ramp.
+    fn holding(&self) -> bool {
+        match self.state {
+            ControllerState::Stand => true,
+            ControllerState::SafeStop => !self.safe_stop_ramping,
+            ControllerState::Waiting
+            | ControllerState::StandUp
+            | ControllerState::Start
+            | ControllerState::Walk
+            | ControllerState::Stop
+            | ControllerState::LinkLost => false,
         }
-        self.state = controller_state::STAND_UP;
+    }
+
+    fn safe_stop(&mut self, reason: SafeStopReason, ramping: bool) {
+        self.state = ControllerState::SafeStop;
+        self.safe_stop_ramping = ramping;
+        self.safe_stops += 1;
+        self.safe_stop_reason = Some(reason);
+    }
+
+    /// One leg's measured joint angles, from the wire's joint array.
+    fn leg_joints(s: &SensorSample, leg: Leg) -> [f64; LEG_JOINTS] {
+        let o = leg.joint_offset();
+        core::array::from_fn(|j| s.q[o + j])
+    }
+
+    fn begin_stand_up(&mut self, s: &SensorSample) {
+        for leg in Leg::BOTH {
+            self.from[leg] = self.kin.fk(leg, &Self::leg_joints(s, leg)).sole;
+        }
+        self.state = ControllerState::StandUp;
         self.t_state = 0.0;
     }
 
     /// Each measured sole's height relative to the hip, gravity-aligned: forward kinematics of
     /// the measured joints rotated by the pelvis attitude (the IMU's).
-    fn sole_heights(&self, s: &SensorSample) -> [f64; 2] {
+    fn sole_heights(&self, s: &SensorSample) -> PerLeg<f64> {
         let [w, x, y, z] = s.pelvis_orientation;
         // Third row of the rotation matrix, world from pelvis.
         let r = [
@@ -295,33 +334,36 @@ impl Controller {
             2.0 * (y * z + w * x),
             1.0 - 2.0 * (x * x + y * y),
         ];
-        let mut h = [0.0; 2];
-        for side in Side::BOTH {
-            let o = side.joint_offset();
-            let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
-            let p = self.kin.fk(side, &q).sole;
-            h[side.index()] = r[0] * p[0] + r[1] * p[1] + r[2] * p[2];
-        }
-        h
+        PerLeg::from_fn(|leg| {
+            let p = self.kin.fk(leg, &Self::leg_joints(s, leg)).sole;
+            r[0] * p[0] + r[1] * p[1] + r[2] * p[2]
+        })
     }
 
     fn stand_up_feet(&self) -> FeetTargets {
         let (s, ds) = min_jerk(self.t_state / self.stand_up_time);
         let rate = ds / self.stand_up_time;
         let mut f = FeetTargets::default();
-        for side in 0..2 {
+        for leg in Leg::BOTH {
             for k in 0..3 {
-                let d = self.stance[side][k] - self.from[side][k];
-                f.position[side][k] = self.from[side][k] + d * s;
-                f.velocity[side][k] = d * rate;
+                let d = self.stance[leg][k] - self.from[leg][k];
+                f.position[leg][k] = self.from[leg][k] + d * s;
+                f.velocity[leg][k] = d * rate;
             }
         }
         f
     }
 
+    fn hold_feet(&self) -> FeetTargets {
+        FeetTargets {
+            position: self.stance,
+            velocity: Feet::default(),
+        }
+    }
+
     fn run_script(&mut self) {
         while let Some(e) = self.script.get(self.next_event).copied() {
-            if e.at > self.t_run + 1e-9 {
+            if e.at > self.t_run + SCRIPT_TIME_SLACK {
                 break;
             }
             self.next_event += 1;
@@ -332,121 +374,112 @@ impl Controller {
                 ScriptAction::Stop => gait_request_kind::STOP,
                 ScriptAction::Set => gait_request_kind::SET,
             };
-            let t = self.walker.target();
-            req.targets = to_wire(t);
-            for (bit, v) in [
-                (task_field::STEP_LENGTH, e.step_length),
-                (task_field::SPEED, e.speed),
-                (task_field::CLEARANCE, e.clearance),
-                (task_field::HIP_HEIGHT, e.hip_height),
-            ] {
-                if let Some(v) = v {
-                    req.fields |= bit;
-                    match bit {
-                        task_field::STEP_LENGTH => req.targets.step_length = v,
-                        task_field::SPEED => req.targets.speed = v,
-                        task_field::CLEARANCE => req.targets.clearance = v,
-                        _ => req.targets.hip_height = v,
-                    }
-                }
-            }
+            // The variables not given keep their target values, on the wire too.
+            let (fields, _) = e.update.to_wire();
+            req.fields = fields;
+            req.targets = task::to_wire(&e.update.applied_to(*self.walker.target()));
             self.handle_request(&req);
+        }
+    }
+
+    /// The walk's tick: contacts to the adaptation, then the DMPs.
+    fn walk_feet(&mut self, s: &SensorSample, dt: f64) -> FeetTargets {
+        let contacts = ContactInput {
+            touchdowns: PerLeg::from_array(s.touchdown_count),
+            contact: PerLeg::from_array(s.foot_contact.map(|c| c == 1)),
+            sole_height: self.sole_heights(s),
+        };
+        self.walker.observe_contacts(&contacts, dt);
+        if let Some(a) = self.walker.last_adjustment() {
+            self.adjustments += 1;
+            self.last_adjustment = Some((s.seq, a));
+        }
+        if self.walker.safe_stop() && self.state.is_walking() {
+            self.safe_stop(SafeStopReason::NoGround, true);
+        }
+        match self.walker.tick(dt) {
+            Ok(f) => {
+                match self.walker.phase() {
+                    WalkPhase::Walking if self.state.is_walking() => {
+                        self.state = ControllerState::Walk;
+                    }
+                    WalkPhase::Stopped => {
+                        if self.state == ControllerState::SafeStop {
+                            self.safe_stop_ramping = false;
+                        } else {
+                            self.state = ControllerState::Stand;
+                        }
+                        self.stance = f.position;
+                    }
+                    WalkPhase::Walking | WalkPhase::Starting | WalkPhase::Stopping => {}
+                }
+                f
+            }
+            Err(_) => {
+                // The DMPs refused the step (non-finite dt or state): hold where we are.
+                self.safe_stop(SafeStopReason::DmpFault, false);
+                self.stance = self.last_feet;
+                self.hold_feet()
+            }
         }
     }
 
     /// One control tick: `dt` is the true time since the previous tick (s).
     pub fn tick(&mut self, s: &SensorSample, dt: f64, out: &mut CommandSample) {
         let dt = if dt.is_finite() && dt > 0.0 {
-            dt.min(0.1)
+            dt.min(MAX_TICK)
         } else {
             0.0
         };
-        if self.state != controller_state::WAITING {
+        if self.state != ControllerState::Waiting {
             self.t_run += dt;
         }
         self.run_script();
         let feet = match self.state {
-            controller_state::WAITING | controller_state::LINK_LOST => {
+            ControllerState::Waiting | ControllerState::LinkLost => {
                 self.begin_stand_up(s);
                 self.stand_up_feet()
             }
-            controller_state::STAND_UP => {
+            ControllerState::StandUp => {
                 self.t_state += dt;
                 if self.t_state >= self.stand_up_time {
-                    self.state = controller_state::STAND;
+                    self.state = ControllerState::Stand;
                     self.t_state = 0.0;
                 }
                 self.stand_up_feet()
             }
-            controller_state::START | controller_state::WALK | controller_state::STOP => {
-                let contacts = ContactInput {
-                    touchdowns: s.touchdown_count,
-                    contact: [s.foot_contact[0] == 1, s.foot_contact[1] == 1],
-                    sole_height: self.sole_heights(s),
-                };
-                self.walker.observe_contacts(&contacts, dt);
-                if let Some(a) = self.walker.last_adjustment() {
-                    self.adjustments += 1;
-                    self.last_adjustment = Some((s.seq, a));
-                }
-                if self.walker.safe_stop() && self.state != controller_state::STOP {
-                    self.state = controller_state::STOP;
-                }
-                match self.walker.tick(dt) {
-                    Ok(f) => {
-                        match self.walker.phase() {
-                            WalkPhase::Walking => self.state = controller_state::WALK,
-                            WalkPhase::Stopped => {
-                                self.state = controller_state::STAND;
-                                self.stance = f.position;
-                            }
-                            _ => {}
-                        }
-                        f
-                    }
-                    Err(_) => {
-                        // The DMPs refused the step (non-finite dt or state): hold where we are.
-                        self.state = controller_state::STAND;
-                        self.stance = self.last_feet;
-                        FeetTargets {
-                            position: self.stance,
-                            velocity: [[0.0; 3]; 2],
-                        }
-                    }
-                }
+            ControllerState::Start | ControllerState::Walk | ControllerState::Stop => {
+                self.walk_feet(s, dt)
             }
-            _ => {
+            ControllerState::SafeStop if self.safe_stop_ramping => self.walk_feet(s, dt),
+            ControllerState::Stand | ControllerState::SafeStop => {
                 self.t_state += dt;
-                FeetTargets {
-                    position: self.stance,
-                    velocity: [[0.0; 3]; 2],
-                }
+                self.hold_feet()
             }
         };
         self.last_feet = feet.position;
         out.seq = s.seq;
         out.schema_version = SCHEMA_VERSION;
-        out.mode = if self.state == controller_state::STAND {
+        out.mode = if self.holding() {
             command_mode::HOLD
         } else {
             command_mode::ACTIVE
         };
         let mut clamped = false;
-        for side in Side::BOTH {
-            let i = side.index();
-            let o = side.joint_offset();
+        for leg in Leg::BOTH {
+            let o = leg.joint_offset();
             let mut last = [0.0; LEG_JOINTS];
             last.copy_from_slice(&self.last_q_des[o..o + LEG_JOINTS]);
-            let target = FootTarget::flat(feet.position[i]);
-            let sol = self.kin.ik_or(side, &target, &last);
+            let target = FootTarget::flat(feet.position[leg]);
+            let sol = self.kin.ik_or(leg, &target, &last);
             let velocity = FootVelocity {
-                linear: feet.velocity[i],
+                linear: feet.velocity[leg],
                 yaw_rate: 0.0,
             };
             let (qd, _) = self
                 .kin
-                .joint_velocities(side, &target, &velocity, self.period);
-            self.ik_flags[i] = sol.flags;
+                .joint_velocities(leg, &target, &velocity, self.period);
+            self.ik_flags[leg] = sol.flags;
             clamped |= !sol.flags.is_empty();
             out.q_des[o..o + LEG_JOINTS].copy_from_slice(&sol.q);
             out.qd_des[o..o + LEG_JOINTS].copy_from_slice(&qd);
@@ -459,120 +492,66 @@ impl Controller {
         self.last_q_des = out.q_des;
     }
 
-    fn check(&self, req: &GaitRequest) -> Result<TaskRequest, GaitReply> {
-        let mut reply = GaitReply::zeroed();
-        reply.id = req.id;
-        let mut t = *self.walker.target();
-        let lim = &self.limits;
-        for (bit, [lo, hi]) in [
-            (task_field::STEP_LENGTH, lim.step_length),
-            (task_field::SPEED, lim.speed),
-            (task_field::CLEARANCE, lim.clearance),
-            (task_field::HIP_HEIGHT, lim.hip_height),
-        ] {
-            if req.fields & bit == 0 {
-                continue;
-            }
-            let v = req.targets.get(bit).unwrap_or(f64::NAN);
-            reply.field = bit;
-            reply.value = v;
-            reply.lo = lo;
-            reply.hi = hi;
-            if !v.is_finite() {
-                reply.reason = refusal::NOT_FINITE;
-                return Err(reply);
-            }
-            if v < lo || v > hi {
-                reply.reason = refusal::OUT_OF_RANGE;
-                return Err(reply);
-            }
-            match bit {
-                task_field::STEP_LENGTH => t.step_length = v,
-                task_field::SPEED => t.speed = v,
-                task_field::CLEARANCE => t.clearance = v,
-                _ => t.hip_height = v,
-            }
-        }
-        let period = t.step_period();
-        let [lo, hi] = lim.step_period;
-        if !(period >= lo && period <= hi) {
-            reply.reason = refusal::INFEASIBLE;
-            reply.field = task_field::STEP_LENGTH | task_field::SPEED;
-            reply.value = period;
-            reply.lo = lo;
-            reply.hi = hi;
-            return Err(reply);
-        }
-        Ok(t)
-    }
-
     /// Answers an operator's gait request. A refusal leaves the walk untouched.
     pub fn handle_request(&mut self, req: &GaitRequest) -> GaitReply {
         let mut reply = GaitReply::zeroed();
         reply.id = req.id;
-        let walking = matches!(
-            self.state,
-            controller_state::START | controller_state::WALK | controller_state::STOP
-        );
-        let result = match req.kind {
-            gait_request_kind::SET => match self.check(req) {
-                Ok(t) => {
-                    // Hip height changes the standing pose too.
-                    self.walker.set_target(t);
-                    if self.state == controller_state::STAND {
-                        self.stance = self.walker.standing_feet();
-                        self.from = self.last_feet;
-                        self.state = controller_state::STAND_UP;
-                        self.t_state = 0.0;
+        use ControllerState as S;
+        let accepted = match req.kind {
+            gait_request_kind::SET => {
+                let update = TaskUpdate::from_wire(req.fields, &req.targets);
+                match self.limits.apply(self.walker.target(), &update) {
+                    Ok(t) => {
+                        self.walker.set_target(t);
+                        // Hip height changes the standing pose too.
+                        if self.holding() {
+                            self.stance = self.walker.standing_feet();
+                            self.from = self.last_feet;
+                            self.state = S::StandUp;
+                            self.t_state = 0.0;
+                        }
+                        true
                     }
-                    Ok(())
+                    Err(e) => {
+                        e.fill_reply(&mut reply);
+                        false
+                    }
                 }
-                Err(r) => Err(r),
+            }
+            gait_request_kind::START => match self.state {
+                S::Stand | S::Stop | S::SafeStop => {
+                    let ok = self.walker.start().is_ok();
+                    if ok {
+                        self.state = S::Start;
+                    }
+                    ok
+                }
+                S::Start | S::Walk => true,
+                S::Waiting | S::StandUp | S::LinkLost => false,
             },
-            gait_request_kind::START => {
-                if self.state == controller_state::STAND || self.state == controller_state::STOP {
-                    if self.walker.start().is_ok() {
-                        self.state = controller_state::START;
-                        Ok(())
-                    } else {
-                        reply.reason = refusal::WRONG_STATE;
-                        Err(reply)
-                    }
-                } else if walking {
-                    Ok(())
-                } else {
-                    reply.reason = refusal::WRONG_STATE;
-                    Err(reply)
-                }
-            }
-            gait_request_kind::STOP => {
-                if walking {
+            gait_request_kind::STOP => match self.state {
+                S::Start | S::Walk | S::Stop => {
                     self.walker.stop();
-                    self.state = controller_state::STOP;
-                    Ok(())
-                } else if self.state == controller_state::STAND {
-                    Ok(())
-                } else {
-                    reply.reason = refusal::WRONG_STATE;
-                    Err(reply)
+                    self.state = S::Stop;
+                    true
                 }
-            }
+                S::Stand | S::SafeStop => true,
+                S::Waiting | S::StandUp | S::LinkLost => false,
+            },
             _ => {
                 reply.reason = refusal::UNKNOWN_KIND;
-                Err(reply)
+                false
             }
         };
-        let mut reply = match result {
-            Ok(()) => {
-                reply.accepted = 1;
-                reply
+        if accepted {
+            reply.accepted = 1;
+        } else {
+            if reply.reason == refusal::NONE {
+                reply.reason = refusal::WRONG_STATE;
             }
-            Err(r) => {
-                self.refused_requests += 1;
-                r
-            }
-        };
-        reply.state = self.state;
+            self.refused_requests += 1;
+        }
+        reply.state = self.state.wire();
         reply
     }
 
@@ -580,14 +559,14 @@ impl Controller {
     pub fn fill_record(&self, r: &mut TickRecord) {
         r.state = self.state;
         r.foot_target = self.last_feet;
-        r.ik_flags = [self.ik_flags[0].bits(), self.ik_flags[1].bits()];
+        r.ik_flags = self.ik_flags.map(IkFlags::bits);
         let (phase, omega) = self.walker.phase_and_omega();
         r.phase = phase;
         r.omega = omega;
-        r.adjust_foot = -1;
+        r.adjust_foot = None;
         if let Some((seq, a)) = self.last_adjustment {
             if seq == r.seq {
-                r.adjust_foot = a.foot as i32;
+                r.adjust_foot = Some(a.foot);
                 r.adjust_g = a.g;
                 r.adjust_r = a.r;
             }
@@ -596,24 +575,19 @@ impl Controller {
         r.ground = ground;
         r.body = body;
         let (g, rr) = self.walker.parameters_now();
-        let f = self.walker.feet();
-        for leg in 0..2 {
-            for k in 0..3 {
-                r.dmp_g[3 * leg + k] = g[leg][k];
-                r.dmp_r[3 * leg + k] = rr[leg][k];
-                r.dmp_y[3 * leg + k] = f.position[leg][k];
-            }
-        }
+        r.dmp_g = g;
+        r.dmp_r = rr;
+        r.dmp_y = self.walker.feet().position;
     }
 
     /// Fills the controller's part of the status sample.
     pub fn fill_status(&self, st: &mut ControllerStatus) {
-        st.state = self.state;
+        st.state = self.state.wire();
         let (phase, omega) = self.walker.phase_and_omega();
         st.phase = phase;
         st.omega = omega;
         let target = self.walker.target();
-        st.target = to_wire(target);
+        st.target = task::to_wire(target);
         // In effect now: the walk's amplitude ramp scales step length and clearance.
         let lambda = self.walker.lambda();
         st.current = TaskVariables {
@@ -622,6 +596,10 @@ impl Controller {
             clearance: lambda * target.clearance,
             hip_height: target.hip_height,
         };
+        st.safe_stops = self.safe_stops;
+        st.safe_stop_reason = self
+            .safe_stop_reason
+            .map_or(ipc_schema::safe_stop_reason::NONE, SafeStopReason::wire);
     }
 }
 

@@ -18,14 +18,15 @@
 //! allocation, no locks.
 //!
 //! ```
-//! use dmpwalk_core::ik::{FootTarget, LegKinematics, Side};
+//! use dmpwalk_core::ik::{FootTarget, LegKinematics};
+//! use dmpwalk_core::leg::Leg;
 //! use dmpwalk_core::robot::RobotModel;
 //! let text = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/robot.toml"));
 //! let robot = RobotModel::from_toml_str(text, "configs/robot.toml").unwrap();
 //! let legs = LegKinematics::new(&robot);
-//! let sol = legs.ik(Side::Left, &FootTarget::flat([0.05, 0.09, -0.56]));
+//! let sol = legs.ik(Leg::Left, &FootTarget::flat([0.05, 0.09, -0.56]));
 //! assert!(sol.flags.is_empty());
-//! let pose = legs.fk(Side::Left, &sol.q);
+//! let pose = legs.fk(Leg::Left, &sol.q);
 //! assert!((pose.sole[0] - 0.05).abs() < 1e-9);
 //! ```
 
@@ -34,43 +35,8 @@ use core::ops::{BitOr, BitOrAssign};
 
 use ipc_schema::{JOINT_COUNT, LEG_JOINTS};
 
+use crate::leg::{Leg, PerLeg};
 use crate::robot::{leg_joint, RobotModel};
-
-/// A leg. `Side::Left as usize == ipc_schema::LEFT` and likewise for the right, so a side indexes
-/// per-foot arrays directly.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Side {
-    /// The leg whose hip is at +y.
-    Left = 0,
-    /// The leg whose hip is at −y.
-    Right = 1,
-}
-
-const _: () = assert!(Side::Left as usize == ipc_schema::LEFT);
-const _: () = assert!(Side::Right as usize == ipc_schema::RIGHT);
-
-impl Side {
-    /// Both legs, in per-foot array order.
-    pub const BOTH: [Side; 2] = [Side::Left, Side::Right];
-
-    /// Index into per-foot arrays (`ipc_schema::LEFT` / `RIGHT`).
-    pub const fn index(self) -> usize {
-        self as usize
-    }
-
-    /// Offset of this leg's joints in a wire-order joint array.
-    pub const fn joint_offset(self) -> usize {
-        self as usize * LEG_JOINTS
-    }
-
-    /// +1 for the left leg, −1 for the right: the sign of the hip centre's y.
-    pub const fn sign(self) -> f64 {
-        match self {
-            Side::Left => 1.0,
-            Side::Right => -1.0,
-        }
-    }
-}
 
 /// What the IK had to do to return a reachable pose. A plain `u16` underneath ([`IkFlags::bits`])
 /// for telemetry: the low byte holds the condition bits, bit `8 + k` says leg joint `k` (hip yaw
@@ -227,12 +193,12 @@ pub struct LegKinematics {
     inv_2ab: f64,
     reach_min: f64,
     reach_max: f64,
-    /// Per side, per leg joint: `[lo, hi]`.
-    limits: [[[f64; 2]; LEG_JOINTS]; 2],
-    /// Per side: the ankle-roll interval that keeps both rolls in range with a flat foot.
-    roll: [Interval; 2],
-    /// Per side: the straight-ish pose returned for non-finite input.
-    safe: [[f64; LEG_JOINTS]; 2],
+    /// Per leg, per leg joint: `[lo, hi]`.
+    limits: PerLeg<[[f64; 2]; LEG_JOINTS]>,
+    /// Per leg: the ankle-roll interval that keeps both rolls in range with a flat foot.
+    roll: PerLeg<Interval>,
+    /// Per leg: the straight-ish pose returned for non-finite input.
+    safe: PerLeg<[f64; LEG_JOINTS]>,
 }
 
 /// Which leg joints bind at each end of a coupled interval.
@@ -300,14 +266,11 @@ impl LegKinematics {
         let g = &model.geometry;
         let (a, b) = (g.thigh_length, g.shank_length);
         let sum_sq = a * a + b * b;
-        let limits = [
-            model.leg_limits(ipc_schema::LEFT),
-            model.leg_limits(ipc_schema::RIGHT),
-        ];
+        let limits = PerLeg::from_fn(|leg| model.leg_limits(leg));
         // The knee range bounds the hip–ankle distance (the model guarantees it lies in [0, π]);
         // the legs share one reach, the tighter of the two.
-        let knee_lo = limits[0][leg_joint::KNEE][0].max(limits[1][leg_joint::KNEE][0]);
-        let knee_hi = limits[0][leg_joint::KNEE][1].min(limits[1][leg_joint::KNEE][1]);
+        let knee_lo = limits.left[leg_joint::KNEE][0].max(limits.right[leg_joint::KNEE][0]);
+        let knee_hi = limits.left[leg_joint::KNEE][1].min(limits.right[leg_joint::KNEE][1]);
         let reach = |knee: f64| (sum_sq + 2.0 * a * b * knee.cos()).max(0.0).sqrt();
         let roll = limits.map(|l| {
             let hip = l[leg_joint::HIP_ROLL];
@@ -337,23 +300,23 @@ impl LegKinematics {
             reach_max: reach(knee_lo),
             limits,
             roll,
-            safe: [[0.0; LEG_JOINTS]; 2],
+            safe: PerLeg::splat([0.0; LEG_JOINTS]),
         };
         // The fallback: the foot flat straight below the hip, knee slightly bent.
         let depth = limit(0.98 * kin.reach_max, kin.reach_min, kin.reach_max);
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let target = FootTarget::flat([
                 0.0,
                 side.sign() * kin.hip_offset_y,
                 -depth - kin.ankle_height,
             ]);
-            kin.safe[side.index()] = kin.solve(side, &target, &[0.0; LEG_JOINTS]).q;
+            kin.safe[side] = kin.solve(side, &target, &[0.0; LEG_JOINTS]).q;
         }
         kin
     }
 
     /// The hip centre of a leg in the pelvis frame.
-    pub fn hip(&self, side: Side) -> [f64; 3] {
+    pub fn hip(&self, side: Leg) -> [f64; 3] {
         [0.0, side.sign() * self.hip_offset_y, 0.0]
     }
 
@@ -363,14 +326,14 @@ impl LegKinematics {
     }
 
     /// A leg's joint limits `[lo, hi]` in leg order.
-    pub fn limits(&self, side: Side) -> &[[f64; 2]; LEG_JOINTS] {
-        &self.limits[side.index()]
+    pub fn limits(&self, side: Leg) -> &[[f64; 2]; LEG_JOINTS] {
+        &self.limits[side]
     }
 
     /// The pose returned for non-finite input when no usable fallback is given: foot flat below
     /// the hip, knee slightly bent.
-    pub fn safe_pose(&self, side: Side) -> [f64; LEG_JOINTS] {
-        self.safe[side.index()]
+    pub fn safe_pose(&self, side: Leg) -> [f64; LEG_JOINTS] {
+        self.safe[side]
     }
 
     /// Joint angles that put the foot reference point at `target.position`, the sole flat and the
@@ -389,8 +352,8 @@ impl LegKinematics {
     ///   with the binding joints). Only if the model's limits admit no flat foot at all is the
     ///   sole left tilted.
     #[inline]
-    pub fn ik(&self, side: Side, target: &FootTarget) -> LegSolution {
-        self.solve(side, target, &self.safe[side.index()])
+    pub fn ik(&self, side: Leg, target: &FootTarget) -> LegSolution {
+        self.solve(side, target, &self.safe[side])
     }
 
     /// As [`LegKinematics::ik`], but non-finite input returns `fallback` (typically the last
@@ -399,7 +362,7 @@ impl LegKinematics {
     #[inline]
     pub fn ik_or(
         &self,
-        side: Side,
+        side: Leg,
         target: &FootTarget,
         fallback: &[f64; LEG_JOINTS],
     ) -> LegSolution {
@@ -408,15 +371,19 @@ impl LegKinematics {
 
     /// Both legs into a wire-order joint array. `q` holds the previous command on entry: a leg
     /// whose target is not finite keeps it (see [`LegKinematics::ik_or`]).
-    pub fn ik_both(&self, targets: &[FootTarget; 2], q: &mut [f64; JOINT_COUNT]) -> [IkFlags; 2] {
-        let mut flags = [IkFlags::NONE; 2];
-        for side in Side::BOTH {
+    pub fn ik_both(
+        &self,
+        targets: &PerLeg<FootTarget>,
+        q: &mut [f64; JOINT_COUNT],
+    ) -> PerLeg<IkFlags> {
+        let mut flags = PerLeg::splat(IkFlags::NONE);
+        for side in Leg::BOTH {
             let o = side.joint_offset();
             let mut last = [0.0; LEG_JOINTS];
             last.copy_from_slice(&q[o..o + LEG_JOINTS]);
-            let sol = self.solve(side, &targets[side.index()], &last);
+            let sol = self.solve(side, &targets[side], &last);
             q[o..o + LEG_JOINTS].copy_from_slice(&sol.q);
-            flags[side.index()] = sol.flags;
+            flags[side] = sol.flags;
         }
         flags
     }
@@ -431,7 +398,7 @@ impl LegKinematics {
     /// NON_FINITE_INPUT; the flags are those of both IK calls.
     pub fn joint_velocities(
         &self,
-        side: Side,
+        side: Leg,
         target: &FootTarget,
         velocity: &FootVelocity,
         dt: f64,
@@ -458,8 +425,8 @@ impl LegKinematics {
         (qd, a.flags | b.flags)
     }
 
-    fn solve(&self, side: Side, target: &FootTarget, fallback: &[f64; LEG_JOINTS]) -> LegSolution {
-        let lim = &self.limits[side.index()];
+    fn solve(&self, side: Leg, target: &FootTarget, fallback: &[f64; LEG_JOINTS]) -> LegSolution {
+        let lim = &self.limits[side];
         let [px, py, pz] = target.position;
         if !(px.is_finite() && py.is_finite() && pz.is_finite() && target.yaw.is_finite()) {
             return LegSolution {
@@ -519,8 +486,7 @@ impl LegKinematics {
         // Ankle roll: the lean of r towards +y, taken in (−π/2, π/2); w = Rx(q5)·r lies in the
         // foot's xz plane with w_z of r_z's sign.
         let sign_z = if r[2] < 0.0 { -1.0 } else { 1.0 };
-        let (q5, roll_mask) =
-            limit_interval((sign_z * r[1]).atan2(r[2].abs()), &self.roll[side.index()]);
+        let (q5, roll_mask) = limit_interval((sign_z * r[1]).atan2(r[2].abs()), &self.roll[side]);
         clamped |= roll_mask;
         let wx = r[0];
         let wz = sign_z * (r[1] * r[1] + r[2] * r[2]).sqrt();
@@ -568,18 +534,18 @@ impl LegKinematics {
     }
 
     /// `fallback` within the limits if finite, else the safe pose.
-    fn usable_fallback(&self, side: Side, fallback: &[f64; LEG_JOINTS]) -> [f64; LEG_JOINTS] {
+    fn usable_fallback(&self, side: Leg, fallback: &[f64; LEG_JOINTS]) -> [f64; LEG_JOINTS] {
         if fallback.iter().all(|x| x.is_finite()) {
-            let lim = &self.limits[side.index()];
+            let lim = &self.limits[side];
             core::array::from_fn(|k| limit(fallback[k], lim[k][0], lim[k][1]))
         } else {
-            self.safe[side.index()]
+            self.safe[side]
         }
     }
 
     /// Forward kinematics: the foot's pose in the pelvis frame from a leg's joint angles (any
     /// angles; limits are not applied).
-    pub fn fk(&self, side: Side, q: &[f64; LEG_JOINTS]) -> FootPose {
+    pub fn fk(&self, side: Leg, q: &[f64; LEG_JOINTS]) -> FootPose {
         let (s0, c0) = q[0].sin_cos();
         let (s1, c1) = q[1].sin_cos();
         let (s2, c2) = q[2].sin_cos();
@@ -640,7 +606,7 @@ mod tests {
         ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
     }
 
-    fn assert_within_limits(kin: &LegKinematics, side: Side, q: &[f64; 6]) {
+    fn assert_within_limits(kin: &LegKinematics, side: Leg, q: &[f64; 6]) {
         for (k, (x, [lo, hi])) in q.iter().zip(kin.limits(side)).enumerate() {
             assert!(
                 x.is_finite() && lo <= x && x <= hi,
@@ -669,7 +635,7 @@ mod tests {
     #[test]
     fn zero_pose_hangs_straight_down() {
         let kin = legs();
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let pose = kin.fk(side, &[0.0; 6]);
             let y = side.sign() * 0.09;
             assert!(dist(&pose.sole, &[0.0, y, -0.67]) < 1e-15);
@@ -684,18 +650,18 @@ mod tests {
         let kin = legs();
         let a = 0.3;
         // Positive hip pitch swings the leg backwards, positive hip roll towards +y.
-        let back = kin.fk(Side::Left, &[0.0, 0.0, a, 0.0, 0.0, 0.0]);
+        let back = kin.fk(Leg::Left, &[0.0, 0.0, a, 0.0, 0.0, 0.0]);
         assert!((back.ankle[0] + 0.6 * a.sin()).abs() < 1e-15);
-        let out = kin.fk(Side::Left, &[0.0, a, 0.0, 0.0, 0.0, 0.0]);
+        let out = kin.fk(Leg::Left, &[0.0, a, 0.0, 0.0, 0.0, 0.0]);
         assert!((out.ankle[1] - (0.09 + 0.6 * a.sin())).abs() < 1e-15);
         // Positive knee swings the shank backwards.
-        let knee = kin.fk(Side::Right, &[0.0, 0.0, 0.0, a, 0.0, 0.0]);
+        let knee = kin.fk(Leg::Right, &[0.0, 0.0, 0.0, a, 0.0, 0.0]);
         assert!((knee.ankle[0] + 0.3 * a.sin()).abs() < 1e-15);
         // Hip yaw turns the foot about z; a bent knee then moves the ankle sideways.
-        let yawed = kin.fk(Side::Left, &[0.5, 0.0, -a, 2.0 * a, -a, 0.0]);
+        let yawed = kin.fk(Leg::Left, &[0.5, 0.0, -a, 2.0 * a, -a, 0.0]);
         assert!((yawed.yaw() - 0.5).abs() < 1e-15 && yawed.tilt() < 1e-15);
         // Positive ankle pitch swings the foot (below the joint) backwards: the toes go down.
-        let toes = kin.fk(Side::Left, &[0.0, 0.0, 0.0, 0.0, a, 0.0]);
+        let toes = kin.fk(Leg::Left, &[0.0, 0.0, 0.0, 0.0, a, 0.0]);
         assert!(toes.rotation[2][0] < 0.0 && (toes.tilt() - a).abs() < 1e-15);
     }
 
@@ -706,7 +672,7 @@ mod tests {
         let kin = legs();
         let mut rng = Rng(1);
         let mut checked = 0;
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let lim = *kin.limits(side);
             for n in 0..40_000 {
                 let yaw = if n % 2 == 0 {
@@ -763,7 +729,7 @@ mod tests {
         let (reach_min, reach_max) = kin.reach();
         let mut reached = 0;
         let mut total = 0;
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let hip = kin.hip(side);
             for yaw in [0.0, 0.25, -0.5] {
                 for ix in 0..=30 {
@@ -814,12 +780,12 @@ mod tests {
     fn both_legs_mirror() {
         let kin = legs();
         let mut q = [0.0; JOINT_COUNT];
-        let targets = [
-            FootTarget::flat([0.1, 0.12, -0.55]),
-            FootTarget::flat([0.1, -0.12, -0.55]),
-        ];
+        let targets = PerLeg {
+            left: FootTarget::flat([0.1, 0.12, -0.55]),
+            right: FootTarget::flat([0.1, -0.12, -0.55]),
+        };
         let flags = kin.ik_both(&targets, &mut q);
-        assert_eq!(flags, [IkFlags::NONE; 2]);
+        assert_eq!(flags, PerLeg::splat(IkFlags::NONE));
         for k in 0..6 {
             let mirrored = if matches!(k, 0 | 1 | 5) {
                 -q[6 + k]
@@ -828,10 +794,10 @@ mod tests {
             };
             assert!((q[k] - mirrored).abs() < 1e-12, "joint {k}: {q:?}");
         }
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let o = side.joint_offset();
             let leg: [f64; 6] = q[o..o + 6].try_into().unwrap();
-            assert!(dist(&kin.fk(side, &leg).sole, &targets[side.index()].position) < TOL);
+            assert!(dist(&kin.fk(side, &leg).sole, &targets[side].position) < TOL);
         }
     }
 
@@ -839,7 +805,7 @@ mod tests {
     fn too_far_points_the_leg_at_the_target_at_full_reach() {
         let kin = legs();
         let (_, reach_max) = kin.reach();
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let hip = kin.hip(side);
             for dir in [
                 [0.0, 0.0, -1.0],
@@ -882,7 +848,7 @@ mod tests {
         // With the knee at its 2.3 rad limit, a flat foot needs the ankle pitch in
         // [−0.9, −0.5]; at −0.7 the ankle lies 0.45 rad ahead of the hip's vertical.
         let u = [0.45f64.sin(), 0.0, -0.45f64.cos()];
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let hip = kin.hip(side);
             for frac in [0.999, 0.5, 1e-3] {
                 let p = [
@@ -919,7 +885,7 @@ mod tests {
     #[test]
     fn beyond_a_roll_limit_the_leg_swings_to_the_limit() {
         let kin = legs();
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let hip = kin.hip(side);
             // Far out sideways: the ankle roll (±0.35) binds before the hip roll.
             let p = [0.0, hip[1] + side.sign() * 0.3, -0.4 - 0.07];
@@ -941,14 +907,14 @@ mod tests {
     fn beyond_a_pitch_limit_the_leg_swings_to_the_limit() {
         let kin = legs();
         // Far forward and high with a bent knee: hip pitch −1.8 or ankle pitch −0.9 binds.
-        let hip = kin.hip(Side::Left);
+        let hip = kin.hip(Leg::Left);
         let p = [0.45, hip[1], -0.05 - 0.07];
-        let sol = kin.ik(Side::Left, &FootTarget::flat(p));
+        let sol = kin.ik(Leg::Left, &FootTarget::flat(p));
         assert!(sol.flags.contains(IkFlags::JOINT_LIMIT), "{:?}", sol.flags);
         let m = sol.flags.clamped_joints();
         assert!(m & (bit(leg_joint::ANKLE_PITCH) | bit(leg_joint::HIP_PITCH)) != 0);
-        assert_within_limits(&kin, Side::Left, &sol.q);
-        let pose = kin.fk(Side::Left, &sol.q);
+        assert_within_limits(&kin, Leg::Left, &sol.q);
+        let pose = kin.fk(Leg::Left, &sol.q);
         assert_flat(&pose, 0.0);
         assert!((dist(&pose.ankle, &hip) - dist(&[p[0], p[1], p[2] + 0.07], &hip)).abs() < TOL);
     }
@@ -963,9 +929,9 @@ mod tests {
             (TAU + 0.2, 0.2),
             (1e300, f64::NAN),
         ] {
-            let sol = kin.ik(Side::Left, &FootTarget { position: p, yaw });
-            assert_within_limits(&kin, Side::Left, &sol.q);
-            let pose = kin.fk(Side::Left, &sol.q);
+            let sol = kin.ik(Leg::Left, &FootTarget { position: p, yaw });
+            assert_within_limits(&kin, Leg::Left, &sol.q);
+            let pose = kin.fk(Leg::Left, &sol.q);
             assert!(dist(&pose.sole, &p) < TOL, "yaw {yaw}");
             assert!(pose.tilt() < TOL);
             if expected.is_finite() {
@@ -991,7 +957,7 @@ mod tests {
     fn non_finite_input_gives_the_fallback() {
         let kin = legs();
         let good = [0.0, 0.09, -0.56];
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let safe = kin.safe_pose(side);
             assert_within_limits(&kin, side, &safe);
             let pose = kin.fk(side, &safe);
@@ -1024,13 +990,19 @@ mod tests {
         let mut q = [0.0; JOINT_COUNT];
         q[..6].copy_from_slice(&[0.1, 0.0, -0.4, 0.8, -0.4, 0.0]);
         let flags = kin.ik_both(
-            &[
-                FootTarget::flat([f64::NAN; 3]),
-                FootTarget::flat([0.0, -0.09, -0.56]),
-            ],
+            &PerLeg {
+                left: FootTarget::flat([f64::NAN; 3]),
+                right: FootTarget::flat([0.0, -0.09, -0.56]),
+            },
             &mut q,
         );
-        assert_eq!(flags, [IkFlags::NON_FINITE_INPUT, IkFlags::NONE]);
+        assert_eq!(
+            flags,
+            PerLeg {
+                left: IkFlags::NON_FINITE_INPUT,
+                right: IkFlags::NONE
+            }
+        );
         assert_eq!(q[..6], [0.1, 0.0, -0.4, 0.8, -0.4, 0.0]);
     }
 
@@ -1066,7 +1038,7 @@ mod tests {
             f64::INFINITY,
             f64::NEG_INFINITY,
         ];
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             for &x in &specials {
                 for &y in &specials {
                     for &z in &specials {
@@ -1109,7 +1081,7 @@ mod tests {
         let dt = 1e-3;
         let mut rng = Rng(3);
         let mut checked = 0;
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let hip = kin.hip(side);
             for _ in 0..200 {
                 let target = FootTarget {
@@ -1161,18 +1133,18 @@ mod tests {
             yaw_rate: 0.0,
         };
         assert_eq!(
-            kin.joint_velocities(Side::Left, &t, &v, dt),
+            kin.joint_velocities(Leg::Left, &t, &v, dt),
             ([0.0; 6], IkFlags::NON_FINITE_INPUT)
         );
         let v = FootVelocity::default();
         for bad_dt in [0.0, -1e-3, f64::NAN, f64::INFINITY] {
             assert_eq!(
-                kin.joint_velocities(Side::Left, &t, &v, bad_dt).1,
+                kin.joint_velocities(Leg::Left, &t, &v, bad_dt).1,
                 IkFlags::NON_FINITE_INPUT
             );
         }
         // Stationary foot: zero velocities.
-        let (qd, flags) = kin.joint_velocities(Side::Left, &t, &v, dt);
+        let (qd, flags) = kin.joint_velocities(Leg::Left, &t, &v, dt);
         assert!(flags.is_empty() && qd.iter().all(|&x| x == 0.0));
     }
 

@@ -13,15 +13,18 @@
 //! | [`ik`] | closed-form leg inverse and forward kinematics |
 //! | [`robot`] | the robot model parsed and validated from `robot.toml` text |
 //! | [`walk`] | the walker: the six DMPs over start, walk and stop ramps, and the impact-triggered ground adaptation |
-//! | [`control`] | the control law of one tick (states, stand-up, walk, operator requests) |
+//! | [`control`] | the control law of one tick (stand-up, walk, operator requests) |
+//! | [`state`] | the controller's state, and why a safe stop happened |
+//! | [`leg`] | the one leg type and a value per leg |
+//! | [`fall`] | the one fall rule |
 //! | [`settings`] | the controller's settings (the config sections the control law reads) |
-//! | [`record`] | the per-tick record the telemetry writes |
+//! | [`record`] | the per-tick record and its one column table (CSV, MCAP, reader) |
 //!
 //! One demonstration, learned once, then generalised by task variables alone:
 //!
 //! ```
 //! use dmpwalk_core::dmp::{DmpParams, PeriodSpec, Provenance};
-//! use dmpwalk_core::gait::model::{learn_gait, GaitModel};
+//! use dmpwalk_core::gait::learned::{learn_gait, LearnedGait};
 //! use dmpwalk_core::gait::pattern::{GaitParameters, ReferencePattern};
 //! use dmpwalk_core::gait::task::TaskRequest;
 //!
@@ -29,7 +32,7 @@
 //! let demo = ReferencePattern::new(GaitParameters::PROTOTYPE)?.sample(1000.0, 1)?;
 //! let provenance = Provenance { source: "reference pattern".into(), created: "doc".into() };
 //! let learned = learn_gait(&demo, &DmpParams::default(), PeriodSpec::SinglePeriod, provenance)?;
-//! let model = GaitModel::new(learned, 0.05)?;
+//! let model = LearnedGait::new(learned, 0.05)?;
 //!
 //! // A longer step at the same speed: only the DMPs' r and ω change.
 //! let mut longer = TaskRequest::of(model.base());
@@ -44,9 +47,12 @@
 #![allow(clippy::needless_range_loop)]
 pub mod control;
 pub mod dmp;
+pub mod fall;
 pub mod gait;
 pub mod ik;
+pub mod leg;
 pub mod record;
 pub mod robot;
 pub mod settings;
+pub mod state;
 pub mod walk;

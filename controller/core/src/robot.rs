@@ -23,6 +23,8 @@ use std::path::{Path, PathBuf};
 use ipc_schema::{JOINT_COUNT, JOINT_NAMES, LEG_JOINTS};
 use serde::Deserialize;
 
+use crate::leg::Leg;
+
 /// The `format_version` this loader understands.
 pub const FORMAT_VERSION: u32 = 1;
 
@@ -234,10 +236,116 @@ pub struct RobotModel {
 
 /// Largest link length accepted (m): anything longer is a unit mistake, not a humanoid.
 const MAX_LENGTH: f64 = 5.0;
-/// Largest link mass accepted (kg).
+/// Largest link mass accepted (kg): a unit mistake beyond it.
 const MAX_MASS: f64 = 1000.0;
-/// Largest torque limit accepted (N·m).
+/// Largest torque limit accepted (N·m): a unit mistake beyond it.
 const MAX_TORQUE: f64 = 10_000.0;
+/// Largest reflected rotor inertia accepted (kg·m²).
+const MAX_ARMATURE: f64 = 100.0;
+/// Largest passive joint damping accepted (N·m·s/rad).
+const MAX_DAMPING: f64 = 1000.0;
+
+/// The interval a number of `robot.toml` must lie in (finite, with open or closed ends).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    /// Lower end.
+    pub lo: f64,
+    /// Upper end.
+    pub hi: f64,
+    /// Whether `lo` itself is excluded.
+    pub lo_open: bool,
+    /// Whether `hi` itself is excluded.
+    pub hi_open: bool,
+    /// The unit, for messages.
+    pub unit: &'static str,
+}
+
+impl Bounds {
+    /// `(lo, hi]`: a positive size up to a sane maximum.
+    const fn positive(hi: f64, unit: &'static str) -> Self {
+        Self {
+            lo: 0.0,
+            hi,
+            lo_open: true,
+            hi_open: false,
+            unit,
+        }
+    }
+
+    /// `[lo, hi]`.
+    const fn closed(lo: f64, hi: f64, unit: &'static str) -> Self {
+        Self {
+            lo,
+            hi,
+            lo_open: false,
+            hi_open: false,
+            unit,
+        }
+    }
+
+    /// Whether `value` is finite and within the interval.
+    pub fn contains(&self, value: f64) -> bool {
+        value.is_finite()
+            && if self.lo_open {
+                value > self.lo
+            } else {
+                value >= self.lo
+            }
+            && if self.hi_open {
+                value < self.hi
+            } else {
+                value <= self.hi
+            }
+    }
+
+    /// The interval in words: `(0, 5] m`.
+    pub fn describe(&self) -> String {
+        let open = if self.lo_open { '(' } else { '[' };
+        let close = if self.hi_open { ')' } else { ']' };
+        format!("{open}{}, {}{close} {}", self.lo, self.hi, self.unit)
+    }
+}
+
+/// The numeric fields of `robot.toml` and the intervals they must lie in: the one rule set of
+/// the robot's values. The validator below applies it; `make wire` writes it for the sim host
+/// (`sim_host/src/sim_host/robot_limits.py`, [`robot_limits_python`]), which applies the same.
+pub const FIELD_BOUNDS: [(&str, Bounds); 20] = [
+    ("geometry.hip_offset_y", Bounds::positive(MAX_LENGTH, "m")),
+    ("geometry.thigh_length", Bounds::positive(MAX_LENGTH, "m")),
+    ("geometry.shank_length", Bounds::positive(MAX_LENGTH, "m")),
+    ("geometry.ankle_height", Bounds::positive(MAX_LENGTH, "m")),
+    ("geometry.foot_length", Bounds::positive(MAX_LENGTH, "m")),
+    ("geometry.foot_width", Bounds::positive(MAX_LENGTH, "m")),
+    ("geometry.foot_thickness", Bounds::positive(MAX_LENGTH, "m")),
+    // Within the sole's half length too (checked with the foot length, below).
+    (
+        "geometry.foot_centre_x",
+        Bounds::closed(-MAX_LENGTH, MAX_LENGTH, "m"),
+    ),
+    ("geometry.torso_height", Bounds::positive(MAX_LENGTH, "m")),
+    ("geometry.torso_width", Bounds::positive(MAX_LENGTH, "m")),
+    ("geometry.torso_depth", Bounds::positive(MAX_LENGTH, "m")),
+    ("geometry.head_height", Bounds::closed(0.0, MAX_LENGTH, "m")),
+    ("mass.pelvis", Bounds::positive(MAX_MASS, "kg")),
+    ("mass.torso", Bounds::positive(MAX_MASS, "kg")),
+    ("mass.thigh", Bounds::positive(MAX_MASS, "kg")),
+    ("mass.shank", Bounds::positive(MAX_MASS, "kg")),
+    ("mass.foot", Bounds::positive(MAX_MASS, "kg")),
+    ("drive.armature", Bounds::closed(0.0, MAX_ARMATURE, "kg·m²")),
+    (
+        "drive.damping",
+        Bounds::closed(0.0, MAX_DAMPING, "N·m·s/rad"),
+    ),
+    ("joint.torque_limit", Bounds::positive(MAX_TORQUE, "N·m")),
+];
+
+/// The bounds of a field of [`FIELD_BOUNDS`].
+fn bounds(field: &str) -> Bounds {
+    match FIELD_BOUNDS.iter().find(|(f, _)| *f == field) {
+        Some((_, b)) => *b,
+        None => unreachable!("{field} is not in FIELD_BOUNDS"),
+    }
+}
 
 impl RobotModel {
     /// Parses and validates robot-file text; `origin` names the file in error messages.
@@ -266,6 +374,8 @@ impl RobotModel {
         }
 
         let g = &file.geometry;
+        let m = &file.mass;
+        let d = &file.drive;
         for (field, value) in [
             ("geometry.hip_offset_y", g.hip_offset_y),
             ("geometry.thigh_length", g.thigh_length),
@@ -274,13 +384,21 @@ impl RobotModel {
             ("geometry.foot_length", g.foot_length),
             ("geometry.foot_width", g.foot_width),
             ("geometry.foot_thickness", g.foot_thickness),
+            ("geometry.foot_centre_x", g.foot_centre_x),
             ("geometry.torso_height", g.torso_height),
             ("geometry.torso_width", g.torso_width),
             ("geometry.torso_depth", g.torso_depth),
+            ("geometry.head_height", g.head_height),
+            ("mass.pelvis", m.pelvis),
+            ("mass.torso", m.torso),
+            ("mass.thigh", m.thigh),
+            ("mass.shank", m.shank),
+            ("mass.foot", m.foot),
+            ("drive.armature", d.armature),
+            ("drive.damping", d.damping),
         ] {
-            v.open_closed(field, value, 0.0, MAX_LENGTH, "m")?;
+            v.within(field, value, &bounds(field))?;
         }
-        v.closed("geometry.head_height", g.head_height, 0.0, MAX_LENGTH, "m")?;
         if g.foot_thickness >= g.ankle_height {
             return Err(v.out_of_range(
                 "geometry.foot_thickness",
@@ -296,26 +414,6 @@ impl RobotModel {
                 &format!("(−{half_foot}, {half_foot}) m (the ankle stands over its sole)"),
             ));
         }
-
-        let m = &file.mass;
-        for (field, value) in [
-            ("mass.pelvis", m.pelvis),
-            ("mass.torso", m.torso),
-            ("mass.thigh", m.thigh),
-            ("mass.shank", m.shank),
-            ("mass.foot", m.foot),
-        ] {
-            v.open_closed(field, value, 0.0, MAX_MASS, "kg")?;
-        }
-
-        v.closed("drive.armature", file.drive.armature, 0.0, 100.0, "kg·m²")?;
-        v.closed(
-            "drive.damping",
-            file.drive.damping,
-            0.0,
-            1000.0,
-            "N·m·s/rad",
-        )?;
 
         if file.joint.len() != JOINT_COUNT {
             return Err(RobotModelError::JointCount {
@@ -341,9 +439,9 @@ impl RobotModel {
             }
             let field = format!("joint[{i}].range");
             let [lo, hi] = j.range;
-            let (min, max, allowed) = range_bounds(i % LEG_JOINTS);
+            let (ends, allowed) = joint_range_bounds(i % LEG_JOINTS);
             for end in [lo, hi] {
-                if !(end.is_finite() && (min..=max).contains(&end)) {
+                if !ends.contains(end) {
                     return Err(v.out_of_range(
                         &field,
                         format_args!("[{lo}, {hi}]"),
@@ -368,12 +466,10 @@ impl RobotModel {
                     "a range containing 0 (the straight-leg pose)",
                 ));
             }
-            v.open_closed(
+            v.within(
                 &format!("joint[{i}].torque_limit"),
                 j.torque_limit,
-                0.0,
-                MAX_TORQUE,
-                "N·m",
+                &bounds("joint.torque_limit"),
             )?;
             joints[i] = Joint {
                 name: expected,
@@ -407,14 +503,9 @@ impl RobotModel {
         self.joints.map(|j| j.torque_limit)
     }
 
-    /// One leg's joint limits `[lo, hi]` in leg order (hip yaw … ankle roll); `side` is
-    /// `ipc_schema::LEFT` or `RIGHT` (any other value reads the right leg).
-    pub fn leg_limits(&self, side: usize) -> [[f64; 2]; LEG_JOINTS] {
-        let base = if side == ipc_schema::LEFT {
-            0
-        } else {
-            LEG_JOINTS
-        };
+    /// One leg's joint limits `[lo, hi]` in leg order (hip yaw … ankle roll).
+    pub fn leg_limits(&self, leg: Leg) -> [[f64; 2]; LEG_JOINTS] {
+        let base = leg.joint_offset();
         core::array::from_fn(|k| [self.joints[base + k].lo, self.joints[base + k].hi])
     }
 
@@ -463,16 +554,62 @@ impl RobotModel {
     }
 }
 
-/// The range a joint's limits must lie in, by its index within the leg, and its description.
-fn range_bounds(k: usize) -> (f64, f64, &'static str) {
+/// The interval both ends of a joint's range must lie in, by the joint's index within the leg,
+/// and its description: the preconditions of [`crate::ik`].
+pub fn joint_range_bounds(k: usize) -> (Bounds, &'static str) {
     use core::f64::consts::{FRAC_PI_2, PI};
     // Strictly inside ±π/2 for the rolls: a hair less than π/2 itself.
     let roll = FRAC_PI_2 * (1.0 - 1e-9);
     match k {
-        leg_joint::KNEE => (0.0, PI, "[0, π]"),
-        leg_joint::HIP_ROLL | leg_joint::ANKLE_ROLL => (-roll, roll, "(−π/2, π/2)"),
-        _ => (-PI, PI, "[−π, π]"),
+        leg_joint::KNEE => (Bounds::closed(0.0, PI, "rad"), "[0, π]"),
+        leg_joint::HIP_ROLL | leg_joint::ANKLE_ROLL => {
+            (Bounds::closed(-roll, roll, "rad"), "(−π/2, π/2)")
+        }
+        _ => (Bounds::closed(-PI, PI, "rad"), "[−π, π]"),
     }
+}
+
+/// The Python module `sim_host/src/sim_host/robot_limits.py`: [`FIELD_BOUNDS`], the joint range
+/// bounds per wire joint and [`FORMAT_VERSION`], for the sim host's own check of `robot.toml`
+/// (`make wire` writes it; a test fails when the committed file is stale).
+pub fn robot_limits_python() -> String {
+    use std::fmt::Write as _;
+    let py = |b: &Bounds| {
+        let flag = |x: bool| if x { "True" } else { "False" };
+        format!(
+            "({:?}, {:?}, {}, {}, \"{}\")",
+            b.lo,
+            b.hi,
+            flag(b.lo_open),
+            flag(b.hi_open),
+            b.unit
+        )
+    };
+    let mut s = String::from(
+        "# Generated by `dmpwalk schema --robot-limits` from dmpwalk-core's robot model: do not \
+         edit.\n# Regenerate with `make wire`; the Rust tests fail when this file is stale.\n\
+         \"\"\"The numeric rules of robot.toml (the controller's, which are the truth).\n\n\
+         Each bound is ``(lo, hi, lo_open, hi_open, unit)``.\n\"\"\"\n\n",
+    );
+    let _ = writeln!(s, "FORMAT_VERSION = {FORMAT_VERSION}\n");
+    s.push_str("# The numeric fields, by their TOML path; joint.torque_limit is every joint's.\n");
+    s.push_str("FIELDS: dict[str, tuple[float, float, bool, bool, str]] = {\n");
+    for (field, b) in &FIELD_BOUNDS {
+        let _ = writeln!(s, "    \"{field}\": {},", py(b));
+    }
+    s.push_str(
+        "}\n\n# Both ends of each joint's range lie within these (the leg IK's preconditions).\n",
+    );
+    s.push_str("JOINT_RANGES: dict[str, tuple[float, float, bool, bool, str]] = {\n");
+    for (i, name) in JOINT_NAMES.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "    \"{name}\": {},",
+            py(&joint_range_bounds(i % LEG_JOINTS).0)
+        );
+    }
+    s.push_str("}\n");
+    s
 }
 
 struct Validator<'a> {
@@ -494,35 +631,12 @@ impl Validator<'_> {
         }
     }
 
-    /// `lo < value ≤ hi`, finite.
-    fn open_closed(
-        &self,
-        field: &str,
-        value: f64,
-        lo: f64,
-        hi: f64,
-        unit: &str,
-    ) -> Result<(), RobotModelError> {
-        if value.is_finite() && value > lo && value <= hi {
+    /// `value` within `bounds`, finite.
+    fn within(&self, field: &str, value: f64, bounds: &Bounds) -> Result<(), RobotModelError> {
+        if bounds.contains(value) {
             Ok(())
         } else {
-            Err(self.out_of_range(field, value, &format!("({lo}, {hi}] {unit}")))
-        }
-    }
-
-    /// `lo ≤ value ≤ hi`, finite.
-    fn closed(
-        &self,
-        field: &str,
-        value: f64,
-        lo: f64,
-        hi: f64,
-        unit: &str,
-    ) -> Result<(), RobotModelError> {
-        if value.is_finite() && value >= lo && value <= hi {
-            Ok(())
-        } else {
-            Err(self.out_of_range(field, value, &format!("[{lo}, {hi}] {unit}")))
+            Err(self.out_of_range(field, value, &bounds.describe()))
         }
     }
 }
@@ -558,8 +672,8 @@ mod tests {
         assert_eq!(robot.joints[3].lo, 0.0);
         assert_eq!(robot.joints[3].hi, 2.3);
         assert_eq!(robot.torque_limits()[9], 300.0);
-        assert_eq!(robot.leg_limits(ipc_schema::RIGHT)[1], [-0.5, 0.35]);
-        assert_eq!(robot.leg_limits(ipc_schema::LEFT)[1], [-0.35, 0.5]);
+        assert_eq!(robot.leg_limits(Leg::Right)[1], [-0.5, 0.35]);
+        assert_eq!(robot.leg_limits(Leg::Left)[1], [-0.35, 0.5]);
         assert!((robot.total_mass() - 49.0).abs() < 1e-12);
         assert!((robot.straight_leg_hip_height() - 0.67).abs() < 1e-12);
     }
@@ -750,5 +864,47 @@ mod tests {
         let text = COMMITTED.replace("format_version = 1", "format_version = 2");
         let msg = load_err(&text);
         assert!(msg.contains("format_version"), "{msg}");
+    }
+
+    /// The committed file with one number replaced (`section.key`, or `joint.key` of joint 0).
+    fn with_value(field: &str, value: f64) -> String {
+        let mut table: toml::Table = toml::from_str(COMMITTED).unwrap();
+        let (section, key) = field.split_once('.').unwrap();
+        let target = if section == "joint" {
+            table["joint"].as_array_mut().unwrap()[0]
+                .as_table_mut()
+                .unwrap()
+        } else {
+            table[section].as_table_mut().unwrap()
+        };
+        assert!(target.contains_key(key), "{field} is not in robot.toml");
+        target.insert(key.into(), toml::Value::Float(value));
+        toml::to_string(&table).unwrap()
+    }
+
+    #[test]
+    fn every_bound_of_the_table_is_applied_and_named() {
+        for (field, b) in FIELD_BOUNDS {
+            let outside = [
+                if b.lo_open { b.lo } else { b.lo - 1.0 },
+                b.hi * 1.5 + 1.0,
+                f64::NAN,
+            ];
+            for value in outside {
+                let msg = load_err(&with_value(field, value));
+                let name = field.replace("joint.", "joint[0].");
+                assert!(msg.contains(&name), "{field} = {value}: {msg}");
+            }
+        }
+    }
+
+    #[test]
+    fn generated_robot_limits_are_committed() {
+        let committed = include_str!("../../../sim_host/src/sim_host/robot_limits.py");
+        assert!(
+            committed == robot_limits_python(),
+            "sim_host/src/sim_host/robot_limits.py is stale: regenerate it with `make wire` \
+             (dmpwalk schema --robot-limits > sim_host/src/sim_host/robot_limits.py)"
+        );
     }
 }

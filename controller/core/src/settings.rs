@@ -10,6 +10,7 @@ use std::path::PathBuf;
 use ipc_schema::LEG_JOINTS;
 use serde::Deserialize;
 
+use crate::gait::task::{TaskLimits, TaskRequest, TaskUpdate};
 use crate::walk::AdaptationConfig;
 
 /// `[stance]`: the standing pose.
@@ -63,7 +64,7 @@ pub struct GaitConfig {
     /// The walk's targets at start-up.
     pub target: GaitTarget,
     /// What an operator may ask for.
-    pub limits: GaitLimits,
+    pub limits: TaskLimits,
     /// Impact-triggered adaptation to uneven ground.
     pub adaptation: AdaptationConfig,
 }
@@ -80,42 +81,59 @@ pub struct GaitTarget {
     pub clearance: f64,
 }
 
-/// `[gait.limits]`: allowed ranges `[lo, hi]` of the task variables.
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct GaitLimits {
-    /// Step length (m).
-    pub step_length: [f64; 2],
-    /// Forward speed (m/s).
-    pub speed: [f64; 2],
-    /// Swing clearance (m).
-    pub clearance: [f64; 2],
-    /// Hip height (m).
-    pub hip_height: [f64; 2],
-    /// Step period s/v (s).
-    pub step_period: [f64; 2],
+impl GaitTarget {
+    /// The targets as a change of all three variables (the hip height comes from `[stance]`).
+    pub fn update(&self) -> TaskUpdate {
+        TaskUpdate {
+            step_length: Some(self.step_length),
+            speed: Some(self.speed),
+            clearance: Some(self.clearance),
+            hip_height: None,
+        }
+    }
 }
 
 /// One timed operator action of a scripted run (`[[script]]`), at sensor time `at`.
 #[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
+#[serde(from = "ScriptEntry")]
 pub struct ScriptEvent {
     /// Sensor time since the first sample (s).
     pub at: f64,
     /// What to do.
     pub action: ScriptAction,
-    /// New step length (m), for `set`.
+    /// The new task variables, for `set`.
+    pub update: TaskUpdate,
+}
+
+/// A `[[script]]` entry as written: the task variables beside `at` and `action`.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScriptEntry {
+    at: f64,
+    action: ScriptAction,
     #[serde(default)]
-    pub step_length: Option<f64>,
-    /// New speed (m/s), for `set`.
+    step_length: Option<f64>,
     #[serde(default)]
-    pub speed: Option<f64>,
-    /// New clearance (m), for `set`.
+    speed: Option<f64>,
     #[serde(default)]
-    pub clearance: Option<f64>,
-    /// New hip height (m), for `set`.
+    clearance: Option<f64>,
     #[serde(default)]
-    pub hip_height: Option<f64>,
+    hip_height: Option<f64>,
+}
+
+impl From<ScriptEntry> for ScriptEvent {
+    fn from(e: ScriptEntry) -> Self {
+        Self {
+            at: e.at,
+            action: e.action,
+            update: TaskUpdate {
+                step_length: e.step_length,
+                speed: e.speed,
+                clearance: e.clearance,
+                hip_height: e.hip_height,
+            },
+        }
+    }
 }
 
 /// A scripted action.
@@ -145,4 +163,19 @@ pub struct ControllerSettings {
     pub gait: GaitConfig,
     /// `[[script]]`, sorted by time.
     pub script: Vec<ScriptEvent>,
+}
+
+impl ControllerSettings {
+    /// The walk's targets at start-up: `[gait.target]` at the stance's hip height and step
+    /// width.
+    pub fn initial_target(&self) -> TaskRequest {
+        let t = &self.gait.target;
+        TaskRequest {
+            step_length: t.step_length,
+            speed: t.speed,
+            clearance: t.clearance,
+            hip_height: self.stance.hip_height,
+            step_width: self.stance.step_width,
+        }
+    }
 }

@@ -1,4 +1,4 @@
-//! The walking pattern of the controller: the six DMPs on their shared oscillator, driven by
+//! The walker: the six DMPs on their shared oscillator, driven by
 //! task variables through the gait's mapping, with the start and stop ramps.
 //!
 //! - **Start**: the amplitude ramp λ rises from 0 (the DMPs at rest at their offsets, which is
@@ -14,9 +14,11 @@
 //! Pure and allocation-free per tick; the phase offset of π between the legs is structural
 //! (one oscillator).
 
-use crate::dmp::{Axis, BipedPrimitives, Leg, ModulationError, StepError};
-use crate::gait::model::{apply_targets, GaitModel, GaitModelError};
+use crate::dmp::{Axis, BipedPrimitives, ModulationError, StepError};
+use crate::gait::learned::{apply_targets, LearnedGait, LearnedGaitError};
+use crate::gait::pattern::Feet;
 use crate::gait::task::{StagedRamp, TaskMapping, TaskRequest, STAGE_SLOPE};
+use crate::leg::{Leg, PerLeg};
 
 /// Where the walk is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -46,10 +48,10 @@ pub struct WalkTiming {
 /// One tick's foot targets in the hip frame.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct FeetTargets {
-    /// Positions `[left, right]` (m).
-    pub position: [[f64; 3]; 2],
+    /// Positions (m).
+    pub position: Feet,
     /// Velocities (m/s).
-    pub velocity: [[f64; 3]; 2],
+    pub velocity: Feet,
 }
 
 /// Impact-triggered adaptation to ground the controller is not told (the paper's Section
@@ -106,12 +108,12 @@ pub struct AdaptationConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ContactInput {
     /// Touchdowns counted per foot since start (the sensor's impact counter).
-    pub touchdowns: [u32; 2],
+    pub touchdowns: PerLeg<u32>,
     /// Whether each foot is in contact now.
-    pub contact: [bool; 2],
+    pub contact: PerLeg<bool>,
     /// Height of each sole relative to the hip, gravity-aligned (m): the measured sole
     /// position (forward kinematics of the measured joints) rotated by the IMU's attitude.
-    pub sole_height: [f64; 2],
+    pub sole_height: PerLeg<f64>,
 }
 
 /// What made an adjustment.
@@ -131,10 +133,10 @@ pub enum AdjustmentKind {
 }
 
 /// One adjustment, for telemetry.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Adjustment {
-    /// The foot (0 left, 1 right).
-    pub foot: usize,
+    /// The foot.
+    pub foot: Leg,
     /// Its Z DMP's target offset g before and after (m).
     pub g: [f64; 2],
     /// Its Z DMP's target amplitude r before and after (m).
@@ -167,16 +169,16 @@ struct FootStep {
 #[derive(Debug, Clone, Copy, Default)]
 struct Adaptation {
     /// Ground height under each foot relative to the start level (m).
-    ground: [f64; 2],
+    ground: PerLeg<f64>,
     /// The body's shift, following the support's ground (m).
     body: f64,
-    last_touchdowns: Option<[u32; 2]>,
-    foot: [FootStep; 2],
+    last_touchdowns: Option<PerLeg<u32>>,
+    foot: PerLeg<FootStep>,
     /// The last tick's nominal Z targets (g, r) per leg and the Z ramp factor.
-    nominal_z: [(f64, f64); 2],
+    nominal_z: PerLeg<(f64, f64)>,
     ramp_z: f64,
     /// The last tick's Z output per leg (m, hip frame): the command the robot executes.
-    z_out: [f64; 2],
+    z_out: PerLeg<f64>,
     safe_stop: bool,
     last: Option<Adjustment>,
 }
@@ -187,7 +189,7 @@ impl Adaptation {
     fn z_targets(
         &self,
         cfg: &AdaptationConfig,
-        leg: usize,
+        leg: Leg,
         (g, r): (f64, f64),
         ramp: f64,
     ) -> (f64, f64) {
@@ -196,26 +198,33 @@ impl Adaptation {
             // Hold the contact height: no shape (r = 0), the offset where the contact came.
             return (g - r + shift + self.foot[leg].hold_above, 0.0);
         }
-        let lift = ramp * (self.ground[1 - leg] - self.ground[leg]).clamp(0.0, cfg.max_lift);
+        let lift = ramp * (self.ground[leg.other()] - self.ground[leg]).clamp(0.0, cfg.max_lift);
         (g + shift + 0.5 * lift, r + 0.5 * lift)
     }
 
     /// Changes `leg`'s ground estimate by `change`, within [`GROUND_LIMIT`] of the other's.
-    fn adopt(&mut self, leg: usize, change: f64) {
-        let other = self.ground[1 - leg];
+    fn adopt(&mut self, leg: Leg, change: f64) {
+        let other = self.ground[leg.other()];
         self.ground[leg] =
             (self.ground[leg] + change).clamp(other - GROUND_LIMIT, other + GROUND_LIMIT);
     }
 
     /// The stance level of `leg` in the hip frame that the current targets plan (m).
-    fn stance_level(&self, leg: usize) -> f64 {
+    fn stance_level(&self, leg: Leg) -> f64 {
         let (g, r) = self.nominal_z[leg];
         g - r + self.ground[leg] - self.body
     }
 }
 
-/// Settled: every coordinate within this of its offset (m) and slower than 1 mm/s.
+/// Settled: every coordinate within this of its offset (m) …
 const SETTLED: f64 = 5e-4;
+/// … and slower than this (m/s).
+const SETTLED_SPEED: f64 = 1e-3;
+
+/// A foot whose planned touchdown passes without contact searches for lower ground only once
+/// the walk's lift (the Z ramp factor) is past half its full height: in the first steps of a
+/// start a barely lifted foot lands on time whatever the ground.
+const SEARCH_FROM_LIFT: f64 = 0.5;
 
 const AXES: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
 
@@ -240,7 +249,7 @@ const HOLD_FROM: f64 = 0.012;
 /// estimates share moves nothing.)
 const GROUND_LIMIT: f64 = 0.25;
 
-/// The walking pattern generator.
+/// The walker: the six DMPs over the start, walk and stop ramps, with the ground adaptation.
 #[derive(Debug, Clone)]
 pub struct Walker {
     prims: BipedPrimitives,
@@ -259,11 +268,11 @@ pub struct Walker {
 impl Walker {
     /// A walker for `model`, at rest in the standing pose of `initial`.
     pub fn new(
-        model: &GaitModel,
+        model: &LearnedGait,
         timing: WalkTiming,
         initial: TaskRequest,
         x_offset: f64,
-    ) -> Result<Self, GaitModelError> {
+    ) -> Result<Self, LearnedGaitError> {
         let mut mapping = *model.mapping();
         mapping.x_offset = x_offset;
         let prims = model.primitives()?;
@@ -294,9 +303,9 @@ impl Walker {
         for leg in Leg::BOTH {
             for (k, axis) in AXES.iter().enumerate() {
                 let d = self.prims.dmp_mut(leg, *axis);
-                d.set_goal_immediately(p.g[leg.index()][k])?;
+                d.set_goal_immediately(p.g[leg][k])?;
                 d.set_amplitude_immediately(0.0)?;
-                d.reset_state(p.g[leg.index()][k], 0.0)?;
+                d.reset_state(p.g[leg][k], 0.0)?;
             }
         }
         self.lambda = 0.0;
@@ -313,7 +322,7 @@ impl Walker {
 
     /// The ground heights under the feet as the adaptation estimates them (m), and the body's
     /// shift.
-    pub fn ground_estimate(&self) -> ([f64; 2], f64) {
+    pub fn ground_estimate(&self) -> (PerLeg<f64>, f64) {
         (self.adapt.ground, self.adapt.body)
     }
 
@@ -341,8 +350,8 @@ impl Walker {
         let pi = core::f64::consts::PI;
         let swing = pi * (1.0 - self.mapping.base.double_support_fraction);
         let (phi, _) = self.phase_and_omega();
-        for leg in 0..2 {
-            let phase = (phi + leg as f64 * pi).rem_euclid(core::f64::consts::TAU);
+        for leg in Leg::BOTH {
+            let phase = (phi + leg.phase_offset()).rem_euclid(core::f64::consts::TAU);
             let in_swing = phase < swing;
             let after = phase - swing;
             let touched = previous.is_some_and(|prev| input.touchdowns[leg] != prev[leg]);
@@ -384,7 +393,7 @@ impl Walker {
                 // other's commanded lift, if it has begun to rise) is the grounds'. Otherwise
                 // (the other foot already in the air) from the command: the foot's height above
                 // its planned stance level when the impact came.
-                let other = 1 - leg;
+                let other = leg.other();
                 let delta = if input.contact[other] && !self.adapt.foot[other].descending {
                     let lift = (self.adapt.z_out[other] - self.adapt.stance_level(other)).max(0.0);
                     let diff = input.sole_height[leg] - (input.sole_height[other] - lift);
@@ -446,7 +455,7 @@ impl Walker {
                 && !self.adapt.safe_stop
                 && after > LATE_GRACE
                 && after < LATE_WINDOW
-                && ramp > 0.5
+                && ramp > SEARCH_FROM_LIFT
             {
                 // The planned touchdown passed without contact: the ground is lower.
                 self.adapt.foot[leg].descending = true;
@@ -456,15 +465,16 @@ impl Walker {
         }
         // The body follows the support's ground: the foot in contact and not in swing (both:
         // their mean); a foot still searching for the ground (late touchdown) is no support.
-        let support: [bool; 2] = core::array::from_fn(|leg| {
+        let support = PerLeg::from_fn(|leg| {
             let f = &self.adapt.foot[leg];
             !f.swinging && !f.descending && input.contact[leg]
         });
-        let target = match support {
-            [true, true] => Some(0.5 * (self.adapt.ground[0] + self.adapt.ground[1])),
-            [true, false] => Some(self.adapt.ground[0]),
-            [false, true] => Some(self.adapt.ground[1]),
-            [false, false] => None,
+        let ground = self.adapt.ground;
+        let target = match (support.left, support.right) {
+            (true, true) => Some(0.5 * (ground.left + ground.right)),
+            (true, false) => Some(ground.left),
+            (false, true) => Some(ground.right),
+            (false, false) => None,
         };
         if let Some(target) = target {
             let a = (dt / cfg.body_time_constant.max(dt)).min(1.0);
@@ -479,7 +489,7 @@ impl Walker {
     fn record(
         &mut self,
         cfg: &AdaptationConfig,
-        leg: usize,
+        leg: Leg,
         before: (f64, f64),
         kind: AdjustmentKind,
     ) {
@@ -521,21 +531,21 @@ impl Walker {
     }
 
     /// The six DMPs' current g and r, `[leg][axis]`.
-    pub fn parameters_now(&self) -> ([[f64; 3]; 2], [[f64; 3]; 2]) {
-        let mut g = [[0.0; 3]; 2];
-        let mut r = [[0.0; 3]; 2];
+    pub fn parameters_now(&self) -> (Feet, Feet) {
+        let mut g = Feet::default();
+        let mut r = Feet::default();
         for leg in Leg::BOTH {
             for (k, axis) in AXES.iter().enumerate() {
                 let d = self.prims.dmp(leg, *axis);
-                g[leg.index()][k] = d.goal();
-                r[leg.index()][k] = d.amplitude();
+                g[leg][k] = d.goal();
+                r[leg][k] = d.amplitude();
             }
         }
         (g, r)
     }
 
-    /// The standing pose of the target (λ = 0), `[left, right]`.
-    pub fn standing_feet(&self) -> [[f64; 3]; 2] {
+    /// The standing pose of the target (λ = 0).
+    pub fn standing_feet(&self) -> Feet {
         self.mapping.standing_feet(&self.target)
     }
 
@@ -545,8 +555,8 @@ impl Walker {
         for leg in Leg::BOTH {
             for (k, axis) in AXES.iter().enumerate() {
                 let o = self.prims.dmp(leg, *axis).output();
-                f.position[leg.index()][k] = o.y;
-                f.velocity[leg.index()][k] = o.y_dot;
+                f.position[leg][k] = o.y;
+                f.velocity[leg][k] = o.y_dot;
             }
         }
         f
@@ -561,7 +571,7 @@ impl Walker {
         self.phase = WalkPhase::Starting;
         // A new walk: no step in progress (the ground estimates stay: the robot is still there).
         self.adapt.safe_stop = false;
-        self.adapt.foot = [FootStep::default(); 2];
+        self.adapt.foot = PerLeg::default();
         Ok(())
     }
 
@@ -603,7 +613,7 @@ impl Walker {
         filtered.omega = self.omega;
         if let Some(cfg) = self.adapt_config {
             self.adapt.ramp_z = axes[2];
-            for leg in 0..2 {
+            for leg in Leg::BOTH {
                 let nominal = (p.g[leg][2], p.r[leg][2]);
                 self.adapt.nominal_z[leg] = nominal;
                 let (g, r) = self.adapt.z_targets(&cfg, leg, nominal, axes[2]);
@@ -616,7 +626,7 @@ impl Walker {
         let _ = apply_targets(&mut self.prims, &filtered);
         let out = self.prims.tick(dt)?;
         let mut f = FeetTargets::default();
-        for leg in 0..2 {
+        for leg in Leg::BOTH {
             for k in 0..3 {
                 f.position[leg][k] = out.feet[leg][k].y;
                 f.velocity[leg][k] = out.feet[leg][k].y_dot;
@@ -626,10 +636,10 @@ impl Walker {
         match self.phase {
             WalkPhase::Starting if self.lambda >= 1.0 => self.phase = WalkPhase::Walking,
             WalkPhase::Stopping if self.lambda <= 0.0 => {
-                let settled = (0..2).all(|leg| {
+                let settled = Leg::BOTH.into_iter().all(|leg| {
                     (0..3).all(|k| {
                         (f.position[leg][k] - filtered.g[leg][k]).abs() < SETTLED
-                            && f.velocity[leg][k].abs() < 1e-3
+                            && f.velocity[leg][k].abs() < SETTLED_SPEED
                     })
                 });
                 if settled {
@@ -646,7 +656,7 @@ impl Walker {
 mod tests {
     use super::*;
     use crate::dmp::{DmpParams, PeriodSpec, Provenance};
-    use crate::gait::model::learn_gait;
+    use crate::gait::learned::learn_gait;
     use crate::gait::pattern::{GaitParameters, ReferencePattern};
 
     fn walker() -> Walker {
@@ -659,7 +669,7 @@ mod tests {
             Provenance::default(),
         )
         .unwrap();
-        let model = GaitModel::new(learned, 0.0).unwrap();
+        let model = LearnedGait::new(learned, 0.0).unwrap();
         let timing = WalkTiming {
             start_steps: 3.0,
             stop_steps: 2.0,
@@ -683,7 +693,7 @@ mod tests {
                 w.stop();
             }
             let f = w.tick(dt).unwrap();
-            for leg in 0..2 {
+            for leg in Leg::BOTH {
                 for k in 0..3 {
                     assert!(
                         (f.position[leg][k] - last[leg][k]).abs() < 2e-3,
@@ -708,7 +718,7 @@ mod tests {
         }
         assert!(walked, "never reached full amplitude");
         assert_eq!(w.phase(), WalkPhase::Stopped, "did not settle by {t} s");
-        for leg in 0..2 {
+        for leg in Leg::BOTH {
             for k in 0..3 {
                 assert!((last[leg][k] - stand[leg][k]).abs() < 1e-3);
             }
@@ -729,7 +739,7 @@ mod tests {
         let mut prev = w.feet().velocity;
         for _ in 0..3000 {
             let f = w.tick(dt).unwrap();
-            for leg in 0..2 {
+            for leg in Leg::BOTH {
                 for k in 0..3 {
                     // Acceleration bounded: no velocity step (a step would be ~0.1 m/s in one tick).
                     assert!((f.velocity[leg][k] - prev[leg][k]).abs() < 0.03, "{k}");
@@ -757,27 +767,27 @@ mod tests {
     /// foot taken from `level(t)` while that foot is in the air above it, and a contact (a
     /// touchdown on each new one) when a sole is within 1 mm of its ground.
     struct World {
-        ground: [f64; 2],
+        ground: PerLeg<f64>,
         hip: f64,
-        contact: [bool; 2],
-        touchdowns: [u32; 2],
+        contact: PerLeg<bool>,
+        touchdowns: PerLeg<u32>,
         t: f64,
     }
 
     impl World {
         fn new() -> Self {
             World {
-                ground: [0.0; 2],
+                ground: PerLeg::splat(0.0),
                 hip: 0.0,
-                contact: [true; 2],
-                touchdowns: [0; 2],
+                contact: PerLeg::splat(true),
+                touchdowns: PerLeg::splat(0),
                 t: 0.0,
             }
         }
 
         fn sense(&mut self, w: &Walker, level: &dyn Fn(f64) -> f64) -> ContactInput {
             let z = w.feet().position.map(|p| p[2]);
-            for leg in 0..2 {
+            for leg in Leg::BOTH {
                 // A foot in the air moves over the new ground; onto a rise only once above it
                 // (the edge is not in the way of a foot that clears it).
                 let new = level(self.t);
@@ -785,10 +795,11 @@ mod tests {
                     self.ground[leg] = new;
                 }
             }
-            self.hip = (0..2)
+            self.hip = Leg::BOTH
+                .into_iter()
                 .map(|leg| self.ground[leg] - z[leg])
                 .fold(f64::NEG_INFINITY, f64::max);
-            for leg in 0..2 {
+            for leg in Leg::BOTH {
                 let c = self.hip + z[leg] <= self.ground[leg] + 1e-3;
                 if c && !self.contact[leg] {
                     self.touchdowns[leg] += 1;
@@ -806,7 +817,7 @@ mod tests {
 
     /// One tick of a [`Record`]: t, hip height, ground estimates, Z goals (adapted), Z goals
     /// (the reference walk's).
-    type Tick = (f64, f64, [f64; 2], [f64; 2], [f64; 2]);
+    type Tick = (f64, f64, PerLeg<f64>, PerLeg<f64>, PerLeg<f64>);
 
     /// What a walk over `level` did, next to the same walk without adaptation on flat ground.
     struct Record {
@@ -848,8 +859,8 @@ mod tests {
                 world.t,
                 world.hip,
                 ground,
-                [g[0][2], g[1][2]],
-                [g0[0][2], g0[1][2]],
+                g.map(|p| p[2]),
+                g0.map(|p| p[2]),
             ));
             world.t += dt;
             flat.t += dt;
@@ -861,7 +872,7 @@ mod tests {
         rec
     }
 
-    fn count(rec: &Record, foot: usize, kind: AdjustmentKind) -> usize {
+    fn count(rec: &Record, foot: Leg, kind: AdjustmentKind) -> usize {
         rec.adjustments
             .iter()
             .filter(|(_, a)| a.foot == foot && a.kind == kind)
@@ -881,7 +892,7 @@ mod tests {
         let rec = walk_over(&|_| 0.0, 20.0);
         assert!(rec.adjustments.is_empty(), "{:?}", rec.adjustments);
         for &(t, _, ground, g, g0) in &rec.ticks {
-            assert_eq!(ground, [0.0; 2], "{t}");
+            assert_eq!(ground, PerLeg::splat(0.0), "{t}");
             assert_eq!(g, g0, "{t}");
         }
     }
@@ -889,7 +900,7 @@ mod tests {
     #[test]
     fn a_rise_is_held_at_the_contact_height_then_both_feet_take_the_new_level() {
         let rec = walk_over(&|t| if t >= 8.0 { 0.03 } else { 0.0 }, 16.0);
-        for foot in 0..2 {
+        for foot in Leg::BOTH {
             assert!(
                 count(&rec, foot, AdjustmentKind::Early) >= 1,
                 "{:?}",
@@ -906,7 +917,7 @@ mod tests {
         assert_eq!(early.r[1], 0.0);
         assert!(early.g[1] > early.g[0] - 0.5 * 0.04, "{early:?}");
         let &(_, hip_end, ground, g, g0) = rec.ticks.last().unwrap();
-        for k in 0..2 {
+        for k in Leg::BOTH {
             assert!((ground[k] - 0.03).abs() < 4e-3, "ground {ground:?}");
             // On the new level the offsets are the nominal ones again, to within the dead band
             // of ordinary touchdowns.
@@ -928,7 +939,7 @@ mod tests {
     fn a_drop_is_found_by_a_bounded_descent_and_adopted() {
         let rec = walk_over(&|t| if t >= 8.0 { -0.02 } else { 0.0 }, 16.0);
         assert!(!rec.walker.safe_stop());
-        for foot in 0..2 {
+        for foot in Leg::BOTH {
             assert!(
                 count(&rec, foot, AdjustmentKind::Late) >= 1,
                 "{:?}",
@@ -944,7 +955,7 @@ mod tests {
             {
                 continue;
             }
-            for k in 0..2 {
+            for k in Leg::BOTH {
                 let fall = w[0].2[k] - w[1].2[k];
                 assert!(
                     fall <= ADAPT.descent_speed * 1e-3 + 1e-12,
@@ -958,10 +969,10 @@ mod tests {
         // height above the new level.
         let &(_, hip_end, ground, g, g0) = rec.ticks.last().unwrap();
         assert!(
-            (ground[0] - ground[1]).abs() < ADAPT.min_height,
+            (ground.left - ground.right).abs() < ADAPT.min_height,
             "{ground:?}"
         );
-        for k in 0..2 {
+        for k in Leg::BOTH {
             assert!(ground[k] < -1e-3, "ground {ground:?}");
             assert!(
                 (g[k] - g0[k]).abs() < ADAPT.min_height,
@@ -988,7 +999,7 @@ mod tests {
         assert_eq!(stops.len(), 1, "{:?}", rec.adjustments);
         // The search went no deeper than allowed, and the walk ended standing.
         for &(_, _, ground, _, _) in &rec.ticks {
-            for g in ground {
+            for (_, &g) in ground.iter() {
                 assert!(g >= -ADAPT.max_depth - 2e-3, "ground estimate {g}");
             }
         }
@@ -998,7 +1009,7 @@ mod tests {
     #[test]
     fn after_a_platform_the_parameters_return_to_nominal() {
         let rec = walk_over(&|t| if (8.0..12.0).contains(&t) { 0.03 } else { 0.0 }, 20.0);
-        for foot in 0..2 {
+        for foot in Leg::BOTH {
             assert!(
                 count(&rec, foot, AdjustmentKind::Early) >= 1,
                 "{:?}",
@@ -1012,10 +1023,10 @@ mod tests {
         }
         let &(_, hip_end, ground, g, g0) = rec.ticks.last().unwrap();
         assert!(
-            (ground[0] - ground[1]).abs() < ADAPT.min_height,
+            (ground.left - ground.right).abs() < ADAPT.min_height,
             "{ground:?}"
         );
-        for k in 0..2 {
+        for k in Leg::BOTH {
             assert!(
                 (g[k] - g0[k]).abs() < ADAPT.min_height,
                 "g {g:?} vs nominal {g0:?}"
@@ -1033,20 +1044,29 @@ mod tests {
     #[test]
     fn stepping_up_after_the_other_foot_swings_higher() {
         let mut a = Adaptation {
-            ground: [0.0, 0.03],
+            ground: PerLeg {
+                left: 0.0,
+                right: 0.03,
+            },
             body: 0.03,
             ..Adaptation::default()
         };
         // The left foot (lower) swings 3 cm higher: r by half, g with it (stance level kept).
-        let (g, r) = a.z_targets(&ADAPT, 0, (-0.54, 0.02), 1.0);
+        let (g, r) = a.z_targets(&ADAPT, Leg::Left, (-0.54, 0.02), 1.0);
         assert!((r - 0.035).abs() < 1e-12 && (g - r - (-0.56 - 0.03)).abs() < 1e-12);
         // The right foot (higher) swings as usual; at rest (ramp 0) nobody lifts.
-        assert_eq!(a.z_targets(&ADAPT, 1, (-0.54, 0.02), 1.0), (-0.54, 0.02));
-        let (g, r) = a.z_targets(&ADAPT, 0, (-0.56, 0.0), 0.0);
+        assert_eq!(
+            a.z_targets(&ADAPT, Leg::Right, (-0.54, 0.02), 1.0),
+            (-0.54, 0.02)
+        );
+        let (g, r) = a.z_targets(&ADAPT, Leg::Left, (-0.56, 0.0), 0.0);
         assert_eq!((g, r), (-0.56 - 0.03, 0.0));
         // Capped at max_lift.
-        a.ground = [0.0, 0.2];
-        let (_, r) = a.z_targets(&ADAPT, 0, (-0.54, 0.02), 1.0);
+        a.ground = PerLeg {
+            left: 0.0,
+            right: 0.2,
+        };
+        let (_, r) = a.z_targets(&ADAPT, Leg::Left, (-0.54, 0.02), 1.0);
         assert!((r - (0.02 + 0.5 * ADAPT.max_lift)).abs() < 1e-12);
     }
 }

@@ -18,13 +18,28 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
+use dmpwalk_core::fall::fallen;
 use dmpwalk_core::gait::demo_csv::Demonstration;
-use dmpwalk_core::gait::model::{learn_gait, GaitModel, GaitModelError};
+use dmpwalk_core::gait::learned::{learn_gait, LearnedGait, LearnedGaitError, ROLLOUT_DT};
 use dmpwalk_core::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
 use dmpwalk_core::gait::task::TaskRequest;
+use dmpwalk_core::gait::task::TaskUpdate;
 use dmpwalk_core::robot::RobotModel;
+use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::Config;
 use dmpwalk_runtime::files::LoadFile;
+use dmpwalk_runtime::telemetry::{Field, TelemetryCsv};
+
+/// Sample rate of the reference patterns the movements are compared against (Hz): the
+/// control rate.
+const SAMPLE_RATE_HZ: f64 = 1000.0;
+
+/// A drop of the telemetry's phase by more than this between two ticks (rad) is its wrap from
+/// 2π to 0 (a tick advances φ by ω·dt, a few milliradians).
+const PHASE_WRAP: f64 = 3.0;
+
+/// `--sim`: the scripted start comes this long after the stand-up has ended (s).
+const START_AFTER_STANDING: f64 = 0.5;
 
 /// Why the experiment failed.
 #[derive(Debug, thiserror::Error)]
@@ -49,7 +64,7 @@ pub enum GeneralizeError {
     },
     /// Learning or rolling out failed.
     #[error(transparent)]
-    Model(#[from] GaitModelError),
+    Model(#[from] LearnedGaitError),
     /// The base gait is invalid.
     #[error("base gait: {0}")]
     Base(GaitParameterError),
@@ -61,6 +76,9 @@ pub enum GeneralizeError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// A figure could not be drawn.
+    #[error("{0}")]
+    Figure(String),
     /// A simulated run failed.
     #[error("simulated run at step length {step_length} m, speed {speed} m/s: {message}")]
     Sim {
@@ -238,7 +256,7 @@ pub struct Experiment {
     /// The robot.
     pub robot: RobotModel,
     /// The base demonstration's gait, learned once.
-    pub model: GaitModel,
+    pub model: LearnedGait,
 }
 
 impl Experiment {
@@ -250,7 +268,9 @@ impl Experiment {
         })?;
         let pattern = ReferencePattern::new(self::reference(&config, &robot, None)?)
             .map_err(GeneralizeError::Base)?;
-        let demo = pattern.sample(1000.0, 1).expect("valid pattern samples");
+        let demo = pattern
+            .sample(SAMPLE_RATE_HZ, 1)
+            .expect("valid pattern samples");
         let learned = learn_gait(
             &demo,
             &dmpwalk_core::dmp::DmpParams::default(),
@@ -261,7 +281,7 @@ impl Experiment {
             },
         )?;
         let com = robot.com_height_above_hip(config.base.hip_height);
-        let model = GaitModel::new(learned, com)?;
+        let model = LearnedGait::new(learned, com)?;
         Ok(Self {
             config,
             robot,
@@ -300,12 +320,12 @@ impl Experiment {
         let original = self.original(step_length, speed)?;
         let period = original.cycle_period();
         let reference = original
-            .sample(1000.0, 1)
+            .sample(SAMPLE_RATE_HZ, 1)
             .expect("a valid pattern samples at 1 kHz");
         // Two cycles on the limit cycle from phase 0; the second is the steady one.
         let roll = self
             .model
-            .rollout(&self.request(step_length, speed), 2, 1e-3)?;
+            .rollout(&self.request(step_length, speed), 2, ROLLOUT_DT)?;
         let e = period_rmse(
             &reference,
             0.0,
@@ -384,20 +404,33 @@ impl Experiment {
             telemetry: dmpwalk_runtime::telemetry::TelemetryFormats::CSV,
         };
         dmpwalk_runtime::hil::run_hil(&cfg, &opts).map_err(|e| sim_err(e.to_string()))?;
-        let cols = dmpwalk_runtime::telemetry::read_csv_columns(
+        let csv = TelemetryCsv::read(
             &dir.join("telemetry.csv"),
-            &["t", "state", "phase", "pelvis_x", "pelvis_z", "tilt"],
+            &[
+                Field::Time,
+                Field::State,
+                Field::Phase,
+                Field::Pelvis(0),
+                Field::Pelvis(2),
+                Field::Tilt,
+            ],
         )
-        .map_err(sim_err)?;
-        let [t, state, phase, px, pz, tilt] =
-            [&cols[0], &cols[1], &cols[2], &cols[3], &cols[4], &cols[5]];
+        .map_err(|e| sim_err(e.to_string()))?;
+        let (t, state, phase) = (
+            csv.column(Field::Time),
+            csv.column(Field::State),
+            csv.column(Field::Phase),
+        );
+        let (px, pz, tilt) = (
+            csv.column(Field::Pelvis(0)),
+            csv.column(Field::Pelvis(2)),
+            csv.column(Field::Tilt),
+        );
         let hip = cfg.stance.hip_height;
-        let fell = pz
-            .iter()
-            .zip(tilt)
-            .any(|(&z, &a)| z < 0.7 * hip || a > 30f64.to_radians());
+        let fell = pz.iter().zip(tilt).any(|(&z, &a)| fallen(z, a, hip));
         point.sim_fell = Some(fell);
-        let walk_start = state.iter().position(|&x| x >= 3.0).unwrap_or(0);
+        let walking = |x: f64| ControllerState::from_wire(x as u32).is_some_and(|s| s.is_walking());
+        let walk_start = state.iter().position(|&x| walking(x)).unwrap_or(0);
         let end = t.len() - 1;
         point.sim_speed = (px[end] - px[walk_start]) / (t[end] - t[walk_start]).max(1e-9);
         if fell {
@@ -408,7 +441,7 @@ impl Experiment {
         let period = original.cycle_period();
         let origin = (1..t.len())
             .rev()
-            .find(|&i| phase[i] < phase[i - 1] - 3.0 && t[i] + period <= t[end])
+            .find(|&i| phase[i] < phase[i - 1] - PHASE_WRAP && t[i] + period <= t[end])
             .map(|i| {
                 // Interpolate the wrap instant between the two samples.
                 let before = phase[i - 1];
@@ -422,7 +455,9 @@ impl Experiment {
             &dmpwalk_core::gait::demo_csv::DemoRequirements::default(),
         )
         .map_err(|e| sim_err(e.to_string()))?;
-        let reference = original.sample(1000.0, 1).expect("a valid pattern samples");
+        let reference = original
+            .sample(SAMPLE_RATE_HZ, 1)
+            .expect("a valid pattern samples");
         let e = period_rmse(
             &reference,
             0.0,
@@ -630,14 +665,126 @@ pub fn sim_config(base: &Config, step_length: f64, speed: f64) -> Config {
     let period = step_length / speed;
     l.step_period = [l.step_period[0].min(period), l.step_period[1].max(period)];
     c.script = vec![dmpwalk_runtime::config::ScriptEvent {
-        at: base.stance.stand_up_time + 0.5,
+        at: base.stance.stand_up_time + START_AFTER_STANDING,
         action: dmpwalk_runtime::config::ScriptAction::Start,
-        step_length: None,
-        speed: None,
-        clearance: None,
-        hip_height: None,
+        update: TaskUpdate::default(),
     }];
     c
+}
+
+/// What `dmpwalk generalize` wrote.
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// `errors.csv`.
+    pub errors: PathBuf,
+    /// The figures drawn (`fig3.png`, and `fig3_sim.png` with `--sim`).
+    pub figures: Vec<PathBuf>,
+    /// `summary.md`'s text.
+    pub summary: String,
+}
+
+/// `dmpwalk generalize`: every grid point kinematically (and, with `sim`, walked in lockstep
+/// HIL), then `errors.csv`, `summary.md` and the figures into `out`. A progress bar goes to the
+/// terminal.
+pub fn run_experiment(config: &Path, out: &Path, sim: bool) -> Result<Report, GeneralizeError> {
+    let cfg = GeneralizeConfig::load(config)?;
+    let controller = if sim {
+        Some(
+            Config::load(&cfg.sim_controller).map_err(|e| GeneralizeError::Config {
+                file: cfg.sim_controller.clone(),
+                message: e.to_string(),
+            })?,
+        )
+    } else {
+        None
+    };
+    std::fs::create_dir_all(out).map_err(|source| GeneralizeError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let x = Experiment::new(cfg.clone())?;
+    let grid: Vec<(f64, f64)> = cfg
+        .step_lengths
+        .iter()
+        .flat_map(|&s| cfg.speeds.iter().map(move |&v| (s, v)))
+        .collect();
+    let bar = indicatif::ProgressBar::new(grid.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg:>28} [{bar:30}] {pos}/{len} ({elapsed})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut points = Vec::with_capacity(grid.len());
+    for (i, &(s, v)) in grid.iter().enumerate() {
+        bar.set_message(format!("step {s} m, speed {v} m/s"));
+        let point = x.kinematic(s, v).and_then(|mut p| {
+            if let Some(ctl) = &controller {
+                let dir = out.join("sim").join(format!("s{s}_v{v}"));
+                let prefix = format!("gen-{}-{i}", std::process::id());
+                x.simulate(ctl, &mut p, &dir, &prefix)?;
+            }
+            Ok(p)
+        });
+        match point {
+            Ok(p) => points.push(p),
+            Err(e) => {
+                bar.abandon();
+                return Err(e);
+            }
+        }
+        bar.inc(1);
+    }
+    bar.finish_with_message("done");
+    let errors = out.join("errors.csv");
+    write_errors(&errors, &points)?;
+    let text = summary(&cfg, &points, sim);
+    let summary_md = out.join("summary.md");
+    std::fs::write(&summary_md, &text).map_err(|source| GeneralizeError::Io {
+        path: summary_md,
+        source,
+    })?;
+    let mut figures = vec![(
+        "kin_rmse_mean",
+        "fig3.png",
+        "Kinematic generalisation error (DMP vs reference pattern)",
+    )];
+    if sim {
+        figures.push((
+            "sim_rmse_mean",
+            "fig3_sim.png",
+            "Simulated robot: measured feet vs reference pattern",
+        ));
+    }
+    let mut drawn = Vec::new();
+    for (column, name, title) in figures {
+        let png = out.join(name);
+        let scale = cfg.figure_scale.to_string();
+        let bs = cfg.base.step_length.to_string();
+        let bv = cfg.base.speed.to_string();
+        let args: Vec<&std::ffi::OsStr> = vec![
+            "fig3".as_ref(),
+            "--errors".as_ref(),
+            errors.as_os_str(),
+            "--out".as_ref(),
+            png.as_os_str(),
+            "--column".as_ref(),
+            column.as_ref(),
+            "--scale".as_ref(),
+            scale.as_ref(),
+            "--base-step".as_ref(),
+            bs.as_ref(),
+            "--base-speed".as_ref(),
+            bv.as_ref(),
+            "--title".as_ref(),
+            title.as_ref(),
+        ];
+        crate::tools::draw(&args, &png).map_err(|e| GeneralizeError::Figure(e.to_string()))?;
+        drawn.push(png);
+    }
+    Ok(Report {
+        errors,
+        figures: drawn,
+        summary: text,
+    })
 }
 
 #[cfg(test)]

@@ -7,13 +7,18 @@
 //! | [`generalize`] | the paper's Fig. 3: generalisation over step length × speed, kinematic and simulated |
 //! | [`uneven`] | the paper's Fig. 4: a step up or down with and without the ground adaptation |
 //!
-//! ```no_run
+//! One point of the paper's Fig. 3, kinematically: the DMPs learned from the base gait,
+//! generalised to a longer and faster step, against the reference pattern of that step:
+//!
+//! ```
 //! use dmpwalk_lab::generalize::{Experiment, GeneralizeConfig};
 //!
-//! let config = GeneralizeConfig::load("configs/generalize.toml".as_ref())?;
-//! let experiment = Experiment::new(config)?;
-//! let point = experiment.kinematic(0.25, 0.4)?;
-//! println!("mean RMSE {:.2} mm", point.kin_rmse_mean * 1e3);
+//! let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/generalize.toml");
+//! let experiment = Experiment::new(GeneralizeConfig::load(file.as_ref())?)?;
+//! let base = experiment.config.base;
+//! let point = experiment.kinematic(1.2 * base.step_length, 1.2 * base.speed)?;
+//! // The same step period as the demonstration's: the rescaling is nearly exact.
+//! assert!(point.kin_rmse_mean < 1e-3, "{} m", point.kin_rmse_mean);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 

@@ -9,11 +9,11 @@ use std::process::Command;
 
 use dmpwalk_core::dmp::{DemoError, DmpParams, LearnedModel, PeriodSpec, Provenance};
 use dmpwalk_core::gait::demo_csv::{DemoFileError, DemoRequirements, Demonstration, PeriodClaim};
-use dmpwalk_core::gait::model::{learn_gait, GaitModel, GaitModelError};
+use dmpwalk_core::gait::learned::{learn_gait, LearnedGait, LearnedGaitError, ROLLOUT_DT};
 use dmpwalk_core::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
-use dmpwalk_core::gait::task::TaskRequest;
+use dmpwalk_core::gait::task::{TaskRequest, TaskUpdate};
 use dmpwalk_core::robot::{RobotModel, RobotModelError};
-use dmpwalk_runtime::files::{read_demo_file, write_demo_file};
+use dmpwalk_runtime::files::{read_demo_file, write_demo_file, LoadFile};
 
 /// Why a tool failed.
 #[derive(Debug, thiserror::Error)]
@@ -34,7 +34,7 @@ pub enum ToolError {
     },
     /// The model is bad or cannot be rolled out.
     #[error(transparent)]
-    Model(#[from] GaitModelError),
+    Model(#[from] LearnedGaitError),
     /// The model file is bad.
     #[error(transparent)]
     ModelFile(#[from] dmpwalk_core::dmp::ModelFileError),
@@ -59,37 +59,11 @@ pub enum ToolError {
     },
 }
 
-/// Task-variable overrides from the command line (absent = the default or base value).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct TaskOverrides {
-    /// Step length (m).
-    pub step_length: Option<f64>,
-    /// Forward speed (m/s).
-    pub speed: Option<f64>,
-    /// Clearance (m).
-    pub clearance: Option<f64>,
-    /// Hip height (m).
-    pub hip_height: Option<f64>,
-}
-
-impl TaskOverrides {
-    /// `base` with the overrides applied.
-    pub fn apply(&self, base: TaskRequest) -> TaskRequest {
-        TaskRequest {
-            step_length: self.step_length.unwrap_or(base.step_length),
-            speed: self.speed.unwrap_or(base.speed),
-            clearance: self.clearance.unwrap_or(base.clearance),
-            hip_height: self.hip_height.unwrap_or(base.hip_height),
-            step_width: base.step_width,
-        }
-    }
-}
-
 /// The reference pattern's parameters for `over` on top of the project's base gait, with the
 /// CoM height of `robot`.
 pub fn pattern_parameters(
     robot: &RobotModel,
-    over: &TaskOverrides,
+    over: &TaskUpdate,
     step_width: f64,
     double_support: f64,
 ) -> Result<GaitParameters, GaitParameterError> {
@@ -180,8 +154,8 @@ pub fn learn_file(
         created: format!("dmpwalk learn {}", env!("CARGO_PKG_VERSION")),
     };
     let learn_with = |spec: PeriodSpec| learn_gait(&demo, params, spec, provenance.clone());
-    let err = |e: GaitModelError| match e {
-        GaitModelError::Demo(d) => ToolError::Learn {
+    let err = |e: LearnedGaitError| match e {
+        LearnedGaitError::Demo(d) => ToolError::Learn {
             file: demo_path.to_path_buf(),
             message: with_lines(&d),
         },
@@ -191,7 +165,7 @@ pub fn learn_file(
         Some(p) => (learn_with(PeriodSpec::Known(p)).map_err(err)?, "given"),
         None => match learn_with(PeriodSpec::SinglePeriod) {
             Ok(m) => (m, "the file is one closed period"),
-            Err(GaitModelError::Demo(DemoError::EndsDoNotMeet { .. })) => (
+            Err(LearnedGaitError::Demo(DemoError::EndsDoNotMeet { .. })) => (
                 learn_with(PeriodSpec::Estimate).map_err(err)?,
                 "estimated from several cycles",
             ),
@@ -207,15 +181,51 @@ pub fn learn_file(
 /// `dmpwalk rollout`: generalises `model` to the overridden task variables and rolls out
 /// `periods` cycles at 1 kHz.
 pub fn rollout_file(
-    model: &GaitModel,
-    over: &TaskOverrides,
+    model: &LearnedGait,
+    over: &TaskUpdate,
     periods: u32,
     out: &Path,
 ) -> Result<(TaskRequest, Demonstration), ToolError> {
-    let req = over.apply(TaskRequest::of(model.base()));
-    let traj = model.rollout(&req, periods, 1e-3)?;
+    let req = over.applied_to(TaskRequest::of(model.base()));
+    let traj = model.rollout(&req, periods, ROLLOUT_DT)?;
     write_demo_file(out, &traj)?;
     Ok((req, traj))
+}
+
+/// Hip height assumed while a model file is read, before its own is known (m): the project's
+/// base gait's. Only the centre-of-mass height of the pendulum's sway depends on it, and only a
+/// model without a `left_z` primitive (which the gait refuses anyway) uses it.
+const FALLBACK_HIP_HEIGHT: f64 = GaitParameters::PROTOTYPE.hip_height;
+
+/// `dmpwalk rollout`'s gait: the learned model file at `path` for `robot`, its hip height (and
+/// so the pendulum's centre-of-mass height) taken from the model's own stance level.
+pub fn gait_from_file(path: &Path, robot: &RobotModel) -> Result<LearnedGait, ToolError> {
+    let learned = LearnedModel::load(path)?;
+    let base_hip = learned
+        .primitive("left_z")
+        .map_or(FALLBACK_HIP_HEIGHT, |p| -(p.goal - p.amplitude));
+    LearnedGait::new(learned, robot.com_height_above_hip(base_hip)).map_err(|e| ToolError::Learn {
+        file: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+/// `dmpwalk plot`: the demonstration against a rollout over one period of the demonstration.
+pub fn plot(demo: &Path, traj: &Path, out: &Path) -> Result<(), ToolError> {
+    let period = read_demo_file(demo, &DemoRequirements::default())?.duration();
+    let p = period.to_string();
+    let args: Vec<&std::ffi::OsStr> = vec![
+        "feet".as_ref(),
+        "--demo".as_ref(),
+        demo.as_os_str(),
+        "--traj".as_ref(),
+        traj.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--period".as_ref(),
+        p.as_ref(),
+    ];
+    draw(&args, out)
 }
 
 /// The project's Python interpreter: `DMPWALK_PYTHON`, else `.venv/bin/python` of the

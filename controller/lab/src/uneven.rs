@@ -36,11 +36,15 @@ use std::process::Command;
 
 use serde::Deserialize;
 
+use dmpwalk_core::fall::fallen;
 use dmpwalk_core::gait::task::TaskRequest;
-use dmpwalk_core::ik::{FootTarget, LegKinematics, Side};
+use dmpwalk_core::ik::{FootTarget, LegKinematics};
+use dmpwalk_core::leg::Leg;
 use dmpwalk_core::robot::RobotModel;
+use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::{Config, ConfigError};
 use dmpwalk_runtime::files::LoadFile;
+use dmpwalk_runtime::telemetry::{Field, TelemetryCsv};
 
 /// Why the experiment failed.
 #[derive(Debug, thiserror::Error)]
@@ -410,22 +414,22 @@ impl Outcome {
 }
 
 /// The telemetry columns the analysis reads.
-const COLUMNS: [&str; 15] = [
-    "t",
-    "state",
-    "omega",
-    "pelvis_x",
-    "pelvis_z",
-    "tilt",
-    "force_left",
-    "force_right",
-    "adjust_foot",
-    "adjust_g_old",
-    "adjust_g_new",
-    "adjust_r_old",
-    "adjust_r_new",
-    "ground_left",
-    "ground_right",
+const COLUMNS: [Field; 15] = [
+    Field::Time,
+    Field::State,
+    Field::Omega,
+    Field::Pelvis(0),
+    Field::Pelvis(2),
+    Field::Tilt,
+    Field::Force(Leg::Left),
+    Field::Force(Leg::Right),
+    Field::AdjustFoot,
+    Field::AdjustG(0),
+    Field::AdjustG(1),
+    Field::AdjustR(0),
+    Field::AdjustR(1),
+    Field::Ground(Leg::Left),
+    Field::Ground(Leg::Right),
 ];
 
 /// A run's pelvis track, for the figure's snapshot times.
@@ -463,24 +467,19 @@ impl Track {
 pub fn analyse(
     telemetry: &Path,
     case: Case,
-    summary: &dmpwalk_runtime::run::RunSummary,
+    summary: &dmpwalk_runtime::control_loop::RunSummary,
     config: &UnevenConfig,
     hip_height: f64,
     weight: f64,
 ) -> Result<(Outcome, Track), String> {
-    use ipc_schema::controller_state as cs;
-    let cols = dmpwalk_runtime::telemetry::read_csv_columns(telemetry, &COLUMNS)?;
-    let [t, state, omega, px, pz, tilt, fl, fr, adj, g_old, g_new, r_old, r_new, gl, gr] = [
-        &cols[0], &cols[1], &cols[2], &cols[3], &cols[4], &cols[5], &cols[6], &cols[7], &cols[8],
-        &cols[9], &cols[10], &cols[11], &cols[12], &cols[13], &cols[14],
-    ];
+    let csv = TelemetryCsv::read(telemetry, &COLUMNS).map_err(|e| e.to_string())?;
+    let [t, state, omega, px, pz, tilt, fl, fr, adj, g_old, g_new, r_old, r_new, gl, gr] =
+        COLUMNS.map(|f| csv.column(f));
     if t.is_empty() {
         return Err(format!("{}: no records", telemetry.display()));
     }
-    let walking = |i: usize| {
-        let s = state[i] as u32;
-        s == cs::START || s == cs::WALK || s == cs::STOP
-    };
+    let state_at = |i: usize| ControllerState::from_wire(state[i] as u32);
+    let walking = |i: usize| state_at(i).is_some_and(ControllerState::is_walking);
     let started = (0..t.len()).find(|&i| walking(i));
     let mut peak_tilt = 0.0f64;
     let mut max_force = 0.0f64;
@@ -492,11 +491,11 @@ pub fn analyse(
     for i in started.unwrap_or(t.len())..t.len() {
         peak_tilt = peak_tilt.max(tilt[i]);
         max_force = max_force.max(fl[i]).max(fr[i]);
-        if state[i] as u32 == cs::WALK {
+        if state_at(i) == Some(ControllerState::Walk) {
             omega_lo = omega_lo.min(omega[i]);
             omega_hi = omega_hi.max(omega[i]);
         }
-        if fell_at_x.is_none() && (pz[i] < 0.7 * hip_height || tilt[i] > 30f64.to_radians()) {
+        if fell_at_x.is_none() && fallen(pz[i], tilt[i], hip_height) {
             fell_at_x = Some(px[i]);
         }
     }
@@ -544,8 +543,8 @@ pub fn analyse(
     Ok((
         outcome,
         Track {
-            t: t.clone(),
-            x: px.clone(),
+            t: t.to_vec(),
+            x: px.to_vec(),
         },
     ))
 }
@@ -759,7 +758,7 @@ fn for_figure(config: &UnevenConfig, case: &Case) -> bool {
 
 /// Runs the experiment: every case in lockstep HIL, then the CSV, the summary and the figure.
 /// `prefix` prefixes each run's service names.
-pub fn run(config_file: &Path, out: &Path, prefix: &str) -> Result<Report, UnevenError> {
+pub fn run_experiment(config_file: &Path, out: &Path, prefix: &str) -> Result<Report, UnevenError> {
     let config = UnevenConfig::load(config_file)?;
     let controller = Config::load(&config.controller)?;
     let [lo, hi] = controller.gait.limits.clearance;
@@ -774,7 +773,7 @@ pub fn run(config_file: &Path, out: &Path, prefix: &str) -> Result<Report, Uneve
         });
     }
     let robot = RobotModel::load(&controller.robot)?;
-    let weight = robot.total_mass() * 9.81;
+    let weight = robot.total_mass() * dmpwalk_core::gait::pattern::GRAVITY;
     let robot_path = std::fs::canonicalize(&controller.robot).map_err(io(&controller.robot))?;
     std::fs::create_dir_all(out).map_err(io(out))?;
     let cases = cases(&config);
@@ -875,7 +874,7 @@ fn pose_csv(
     robot: &RobotModel,
     path: &Path,
 ) -> Result<(), UnevenError> {
-    let model = dmpwalk_runtime::stack::load_gait_model(controller, robot)?;
+    let model = dmpwalk_runtime::stack::learned_gait(controller, robot)?;
     let kin = LegKinematics::new(robot);
     let mut s = String::from("t,pelvis_x,pelvis_y,pelvis_z,roll,pitch,yaw");
     for n in ipc_schema::JOINT_NAMES {
@@ -907,13 +906,8 @@ fn pose_csv(
             .unwrap_or(time.len() - 1);
         let feet = roll.feet()[i];
         let mut q = [0.0; ipc_schema::JOINT_COUNT];
-        for side in Side::BOTH {
-            let pos = if side == Side::Left {
-                feet.left
-            } else {
-                feet.right
-            };
-            let sol = kin.ik(side, &FootTarget::flat(pos));
+        for side in Leg::BOTH {
+            let sol = kin.ik(side, &FootTarget::flat(feet[side]));
             if !sol.flags.is_empty() {
                 return Err(err(format!("IK: {:?}", sol.flags)));
             }

@@ -10,8 +10,9 @@ use serde::Deserialize;
 
 use ipc_schema::services::ServiceNames;
 
+pub use dmpwalk_core::gait::task::{LimitError, TaskLimits, TaskUpdate, TaskVariable};
 pub use dmpwalk_core::settings::{
-    ControllerSettings, GainsConfig, GaitConfig, GaitLimits, GaitTarget, ScriptAction, ScriptEvent,
+    ControllerSettings, GainsConfig, GaitConfig, GaitTarget, ScriptAction, ScriptEvent,
     StanceConfig,
 };
 
@@ -45,6 +46,17 @@ pub enum ConfigError {
         value: String,
         /// The allowed range, in words.
         allowed: String,
+    },
+    /// The start-up targets are outside `[gait.limits]` (the check every change of task
+    /// variables goes through).
+    #[error("{file}: `{field}`: {source}")]
+    Task {
+        /// The config file.
+        file: PathBuf,
+        /// The offending value's field (`gait.target.speed`, `stance.hip_height`).
+        field: String,
+        /// What is wrong.
+        source: LimitError,
     },
     /// A referenced file does not exist.
     #[error("{file}: `{field}` names {path}, which does not exist")]
@@ -159,20 +171,22 @@ pub fn load_script(file: &Path) -> Result<Vec<ScriptEvent>, ConfigError> {
 
 fn check_script(c: &Checker<'_>, script: &[ScriptEvent]) -> Result<(), ConfigError> {
     for (i, e) in script.iter().enumerate() {
-        c.range(&format!("script[{i}].at"), e.at, 0.0, 1e6)?;
-        for (name, v) in [
-            ("step_length", e.step_length),
-            ("speed", e.speed),
-            ("clearance", e.clearance),
-            ("hip_height", e.hip_height),
-        ] {
-            if let Some(v) = v {
-                c.range(&format!("script[{i}].{name}"), v, f64::MIN, f64::MAX)?;
-            }
+        c.range(&format!("script[{i}].at"), e.at, 0.0, MAX_SCRIPT_TIME)?;
+        // Finite here; the limits are the controller's, checked when the event comes.
+        for (variable, v) in e.update.given() {
+            c.range(
+                &format!("script[{i}].{}", variable.name()),
+                v,
+                f64::MIN,
+                f64::MAX,
+            )?;
         }
     }
     Ok(())
 }
+
+/// The latest time a scripted event may be at (s): about eleven days of running.
+const MAX_SCRIPT_TIME: f64 = 1e6;
 
 /// The file as written.
 #[derive(Debug, Clone, Deserialize)]
@@ -347,32 +361,30 @@ impl Config {
             10.0,
         )?;
         c.range("gait.adaptation.max_lift", a.max_lift, 0.0, 0.2)?;
+        // The start-up targets go through the operator's check: `[gait.target]` and the
+        // stance's hip height within `[gait.limits]`, s/v within its step period range.
         let t = &g.target;
-        c.range(
-            "gait.target.step_length",
-            t.step_length,
-            lim.step_length[0],
-            lim.step_length[1],
-        )?;
-        c.range("gait.target.speed", t.speed, lim.speed[0], lim.speed[1])?;
-        c.range(
-            "gait.target.clearance",
-            t.clearance,
-            lim.clearance[0],
-            lim.clearance[1],
-        )?;
-        c.range(
-            "stance.hip_height",
-            s.hip_height,
-            lim.hip_height[0],
-            lim.hip_height[1],
-        )?;
-        c.range(
-            "gait.target (step_length / speed)",
-            t.step_length / t.speed,
-            lim.step_period[0],
-            lim.step_period[1],
-        )?;
+        let start = dmpwalk_core::gait::task::TaskRequest {
+            step_length: t.step_length,
+            speed: t.speed,
+            clearance: t.clearance,
+            hip_height: s.hip_height,
+            step_width: s.step_width,
+        };
+        let update = TaskUpdate {
+            hip_height: Some(s.hip_height),
+            ..t.update()
+        };
+        lim.apply(&start, &update)
+            .map_err(|source| ConfigError::Task {
+                file: file.to_path_buf(),
+                field: source.field_in(if source.variable() == Some(TaskVariable::HipHeight) {
+                    "stance"
+                } else {
+                    "gait.target"
+                }),
+                source,
+            })?;
         check_script(&c, &raw.script)?;
         let mut script = raw.script.clone();
         script.sort_by(|a, b| a.at.total_cmp(&b.at));

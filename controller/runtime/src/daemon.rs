@@ -22,32 +22,29 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use ipc_schema::{controller_state, gait_request_kind, task_field, ControllerStatus, GaitRequest};
+use dmpwalk_core::fall::fallen;
+use dmpwalk_core::gait::task::{TaskLimits, TaskRequest, TaskUpdate};
+use dmpwalk_core::state::ControllerState;
+use ipc_schema::{gait_request_kind, ControllerStatus, GaitRequest};
 
-use crate::config::{Config, GaitLimits, GaitTarget, Pacing};
-use crate::ipc::ControllerPorts;
-use crate::notify::{status_line, upright, walking, Heartbeat, Notifier, StatusView};
-use dmpwalk_core::robot::RobotModel;
-
-use crate::files::LoadFile;
-use crate::run::{run, LoopShared, RunOptions, RunSummary};
+use crate::config::{Config, Pacing};
+use crate::control_loop::{LoopOptions, LoopShared, RunSummary};
+use crate::notify::{status_line, Heartbeat, Notifier, StatusView};
+use crate::stack::{open_ports, ControllerStack, RunLinks};
 use crate::telemetry::TelemetryFormats;
 
 /// Why the daemon stopped with an error.
 #[derive(Debug, thiserror::Error)]
 pub enum DaemonError {
-    /// The robot model could not be loaded.
+    /// The controller stack could not be built.
     #[error(transparent)]
-    Robot(#[from] dmpwalk_core::robot::RobotModelError),
-    /// The controller could not be built.
-    #[error(transparent)]
-    Controller(#[from] dmpwalk_core::control::ControllerError),
+    Stack(#[from] crate::stack::StackError),
     /// The ports could not be opened.
     #[error(transparent)]
     Ipc(#[from] crate::ipc::IpcError),
     /// The loop ended early.
     #[error(transparent)]
-    Run(#[from] crate::run::RunError),
+    Run(#[from] crate::control_loop::LoopError),
     /// Telemetry could not be written.
     #[error(transparent)]
     Telemetry(#[from] crate::telemetry::TelemetryError),
@@ -81,8 +78,6 @@ pub struct DaemonOptions {
     pub telemetry: TelemetryFormats,
 }
 
-/// Telemetry ring capacity: 8 s of records at 1 kHz.
-const TELEMETRY_RING: usize = 8192;
 /// In-process gait requests (STOP on a signal, SET on a reload) waiting for the loop.
 const LOCAL_REQUESTS: usize = 16;
 /// How often the supervisor looks at signals and the loop.
@@ -91,6 +86,11 @@ const SUPERVISOR_PERIOD: Duration = Duration::from_millis(5);
 const TEARDOWN_MARGIN: Duration = Duration::from_millis(300);
 /// How long the stance is held (HOLD commands) before the loop is stopped.
 const STANCE_HOLD: Duration = Duration::from_millis(50);
+/// How often the supervisor checks that the robot is upright (readiness, a fall).
+const UPRIGHT_CHECK_PERIOD: Duration = Duration::from_millis(500);
+/// How often the supervisor tries again to open the controller's status service before the
+/// loop has created it.
+const STATUS_RETRY: Duration = Duration::from_millis(200);
 /// How often `STATUS=` is refreshed when nothing changes.
 const STATUS_PERIOD: Duration = Duration::from_secs(1);
 
@@ -103,13 +103,11 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
         signal_hook::consts::SIGHUP,
     ])
     .map_err(DaemonError::Signals)?;
-    let robot = RobotModel::load(&config.robot)?;
-    let mut controller = crate::stack::build_controller(config, &robot)?;
     let prefix = opts
         .service_prefix
         .clone()
         .unwrap_or_else(|| config.ipc.service_prefix.clone());
-    let run_opts = RunOptions {
+    let run_opts = LoopOptions {
         pacing: opts.pacing.unwrap_or(config.loop_.pacing),
         period: config.period(),
         duration: opts.duration,
@@ -120,27 +118,18 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
     };
 
     // Side threads first: they inherit the scheduler of the thread that starts them.
-    let shared = Arc::new(LoopShared::default());
+    let telemetry = opts.out.as_deref().map(|dir| (dir, opts.telemetry));
+    let mut stack = ControllerStack::new(config, telemetry)?;
     let stop = Arc::new(AtomicBool::new(false));
     let (requests, mut local_requests) = rtrb::RingBuffer::<GaitRequest>::new(LOCAL_REQUESTS);
-    let monitor = crate::run::spawn_monitor(Arc::clone(&shared));
-    let mut telemetry = match &opts.out {
-        Some(dir) => Some(crate::telemetry::start_with(
-            dir,
-            dmpwalk_core::ik::LegKinematics::new(&robot),
-            TELEMETRY_RING,
-            opts.telemetry,
-        )?),
-        None => None,
-    };
     let supervisor = Supervisor {
         config: config.clone(),
         prefix: prefix.clone(),
-        shared: Arc::clone(&shared),
+        shared: Arc::clone(&stack.shared),
         stop: Arc::clone(&stop),
         requests,
         notifier: Notifier::from_env(),
-        targets: config.gait.target,
+        targets: config.settings().initial_target(),
     };
     let supervisor = std::thread::Builder::new()
         .name("supervisor".into())
@@ -154,44 +143,30 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
     let rt = &config.realtime;
     let setup = crate::rt::apply_realtime_setup(rt.fifo_priority, rt.lock_memory, rt.cpu);
     setup.log();
-    let ports = match ControllerPorts::open(&prefix) {
+    let ports = match open_ports(&prefix) {
         Ok(p) => p,
         Err(e) => {
-            shared.finished.store(true, Ordering::Relaxed);
+            stack.shared.finished.store(true, Ordering::Relaxed);
             let _ = supervisor.join();
-            let _ = monitor.join();
             return Err(e.into());
         }
     };
-    if ports.cleaned_dead_nodes > 0 {
-        tracing::info!(
-            "cleaned the resources of {} dead node(s)",
-            ports.cleaned_dead_nodes
-        );
-    }
     tracing::info!(
         "controller up on service prefix {prefix:?} (pid {})",
         std::process::id()
     );
-    let result = run(
+    let result = stack.run_loop(
         &ports,
-        &mut controller,
         &run_opts,
-        crate::run::LoopLinks {
+        RunLinks {
             stop: &stop,
             watched: None,
-            telemetry: telemetry.as_mut().map(|t| &mut t.0),
-            shared: &shared,
             local_requests: Some(&mut local_requests),
         },
     );
-    shared.finished.store(true, Ordering::Relaxed);
-    let _ = monitor.join();
     let _ = supervisor.join();
     drop(ports);
-    if let Some((sink, writer)) = telemetry.take() {
-        drop(sink);
-        let report = writer.finish()?;
+    if let Some(report) = stack.finish()? {
         tracing::info!(
             "telemetry: {} records written to {}",
             report.written,
@@ -219,7 +194,7 @@ struct Supervisor {
     requests: rtrb::Producer<GaitRequest>,
     notifier: Notifier,
     /// The gait targets last sent to the loop (until its status tells).
-    targets: GaitTarget,
+    targets: TaskRequest,
 }
 
 fn signal_name(sig: i32) -> &'static str {
@@ -247,10 +222,10 @@ impl Supervisor {
         let mut stalled_since: Option<Instant> = None;
         let mut shutdown: Option<Shutdown> = None;
         let mut ready = false;
-        let mut fallen = false;
+        let mut is_down = false;
         let mut ever_linked = false;
         let mut last_status: Option<(String, Instant)> = None;
-        let mut last_key = (u32::MAX, u32::MAX, false, false);
+        let mut last_key = None;
         let mut next_upright_check = Instant::now();
         let hip_height = self.config.stance.hip_height;
         self.notifier.status(&format!(
@@ -278,7 +253,7 @@ impl Supervisor {
             }
 
             // 2. The shutdown: wait for the stop ramp to end in the stance, hold it, stop.
-            let state = self.shared.state.load(Ordering::Relaxed);
+            let state = self.shared.state();
             let linked = self.shared.linked.load(Ordering::Relaxed) == 1;
             ever_linked |= linked;
             if let Some(sd) = &mut shutdown {
@@ -291,10 +266,10 @@ impl Supervisor {
             let latest = status.latest();
 
             // 4. Readiness: the robot stands, upright.
-            if state == controller_state::STAND && linked && now >= next_upright_check {
-                next_upright_check = now + Duration::from_millis(500);
+            if state == ControllerState::Stand && linked && now >= next_upright_check {
+                next_upright_check = now + UPRIGHT_CHECK_PERIOD;
                 if let Some(s) = latest {
-                    let up = upright(s.pelvis_height, s.tilt, hip_height);
+                    let up = !fallen(s.pelvis_height, s.tilt, hip_height);
                     if up && !ready {
                         ready = true;
                         tracing::info!(
@@ -304,7 +279,7 @@ impl Supervisor {
                         );
                         self.notifier.ready();
                     }
-                    if !up && !fallen {
+                    if !up && !is_down {
                         tracing::error!(
                             "cannot stand the robot up from where it is: pelvis at {:.3} m \
                              (stance {hip_height:.3} m), torso tilted {:.0} deg; it has fallen. \
@@ -314,23 +289,23 @@ impl Supervisor {
                             s.tilt.to_degrees()
                         );
                     }
-                    if up && fallen {
+                    if up && is_down {
                         tracing::info!("the robot is upright again");
                     }
-                    fallen = !up;
+                    is_down = !up;
                 }
-            } else if ready && walking(state) && now >= next_upright_check {
-                next_upright_check = now + Duration::from_millis(500);
+            } else if ready && state.is_walking() && now >= next_upright_check {
+                next_upright_check = now + UPRIGHT_CHECK_PERIOD;
                 if let Some(s) = latest {
-                    let up = upright(s.pelvis_height, s.tilt, hip_height);
-                    if !up && !fallen {
+                    let up = !fallen(s.pelvis_height, s.tilt, hip_height);
+                    if !up && !is_down {
                         tracing::error!(
                             "the robot has fallen while walking: pelvis at {:.3} m, tilt {:.0} deg",
                             s.pelvis_height,
                             s.tilt.to_degrees()
                         );
                     }
-                    fallen = !up;
+                    is_down = !up;
                 }
             }
 
@@ -359,11 +334,11 @@ impl Supervisor {
             }
 
             // 6. STATUS=, on a change of state or link, and every second.
-            let key = (state, linked as u32, fallen, shutdown.is_some());
+            let key = (state, linked, is_down, shutdown.is_some());
             let stale = last_status
                 .as_ref()
                 .is_none_or(|(_, at)| at.elapsed() >= STATUS_PERIOD);
-            if key != last_key || stale {
+            if Some(key) != last_key || stale {
                 let view = StatusView {
                     state,
                     linked,
@@ -374,7 +349,7 @@ impl Supervisor {
                     link_losses: self.shared.link_losses.load(Ordering::Relaxed),
                     time: self.shared.time(),
                     pelvis: latest.map(|s| (s.pelvis_height, s.tilt)),
-                    fallen,
+                    fallen: is_down,
                     stopping: shutdown.is_some(),
                 };
                 let line = status_line(&view);
@@ -382,7 +357,7 @@ impl Supervisor {
                     self.notifier.status(&line);
                 }
                 last_status = Some((line, now));
-                last_key = key;
+                last_key = Some(key);
             }
 
             if finished {
@@ -400,9 +375,9 @@ impl Supervisor {
         self.notifier.stopping();
         let budget = Duration::from_secs_f64(self.config.daemon.stop_timeout_s);
         let deadline = now + budget.saturating_sub(TEARDOWN_MARGIN);
-        let state = self.shared.state.load(Ordering::Relaxed);
+        let state = self.shared.state();
         let linked = self.shared.linked.load(Ordering::Relaxed) == 1;
-        if walking(state) && linked {
+        if state.is_walking() && linked {
             let mut req = GaitRequest::zeroed();
             req.id = u64::MAX - 1;
             req.kind = gait_request_kind::STOP;
@@ -424,7 +399,7 @@ impl Supervisor {
             tracing::info!(
                 "{}: shutting down (controller state {})",
                 signal_name(sig),
-                ipc_schema::controller_state_name(state)
+                state.name()
             );
         }
         Shutdown {
@@ -435,19 +410,34 @@ impl Supervisor {
         }
     }
 
-    fn shutdown_step(&mut self, sd: &mut Shutdown, state: u32, linked: bool, now: Instant) {
+    fn shutdown_step(
+        &mut self,
+        sd: &mut Shutdown,
+        state: ControllerState,
+        linked: bool,
+        now: Instant,
+    ) {
         let name = signal_name(sd.signal);
         let ms = sd.at.elapsed().as_millis();
-        if !linked
-            || !(walking(state)
-                || state == controller_state::STAND_UP
-                || state == controller_state::STAND)
-        {
-            // Nothing to ramp down or hold (waiting, link lost): stop now.
+        let holds = match state {
+            // A safe stop holds its stance as the robot stands (or is about to): a fault ends
+            // the service promptly.
+            ControllerState::Stand | ControllerState::SafeStop => true,
+            ControllerState::StandUp
+            | ControllerState::Start
+            | ControllerState::Walk
+            | ControllerState::Stop => false,
+            ControllerState::Waiting | ControllerState::LinkLost => {
+                // Nothing to ramp down or hold: stop now.
+                self.stop.store(true, Ordering::Relaxed);
+                return;
+            }
+        };
+        if !linked {
             self.stop.store(true, Ordering::Relaxed);
             return;
         }
-        if state == controller_state::STAND {
+        if holds {
             let since = *sd.stand_since.get_or_insert(now);
             if now.duration_since(since) >= STANCE_HOLD {
                 tracing::info!(
@@ -463,7 +453,7 @@ impl Supervisor {
             tracing::warn!(
                 "{name}: the stop ramp did not end within {ms} ms (state {}); exiting now, \
                  the robot's own damping hold takes over",
-                ipc_schema::controller_state_name(state)
+                state.name()
             );
             self.stop.store(true, Ordering::Relaxed);
         }
@@ -473,12 +463,14 @@ impl Supervisor {
     /// from the loop's status, which an operator's `dmpwalk set` may have changed since).
     fn reload(&mut self, current: Option<ipc_schema::TaskVariables>) {
         let file = self.config.file.clone();
-        let old = current.map_or(self.targets, |t| GaitTarget {
+        let old = current.map_or(self.targets, |t| TaskRequest {
             step_length: t.step_length,
             speed: t.speed,
             clearance: t.clearance,
+            hip_height: t.hip_height,
+            ..self.targets
         });
-        match reload_targets(&file, &self.config.gait.limits) {
+        match reload_targets(&file, &self.config.gait.limits, &old) {
             Err(why) => tracing::error!(
                 "SIGHUP: reload refused, the gait targets stay step_length {} m, speed {} m/s, \
                  clearance {} m: {}",
@@ -487,14 +479,12 @@ impl Supervisor {
                 old.clearance,
                 one_line(&why)
             ),
-            Ok(new) => {
+            Ok(update) => {
+                let new = update.applied_to(old);
                 let mut req = GaitRequest::zeroed();
                 req.id = u64::MAX - 2;
                 req.kind = gait_request_kind::SET;
-                req.fields = task_field::STEP_LENGTH | task_field::SPEED | task_field::CLEARANCE;
-                req.targets.step_length = new.step_length;
-                req.targets.speed = new.speed;
-                req.targets.clearance = new.clearance;
+                (req.fields, req.targets) = update.to_wire();
                 if self.requests.push(req).is_err() {
                     tracing::error!("SIGHUP: reload refused: the request queue is full");
                     return;
@@ -532,33 +522,24 @@ fn one_line(message: &str) -> String {
     parts.join(": ")
 }
 
-/// Reads `[gait.target]` from the config file, validated as at start-up and against the
-/// running operator limits (which a reload does not change). The message names what is wrong.
-pub fn reload_targets(file: &std::path::Path, limits: &GaitLimits) -> Result<GaitTarget, String> {
+/// Reads `[gait.target]` from the config file, validated as at start-up and, applied to the
+/// running targets `running`, against the running operator limits (which a reload does not
+/// change). The message names what is wrong.
+pub fn reload_targets(
+    file: &std::path::Path,
+    limits: &TaskLimits,
+    running: &TaskRequest,
+) -> Result<TaskUpdate, String> {
     let cfg = Config::load(file).map_err(|e| e.to_string())?;
-    let t = cfg.gait.target;
-    for (name, v, [lo, hi]) in [
-        ("step_length", t.step_length, limits.step_length),
-        ("speed", t.speed, limits.speed),
-        ("clearance", t.clearance, limits.clearance),
-    ] {
-        if !(v.is_finite() && v >= lo && v <= hi) {
-            return Err(format!(
-                "{}: `gait.target.{name}` = {v} is outside the running limits {lo} to {hi}",
-                file.display()
-            ));
-        }
-    }
-    let period = t.step_length / t.speed;
-    let [lo, hi] = limits.step_period;
-    if !(period >= lo && period <= hi) {
-        return Err(format!(
-            "{}: `gait.target` step_length / speed = {period:.3} s is outside the running limits \
-             {lo} to {hi} s",
-            file.display()
-        ));
-    }
-    Ok(t)
+    let update = cfg.gait.target.update();
+    limits.apply(running, &update).map_err(|e| {
+        format!(
+            "{}: `{}`: {e} (the running limits)",
+            file.display(),
+            e.field_in("gait.target")
+        )
+    })?;
+    Ok(update)
 }
 
 /// The controller's own status service, read by the supervisor (pelvis height and tilt for the
@@ -586,7 +567,7 @@ impl StatusReader {
     /// The newest status, if any arrived yet.
     fn latest(&mut self) -> Option<ControllerStatus> {
         if self.port.is_none() && Instant::now() >= self.next_try {
-            self.next_try = Instant::now() + Duration::from_millis(200);
+            self.next_try = Instant::now() + STATUS_RETRY;
             if self.node.is_none() {
                 match crate::ipc::create_node("dmpwalk-supervisor") {
                     Ok((node, cleaned)) => {
@@ -639,21 +620,24 @@ mod tests {
     #[test]
     fn reload_reads_the_targets_and_checks_running_limits() {
         let cfg = Config::load(&committed()).unwrap();
-        let t = reload_targets(&committed(), &cfg.gait.limits).unwrap();
-        assert_eq!(t.step_length, cfg.gait.target.step_length);
+        let running = cfg.settings().initial_target();
+        let t = reload_targets(&committed(), &cfg.gait.limits, &running).unwrap();
+        assert_eq!(t.step_length, Some(cfg.gait.target.step_length));
+        assert_eq!(t.hip_height, None, "the hip height is not reloaded");
         // Running limits narrower than the file's: refused, naming the field.
         let mut narrow = cfg.gait.limits;
         narrow.step_length = [0.05, 0.1];
-        let e = reload_targets(&committed(), &narrow).unwrap_err();
+        let e = reload_targets(&committed(), &narrow, &running).unwrap_err();
         assert!(
             e.contains("gait.target.step_length") && e.contains("0.05 to 0.1"),
             "{e}"
         );
         narrow = cfg.gait.limits;
         narrow.step_period = [0.2, 0.3];
-        let e = reload_targets(&committed(), &narrow).unwrap_err();
+        let e = reload_targets(&committed(), &narrow, &running).unwrap_err();
         assert!(e.contains("step_length / speed"), "{e}");
-        let e = reload_targets(std::path::Path::new("/nonexistent.toml"), &narrow).unwrap_err();
+        let e = reload_targets(std::path::Path::new("/nonexistent.toml"), &narrow, &running)
+            .unwrap_err();
         assert!(e.contains("/nonexistent.toml"), "{e}");
     }
 }

@@ -6,11 +6,8 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::config::{Config, Pacing};
-use crate::ipc::ControllerPorts;
-use dmpwalk_core::robot::RobotModel;
-
-use crate::files::LoadFile;
-use crate::run::{run, RunOptions, RunSummary};
+use crate::control_loop::{LoopOptions, RunSummary};
+use crate::stack::{open_ports, ControllerStack, RunLinks};
 
 /// Why a HIL run failed.
 #[derive(Debug, thiserror::Error)]
@@ -31,18 +28,15 @@ pub enum HilError {
         /// The exit code, if it exited rather than being killed.
         code: Option<i32>,
     },
-    /// The robot model could not be loaded.
+    /// The controller stack could not be built.
     #[error(transparent)]
-    Robot(#[from] dmpwalk_core::robot::RobotModelError),
+    Stack(#[from] crate::stack::StackError),
     /// The controller's ports could not be opened.
     #[error(transparent)]
     Ipc(#[from] crate::ipc::IpcError),
     /// The loop ended early.
     #[error(transparent)]
-    Run(#[from] crate::run::RunError),
-    /// The controller could not be built.
-    #[error(transparent)]
-    Controller(#[from] dmpwalk_core::control::ControllerError),
+    Run(#[from] crate::control_loop::LoopError),
     /// Telemetry could not be written.
     #[error(transparent)]
     Telemetry(#[from] crate::telemetry::TelemetryError),
@@ -56,11 +50,14 @@ pub enum HilError {
     },
 }
 
+/// How long the sim host has to exit after SIGTERM before it is killed: its shutdown closes
+/// its ports and, with a viewer, a window.
+const SIM_HOST_GRACE: Duration = Duration::from_secs(3);
+/// How often a stopping sim host is looked at.
+const EXIT_POLL: Duration = Duration::from_millis(5);
+
 /// The shortest link timeout of a lockstep HIL run (s).
 const LOCKSTEP_LINK_TIMEOUT: f64 = 1.0;
-
-/// Telemetry ring capacity: 8 s of records at 1 kHz.
-const TELEMETRY_RING: usize = 8192;
 
 /// A HIL run's parameters beyond the config.
 #[derive(Debug, Clone)]
@@ -157,7 +154,7 @@ impl SimHost {
                 let status = self.child.wait().map(|s| s.to_string()).unwrap_or_default();
                 return format!("{status} (killed after {} ms)", grace.as_millis());
             }
-            std::thread::sleep(Duration::from_millis(5));
+            std::thread::sleep(EXIT_POLL);
         }
     }
 }
@@ -173,39 +170,20 @@ impl Drop for SimHost {
 
 /// Runs sim host + controller for `opts.duration`.
 pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilError> {
-    let robot = RobotModel::load(&config.robot)?;
     let prefix = opts
         .service_prefix
         .clone()
         .unwrap_or_else(|| config.ipc.service_prefix.clone());
-    let mut controller = crate::stack::build_controller(config, &robot)?;
+    let telemetry = opts.out.as_deref().map(|dir| (dir, opts.telemetry));
+    let mut stack = ControllerStack::new(config, telemetry)?;
     // Open our ports first, so the sim host finds the services ready and nothing is lost.
-    let ports = ControllerPorts::open(&prefix)?;
-    if ports.cleaned_dead_nodes > 0 {
-        tracing::info!(
-            "cleaned the resources of {} dead node(s)",
-            ports.cleaned_dead_nodes
-        );
-    }
+    let ports = open_ports(&prefix)?;
     let mut sim = SimHost::start(config, &prefix, opts.pacing, &opts.sim_args)?;
     tracing::info!(
         "sim host started (pid {}), service prefix {prefix:?}",
         sim.pid()
     );
     let stop = crate::signals::termination_flag();
-    let shared = std::sync::Arc::new(crate::run::LoopShared::default());
-    let monitor = crate::run::spawn_monitor(std::sync::Arc::clone(&shared));
-    let mut telemetry = match &opts.out {
-        Some(dir) if opts.telemetry.csv || opts.telemetry.mcap => {
-            Some(crate::telemetry::start_with(
-                dir,
-                dmpwalk_core::ik::LegKinematics::new(&robot),
-                TELEMETRY_RING,
-                opts.telemetry,
-            )?)
-        }
-        _ => None,
-    };
     // Realtime pacing stands in for a robot: the control thread (this one, after the telemetry
     // writer and the monitor are spawned, so they keep the default scheduler) gets the config's
     // realtime set-up. Lockstep has no deadlines to meet and leaves the scheduler alone.
@@ -213,7 +191,7 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
         let rt = &config.realtime;
         crate::rt::apply_realtime_setup(rt.fifo_priority, rt.lock_memory, rt.cpu).log();
     }
-    let run_opts = RunOptions {
+    let run_opts = LoopOptions {
         pacing: opts.pacing,
         period: config.period(),
         duration: Some(opts.duration),
@@ -225,23 +203,16 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
         },
         connect_timeout: config.loop_.connect_timeout_s,
     };
-    let result = run(
+    let result = stack.run_loop(
         &ports,
-        &mut controller,
         &run_opts,
-        crate::run::LoopLinks {
+        RunLinks {
             stop: &stop,
             watched: Some(sim.child_mut()),
-            telemetry: telemetry.as_mut().map(|t| &mut t.0),
-            shared: &shared,
             local_requests: None,
         },
     );
-    shared
-        .finished
-        .store(true, std::sync::atomic::Ordering::Relaxed);
-    let _ = monitor.join();
-    if let Err(crate::run::RunError::PeerExited(how)) = &result {
+    if let Err(crate::control_loop::LoopError::PeerExited(how)) = &result {
         let code = sim
             .child_mut()
             .try_wait()
@@ -253,11 +224,8 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
             code,
         });
     }
-    let exit = sim.stop(Duration::from_secs(3));
-    if let Some((sink, writer)) = telemetry.take() {
-        drop(sink);
-        writer.finish()?;
-    }
+    let exit = sim.stop(SIM_HOST_GRACE);
+    stack.finish()?;
     let summary = result?;
     tracing::info!("sim host stopped: {exit}");
     if let Some(dir) = &opts.out {

@@ -212,6 +212,10 @@ fn open_status(
     }
 }
 
+/// How often an operator's request looks for the controller's answer: it serves requests every
+/// 10 ms and publishes its status every 20 ms, so a millisecond adds little to either wait.
+const OPERATOR_POLL: std::time::Duration = std::time::Duration::from_millis(1);
+
 type GaitServer = Server<ipc::Service, GaitRequest, (), GaitReply, ()>;
 
 /// The controller's ports.
@@ -389,7 +393,7 @@ impl OperatorClient {
                     ),
                 });
             }
-            std::thread::sleep(std::time::Duration::from_millis(1));
+            std::thread::sleep(OPERATOR_POLL);
         }
     }
 
@@ -406,7 +410,7 @@ impl OperatorClient {
                     service: self.names.status(),
                 });
             }
-            std::thread::sleep(std::time::Duration::from_millis(2));
+            std::thread::sleep(OPERATOR_POLL);
         }
     }
 }

@@ -4,7 +4,7 @@
 //! |---|---|
 //! | [`config`] | the controller's config file, parsed strictly and validated once |
 //! | [`files`] | the robot model, learned models and demonstrations read from and written to files |
-//! | [`run`] | the 1 kHz loop: receive the newest sensor sample, tick, send the command |
+//! | [`control_loop`] | the 1 kHz loop: receive the newest sensor sample, tick, send the command |
 //! | [`rt`] | clocks, the deadline pacer, loop statistics, the realtime set-up (SCHED_FIFO, mlockall, pinning) |
 //! | [`sample_check`] | the validation of every sensor sample before the controller sees it |
 //! | [`ipc`] | the iceoryx2 ports of the controller and the operator |
@@ -13,35 +13,39 @@
 //! | [`daemon`] | `dmpwalk run`: the controller as a service (signals, reloads, systemd) |
 //! | [`notify`] | systemd notifications and the status line |
 //! | [`signals`] | the termination flag of `hil` |
-//! | [`stack`] | the controller stack (robot, gait model, controller) built from a config |
+//! | [`stack`] | the controller stack (robot, learned gait, controller) built from a config |
 //!
-//! ```no_run
-//! use dmpwalk_runtime::config::{Config, Pacing};
-//! use dmpwalk_runtime::hil::{run_hil, HilOptions};
-//! use dmpwalk_runtime::telemetry::TelemetryFormats;
+//! The stack of `dmpwalk hil` and `dmpwalk run`, built from the committed walking config and
+//! ticked once on a sample of a robot lying flat (`hil::run_hil` runs it against the sim host):
 //!
-//! let config = Config::load("configs/walk.toml".as_ref())?;
-//! let opts = HilOptions {
-//!     duration: 20.0,
-//!     pacing: Pacing::Lockstep,
-//!     service_prefix: None,
-//!     out: None,
-//!     telemetry: TelemetryFormats::NONE,
-//!     sim_args: Vec::new(),
-//! };
-//! let summary = run_hil(&config, &opts)?;
-//! println!("{} m walked, digest {}", summary.walk.distance, summary.trajectory_digest);
+//! ```
+//! use dmpwalk_core::robot::RobotModel;
+//! use dmpwalk_runtime::config::Config;
+//! use dmpwalk_runtime::files::LoadFile;
+//! use dmpwalk_runtime::stack::build_controller;
+//! use ipc_schema::{CommandSample, SensorSample};
+//!
+//! let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/walk.toml");
+//! let config = Config::load(file.as_ref())?;
+//! let robot = RobotModel::load(&config.robot)?;
+//! let mut controller = build_controller(&config, &robot)?;
+//! let mut sample = SensorSample::zeroed();
+//! sample.pelvis_orientation = [1.0, 0.0, 0.0, 0.0];
+//! let mut command = CommandSample::zeroed();
+//! controller.tick(&sample, config.period(), &mut command);
+//! assert!(command.q_des.iter().all(|q| q.is_finite()));
+//! assert_eq!(controller.state().name(), "stand-up");
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
 pub mod config;
+pub mod control_loop;
 pub mod daemon;
 pub mod files;
 pub mod hil;
 pub mod ipc;
 pub mod notify;
 pub mod rt;
-pub mod run;
 pub mod sample_check;
 pub mod signals;
 pub mod stack;

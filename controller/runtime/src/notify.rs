@@ -19,7 +19,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use ipc_schema::controller_state;
+use dmpwalk_core::state::ControllerState;
 use sd_notify::NotifyState;
 
 /// The service manager's notification socket, if the process has one.
@@ -111,23 +111,11 @@ impl Heartbeat {
     }
 }
 
-/// The largest torso tilt (deg) at which the robot still counts as upright.
-pub const UPRIGHT_TILT_DEG: f64 = 30.0;
-/// The lowest pelvis height, as a fraction of the stance's hip height, that counts as upright.
-pub const UPRIGHT_HEIGHT_FRACTION: f64 = 0.7;
-
-/// Whether the robot is on its feet: pelvis at least 70% of the stance height and the torso
-/// within 30° of vertical (the same rule as the run summary's `fell`).
-pub fn upright(pelvis_height: f64, tilt_rad: f64, hip_height: f64) -> bool {
-    pelvis_height >= UPRIGHT_HEIGHT_FRACTION * hip_height
-        && tilt_rad.to_degrees() <= UPRIGHT_TILT_DEG
-}
-
 /// What a `STATUS=` line says.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy)]
 pub struct StatusView {
-    /// Controller state (`ipc_schema::controller_state`).
-    pub state: u32,
+    /// Controller state.
+    pub state: ControllerState,
     /// Whether fresh sensor samples arrive.
     pub linked: bool,
     /// Whether any sample ever arrived.
@@ -156,7 +144,7 @@ pub fn status_line(v: &StatusView) -> String {
     let state = if v.ever_linked && !v.linked {
         "link-lost"
     } else {
-        ipc_schema::controller_state_name(v.state)
+        v.state.name()
     };
     let mut s = String::with_capacity(128);
     if v.stopping {
@@ -190,14 +178,6 @@ pub fn status_line(v: &StatusView) -> String {
     s
 }
 
-/// Whether the controller is in one of the walking states (a stop ramp is meaningful).
-pub fn walking(state: u32) -> bool {
-    matches!(
-        state,
-        controller_state::START | controller_state::WALK | controller_state::STOP
-    )
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -214,24 +194,19 @@ mod tests {
     }
 
     #[test]
-    fn upright_rule() {
-        assert!(upright(0.56, 0.05, 0.56));
-        assert!(!upright(0.17, 1.57, 0.56), "lying");
-        assert!(!upright(0.35, 0.1, 0.56), "crouched below 70%");
-        assert!(!upright(0.55, 35f64.to_radians(), 0.56), "tilted");
-    }
-
-    #[test]
     fn status_line_is_one_line() {
         let v = StatusView {
-            state: controller_state::WALK,
+            state: ControllerState::Walk,
             linked: true,
             ever_linked: true,
             ticks: 1234,
             missed: Some(0),
             time: 1.234,
             pelvis: Some((0.56, 0.02)),
-            ..StatusView::default()
+            rejected: 0,
+            link_losses: 0,
+            fallen: false,
+            stopping: false,
         };
         let s = status_line(&v);
         assert!(
@@ -241,7 +216,11 @@ mod tests {
         assert!(!s.contains('\n'));
         let lost = status_line(&StatusView { linked: false, ..v });
         assert!(lost.starts_with("link-lost | link LOST"), "{lost}");
-        let waiting = status_line(&StatusView::default());
+        let waiting = status_line(&StatusView {
+            linked: false,
+            ever_linked: false,
+            ..v
+        });
         assert!(waiting.contains("waiting for the sim host"), "{waiting}");
     }
 

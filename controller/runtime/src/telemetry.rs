@@ -9,12 +9,14 @@
 //! - `telemetry.mcap`: one JSON message per tick on the topic [`MCAP_TOPIC`], with a JSON
 //!   Schema ([`MCAP_SCHEMA_NAME`]) so that Foxglove and PlotJuggler open it as it is; LZ4
 //!   chunks; the log time is the sensor time, kept increasing across a restarted sim host;
-//! - `telemetry.csv`: every field of every record (one row per tick);
+//! - `telemetry.csv`: every column of every record (one row per tick);
 //! - `feet_target.csv` and `feet_measured.csv`: the feet in the hip frame, commanded and measured
 //!   (forward kinematics of the measured joint angles, computed here, off the loop), in the
 //!   project's foot-trajectory columns `t,left_x,left_y,left_z,right_x,right_y,right_z`.
 //!
-//! [`read_mcap`] reads an MCAP file back (tests, tools).
+//! Both files hold the same columns, generated from the one table of
+//! [`dmpwalk_core::record::columns`]: the CSV header and rows, the MCAP JSON Schema and messages.
+//! [`TelemetryCsv`] reads a `telemetry.csv` back by [`Field`]; [`read_mcap`] reads an MCAP file.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -23,16 +25,13 @@ use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use ipc_schema::{JOINT_COUNT, JOINT_NAMES, LEG_JOINTS};
+use ipc_schema::controller_state_name;
 use rtrb::{Consumer, Producer, RingBuffer};
-use serde::Serialize;
 
-use dmpwalk_core::ik::{LegKinematics, Side};
-
-/// The foot-trajectory CSV header used by every file of this project that holds feet positions.
-pub const FEET_HEADER: &str = "t,left_x,left_y,left_z,right_x,right_y,right_z";
-
-pub use dmpwalk_core::record::TickRecord;
+use dmpwalk_core::gait::demo_csv::DEMO_HEADER;
+use dmpwalk_core::ik::LegKinematics;
+use dmpwalk_core::leg::Leg;
+pub use dmpwalk_core::record::{columns, Column, Derived, Field, TickRecord, Value};
 
 /// Why telemetry could not be set up, written or read.
 #[derive(Debug, thiserror::Error)]
@@ -44,6 +43,14 @@ pub enum TelemetryError {
         path: PathBuf,
         /// The I/O error.
         source: std::io::Error,
+    },
+    /// A telemetry CSV could not be read back.
+    #[error("telemetry: {path}: {message}")]
+    Csv {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong (the line and column of a bad value).
+        message: String,
     },
     /// The MCAP writer or reader refused.
     #[error("telemetry: {path}: MCAP: {source}")]
@@ -59,8 +66,18 @@ pub enum TelemetryError {
 pub const MCAP_FILE: &str = "telemetry.mcap";
 /// The topic of the per-tick messages.
 pub const MCAP_TOPIC: &str = "/dmpwalk/tick";
-/// The name of the messages' JSON Schema (versioned like the wire types).
-pub const MCAP_SCHEMA_NAME: &str = "dmpwalk.TickRecord.v1";
+/// The name of the messages' JSON Schema (versioned like the wire types; v2 added the ground
+/// adaptation's columns and the measured feet to both files).
+pub const MCAP_SCHEMA_NAME: &str = "dmpwalk.TickRecord.v2";
+
+/// Write buffer of each telemetry file (bytes): a second of CSV rows, so the writer makes a
+/// few large writes a second instead of one per row.
+const FILE_BUFFER: usize = 1 << 20;
+/// Initial size of the buffer one JSON message is written into (bytes): a message is about
+/// 5 kB, so it never grows after the first.
+const MESSAGE_BUFFER: usize = 8192;
+/// How long the writer sleeps when the ring is empty: 5 records at 1 kHz, well inside the ring.
+const WRITER_PERIOD: Duration = Duration::from_millis(5);
 
 /// Uncompressed size of an MCAP chunk (bytes).
 const MCAP_CHUNK_SIZE: u64 = 4 << 20;
@@ -155,7 +172,7 @@ impl TelemetryWriter {
 fn create(dir: &Path, name: &str) -> Result<BufWriter<File>, TelemetryError> {
     let path = dir.join(name);
     File::create(&path)
-        .map(|f| BufWriter::with_capacity(1 << 20, f))
+        .map(|f| BufWriter::with_capacity(FILE_BUFFER, f))
         .map_err(|source| TelemetryError::Io { path, source })
 }
 
@@ -167,63 +184,9 @@ fn io(dir: &Path, name: &str) -> impl Fn(std::io::Error) -> TelemetryError {
     }
 }
 
-fn all_header() -> String {
-    let mut h = String::from("seq,t,state,phase,omega");
-    for k in ["y", "g", "r"] {
-        for c in [
-            "left_x", "left_y", "left_z", "right_x", "right_y", "right_z",
-        ] {
-            h.push_str(&format!(",dmp_{k}_{c}"));
-        }
-    }
-    for side in ["left", "right"] {
-        for c in ["x", "y", "z"] {
-            h.push_str(&format!(",target_{side}_{c}"));
-        }
-    }
-    for prefix in ["q_des", "q"] {
-        for n in ipc_schema::JOINT_NAMES {
-            h.push_str(&format!(",{prefix}_{n}"));
-        }
-    }
-    h.push_str(
-        ",contact_left,contact_right,force_left,force_right,pelvis_x,pelvis_y,pelvis_z,tilt",
-    );
-    h.push_str(",roll,pitch,yaw");
-    h.push_str(",ik_flags_left,ik_flags_right,lateness_ns,compute_ns");
-    h.push_str(",adjust_foot,adjust_g_old,adjust_g_new,adjust_r_old,adjust_r_new");
-    h.push_str(",ground_left,ground_right,body_shift");
-    h
-}
-
-/// Roll, pitch, yaw (rad, ZYX) of the unit quaternion (w, x, y, z).
-fn roll_pitch_yaw(q: &[f64; 4]) -> [f64; 3] {
-    let [qw, qx, qy, qz] = *q;
-    let roll = (2.0 * (qw * qx + qy * qz)).atan2(1.0 - 2.0 * (qx * qx + qy * qy));
-    let pitch = (2.0 * (qw * qy - qz * qx)).clamp(-1.0, 1.0).asin();
-    let yaw = (2.0 * (qw * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
-    [roll, pitch, yaw]
-}
-
-/// What the writer derives from a record off the loop.
-struct Derived {
-    feet_measured: [[f64; 3]; 2],
-    rpy: [f64; 3],
-}
-
-impl Derived {
-    fn of(r: &TickRecord, kin: &LegKinematics) -> Self {
-        let mut feet = [[0.0; 3]; 2];
-        for side in Side::BOTH {
-            let o = side.joint_offset();
-            let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| r.q[o + j]);
-            feet[side.index()] = kin.fk(side, &q).sole;
-        }
-        Self {
-            feet_measured: feet,
-            rpy: roll_pitch_yaw(&r.orientation),
-        }
-    }
+/// The feet columns of `feet_target.csv` or `feet_measured.csv`, after `t`.
+fn feet_fields(of: fn(Leg, usize) -> Field) -> [Field; 6] {
+    core::array::from_fn(|i| of(Leg::BOTH[i / 3], i % 3))
 }
 
 struct CsvFiles {
@@ -241,74 +204,28 @@ impl CsvFiles {
             measured: create(dir, "feet_measured.csv")?,
             dir: dir.to_path_buf(),
         };
-        writeln!(f.all, "{}", all_header()).map_err(io(dir, "telemetry.csv"))?;
-        writeln!(f.target, "{FEET_HEADER}").map_err(io(dir, "feet_target.csv"))?;
-        writeln!(f.measured, "{FEET_HEADER}").map_err(io(dir, "feet_measured.csv"))?;
+        writeln!(f.all, "{}", csv_header()).map_err(io(dir, "telemetry.csv"))?;
+        let feet_header = DEMO_HEADER.join(",");
+        writeln!(f.target, "{feet_header}").map_err(io(dir, "feet_target.csv"))?;
+        writeln!(f.measured, "{feet_header}").map_err(io(dir, "feet_measured.csv"))?;
         Ok(f)
     }
 
     fn write(&mut self, r: &TickRecord, d: &Derived) -> Result<(), TelemetryError> {
         let dir = self.dir.clone();
-        let w = &mut self.all;
-        let e = io(&dir, "telemetry.csv");
-        write!(
-            w,
-            "{},{},{},{},{}",
-            r.seq, r.time, r.state, r.phase, r.omega
-        )
-        .map_err(&e)?;
-        for v in r.dmp_y.iter().chain(&r.dmp_g).chain(&r.dmp_r) {
-            write!(w, ",{v}").map_err(&e)?;
+        write_csv_row(&mut self.all, columns().iter().map(|c| c.field), r, d)
+            .map_err(io(&dir, "telemetry.csv"))?;
+        for (w, of, name) in [
+            (
+                &mut self.target,
+                Field::Target as fn(Leg, usize) -> Field,
+                "feet_target.csv",
+            ),
+            (&mut self.measured, Field::Measured, "feet_measured.csv"),
+        ] {
+            let fields = core::iter::once(Field::Time).chain(feet_fields(of));
+            write_csv_row(w, fields, r, d).map_err(io(&dir, name))?;
         }
-        for v in r.foot_target.iter().flatten() {
-            write!(w, ",{v}").map_err(&e)?;
-        }
-        for v in r.q_des.iter().chain(&r.q) {
-            write!(w, ",{v}").map_err(&e)?;
-        }
-        let [roll, pitch, yaw] = d.rpy;
-        writeln!(
-            w,
-            ",{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            r.contact[0],
-            r.contact[1],
-            r.foot_force[0],
-            r.foot_force[1],
-            r.pelvis[0],
-            r.pelvis[1],
-            r.pelvis[2],
-            r.tilt,
-            roll,
-            pitch,
-            yaw,
-            r.ik_flags[0],
-            r.ik_flags[1],
-            r.lateness_ns,
-            r.compute_ns,
-            r.adjust_foot,
-            r.adjust_g[0],
-            r.adjust_g[1],
-            r.adjust_r[0],
-            r.adjust_r[1],
-            r.ground[0],
-            r.ground[1],
-            r.body
-        )
-        .map_err(&e)?;
-        let [l, rt] = r.foot_target;
-        writeln!(
-            self.target,
-            "{},{},{},{},{},{},{}",
-            r.time, l[0], l[1], l[2], rt[0], rt[1], rt[2]
-        )
-        .map_err(io(&dir, "feet_target.csv"))?;
-        let [l, rt] = d.feet_measured;
-        writeln!(
-            self.measured,
-            "{},{},{},{},{},{},{}",
-            r.time, l[0], l[1], l[2], rt[0], rt[1], rt[2]
-        )
-        .map_err(io(&dir, "feet_measured.csv"))?;
         Ok(())
     }
 
@@ -320,242 +237,140 @@ impl CsvFiles {
     }
 }
 
+/// The header of `telemetry.csv`: every column's name.
+pub fn csv_header() -> String {
+    let names: Vec<&str> = columns().iter().map(|c| c.name.as_str()).collect();
+    names.join(",")
+}
+
+fn write_csv_row(
+    w: &mut impl Write,
+    fields: impl Iterator<Item = Field>,
+    r: &TickRecord,
+    d: &Derived,
+) -> std::io::Result<()> {
+    for (i, field) in fields.enumerate() {
+        if i > 0 {
+            w.write_all(b",")?;
+        }
+        write!(w, "{}", field.get(r, d))?;
+    }
+    w.write_all(b"\n")
+}
+
 // ---- MCAP ---------------------------------------------------------------------------------
 
-/// A point or vector with named axes (m).
-#[derive(Serialize)]
-struct Xyz {
-    x: f64,
-    y: f64,
-    z: f64,
-}
-
-impl From<[f64; 3]> for Xyz {
-    fn from([x, y, z]: [f64; 3]) -> Self {
-        Self { x, y, z }
+/// Appends one value as JSON: integers as integers, non-finite floats as `null`.
+fn push_json_value(buf: &mut Vec<u8>, v: Value) {
+    match v {
+        Value::Unsigned(x) => {
+            let _ = write!(buf, "{x}");
+        }
+        Value::Signed(x) => {
+            let _ = write!(buf, "{x}");
+        }
+        Value::Float(x) if x.is_finite() => {
+            // serde_json writes the shortest representation that reads back exactly.
+            let _ = serde_json::to_writer(&mut *buf, &x);
+        }
+        Value::Float(_) => buf.extend_from_slice(b"null"),
     }
 }
 
-/// Both feet.
-#[derive(Serialize)]
-struct Feet {
-    left: Xyz,
-    right: Xyz,
-}
+/// Deepest nesting of a column's JSON path (`dmp.y.left.x`).
+const MAX_PATH: usize = 4;
 
-impl Feet {
-    fn of(v: &[[f64; 3]; 2]) -> Self {
-        Self {
-            left: v[0].into(),
-            right: v[1].into(),
+/// One MCAP message: the record as a JSON tree of the columns' paths, written straight into
+/// `buf` (the columns keep each object's members together, so one pass opens and closes them).
+pub fn tick_message(buf: &mut Vec<u8>, r: &TickRecord, d: &Derived) {
+    let mut open: [&str; MAX_PATH] = [""; MAX_PATH];
+    let mut depth = 0;
+    // Whether the object open at each level has a member yet (level 0: the message).
+    let mut has_member = [false; MAX_PATH + 1];
+    buf.push(b'{');
+    for c in columns() {
+        let (parents, key) = c.path.split_at(c.path.len() - 1);
+        let common = open[..depth]
+            .iter()
+            .zip(parents)
+            .take_while(|(a, b)| a == b)
+            .count();
+        for _ in common..depth {
+            buf.push(b'}');
+        }
+        depth = common;
+        for p in &parents[common..] {
+            if has_member[depth] {
+                buf.push(b',');
+            }
+            has_member[depth] = true;
+            let _ = write!(buf, "\"{p}\":{{");
+            open[depth] = p;
+            depth += 1;
+            has_member[depth] = false;
+        }
+        if has_member[depth] {
+            buf.push(b',');
+        }
+        has_member[depth] = true;
+        let v = c.field.get(r, d);
+        let _ = write!(buf, "\"{}\":", key[0]);
+        push_json_value(buf, v);
+        if c.labelled {
+            let name = match v {
+                Value::Unsigned(x) => u32::try_from(x).map_or("unknown", controller_state_name),
+                Value::Signed(_) | Value::Float(_) => "unknown",
+            };
+            let _ = write!(buf, ",\"{}_name\":\"{name}\"", key[0]);
         }
     }
-
-    fn of6(v: &[f64; 6]) -> Self {
-        Self {
-            left: [v[0], v[1], v[2]].into(),
-            right: [v[3], v[4], v[5]].into(),
-        }
+    for _ in 0..depth {
+        buf.push(b'}');
     }
+    buf.push(b'}');
 }
 
-#[derive(Serialize)]
-struct LeftRight<T> {
-    left: T,
-    right: T,
-}
-
-impl<T: Copy> LeftRight<T> {
-    fn of(v: &[T; 2]) -> Self {
-        Self {
-            left: v[0],
-            right: v[1],
-        }
-    }
-}
-
-#[derive(Serialize)]
-struct Dmp {
-    y: Feet,
-    g: Feet,
-    r: Feet,
-}
-
-#[derive(Serialize)]
-struct Rpy {
-    roll: f64,
-    pitch: f64,
-    yaw: f64,
-}
-
-/// Twelve joint values as an object keyed by the wire's joint names.
-struct Joints<'a>(&'a [f64; JOINT_COUNT]);
-
-impl Serialize for Joints<'_> {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        use serde::ser::SerializeMap;
-        let mut m = s.serialize_map(Some(JOINT_COUNT))?;
-        for (name, v) in JOINT_NAMES.iter().zip(self.0) {
-            m.serialize_entry(name, v)?;
-        }
-        m.end()
-    }
-}
-
-/// One MCAP message: the record with named fields (what a plotting tool shows as a tree).
-#[derive(Serialize)]
-struct TickMessage<'a> {
-    seq: u64,
-    t: f64,
-    state: u32,
-    state_name: &'static str,
-    phase: f64,
-    omega: f64,
-    dmp: Dmp,
-    foot_target: Feet,
-    foot_measured: Feet,
-    q_des: Joints<'a>,
-    q: Joints<'a>,
-    contact: LeftRight<u32>,
-    foot_force: LeftRight<f64>,
-    pelvis: Xyz,
-    tilt: f64,
-    orientation: Rpy,
-    ik_flags: LeftRight<u16>,
-    lateness_ns: u64,
-    compute_ns: u64,
-}
-
-impl<'a> TickMessage<'a> {
-    fn of(r: &'a TickRecord, d: &Derived) -> Self {
-        Self {
-            seq: r.seq,
-            t: r.time,
-            state: r.state,
-            state_name: ipc_schema::controller_state_name(r.state),
-            phase: r.phase,
-            omega: r.omega,
-            dmp: Dmp {
-                y: Feet::of6(&r.dmp_y),
-                g: Feet::of6(&r.dmp_g),
-                r: Feet::of6(&r.dmp_r),
-            },
-            foot_target: Feet::of(&r.foot_target),
-            foot_measured: Feet::of(&d.feet_measured),
-            q_des: Joints(&r.q_des),
-            q: Joints(&r.q),
-            contact: LeftRight::of(&r.contact),
-            foot_force: LeftRight::of(&r.foot_force),
-            pelvis: r.pelvis.into(),
-            tilt: r.tilt,
-            orientation: Rpy {
-                roll: d.rpy[0],
-                pitch: d.rpy[1],
-                yaw: d.rpy[2],
-            },
-            ik_flags: LeftRight::of(&r.ik_flags),
-            lateness_ns: r.lateness_ns,
-            compute_ns: r.compute_ns,
-        }
-    }
-}
-
-/// The JSON Schema (draft 2020-12) of [`TickMessage`]; a test keeps the two in step.
+/// The JSON Schema (draft 2020-12) of the messages, from the same columns.
 pub fn tick_json_schema() -> serde_json::Value {
-    use serde_json::{json, Map, Value};
-    let num = |d: &str| json!({"type": "number", "description": d});
-    let int = |d: &str| json!({"type": "integer", "description": d});
-    let object = |props: Vec<(&str, Value)>, d: &str| {
-        let required: Vec<&str> = props.iter().map(|(k, _)| *k).collect();
-        let mut m = Map::new();
-        for (k, v) in props {
-            m.insert(k.to_string(), v);
+    use serde_json::{json, Map, Value as Json};
+    fn object(d: &str) -> Json {
+        json!({"type": "object", "description": d, "properties": Map::new(), "required": []})
+    }
+    fn insert(node: &mut Json, key: &str, value: Json) {
+        node["required"]
+            .as_array_mut()
+            .expect("an object node")
+            .push(json!(key));
+        node["properties"][key] = value;
+    }
+    let mut root = object("One tick of the dmpwalk controller. Non-finite values appear as null.");
+    for c in columns() {
+        let (parents, key) = c.path.split_at(c.path.len() - 1);
+        let mut node = &mut root;
+        for p in parents {
+            if node["properties"].get(*p).is_none() {
+                insert(node, p, object(p));
+            }
+            node = &mut node["properties"][*p];
         }
-        json!({"type": "object", "description": d, "properties": m, "required": required})
-    };
-    let xyz = |d: &str| object(vec![("x", num("m")), ("y", num("m")), ("z", num("m"))], d);
-    let feet = |d: &str| {
-        object(
-            vec![("left", xyz("left foot")), ("right", xyz("right foot"))],
-            d,
-        )
-    };
-    let lr = |v: fn(&str) -> Value, d: &str| object(vec![("left", v(d)), ("right", v(d))], d);
-    let joints = |d: &str| object(JOINT_NAMES.iter().map(|n| (*n, num("rad"))).collect(), d);
-    let mut schema = object(
-        vec![
-            ("seq", int("sensor sequence number answered")),
-            ("t", num("sensor time (s)")),
-            (
-                "state",
-                int("controller state (ipc_schema::controller_state)"),
-            ),
-            (
-                "state_name",
-                json!({"type": "string", "description": "controller state, in words"}),
-            ),
-            ("phase", num("left-leg oscillator phase phi (rad)")),
-            ("omega", num("oscillator frequency omega (rad/s)")),
-            (
-                "dmp",
-                object(
-                    vec![
-                        ("y", feet("DMP outputs y (m)")),
-                        ("g", feet("DMP offsets g (m)")),
-                        ("r", feet("DMP amplitudes r (m)")),
-                    ],
-                    "the six DMPs, per foot and axis (hip frame)",
-                ),
-            ),
-            ("foot_target", feet("foot targets in the hip frame (m)")),
-            (
-                "foot_measured",
-                feet("feet in the hip frame from the measured joints (m)"),
-            ),
-            ("q_des", joints("joint position setpoints (rad)")),
-            ("q", joints("measured joint positions (rad)")),
-            (
-                "contact",
-                lr(
-                    |d| json!({"type": "integer", "description": d}),
-                    "contact flag (0/1)",
-                ),
-            ),
-            (
-                "foot_force",
-                lr(
-                    |d| json!({"type": "number", "description": d}),
-                    "normal foot force (N)",
-                ),
-            ),
-            ("pelvis", xyz("pelvis position, world (m)")),
-            ("tilt", num("torso tilt from vertical (rad)")),
-            (
-                "orientation",
-                object(
-                    vec![
-                        ("roll", num("rad")),
-                        ("pitch", num("rad")),
-                        ("yaw", num("rad")),
-                    ],
-                    "pelvis orientation, world (ZYX Euler angles)",
-                ),
-            ),
-            (
-                "ik_flags",
-                lr(
-                    |d| json!({"type": "integer", "description": d}),
-                    "IK flags (bits)",
-                ),
-            ),
-            ("lateness_ns", int("wake-up lateness (ns; 0 in lockstep)")),
-            ("compute_ns", int("compute time of the previous tick (ns)")),
-        ],
-        "One tick of the dmpwalk controller. Non-finite values appear as null.",
-    );
-    schema["$schema"] = json!("https://json-schema.org/draft/2020-12/schema");
-    schema["title"] = json!(MCAP_SCHEMA_NAME);
-    schema
+        let kind = match c.field.get(&TickRecord::zeroed(), &Derived::default()) {
+            Value::Float(_) => "number",
+            Value::Unsigned(_) | Value::Signed(_) => "integer",
+        };
+        let doc = format!("{} ({})", c.doc, c.unit);
+        insert(node, key[0], json!({"type": kind, "description": doc}));
+        if c.labelled {
+            let name = format!("{}_name", key[0]);
+            insert(
+                node,
+                &name,
+                json!({"type": "string", "description": format!("{}, in words", c.doc)}),
+            );
+        }
+    }
+    root["$schema"] = json!("https://json-schema.org/draft/2020-12/schema");
+    root["title"] = json!(MCAP_SCHEMA_NAME);
+    root
 }
 
 /// Log time that keeps increasing when the sensor time restarts (a new sim host).
@@ -635,19 +450,14 @@ impl McapFile {
             channel,
             sequence: 0,
             clock: SessionClock::default(),
-            buf: Vec::with_capacity(8192),
+            buf: Vec::with_capacity(MESSAGE_BUFFER),
             path,
         })
     }
 
     fn write(&mut self, r: &TickRecord, d: &Derived) -> Result<(), TelemetryError> {
         self.buf.clear();
-        serde_json::to_writer(&mut self.buf, &TickMessage::of(r, d)).map_err(|e| {
-            TelemetryError::Io {
-                path: self.path.clone(),
-                source: std::io::Error::other(e),
-            }
-        })?;
+        tick_message(&mut self.buf, r, d);
         let t = self.clock.log_time_ns(r.time);
         let header = mcap::records::MessageHeader {
             channel_id: self.channel,
@@ -771,7 +581,7 @@ pub fn start_with(
                     drain(&mut consumer, &mut files, &kin, &mut written)?;
                     break;
                 }
-                std::thread::sleep(Duration::from_millis(5));
+                std::thread::sleep(WRITER_PERIOD);
             }
             let dir = files.dir.clone();
             let mcap = files.finish()?;
@@ -791,38 +601,81 @@ pub fn start_with(
     ))
 }
 
-/// Reads the named columns of a telemetry CSV (`telemetry.csv`), line by line (the files are
-/// tens of MB); the error names the file, and the line and column of a bad value.
-pub fn read_csv_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>, String> {
-    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut lines = std::io::BufReader::new(file).lines();
-    let header = lines
-        .next()
-        .ok_or_else(|| format!("{}: empty", path.display()))?
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    let header: Vec<&str> = header.split(',').collect();
-    let idx: Vec<usize> = names
-        .iter()
-        .map(|n| {
-            header
+/// Columns of a `telemetry.csv` read back, by [`Field`].
+#[derive(Debug, Clone)]
+pub struct TelemetryCsv {
+    fields: Vec<Field>,
+    columns: Vec<Vec<f64>>,
+}
+
+impl TelemetryCsv {
+    /// Reads the `fields` columns of the telemetry CSV at `path`, line by line (the files are
+    /// tens of MB); an error names the file, and the line and column of a bad value.
+    pub fn read(path: &Path, fields: &[Field]) -> Result<Self, TelemetryError> {
+        let err = |message: String| TelemetryError::Csv {
+            path: path.to_path_buf(),
+            message,
+        };
+        let file = File::open(path).map_err(|source| TelemetryError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let mut lines = std::io::BufReader::new(file).lines();
+        let header = lines
+            .next()
+            .ok_or_else(|| err("empty".into()))?
+            .map_err(|e| err(e.to_string()))?;
+        let header: Vec<&str> = header.split(',').collect();
+        let mut names = Vec::with_capacity(fields.len());
+        let mut index = Vec::with_capacity(fields.len());
+        for field in fields {
+            let name = columns()
                 .iter()
-                .position(|h| h == n)
-                .ok_or_else(|| format!("{}: no column {n}", path.display()))
-        })
-        .collect::<Result<_, _>>()?;
-    let mut cols = vec![Vec::new(); names.len()];
-    for (ln, line) in lines.enumerate() {
-        let line = line.map_err(|e| format!("{}: {e}", path.display()))?;
-        let fields: Vec<&str> = line.split(',').collect();
-        for (c, &i) in idx.iter().enumerate() {
-            let v = fields
-                .get(i)
-                .and_then(|f| f.parse::<f64>().ok())
-                .ok_or_else(|| format!("{}: line {}: bad {}", path.display(), ln + 2, names[c]))?;
-            cols[c].push(v);
+                .find(|c| c.field == *field)
+                .map(|c| c.name.as_str())
+                .ok_or_else(|| err(format!("{field:?} is no column of the record")))?;
+            let i = header
+                .iter()
+                .position(|h| *h == name)
+                .ok_or_else(|| err(format!("no column {name}")))?;
+            names.push(name);
+            index.push(i);
         }
+        let mut columns = vec![Vec::new(); fields.len()];
+        for (n, line) in lines.enumerate() {
+            let line = line.map_err(|e| err(e.to_string()))?;
+            let values: Vec<&str> = line.split(',').collect();
+            for (c, &i) in index.iter().enumerate() {
+                let v = values
+                    .get(i)
+                    .and_then(|f| f.parse::<f64>().ok())
+                    .ok_or_else(|| err(format!("line {}: bad {}", n + 2, names[c])))?;
+                columns[c].push(v);
+            }
+        }
+        Ok(Self {
+            fields: fields.to_vec(),
+            columns,
+        })
     }
-    Ok(cols)
+
+    /// One of the columns read (empty if it was not asked for).
+    pub fn column(&self, field: Field) -> &[f64] {
+        self.fields
+            .iter()
+            .position(|f| *f == field)
+            .map_or(&[], |i| &self.columns[i])
+    }
+
+    /// Rows read.
+    pub fn len(&self) -> usize {
+        self.columns.first().map_or(0, Vec::len)
+    }
+
+    /// Whether no row was read.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
 }
 
 /// One message of an MCAP file, as [`read_mcap`] hands it over.
@@ -911,7 +764,7 @@ mod tests {
         assert_eq!(report.written, pushed);
         let measured = std::fs::read_to_string(dir.join("feet_measured.csv")).unwrap();
         let mut lines = measured.lines();
-        assert_eq!(lines.next(), Some(FEET_HEADER));
+        assert_eq!(lines.next(), Some(DEMO_HEADER.join(",").as_str()));
         assert_eq!(lines.count() as u64, pushed);
         // Straight legs (q = 0): the sole is straight below each hip.
         let first = measured.lines().nth(1).unwrap();
@@ -947,7 +800,7 @@ mod tests {
             r.seq = k;
             // A sim host restarted at k = 600: its clock starts again from 0.
             r.time = if k < 600 { k } else { k - 600 } as f64 * 1e-3;
-            r.state = ipc_schema::controller_state::WALK;
+            r.state = dmpwalk_core::state::ControllerState::Walk;
             r.q_des[3] = k as f64 * 1e-4;
             r.q[9] = if k == 7 { f64::NAN } else { 0.1 };
             sink.push(&r);
@@ -1006,7 +859,7 @@ mod tests {
             }
         } else if value.is_string() {
             assert_eq!(schema["type"], "string", "{path}");
-        } else if value.is_u64() {
+        } else if value.is_u64() || value.is_i64() {
             let t = schema["type"].as_str().unwrap();
             assert!(t == "integer" || t == "number", "{path}: {t}");
         } else {
@@ -1019,7 +872,9 @@ mod tests {
         let mut r = TickRecord::zeroed();
         r.phase = 0.5;
         let d = Derived::of(&r, &kin());
-        let v = serde_json::to_value(TickMessage::of(&r, &d)).unwrap();
+        let mut buf = Vec::new();
+        tick_message(&mut buf, &r, &d);
+        let v: serde_json::Value = serde_json::from_slice(&buf).unwrap();
         same_shape("", &v, &tick_json_schema());
     }
 
@@ -1032,5 +887,44 @@ mod tests {
         assert_eq!(c.log_time_ns(0.0), 502_000_000);
         assert_eq!(c.log_time_ns(0.001), 503_000_000);
         assert_eq!(c.log_time_ns(f64::NAN), 503_000_000 + 1_000_000);
+    }
+
+    #[test]
+    fn both_files_hold_every_column_with_the_same_values() {
+        let dir = scratch("columns");
+        let (mut sink, writer) = start(&dir, kin(), 64).unwrap();
+        let mut r = TickRecord::zeroed();
+        r.seq = 3;
+        r.time = 0.25;
+        r.adjust_foot = Some(Leg::Right);
+        r.adjust_g = [-0.5, -0.48];
+        r.ground.right = 0.02;
+        r.body = 0.01;
+        r.q[3] = 0.7;
+        sink.push(&r);
+        drop(sink);
+        writer.finish().unwrap();
+        let d = Derived::of(&r, &kin());
+        let fields: Vec<Field> = columns().iter().map(|c| c.field).collect();
+        let csv = TelemetryCsv::read(&dir.join("telemetry.csv"), &fields).unwrap();
+        assert_eq!(csv.len(), 1);
+        let mut messages = Vec::new();
+        read_mcap(&dir.join(MCAP_FILE), |m| {
+            messages.push(serde_json::from_slice::<serde_json::Value>(m.data).unwrap())
+        })
+        .unwrap();
+        assert_eq!(messages.len(), 1);
+        for c in columns() {
+            let want = c.field.get(&r, &d).as_f64();
+            assert_eq!(csv.column(c.field)[0], want, "csv {}", c.name);
+            let mut v = &messages[0];
+            for p in &c.path {
+                v = &v[*p];
+            }
+            assert_eq!(v.as_f64(), Some(want), "mcap {}", c.path.join("."));
+        }
+        assert_eq!(messages[0]["adjust"]["foot"], 1);
+        assert_eq!(messages[0]["state_name"], "waiting");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

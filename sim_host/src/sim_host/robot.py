@@ -2,36 +2,57 @@
 
 robot.toml is the single source of truth for the biped (its header comment gives the frames and
 sign conventions); the MJCF is built from it (:mod:`sim_host.model`) and the controller's leg
-kinematics read the same file.
+kinematics read the same file. Its rules are the controller's: every numeric range comes from
+:mod:`sim_host.robot_limits`, generated from the Rust robot model (``make wire``), so a file the
+controller accepts loads here and one it refuses is refused here too.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
-from . import wire
+from . import robot_limits, wire
 from .strict_toml import bounded, load_toml
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = robot_limits.FORMAT_VERSION
+
+
+def _rule(field: str) -> Any:
+    """A dataclass field with the controller's bounds of ``field`` (its TOML path)."""
+    lo, hi, lo_open, hi_open, unit = robot_limits.FIELDS[field]
+    return bounded(lo, hi, lo_open=lo_open, hi_open=hi_open, unit=unit)
+
+
+def _in(bounds: tuple[float, float, bool, bool, str], x: float) -> bool:
+    lo, hi, lo_open, hi_open, _ = bounds
+    above = x > lo if lo_open else x >= lo
+    below = x < hi if hi_open else x <= hi
+    return above and below
+
+
+# Every joint range lies within the widest of the per-joint bounds (checked per joint below).
+_RANGE_LO = min(b[0] for b in robot_limits.JOINT_RANGES.values())
+_RANGE_HI = max(b[1] for b in robot_limits.JOINT_RANGES.values())
 
 
 @dataclass(frozen=True)
 class Geometry:
     """Link lengths and body sizes (m)."""
 
-    hip_offset_y: float = bounded(0.0, 0.5, lo_open=True, unit="m")
-    thigh_length: float = bounded(0.0, 1.0, lo_open=True, unit="m")
-    shank_length: float = bounded(0.0, 1.0, lo_open=True, unit="m")
-    ankle_height: float = bounded(0.0, 0.5, lo_open=True, unit="m")
-    foot_length: float = bounded(0.0, 1.0, lo_open=True, unit="m")
-    foot_width: float = bounded(0.0, 0.5, lo_open=True, unit="m")
-    foot_thickness: float = bounded(0.0, 0.2, lo_open=True, unit="m")
-    foot_centre_x: float = bounded(-0.5, 0.5, unit="m")
-    torso_height: float = bounded(0.0, 2.0, lo_open=True, unit="m")
-    torso_width: float = bounded(0.0, 1.0, lo_open=True, unit="m")
-    torso_depth: float = bounded(0.0, 1.0, lo_open=True, unit="m")
-    head_height: float = bounded(0.0, 0.5, unit="m")
+    hip_offset_y: float = _rule("geometry.hip_offset_y")
+    thigh_length: float = _rule("geometry.thigh_length")
+    shank_length: float = _rule("geometry.shank_length")
+    ankle_height: float = _rule("geometry.ankle_height")
+    foot_length: float = _rule("geometry.foot_length")
+    foot_width: float = _rule("geometry.foot_width")
+    foot_thickness: float = _rule("geometry.foot_thickness")
+    foot_centre_x: float = _rule("geometry.foot_centre_x")
+    torso_height: float = _rule("geometry.torso_height")
+    torso_width: float = _rule("geometry.torso_width")
+    torso_depth: float = _rule("geometry.torso_depth")
+    head_height: float = _rule("geometry.head_height")
 
     def check(self) -> list[tuple[str, str]]:
         if self.foot_thickness >= self.ankle_height:
@@ -56,11 +77,11 @@ class Geometry:
 class Masses:
     """Body masses (kg); torso includes arms and head."""
 
-    pelvis: float = bounded(0.0, 200.0, lo_open=True, unit="kg")
-    torso: float = bounded(0.0, 200.0, lo_open=True, unit="kg")
-    thigh: float = bounded(0.0, 50.0, lo_open=True, unit="kg")
-    shank: float = bounded(0.0, 50.0, lo_open=True, unit="kg")
-    foot: float = bounded(0.0, 20.0, lo_open=True, unit="kg")
+    pelvis: float = _rule("mass.pelvis")
+    torso: float = _rule("mass.torso")
+    thigh: float = _rule("mass.thigh")
+    shank: float = _rule("mass.shank")
+    foot: float = _rule("mass.foot")
 
     def total(self) -> float:
         return self.pelvis + self.torso + 2 * (self.thigh + self.shank + self.foot)
@@ -71,11 +92,20 @@ class Joint:
     """One actuated joint: its wire name, range (rad) and torque limit (N·m)."""
 
     name: str
-    range: tuple[float, float] = bounded(-3.2, 3.2, unit="rad")
-    torque_limit: float = bounded(0.0, 2000.0, lo_open=True, unit="N·m")
+    range: tuple[float, float] = bounded(_RANGE_LO, _RANGE_HI, unit="rad")
+    torque_limit: float = _rule("joint.torque_limit")
 
     def check(self) -> list[tuple[str, str]]:
         lo, hi = self.range
+        bounds = robot_limits.JOINT_RANGES.get(self.name)
+        if bounds is not None and not (_in(bounds, lo) and _in(bounds, hi)):
+            return [
+                (
+                    "range",
+                    f"[{lo:g}, {hi:g}]: both ends must lie within [{bounds[0]:g}, {bounds[1]:g}] "
+                    f"rad for {self.name} (the leg IK's range)",
+                )
+            ]
         if not lo < hi:
             return [("range", f"[{lo:g}, {hi:g}] is empty; need lo < hi")]
         if not lo <= 0.0 <= hi:
@@ -87,8 +117,8 @@ class Joint:
 class Drive:
     """Joint drive properties, the same for every joint."""
 
-    armature: float = bounded(0.0, 10.0, unit="kg·m²")
-    damping: float = bounded(0.0, 100.0, unit="N·m·s/rad")
+    armature: float = _rule("drive.armature")
+    damping: float = _rule("drive.damping")
 
 
 @dataclass(frozen=True)
@@ -104,7 +134,14 @@ class Robot:
 
     def check(self) -> list[tuple[str, str]]:
         if self.format_version != FORMAT_VERSION:
-            return [("format_version", f"{self.format_version} unsupported; expected 1")]
+            return [
+                (
+                    "format_version",
+                    f"{self.format_version} unsupported; expected {FORMAT_VERSION}",
+                )
+            ]
+        if not self.name.strip():
+            return [("name", "must be a non-empty string")]
         names = tuple(j.name for j in self.joint)
         if len(names) != wire.JOINT_COUNT:
             return [

@@ -9,6 +9,7 @@ use super::error::{ModulationError, StepError};
 use super::model_file::LearnedModel;
 use super::params::{Formulation, ParamsError};
 use super::transform::{rewound, DmpError, DmpOutput, RhythmicDmp};
+use crate::leg::PerLeg;
 
 /// A task-space coordinate of a foot in the hip frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -35,17 +36,17 @@ impl Axis {
     }
 }
 
-/// The six outputs of a tick, `feet[leg.index()][axis.index()]`.
+/// The six outputs of a tick, `feet[leg][axis.index()]`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct BipedOutput {
-    /// Left foot x, y, z, then right foot x, y, z.
-    pub feet: [[DmpOutput; 3]; 2],
+    /// Each foot's x, y, z.
+    pub feet: PerLeg<[DmpOutput; 3]>,
 }
 
 impl BipedOutput {
     /// The output of one coordinate.
     pub fn get(&self, leg: Leg, axis: Axis) -> DmpOutput {
-        self.feet[leg.index()][axis.index()]
+        self.feet[leg][axis.index()]
     }
 }
 
@@ -81,19 +82,19 @@ pub enum BipedError {
     Modulation(#[from] ModulationError),
 }
 
-/// Oscillator, per-leg basis activations and the six DMPs of a walking
-/// pattern. [`tick`](Self::tick) is the per-millisecond call: one phase
+/// Oscillator, per-leg basis activations and the six DMPs of a gait.
+/// [`tick`](Self::tick) is the per-millisecond call: one phase
 /// advance, two basis evaluations, six transformation steps, no allocation.
 #[derive(Debug, Clone)]
 pub struct BipedPrimitives {
     oscillator: GaitOscillator,
     basis: VonMisesBasis,
-    activations: [BasisActivation; 2],
-    dmps: [[RhythmicDmp; 3]; 2],
+    activations: PerLeg<BasisActivation>,
+    dmps: PerLeg<[RhythmicDmp; 3]>,
 }
 
 impl BipedPrimitives {
-    /// Assembles the pattern from DMPs of `formulation` (x, y, z per leg).
+    /// Assembles the six DMPs of `formulation` (x, y, z per leg) on `oscillator`.
     pub fn new(
         formulation: &Formulation,
         oscillator: GaitOscillator,
@@ -112,18 +113,18 @@ impl BipedPrimitives {
         Ok(Self {
             oscillator,
             basis: formulation.basis().clone(),
-            activations: [BasisActivation::new(), BasisActivation::new()],
-            dmps: [left, right],
+            activations: PerLeg::from_fn(|_| BasisActivation::new()),
+            dmps: PerLeg { left, right },
         })
     }
 
-    /// The pattern of a learned model: `names[leg][axis]` are the primitive
-    /// names (left x, y, z, then right), each learned at its leg's phase
+    /// The six DMPs of a learned model: `names[leg][axis]` are the primitive
+    /// names (x, y, z of each leg), each learned at its leg's phase
     /// offset (within 1e-9 rad). Starts at phase 0 and the model's ω, with
     /// the DMPs at rest at y = g; call
     /// [`settle_on_limit_cycle`](Self::settle_on_limit_cycle) to start on
-    /// the pattern.
-    pub fn from_model(model: &LearnedModel, names: [[&str; 3]; 2]) -> Result<Self, BipedError> {
+    /// the learned orbit.
+    pub fn from_model(model: &LearnedModel, names: PerLeg<[&str; 3]>) -> Result<Self, BipedError> {
         let formulation = model.formulation()?;
         let build = |leg: Leg, name: &str| -> Result<RhythmicDmp, BipedError> {
             let p = model
@@ -149,7 +150,7 @@ impl BipedPrimitives {
             )?)
         };
         let leg = |leg: Leg| -> Result<[RhythmicDmp; 3], BipedError> {
-            let n = &names[leg.index()];
+            let n = &names[leg];
             Ok([build(leg, n[0])?, build(leg, n[1])?, build(leg, n[2])?])
         };
         let oscillator = GaitOscillator::new(&formulation, model.omega(), 0.0)?;
@@ -166,10 +167,9 @@ impl BipedPrimitives {
         let step = self.oscillator.advance(dt)?;
         let mut out = BipedOutput::default();
         for leg in Leg::BOTH {
-            let i = leg.index();
-            let activation = &mut self.activations[i];
+            let activation = &mut self.activations[leg];
             self.basis.evaluate(step.phase_of(leg), activation)?;
-            for (o, dmp) in out.feet[i].iter_mut().zip(self.dmps[i].iter_mut()) {
+            for (o, dmp) in out.feet[leg].iter_mut().zip(self.dmps[leg].iter_mut()) {
                 *o = dmp.step(&step, activation)?;
             }
         }
@@ -188,12 +188,12 @@ impl BipedPrimitives {
 
     /// One DMP.
     pub fn dmp(&self, leg: Leg, axis: Axis) -> &RhythmicDmp {
-        &self.dmps[leg.index()][axis.index()]
+        &self.dmps[leg][axis.index()]
     }
 
     /// One DMP, to change its g or r.
     pub fn dmp_mut(&mut self, leg: Leg, axis: Axis) -> &mut RhythmicDmp {
-        &mut self.dmps[leg.index()][axis.index()]
+        &mut self.dmps[leg][axis.index()]
     }
 
     /// Puts all six DMPs on their limit cycles at the current phase (see
@@ -201,10 +201,9 @@ impl BipedPrimitives {
     pub fn settle_on_limit_cycle(&mut self, dt: f64) -> Result<(), StepError> {
         let (oscillator, steps) = rewound(&self.oscillator, dt)?;
         let current = std::mem::replace(&mut self.oscillator, oscillator);
-        self.dmps
-            .iter_mut()
-            .flatten()
-            .for_each(RhythmicDmp::restart_at_rest);
+        for dmp in self.dmps.left.iter_mut().chain(self.dmps.right.iter_mut()) {
+            dmp.restart_at_rest();
+        }
         let result = (0..steps).try_for_each(|_| self.tick(dt).map(|_| ()));
         self.oscillator = current;
         result

@@ -7,35 +7,7 @@ use super::error::{finite, ModulationError, StepError};
 use super::params::{Formulation, Gains};
 use super::transform::StepCoefficients;
 
-/// A leg, and with it the phase offset of its DMPs on the shared oscillator.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Leg {
-    /// Phase φ (offset 0). Phase 0 is the demonstration's first sample.
-    Left,
-    /// Phase φ + π, half a period behind the left leg.
-    Right,
-}
-
-impl Leg {
-    /// Both legs, left first.
-    pub const BOTH: [Leg; 2] = [Leg::Left, Leg::Right];
-
-    /// Offset of this leg's phase from the oscillator's: 0 or π.
-    pub fn phase_offset(self) -> f64 {
-        match self {
-            Leg::Left => 0.0,
-            Leg::Right => PI,
-        }
-    }
-
-    /// 0 for the left leg, 1 for the right (for arrays indexed by leg).
-    pub fn index(self) -> usize {
-        match self {
-            Leg::Left => 0,
-            Leg::Right => 1,
-        }
-    }
-}
+pub use crate::leg::Leg;
 
 /// Wraps a finite phase onto [0, 2π); also returns the whole turns removed.
 pub(crate) fn wrap_phase(phase: f64) -> (f64, i64) {

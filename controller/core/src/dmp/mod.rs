@@ -125,6 +125,7 @@
 //!     learn, BipedPrimitives, DemoChannel, DmpParams, Formulation, Leg, LearnOptions, PeriodSpec,
 //!     Axis,
 //! };
+//! use dmpwalk_core::leg::PerLeg;
 //!
 //! // One closed 1.4 s cycle of both feet at 200 Hz (here: a toy signal).
 //! let times: Vec<f64> = (0..=280).map(|i| i as f64 / 200.0).collect();
@@ -146,13 +147,16 @@
 //!                   &LearnOptions::default())?;
 //! let text = model.to_toml_string()?; // a file: dmpwalk_runtime::files::SaveFile
 //!
-//! let names = [["left_x", "left_y", "left_z"], ["right_x", "right_y", "right_z"]];
-//! let mut pattern = BipedPrimitives::from_model(&model, names)?;
-//! pattern.settle_on_limit_cycle(0.001)?;      // start on the learned orbit
-//! pattern.dmp_mut(Leg::Left, Axis::X).set_amplitude(0.12)?; // longer steps
-//! pattern.oscillator_mut().set_period(1.2)?;   // faster
+//! let names = PerLeg {
+//!     left: ["left_x", "left_y", "left_z"],
+//!     right: ["right_x", "right_y", "right_z"],
+//! };
+//! let mut feet = BipedPrimitives::from_model(&model, names)?;
+//! feet.settle_on_limit_cycle(0.001)?;      // start on the learned orbit
+//! feet.dmp_mut(Leg::Left, Axis::X).set_amplitude(0.12)?; // longer steps
+//! feet.oscillator_mut().set_period(1.2)?;   // faster
 //! for _ in 0..1000 {
-//!     let out = pattern.tick(0.001)?;          // every millisecond
+//!     let out = feet.tick(0.001)?;          // every millisecond
 //!     let _left_x = out.get(Leg::Left, Axis::X).y;
 //! }
 //! # assert!(text.contains("format_version = 1"));

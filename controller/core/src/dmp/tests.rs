@@ -6,6 +6,7 @@
 use std::f64::consts::{PI, TAU};
 
 use super::*;
+use crate::leg::PerLeg;
 
 /// Gait cycle (two steps of 0.7 s), loop time step.
 const PERIOD: f64 = 1.4;
@@ -525,14 +526,14 @@ fn six_channels_learn_with_a_common_phase_origin() {
         .iter()
         .map(|&a| times.iter().map(|&t| foot(a, t + 0.5 * PERIOD)).collect())
         .collect();
-    let names = [
-        ["left_x", "left_y", "left_z"],
-        ["right_x", "right_y", "right_z"],
-    ];
+    let names = PerLeg {
+        left: ["left_x", "left_y", "left_z"],
+        right: ["right_x", "right_y", "right_z"],
+    };
     let mut channels = Vec::new();
     for (leg, data) in [(Leg::Left, &left), (Leg::Right, &right)] {
         for (i, values) in data.iter().enumerate() {
-            channels.push(DemoChannel::for_leg(names[leg.index()][i], values, leg));
+            channels.push(DemoChannel::for_leg(names[leg][i], values, leg));
         }
     }
     let model = learn(
@@ -548,7 +549,7 @@ fn six_channels_learn_with_a_common_phase_origin() {
     // samples, so the sample sets coincide and only rounding differs
     // (measured 3e-13 of max|w|); ignoring the offset would rotate the
     // weights by N/2 and differ by O(max|w|).
-    for (left_name, right_name) in names[0].iter().zip(names[1]) {
+    for (left_name, right_name) in names.left.iter().zip(names.right) {
         let l = model.primitive(left_name).unwrap();
         let r = model.primitive(right_name).unwrap();
         let max_w = l.weights.iter().fold(0.0f64, |m, w| m.max(w.abs()));
@@ -584,7 +585,7 @@ fn six_channels_learn_with_a_common_phase_origin() {
 #[test]
 fn a_mismatched_phase_offset_is_rejected_by_the_biped_pattern() {
     let (_, model) = learn_axis(Axis::X, DmpParams::default());
-    let err = BipedPrimitives::from_model(&model, [["foot"; 3], ["foot"; 3]]).unwrap_err();
+    let err = BipedPrimitives::from_model(&model, PerLeg::splat(["foot"; 3])).unwrap_err();
     assert!(
         matches!(
             err,
@@ -595,8 +596,14 @@ fn a_mismatched_phase_offset_is_rejected_by_the_biped_pattern() {
         ),
         "{err}"
     );
-    let err =
-        BipedPrimitives::from_model(&model, [["foot", "nope", "foot"], ["foot"; 3]]).unwrap_err();
+    let err = BipedPrimitives::from_model(
+        &model,
+        PerLeg {
+            left: ["foot", "nope", "foot"],
+            right: ["foot"; 3],
+        },
+    )
+    .unwrap_err();
     assert!(matches!(err, BipedError::MissingPrimitive { .. }));
 }
 

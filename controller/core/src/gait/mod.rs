@@ -30,7 +30,7 @@
 //! ```
 
 pub mod demo_csv;
-pub mod model;
+pub mod learned;
 pub mod pattern;
 pub mod task;
 

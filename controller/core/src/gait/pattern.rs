@@ -67,6 +67,8 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use super::demo_csv::{Demonstration, FootCoordinate};
+pub use crate::leg::Leg;
+use crate::leg::PerLeg;
 
 /// Gravitational acceleration of the pendulum, m/s² (MuJoCo's default).
 pub const GRAVITY: f64 = 9.81;
@@ -74,40 +76,11 @@ pub const GRAVITY: f64 = 9.81;
 /// Most samples [`ReferencePattern::sample`] will produce (ten million, 560 MB).
 pub const MAX_SAMPLES: usize = 10_000_000;
 
-/// A leg of the biped.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Leg {
-    Left,
-    Right,
-}
-
-impl Leg {
-    /// The other leg.
-    pub const fn other(self) -> Self {
-        match self {
-            Leg::Left => Leg::Right,
-            Leg::Right => Leg::Left,
-        }
-    }
-}
-
 /// Both feet's reference points in the hip frame (x forward, y left, z up). Used for positions
 /// (m), velocities (m/s) and accelerations (m/s²).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Feet {
-    pub left: [f64; 3],
-    pub right: [f64; 3],
-}
+pub type Feet = PerLeg<[f64; 3]>;
 
 impl Feet {
-    /// The given leg's foot.
-    pub const fn leg(&self, leg: Leg) -> [f64; 3] {
-        match leg {
-            Leg::Left => self.left,
-            Leg::Right => self.right,
-        }
-    }
-
     /// One of the six foot coordinates (one DMP each).
     pub const fn get(&self, coordinate: FootCoordinate) -> f64 {
         self.leg(coordinate.leg())[coordinate.axis()]

@@ -33,14 +33,33 @@
 //! Lateral sway is not a free parameter of the paper; deriving its amplitude from the pendulum
 //! for the commanded step period keeps the walk dynamically consistent at other speeds.
 
-use super::demo_csv::Demonstration;
-use super::pattern::lipm_sway_amplitude;
+use ipc_schema::{refusal, task_field, GaitReply, TaskVariables};
+
+use super::demo_csv::{Demonstration, DEFAULT_MIN_SAMPLES};
+use super::pattern::{lipm_sway_amplitude, Feet};
+use crate::leg::{Leg, PerLeg};
+
+/// Feet whose heights differ by no more than this are level, both on the ground (m).
+const LEVEL_FEET: f64 = 1e-9;
+/// Times closer than this are the same sample time (s): the period's end may fall a rounding
+/// error past the last sample.
+const SAME_TIME: f64 = 1e-9;
+/// A clearance below this is no lift at all (m): a tenth of a millimetre.
+const MIN_CLEARANCE: f64 = 1e-4;
+/// A mean speed below this is no walk (m/s): a tenth of a millimetre per second.
+const MIN_SPEED: f64 = 1e-4;
+/// A foot is down within this share of the clearance of the lowest level: exact contact in a
+/// computed pattern, whose swing bump leaves the ground as u³; a noisy capture would need a
+/// wider band.
+const DOWN_BAND: f64 = 1e-5;
 
 /// Why task variables could not be measured or mapped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TaskError {
     /// Too few samples in the period.
-    #[error("the demonstration has {0} samples in one period; at least 20 are needed")]
+    #[error(
+        "the demonstration has {0} samples in one period; at least {DEFAULT_MIN_SAMPLES} are needed"
+    )]
     TooShort(usize),
     /// The period is not positive or longer than the record.
     #[error("period {period} s does not fit the record of {duration} s")]
@@ -83,34 +102,27 @@ impl TaskEstimate {
         let t = demo.time();
         let feet = demo.feet();
         let duration = demo.duration();
-        if !(period > 0.0 && period <= duration + 1e-9) {
+        if !(period > 0.0 && period <= duration + SAME_TIME) {
             return Err(TaskError::BadPeriod { period, duration });
         }
         let t0 = t[0];
         // Samples in [t0, t0 + T).
-        let n = t.iter().take_while(|&&ti| ti < t0 + period - 1e-9).count();
-        if n < 20 {
+        let n = t
+            .iter()
+            .take_while(|&&ti| ti < t0 + period - SAME_TIME)
+            .count();
+        if n < DEFAULT_MIN_SAMPLES {
             return Err(TaskError::TooShort(n));
         }
-        let z = |i: usize, leg: usize| {
-            if leg == 0 {
-                feet[i].left[2]
-            } else {
-                feet[i].right[2]
-            }
-        };
+        let z = |i: usize, leg: Leg| feet[i][leg][2];
         let mut zmin = f64::INFINITY;
-        let mut zmax = [f64::NEG_INFINITY; 2];
-        let mut zlo = [f64::INFINITY; 2];
-        let mut ylo = [f64::INFINITY; 2];
-        let mut yhi = [f64::NEG_INFINITY; 2];
+        let mut zmax = PerLeg::splat(f64::NEG_INFINITY);
+        let mut zlo = PerLeg::splat(f64::INFINITY);
+        let mut ylo = PerLeg::splat(f64::INFINITY);
+        let mut yhi = PerLeg::splat(f64::NEG_INFINITY);
         for i in 0..n {
-            for leg in 0..2 {
-                let p = if leg == 0 {
-                    feet[i].left
-                } else {
-                    feet[i].right
-                };
+            for leg in Leg::BOTH {
+                let p = feet[i][leg];
                 zmin = zmin.min(p[2]);
                 zmax[leg] = zmax[leg].max(p[2]);
                 zlo[leg] = zlo[leg].min(p[2]);
@@ -118,21 +130,12 @@ impl TaskEstimate {
                 yhi[leg] = yhi[leg].max(p[1]);
             }
         }
-        let clearance = 0.5 * ((zmax[0] - zlo[0]) + (zmax[1] - zlo[1]));
-        if clearance < 1e-4 {
+        let clearance = 0.5 * ((zmax.left - zlo.left) + (zmax.right - zlo.right));
+        if clearance < MIN_CLEARANCE {
             return Err(TaskError::NoClearance(clearance));
         }
-        // A foot is down when within 1e-5 of the clearance of the lowest level: exact contact in
-        // a computed pattern, whose swing bump leaves the ground as u³; a noisy capture would
-        // need a wider band.
-        let band = 1e-5 * clearance;
-        let x = |i: usize, leg: usize| {
-            if leg == 0 {
-                feet[i].left[0]
-            } else {
-                feet[i].right[0]
-            }
-        };
+        let band = DOWN_BAND * clearance;
+        let x = |i: usize, leg: Leg| feet[i][leg][0];
         let mut distance = 0.0;
         let mut both = 0.0;
         for i in 0..n {
@@ -142,24 +145,24 @@ impl TaskEstimate {
             } else {
                 t0 + period - t[i]
             };
-            if z(i, 0) <= zmin + band && z(i, 1) <= zmin + band {
+            if z(i, Leg::Left) <= zmin + band && z(i, Leg::Right) <= zmin + band {
                 both += dt;
             }
             // Hip displacement over the interval: minus the stance foot's, the stance foot being
             // the lower one (fixed on the ground). Level feet are both down; average them.
-            let dx = |leg: usize| x(j, leg) - x(i, leg);
-            let dz = z(i, 0) - z(i, 1);
-            let stance_dx = if dz.abs() <= 1e-9 {
-                0.5 * (dx(0) + dx(1))
+            let dx = |leg: Leg| x(j, leg) - x(i, leg);
+            let dz = z(i, Leg::Left) - z(i, Leg::Right);
+            let stance_dx = if dz.abs() <= LEVEL_FEET {
+                0.5 * (dx(Leg::Left) + dx(Leg::Right))
             } else if dz < 0.0 {
-                dx(0)
+                dx(Leg::Left)
             } else {
-                dx(1)
+                dx(Leg::Right)
             };
             distance -= stance_dx;
         }
         let speed = distance / period;
-        if speed.is_nan() || speed <= 1e-4 {
+        if speed.is_nan() || speed <= MIN_SPEED {
             return Err(TaskError::NotWalking(speed));
         }
         Ok(Self {
@@ -167,7 +170,7 @@ impl TaskEstimate {
             speed,
             clearance,
             hip_height: -zmin,
-            step_width: 0.5 * (ylo[0] + yhi[0]) - 0.5 * (ylo[1] + yhi[1]),
+            step_width: 0.5 * (ylo.left + yhi.left) - 0.5 * (ylo.right + yhi.right),
             double_support_fraction: both / period,
             cycle_period: period,
         })
@@ -213,16 +216,389 @@ impl TaskRequest {
     }
 }
 
-/// The six DMPs' parameters for one request: `[leg][axis]` with legs left, right and axes
-/// x, y, z.
+/// One of the task variables an operator may change while the robot walks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TaskVariable {
+    /// Step length s (m).
+    StepLength,
+    /// Forward speed v (m/s).
+    Speed,
+    /// Swing-foot clearance c (m).
+    Clearance,
+    /// Hip height h above the stance sole (m).
+    HipHeight,
+}
+
+impl TaskVariable {
+    /// Every variable, in the wire's bit order.
+    pub const ALL: [TaskVariable; 4] = [
+        TaskVariable::StepLength,
+        TaskVariable::Speed,
+        TaskVariable::Clearance,
+        TaskVariable::HipHeight,
+    ];
+
+    /// The name in configs, scripts, the wire and messages (`step_length`, …).
+    pub const fn name(self) -> &'static str {
+        match self {
+            TaskVariable::StepLength => "step_length",
+            TaskVariable::Speed => "speed",
+            TaskVariable::Clearance => "clearance",
+            TaskVariable::HipHeight => "hip_height",
+        }
+    }
+
+    /// Its unit.
+    pub const fn unit(self) -> &'static str {
+        match self {
+            TaskVariable::Speed => "m/s",
+            _ => "m",
+        }
+    }
+
+    /// Its bit in a wire request's field mask (`ipc_schema::task_field`).
+    pub const fn wire_bit(self) -> u32 {
+        match self {
+            TaskVariable::StepLength => task_field::STEP_LENGTH,
+            TaskVariable::Speed => task_field::SPEED,
+            TaskVariable::Clearance => task_field::CLEARANCE,
+            TaskVariable::HipHeight => task_field::HIP_HEIGHT,
+        }
+    }
+
+    /// The variable of a wire bit, if it is one.
+    pub fn from_wire_bit(bit: u32) -> Option<Self> {
+        Self::ALL.into_iter().find(|v| v.wire_bit() == bit)
+    }
+
+    /// Its value in `t`.
+    pub const fn of(self, t: &TaskRequest) -> f64 {
+        match self {
+            TaskVariable::StepLength => t.step_length,
+            TaskVariable::Speed => t.speed,
+            TaskVariable::Clearance => t.clearance,
+            TaskVariable::HipHeight => t.hip_height,
+        }
+    }
+
+    fn slot(self, t: &mut TaskRequest) -> &mut f64 {
+        match self {
+            TaskVariable::StepLength => &mut t.step_length,
+            TaskVariable::Speed => &mut t.speed,
+            TaskVariable::Clearance => &mut t.clearance,
+            TaskVariable::HipHeight => &mut t.hip_height,
+        }
+    }
+
+    fn wire_slot(self, t: &mut TaskVariables) -> &mut f64 {
+        match self {
+            TaskVariable::StepLength => &mut t.step_length,
+            TaskVariable::Speed => &mut t.speed,
+            TaskVariable::Clearance => &mut t.clearance,
+            TaskVariable::HipHeight => &mut t.hip_height,
+        }
+    }
+}
+
+/// A change of some task variables: the ones given change, the others stay. What an operator's
+/// request, a script's `set`, the command line's `--step-length …` and a reloaded
+/// `[gait.target]` all are.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskUpdate {
+    /// New step length (m).
+    #[serde(default)]
+    pub step_length: Option<f64>,
+    /// New speed (m/s).
+    #[serde(default)]
+    pub speed: Option<f64>,
+    /// New clearance (m).
+    #[serde(default)]
+    pub clearance: Option<f64>,
+    /// New hip height (m).
+    #[serde(default)]
+    pub hip_height: Option<f64>,
+}
+
+impl TaskUpdate {
+    /// The new value of `variable`, if given.
+    pub const fn get(&self, variable: TaskVariable) -> Option<f64> {
+        match variable {
+            TaskVariable::StepLength => self.step_length,
+            TaskVariable::Speed => self.speed,
+            TaskVariable::Clearance => self.clearance,
+            TaskVariable::HipHeight => self.hip_height,
+        }
+    }
+
+    /// Gives `variable` the new value `value`.
+    pub fn set(&mut self, variable: TaskVariable, value: f64) {
+        let slot = match variable {
+            TaskVariable::StepLength => &mut self.step_length,
+            TaskVariable::Speed => &mut self.speed,
+            TaskVariable::Clearance => &mut self.clearance,
+            TaskVariable::HipHeight => &mut self.hip_height,
+        };
+        *slot = Some(value);
+    }
+
+    /// Whether nothing is given.
+    pub fn is_empty(&self) -> bool {
+        TaskVariable::ALL.iter().all(|v| self.get(*v).is_none())
+    }
+
+    /// The given variables with their new values, in the wire's bit order.
+    pub fn given(&self) -> impl Iterator<Item = (TaskVariable, f64)> + '_ {
+        TaskVariable::ALL
+            .into_iter()
+            .filter_map(|v| self.get(v).map(|x| (v, x)))
+    }
+
+    /// `base` with the given values in place, unchecked (see [`TaskLimits::apply`]).
+    pub fn applied_to(&self, mut base: TaskRequest) -> TaskRequest {
+        for (v, x) in self.given() {
+            *v.slot(&mut base) = x;
+        }
+        base
+    }
+
+    /// The update a wire request carries: the variables whose bit is set in `fields` (other
+    /// bits select nothing).
+    pub fn from_wire(fields: u32, values: &TaskVariables) -> Self {
+        let mut u = Self::default();
+        let mut copy = *values;
+        for v in TaskVariable::ALL {
+            if fields & v.wire_bit() != 0 {
+                u.set(v, *v.wire_slot(&mut copy));
+            }
+        }
+        u
+    }
+
+    /// The wire's field mask and values of this update (values not given are 0).
+    pub fn to_wire(&self) -> (u32, TaskVariables) {
+        let mut fields = 0;
+        let mut values = TaskVariables::zeroed();
+        for (v, x) in self.given() {
+            fields |= v.wire_bit();
+            *v.wire_slot(&mut values) = x;
+        }
+        (fields, values)
+    }
+}
+
+/// The wire's view of a full set of task variables.
+pub fn to_wire(t: &TaskRequest) -> TaskVariables {
+    TaskVariables {
+        step_length: t.step_length,
+        speed: t.speed,
+        clearance: t.clearance,
+        hip_height: t.hip_height,
+    }
+}
+
+/// `[gait.limits]`: the ranges `[lo, hi]` an operator may ask for, and the one check every
+/// change of task variables goes through ([`TaskLimits::apply`]).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskLimits {
+    /// Step length (m).
+    pub step_length: [f64; 2],
+    /// Forward speed (m/s).
+    pub speed: [f64; 2],
+    /// Swing clearance (m).
+    pub clearance: [f64; 2],
+    /// Hip height (m).
+    pub hip_height: [f64; 2],
+    /// Step period s/v (s).
+    pub step_period: [f64; 2],
+}
+
+impl TaskLimits {
+    /// The allowed range of `variable`.
+    pub const fn range(&self, variable: TaskVariable) -> [f64; 2] {
+        match variable {
+            TaskVariable::StepLength => self.step_length,
+            TaskVariable::Speed => self.speed,
+            TaskVariable::Clearance => self.clearance,
+            TaskVariable::HipHeight => self.hip_height,
+        }
+    }
+
+    /// `base` with `update` applied, if every given value is finite and within its range and
+    /// the resulting step period s/v is within its range; otherwise the first problem, in the
+    /// wire's bit order. Allocation-free (the tick calls it).
+    pub fn apply(
+        &self,
+        base: &TaskRequest,
+        update: &TaskUpdate,
+    ) -> Result<TaskRequest, LimitError> {
+        let mut t = *base;
+        for (variable, value) in update.given() {
+            let [lo, hi] = self.range(variable);
+            if !value.is_finite() {
+                return Err(LimitError::NotFinite {
+                    variable,
+                    value,
+                    lo,
+                    hi,
+                });
+            }
+            if value < lo || value > hi {
+                return Err(LimitError::OutOfRange {
+                    variable,
+                    value,
+                    lo,
+                    hi,
+                });
+            }
+            *variable.slot(&mut t) = value;
+        }
+        let period = t.step_period();
+        let [lo, hi] = self.step_period;
+        if !(period >= lo && period <= hi) {
+            return Err(LimitError::Infeasible { period, lo, hi });
+        }
+        Ok(t)
+    }
+}
+
+/// Why a change of task variables was refused: the one message of the controller's reply, the
+/// command line, a reloaded config and a config checked at start-up.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum LimitError {
+    /// A value is not a finite number.
+    #[error("{} is not a finite number ({value})", .variable.name())]
+    NotFinite {
+        /// Which.
+        variable: TaskVariable,
+        /// The value asked.
+        value: f64,
+        /// Lower end of the range.
+        lo: f64,
+        /// Upper end of the range.
+        hi: f64,
+    },
+    /// A value is outside its range.
+    #[error(
+        "{} = {value} {unit} is out of range (allowed {lo} to {hi} {unit})",
+        .variable.name(),
+        unit = .variable.unit()
+    )]
+    OutOfRange {
+        /// Which.
+        variable: TaskVariable,
+        /// The value asked.
+        value: f64,
+        /// Lower end of the range.
+        lo: f64,
+        /// Upper end of the range.
+        hi: f64,
+    },
+    /// Step length and speed together give a step period s/v outside its range.
+    #[error("step_length / speed = {period:.3} s per step is outside {lo} to {hi} s")]
+    Infeasible {
+        /// s/v (s).
+        period: f64,
+        /// Lower end of the range.
+        lo: f64,
+        /// Upper end of the range.
+        hi: f64,
+    },
+}
+
+impl LimitError {
+    /// The variable refused, or `None` for the step period (step length and speed together).
+    pub const fn variable(&self) -> Option<TaskVariable> {
+        match self {
+            LimitError::NotFinite { variable, .. } | LimitError::OutOfRange { variable, .. } => {
+                Some(*variable)
+            }
+            LimitError::Infeasible { .. } => None,
+        }
+    }
+
+    /// The refused value's field under `section` (`gait.target.step_length`), or the step
+    /// period's (`gait.target (step_length / speed)`).
+    pub fn field_in(&self, section: &str) -> String {
+        match self.variable() {
+            Some(v) => format!("{section}.{}", v.name()),
+            None => format!("{section} (step_length / speed)"),
+        }
+    }
+
+    /// The refusal in a wire reply: its reason, field, value and range.
+    pub fn fill_reply(&self, reply: &mut GaitReply) {
+        match *self {
+            LimitError::NotFinite {
+                variable,
+                value,
+                lo,
+                hi,
+            } => {
+                reply.reason = refusal::NOT_FINITE;
+                reply.field = variable.wire_bit();
+                reply.value = value;
+                reply.lo = lo;
+                reply.hi = hi;
+            }
+            LimitError::OutOfRange {
+                variable,
+                value,
+                lo,
+                hi,
+            } => {
+                reply.reason = refusal::OUT_OF_RANGE;
+                reply.field = variable.wire_bit();
+                reply.value = value;
+                reply.lo = lo;
+                reply.hi = hi;
+            }
+            LimitError::Infeasible { period, lo, hi } => {
+                reply.reason = refusal::INFEASIBLE;
+                reply.field = task_field::STEP_LENGTH | task_field::SPEED;
+                reply.value = period;
+                reply.lo = lo;
+                reply.hi = hi;
+            }
+        }
+    }
+
+    /// The refusal a wire reply carries, if it is one of limits.
+    pub fn from_reply(reply: &GaitReply) -> Option<Self> {
+        let variable = TaskVariable::from_wire_bit(reply.field);
+        match reply.reason {
+            refusal::NOT_FINITE => Some(LimitError::NotFinite {
+                variable: variable?,
+                value: reply.value,
+                lo: reply.lo,
+                hi: reply.hi,
+            }),
+            refusal::OUT_OF_RANGE => Some(LimitError::OutOfRange {
+                variable: variable?,
+                value: reply.value,
+                lo: reply.lo,
+                hi: reply.hi,
+            }),
+            refusal::INFEASIBLE => Some(LimitError::Infeasible {
+                period: reply.value,
+                lo: reply.lo,
+                hi: reply.hi,
+            }),
+            _ => None,
+        }
+    }
+}
+
+/// The six DMPs' parameters for one request: `[leg][axis]` with axes x, y, z.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct DmpParameters {
     /// Oscillator frequency ω (rad/s).
     pub omega: f64,
-    /// Offsets g.
-    pub g: [[f64; 3]; 2],
-    /// Amplitudes r.
-    pub r: [[f64; 3]; 2],
+    /// Offsets g (m).
+    pub g: Feet,
+    /// Amplitudes r (m).
+    pub r: Feet,
 }
 
 /// The mapping from task variables to DMP parameters for one learned gait.
@@ -231,9 +607,9 @@ pub struct TaskMapping {
     /// What the demonstration does.
     pub base: TaskEstimate,
     /// Its learned offsets g₀, `[leg][axis]`.
-    pub g0: [[f64; 3]; 2],
+    pub g0: Feet,
     /// Its learned amplitudes r₀.
-    pub r0: [[f64; 3]; 2],
+    pub r0: Feet,
     /// Centre-of-mass height above the hip, for the pendulum's sway (m).
     pub com_above_hip: f64,
     /// Fore-aft offset of the feet's centre from the demonstration's (m).
@@ -260,8 +636,8 @@ impl TaskMapping {
             omega: core::f64::consts::PI * req.speed / req.step_length,
             ..DmpParameters::default()
         };
-        for leg in 0..2 {
-            let side = if leg == 0 { 1.0 } else { -1.0 };
+        for leg in Leg::BOTH {
+            let side = leg.sign();
             let [gx, gy, gz] = self.g0[leg];
             let [rx, ry, rz] = self.r0[leg];
             p.r[leg][0] = lambda * rx * req.step_length / b.step_length;
@@ -281,7 +657,7 @@ impl TaskMapping {
         let py = self.parameters(req, lambda[1]);
         let pz = self.parameters(req, lambda[2]);
         let mut p = px;
-        for leg in 0..2 {
+        for leg in Leg::BOTH {
             p.g[leg][1] = py.g[leg][1];
             p.r[leg][1] = py.r[leg][1];
             p.g[leg][2] = pz.g[leg][2];
@@ -291,9 +667,8 @@ impl TaskMapping {
     }
 
     /// The feet in the hip frame when the DMPs rest (λ = 0): the standing pose of `req`.
-    pub fn standing_feet(&self, req: &TaskRequest) -> [[f64; 3]; 2] {
-        let p = self.parameters(req, 0.0);
-        [p.g[0], p.g[1]]
+    pub fn standing_feet(&self, req: &TaskRequest) -> Feet {
+        self.parameters(req, 0.0).g
     }
 }
 
@@ -410,8 +785,11 @@ mod tests {
         };
         TaskMapping {
             base,
-            g0: [[0.01, 0.09, -0.54], [0.01, -0.09, -0.54]],
-            r0: [[0.13, 0.05, 0.02], [0.13, 0.05, 0.02]],
+            g0: PerLeg {
+                left: [0.01, 0.09, -0.54],
+                right: [0.01, -0.09, -0.54],
+            },
+            r0: PerLeg::splat([0.13, 0.05, 0.02]),
             com_above_hip: 0.0,
             x_offset: 0.0,
         }
@@ -422,7 +800,7 @@ mod tests {
         let m = mapping();
         let p = m.parameters(&TaskRequest::of(&m.base), 1.0);
         assert!((p.omega - core::f64::consts::PI).abs() < 1e-12);
-        for leg in 0..2 {
+        for leg in Leg::BOTH {
             for k in 0..3 {
                 assert!((p.g[leg][k] - m.g0[leg][k]).abs() < 1e-12);
                 assert!((p.r[leg][k] - m.r0[leg][k]).abs() < 1e-12);
@@ -444,13 +822,13 @@ mod tests {
             },
             1.0,
         );
-        assert!((p.r[0][0] / p0.r[0][0] - 1.5).abs() < 1e-12);
+        assert!((p.r.left[0] / p0.r.left[0] - 1.5).abs() < 1e-12);
         assert!((p.omega - p0.omega).abs() < 1e-12);
-        assert!((p.r[0][1] - p0.r[0][1]).abs() < 1e-12);
+        assert!((p.r.left[1] - p0.r.left[1]).abs() < 1e-12);
         // Faster at the same step length: ω up, sway (shorter period) down.
         let p = m.parameters(&TaskRequest { speed: 0.4, ..base }, 1.0);
         assert!((p.omega / p0.omega - 2.0).abs() < 1e-12);
-        assert!(p.r[0][1] < p0.r[0][1]);
+        assert!(p.r.left[1] < p0.r.left[1]);
         // Clearance: Z amplitude scales and the stance level g − r stays.
         let p = m.parameters(
             &TaskRequest {
@@ -459,8 +837,8 @@ mod tests {
             },
             1.0,
         );
-        assert!((p.r[1][2] / p0.r[1][2] - 1.5).abs() < 1e-12);
-        assert!(((p.g[1][2] - p.r[1][2]) - (p0.g[1][2] - p0.r[1][2])).abs() < 1e-12);
+        assert!((p.r.right[2] / p0.r.right[2] - 1.5).abs() < 1e-12);
+        assert!(((p.g.right[2] - p.r.right[2]) - (p0.g.right[2] - p0.r.right[2])).abs() < 1e-12);
         // Hip height: Z shifts down by the difference.
         let p = m.parameters(
             &TaskRequest {
@@ -469,7 +847,7 @@ mod tests {
             },
             1.0,
         );
-        assert!((p.g[0][2] - p0.g[0][2] + 0.02).abs() < 1e-12);
+        assert!((p.g.left[2] - p0.g.left[2] + 0.02).abs() < 1e-12);
         // Step width: the feet move apart symmetrically.
         let p = m.parameters(
             &TaskRequest {
@@ -478,8 +856,8 @@ mod tests {
             },
             1.0,
         );
-        assert!((p.g[0][1] - p0.g[0][1] - 0.02).abs() < 1e-12);
-        assert!((p.g[1][1] - p0.g[1][1] + 0.02).abs() < 1e-12);
+        assert!((p.g.left[1] - p0.g.left[1] - 0.02).abs() < 1e-12);
+        assert!((p.g.right[1] - p0.g.right[1] + 0.02).abs() < 1e-12);
     }
 
     #[test]
@@ -545,7 +923,7 @@ mod tests {
         let p = m.parameters_per_axis(&base, [0.25, 1.0, 0.5]);
         for (k, l) in [0.25, 1.0, 0.5].into_iter().enumerate() {
             let q = m.parameters(&base, l);
-            for leg in 0..2 {
+            for leg in Leg::BOTH {
                 assert_eq!(p.r[leg][k], q.r[leg][k]);
                 assert_eq!(p.g[leg][k], q.g[leg][k]);
             }
@@ -561,10 +939,10 @@ mod tests {
         let m = mapping();
         let base = TaskRequest::of(&m.base);
         let feet = m.standing_feet(&base);
-        for f in feet {
+        for (_, f) in feet.iter() {
             assert!((f[2] + base.hip_height).abs() < 1e-12, "{f:?}");
         }
         let p = m.parameters(&base, 0.0);
-        assert!(p.r.iter().flatten().all(|&r| r == 0.0));
+        assert!(p.r.iter().all(|(_, r)| r.iter().all(|&r| r == 0.0)));
     }
 }

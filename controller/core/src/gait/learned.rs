@@ -14,16 +14,17 @@ use crate::dmp::{
 use super::demo_csv::{Demonstration, DemonstrationError};
 use super::pattern::Feet;
 use super::task::{DmpParameters, TaskError, TaskEstimate, TaskMapping, TaskRequest};
+use crate::leg::PerLeg;
 
 /// The primitives' names, `[leg][axis]`, as in the model file and the CSV columns.
-pub const DMP_NAMES: [[&str; 3]; 2] = [
-    ["left_x", "left_y", "left_z"],
-    ["right_x", "right_y", "right_z"],
-];
+pub const DMP_NAMES: PerLeg<[&str; 3]> = PerLeg {
+    left: ["left_x", "left_y", "left_z"],
+    right: ["right_x", "right_y", "right_z"],
+};
 
 /// Why a gait could not be learned, built or rolled out.
 #[derive(Debug, thiserror::Error)]
-pub enum GaitModelError {
+pub enum LearnedGaitError {
     /// The demonstration cannot be learned.
     #[error(transparent)]
     Demo(#[from] DemoError),
@@ -53,7 +54,7 @@ pub fn learn_gait(
     params: &DmpParams,
     period: PeriodSpec,
     provenance: Provenance,
-) -> Result<LearnedModel, GaitModelError> {
+) -> Result<LearnedModel, LearnedGaitError> {
     let formulation = Formulation::new(*params)?;
     let columns: Vec<Vec<f64>> = (0..6)
         .map(|k| {
@@ -65,8 +66,8 @@ pub fn learn_gait(
         .collect();
     let channels: Vec<DemoChannel<'_>> = (0..6)
         .map(|k| {
-            let leg = if k < 3 { Leg::Left } else { Leg::Right };
-            DemoChannel::for_leg(DMP_NAMES[k / 3][k % 3], &columns[k], leg)
+            let leg = Leg::BOTH[k / 3];
+            DemoChannel::for_leg(DMP_NAMES[leg][k % 3], &columns[k], leg)
         })
         .collect();
     let mut model = learn(
@@ -82,7 +83,7 @@ pub fn learn_gait(
 
 /// A learned gait and its task-variable mapping.
 #[derive(Debug, Clone)]
-pub struct GaitModel {
+pub struct LearnedGait {
     learned: LearnedModel,
     mapping: TaskMapping,
 }
@@ -92,19 +93,19 @@ const AXES: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
 /// Time step of kinematic rollouts (s): the control period.
 pub const ROLLOUT_DT: f64 = 1e-3;
 
-impl GaitModel {
+impl LearnedGait {
     /// Wraps a learned model; its base task variables are measured on one period of its own
     /// rollout (so a model learned from any demonstration, computed or captured, maps).
     /// `com_above_hip` is the robot's centre-of-mass height above the hip (m).
-    pub fn new(learned: LearnedModel, com_above_hip: f64) -> Result<Self, GaitModelError> {
-        let mut g0 = [[0.0; 3]; 2];
-        let mut r0 = [[0.0; 3]; 2];
+    pub fn new(learned: LearnedModel, com_above_hip: f64) -> Result<Self, LearnedGaitError> {
+        let mut g0 = Feet::default();
+        let mut r0 = Feet::default();
         let mut prims = BipedPrimitives::from_model(&learned, DMP_NAMES)?;
         for leg in Leg::BOTH {
             for (k, axis) in AXES.iter().enumerate() {
                 let d = prims.dmp(leg, *axis);
-                g0[leg.index()][k] = d.goal();
-                r0[leg.index()][k] = d.amplitude();
+                g0[leg][k] = d.goal();
+                r0[leg][k] = d.amplitude();
             }
         }
         let period = learned.period();
@@ -140,7 +141,7 @@ impl GaitModel {
     }
 
     /// A fresh set of the six DMPs, at rest, phase 0, the learned ω.
-    pub fn primitives(&self) -> Result<BipedPrimitives, GaitModelError> {
+    pub fn primitives(&self) -> Result<BipedPrimitives, LearnedGaitError> {
         Ok(BipedPrimitives::from_model(&self.learned, DMP_NAMES)?)
     }
 
@@ -151,7 +152,7 @@ impl GaitModel {
         req: &TaskRequest,
         periods: u32,
         dt: f64,
-    ) -> Result<Demonstration, GaitModelError> {
+    ) -> Result<Demonstration, LearnedGaitError> {
         let p = self.mapping.parameters(req, 1.0);
         let mut prims = self.primitives()?;
         apply_immediately(&mut prims, &p)?;
@@ -164,7 +165,7 @@ impl GaitModel {
         )
     }
 
-    /// As [`GaitModel::rollout`] from `from`, switching the targets to `to` (through the DMPs'
+    /// As [`LearnedGait::rollout`] from `from`, switching the targets to `to` (through the DMPs'
     /// filters, as a live command would) at time `switch_at`.
     pub fn rollout_with_change(
         &self,
@@ -173,7 +174,7 @@ impl GaitModel {
         switch_at: f64,
         duration: f64,
         dt: f64,
-    ) -> Result<Demonstration, GaitModelError> {
+    ) -> Result<Demonstration, LearnedGaitError> {
         let p = self.mapping.parameters(from, 1.0);
         let q = self.mapping.parameters(to, 1.0);
         let mut prims = self.primitives()?;
@@ -185,13 +186,16 @@ impl GaitModel {
 }
 
 /// Sets ω, g and r at once and puts the DMPs on their limit cycle.
-fn apply_immediately(prims: &mut BipedPrimitives, p: &DmpParameters) -> Result<(), GaitModelError> {
+fn apply_immediately(
+    prims: &mut BipedPrimitives,
+    p: &DmpParameters,
+) -> Result<(), LearnedGaitError> {
     prims.oscillator_mut().set_omega(p.omega)?;
     for leg in Leg::BOTH {
         for (k, axis) in AXES.iter().enumerate() {
             let d = prims.dmp_mut(leg, *axis);
-            d.set_goal_immediately(p.g[leg.index()][k])?;
-            d.set_amplitude_immediately(p.r[leg.index()][k])?;
+            d.set_goal_immediately(p.g[leg][k])?;
+            d.set_amplitude_immediately(p.r[leg][k])?;
         }
     }
     prims.settle_on_limit_cycle(ROLLOUT_DT)?;
@@ -207,8 +211,8 @@ pub fn apply_targets(
     for leg in Leg::BOTH {
         for (k, axis) in AXES.iter().enumerate() {
             let d = prims.dmp_mut(leg, *axis);
-            d.set_goal(p.g[leg.index()][k])?;
-            d.set_amplitude(p.r[leg.index()][k])?;
+            d.set_goal(p.g[leg][k])?;
+            d.set_amplitude(p.r[leg][k])?;
         }
     }
     Ok(())
@@ -220,7 +224,7 @@ fn rollout_primitives(
     periods: u32,
     dt: f64,
     change: Option<(f64, DmpParameters)>,
-) -> Result<Demonstration, GaitModelError> {
+) -> Result<Demonstration, LearnedGaitError> {
     let n = ((period * periods as f64) / dt - 1e-9).ceil() as usize;
     let mut time = Vec::with_capacity(n + 1);
     let mut feet = Vec::with_capacity(n + 1);
@@ -252,10 +256,7 @@ fn rollout_primitives(
         }
         let out = prims.tick(dt)?;
         time.push(t);
-        feet.push(Feet {
-            left: [out.feet[0][0].y, out.feet[0][1].y, out.feet[0][2].y],
-            right: [out.feet[1][0].y, out.feet[1][1].y, out.feet[1][2].y],
-        });
+        feet.push(out.feet.map(|axes| axes.map(|o| o.y)));
     }
     Ok(Demonstration::new(time, feet)?)
 }
@@ -265,7 +266,7 @@ mod tests {
     use super::*;
     use crate::gait::pattern::{GaitParameters, ReferencePattern};
 
-    fn base() -> (ReferencePattern, GaitModel) {
+    fn base() -> (ReferencePattern, LearnedGait) {
         let pattern = ReferencePattern::new(GaitParameters::PROTOTYPE).unwrap();
         let demo = pattern.sample(1000.0, 1).unwrap();
         let learned = learn_gait(
@@ -275,7 +276,7 @@ mod tests {
             Provenance::default(),
         )
         .unwrap();
-        (pattern, GaitModel::new(learned, 0.0).unwrap())
+        (pattern, LearnedGait::new(learned, 0.0).unwrap())
     }
 
     fn rmse(a: &Demonstration, b: &Demonstration, leg: usize) -> f64 {

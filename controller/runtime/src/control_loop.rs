@@ -8,7 +8,9 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use ipc_schema::{command_mode, controller_state, CommandSample, ControllerStatus, SensorSample};
+use dmpwalk_core::fall::{fallen, tilt_from_quaternion};
+use dmpwalk_core::state::ControllerState;
+use ipc_schema::{command_mode, CommandSample, ControllerStatus, SensorSample};
 
 use crate::config::Pacing;
 use crate::ipc::ControllerPorts;
@@ -27,6 +29,8 @@ const YIELD_NS: u64 = 300_000;
 const MAX_NAP_NS: u64 = 1_000_000;
 /// Status is published every this many ticks (50 Hz at 1 kHz).
 const STATUS_EVERY: u64 = 20;
+/// How often the monitor looks at the loop's shared state.
+const MONITOR_PERIOD: std::time::Duration = std::time::Duration::from_millis(5);
 /// Operator requests are polled every this many ticks.
 const REQUESTS_EVERY: u64 = 10;
 
@@ -37,7 +41,7 @@ const REQUESTS_EVERY: u64 = 10;
 pub struct LoopShared {
     /// Ticks run: advances only while the loop runs (the watchdog's heartbeat).
     pub ticks: std::sync::atomic::AtomicU64,
-    /// The controller's state (`ipc_schema::controller_state`).
+    /// The controller's state, as the wire's number (`ipc_schema::controller_state`).
     pub state: std::sync::atomic::AtomicU32,
     /// 1 while fresh sensor samples arrive.
     pub linked: std::sync::atomic::AtomicU32,
@@ -56,6 +60,13 @@ impl LoopShared {
     pub fn time(&self) -> f64 {
         f64::from_bits(self.time_bits.load(Ordering::Relaxed))
     }
+
+    /// The controller's state (the loop stores only [`ControllerState::wire`] values; the
+    /// initial 0 is waiting).
+    pub fn state(&self) -> ControllerState {
+        ControllerState::from_wire(self.state.load(Ordering::Relaxed))
+            .unwrap_or(ControllerState::Waiting)
+    }
 }
 
 /// Logs the loop's events (link lost and back, state changes, rejected samples) from a
@@ -63,12 +74,12 @@ impl LoopShared {
 pub fn spawn_monitor(shared: std::sync::Arc<LoopShared>) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         let mut linked = 0;
-        let mut state = u32::MAX;
+        let mut state = None;
         let mut rejected = 0;
         loop {
             let done = shared.finished.load(Ordering::Relaxed);
             let l = shared.linked.load(Ordering::Relaxed);
-            let st = shared.state.load(Ordering::Relaxed);
+            let st = Some(shared.state());
             let r = shared.rejected.load(Ordering::Relaxed);
             let t = shared.time();
             if l != linked {
@@ -81,11 +92,8 @@ pub fn spawn_monitor(shared: std::sync::Arc<LoopShared>) -> std::thread::JoinHan
                 }
                 linked = l;
             }
-            if st != state {
-                tracing::info!(
-                    "controller state: {}",
-                    ipc_schema::controller_state_name(st)
-                );
+            if let Some(s) = st.filter(|_| st != state) {
+                tracing::info!("controller state: {}", s.name());
                 state = st;
             }
             if r != rejected {
@@ -98,14 +106,14 @@ pub fn spawn_monitor(shared: std::sync::Arc<LoopShared>) -> std::thread::JoinHan
             if done {
                 return;
             }
-            std::thread::sleep(std::time::Duration::from_millis(5));
+            std::thread::sleep(MONITOR_PERIOD);
         }
     })
 }
 
 /// What the loop is asked to do.
 #[derive(Debug, Clone)]
-pub struct RunOptions {
+pub struct LoopOptions {
     /// Lockstep or realtime.
     pub pacing: Pacing,
     /// Control period (s).
@@ -121,7 +129,7 @@ pub struct RunOptions {
 
 /// Why the loop ended early.
 #[derive(Debug, thiserror::Error)]
-pub enum RunError {
+pub enum LoopError {
     /// No sensor sample ever arrived.
     #[error("no sensor sample within {0} s: is the sim host (or robot) running with the same service prefix?")]
     NoPeer(f64),
@@ -205,7 +213,8 @@ pub struct RunSummary {
     pub pelvis: PelvisSummary,
     /// The walk: time spent walking, distance and mean speed against the commanded.
     pub walk: WalkSummary,
-    /// Whether the robot fell (pelvis below 70% of the hip height or torso tilt over 30°).
+    /// Whether the robot fell (`dmpwalk_core::fall`: pelvis below 70% of the hip height or torso
+    /// tilt over 30°, at any time of the run).
     pub fell: bool,
     /// Telemetry records handed to the writer.
     pub telemetry_records: u64,
@@ -233,13 +242,6 @@ impl Digest {
             self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
         }
     }
-}
-
-/// Torso tilt from vertical (rad) from the pelvis orientation (w, x, y, z).
-#[inline]
-pub fn tilt_from_quaternion(q: &[f64; 4]) -> f64 {
-    let c = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]);
-    c.clamp(-1.0, 1.0).acos()
 }
 
 fn all_finite(c: &CommandSample) -> bool {
@@ -371,8 +373,8 @@ pub struct LoopLinks<'a> {
     pub local_requests: Option<&'a mut rtrb::Consumer<ipc_schema::GaitRequest>>,
 }
 
-/// Fills a tick's telemetry record as the loop hands it out: the controller's part, then the
-/// sample's and the command's. Lateness and compute time are the loop's own (the caller's).
+/// Fills a tick's telemetry record as the loop hands it out: the sample's and the command's
+/// part, then the controller's. Lateness and compute time are the loop's own (the caller's).
 #[inline]
 pub fn fill_tick_record(
     record: &mut TickRecord,
@@ -380,25 +382,18 @@ pub fn fill_tick_record(
     sample: &SensorSample,
     cmd: &CommandSample,
 ) {
+    // The sample's part first: the controller's matches its adjustment to the record's seq.
+    record.fill_io(sample, cmd);
     controller.fill_record(record);
-    record.seq = sample.seq;
-    record.time = sample.time;
-    record.q_des = cmd.q_des;
-    record.q = sample.q;
-    record.contact = sample.foot_contact;
-    record.foot_force = sample.foot_force;
-    record.pelvis = sample.pelvis_position;
-    record.tilt = tilt_from_quaternion(&sample.pelvis_orientation);
-    record.orientation = sample.pelvis_orientation;
 }
 
 /// Runs the loop until `stop` is set, `duration` is reached, or the link cannot be made.
-pub fn run(
+pub fn run_loop(
     ports: &ControllerPorts,
     controller: &mut Controller,
-    opts: &RunOptions,
+    opts: &LoopOptions,
     links: LoopLinks<'_>,
-) -> Result<RunSummary, RunError> {
+) -> Result<RunSummary, LoopError> {
     let LoopLinks {
         stop,
         mut watched,
@@ -458,7 +453,7 @@ pub fn run(
                         }
                         if let Some(w) = watched.as_deref_mut() {
                             if let Some(how) = w.exited() {
-                                return Err(RunError::PeerExited(how));
+                                return Err(LoopError::PeerExited(how));
                             }
                         }
                         if !linked && !said_waiting && now - started > 1_000_000_000 {
@@ -470,7 +465,7 @@ pub fn run(
                             && tracker.first_time.is_none()
                             && now - started > connect_timeout_ns
                         {
-                            return Err(RunError::NoPeer(opts.connect_timeout));
+                            return Err(LoopError::NoPeer(opts.connect_timeout));
                         }
                         if linked && now - last_fresh_ns > link_timeout_ns {
                             linked = false;
@@ -480,7 +475,9 @@ pub fn run(
                             checker.reset_sequence();
                             shared.link_losses.fetch_add(1, Ordering::Relaxed);
                             shared.linked.store(0, Ordering::Relaxed);
-                            shared.state.store(controller.state(), Ordering::Relaxed);
+                            shared
+                                .state
+                                .store(controller.state().wire(), Ordering::Relaxed);
                         }
                         crate::rt::sleep_until_ns(now + nap);
                         nap = (nap * 2).min(MAX_NAP_NS);
@@ -537,7 +534,8 @@ pub fn run(
             }
         }
 
-        let send = if fresh {
+        // Whether a command goes out, and whether the controller ticked for it.
+        let (send, ticked) = if fresh {
             let dt = match opts.pacing {
                 Pacing::Lockstep => {
                     if have_command {
@@ -559,21 +557,22 @@ pub fn run(
             tracker.observe_walk(
                 &latest,
                 dt,
-                controller.state() == controller_state::WALK,
+                controller.state() == ControllerState::Walk,
                 controller.walker().target().speed,
             );
             have_command = true;
-            true
+            (true, true)
         } else if linked && have_command {
             // Lockstep duplicate (the peer resends while it waits): answer it again, unchanged.
             // Realtime without a new sample: keep integrating on our clock.
-            if opts.pacing == Pacing::Realtime {
+            let realtime = opts.pacing == Pacing::Realtime;
+            if realtime {
                 let dt = (tick_start - last_wake_ns) as f64 * 1e-9;
                 controller.tick(&latest, dt, &mut cmd);
             }
-            true
+            (true, realtime)
         } else {
-            false
+            (false, false)
         };
         last_wake_ns = tick_start;
 
@@ -584,7 +583,8 @@ pub fn run(
             if ports.send_command(&cmd) {
                 tracker.summary.commands_sent += 1;
             }
-            if let Some(sink) = telemetry.as_deref_mut() {
+            // One record per tick of the controller: a resent answer is not a new tick.
+            if let Some(sink) = telemetry.as_deref_mut().filter(|_| ticked) {
                 fill_tick_record(&mut record, controller, &latest, &cmd);
                 record.lateness_ns = lateness;
                 record.compute_ns = last_compute;
@@ -609,7 +609,9 @@ pub fn run(
             }
         }
         shared.ticks.store(stats.ticks, Ordering::Relaxed);
-        shared.state.store(controller.state(), Ordering::Relaxed);
+        shared
+            .state
+            .store(controller.state().wire(), Ordering::Relaxed);
         shared.rejected.store(checker.rejected, Ordering::Relaxed);
         if stats.ticks.is_multiple_of(STATUS_EVERY) {
             controller.fill_status(&mut status);
@@ -619,7 +621,7 @@ pub fn run(
             status.time = latest.time;
             status.sim_link = linked as u32;
             if !linked && tracker.first_time.is_some() {
-                status.state = controller_state::LINK_LOST;
+                status.state = ControllerState::LinkLost.wire();
             }
             status.lateness_ns = stats.lateness().as_array();
             status.compute_ns = stats.compute().as_array();
@@ -675,9 +677,12 @@ pub fn run(
         s.walk.mean_speed = s.walk.distance / s.walk.time;
         s.walk.commanded_speed = tracker.commanded / s.walk.time;
     }
-    s.fell = s.pelvis.height_min < 0.7 * controller.hip_height()
-        || tracker.tilt_max > 30f64.to_radians();
-    s.final_state = ipc_schema::controller_state_name(controller.state()).to_string();
+    s.fell = fallen(
+        s.pelvis.height_min,
+        tracker.tilt_max,
+        controller.hip_height(),
+    );
+    s.final_state = controller.state().name().to_string();
     s.trajectory_digest = format!("{:016x}", tracker.digest.0);
     if let Some(sink) = telemetry {
         s.telemetry_records = sink.pushed;
@@ -702,16 +707,5 @@ mod tests {
         assert_eq!(c.mode, command_mode::DAMP);
         assert!(all_finite(&c));
         assert_eq!(c.kd, [5.0; 12]);
-    }
-
-    #[test]
-    fn tilt_of_known_rotations() {
-        assert!(tilt_from_quaternion(&[1.0, 0.0, 0.0, 0.0]).abs() < 1e-12);
-        let a: f64 = 0.3;
-        let q = [(a / 2.0).cos(), (a / 2.0).sin(), 0.0, 0.0];
-        assert!((tilt_from_quaternion(&q) - a).abs() < 1e-12);
-        // Yaw is not tilt.
-        let q = [(a / 2.0).cos(), 0.0, 0.0, (a / 2.0).sin()];
-        assert!(tilt_from_quaternion(&q).abs() < 1e-7);
     }
 }
