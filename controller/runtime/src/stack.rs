@@ -26,6 +26,7 @@ use crate::control_loop::{
 };
 use crate::files::LoadFile;
 use crate::ipc::{ControllerPorts, IpcError};
+use crate::rt::MonotonicClock;
 use crate::telemetry::{
     TelemetryError, TelemetryFormats, TelemetrySink, TelemetryWriter, WriterReport,
 };
@@ -150,6 +151,7 @@ impl ControllerStack {
     ) -> Result<RunSummary, LoopError> {
         let result = run_loop(
             ports,
+            &MonotonicClock,
             &mut self.controller,
             opts,
             LoopLinks {
