@@ -138,7 +138,7 @@ fn walk_table(text: &str, path: &Path) -> Result<String, ReadmeError> {
         serde_json::from_str(text).map_err(|e| source_err(path, e.to_string()))?;
     let num = |p: &str| {
         p.split('.')
-            .try_fold(&v, |v, k| v.get(k))
+            .fold(Some(&v), |v, k| v.and_then(|v| v.get(k)))
             .and_then(serde_json::Value::as_f64)
             .ok_or_else(|| source_err(path, format!("no number `{p}`")))
     };
