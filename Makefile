@@ -4,7 +4,6 @@
 #   make test    the same set-up, then lint and every Rust and Python test (what CI runs)
 #   make bench   criterion benchmarks          make bench-hil   HIL loop figures
 #   make wire    regenerate the sim host's generated modules (wire types, robot rules)
-#   make figures rerun the commands behind every image in docs/ and the README's measured tables
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
 PYTHON ?= python3
@@ -146,37 +145,3 @@ soak: setup
 FUZZ_CASES ?= 200000
 fuzz: build
 	FUZZ_CASES=$(FUZZ_CASES) $(CARGO) test --release -p dmpwalk-tests --test fuzz -- --nocapture
-
-# Issue 13: every image in docs/ and every measured table in the README from the commands that
-# produce them. The commands' outputs that the tables come from are kept in docs/results/;
-# `dmpwalk readme` splices the tables into README.md, and a test (make test) fails when the
-# README disagrees with them. About five minutes on two cores (Fig. 3 walks 25 gaits and Fig. 4
-# twenty runs in lockstep HIL).
-FIG := $(OUT)/figures
-.PHONY: figures
-figures: setup
-	mkdir -p $(FIG) docs/results
-	# The walk summary: 90 s of configs/walk.toml.
-	$(BIN) hil --config configs/walk.toml --duration 90 --out $(FIG)/walk --telemetry none
-	cp $(FIG)/walk/summary.json docs/results/walk_summary.json
-	# The feet tracking the DMP targets: the demo walk (as `make demo`), 4 s of it.
-	$(BIN) hil --config configs/walk.toml --script configs/scripts/demo.toml --duration 34 \
-		--out $(FIG)/demo --telemetry csv
-	$(PY) -m sim_host.figures tracking --target $(FIG)/demo/feet_target.csv \
-		--measured $(FIG)/demo/feet_measured.csv --out docs/feet_tracking.png --start 10 --length 4
-	# One demonstration and the DMPs learned from it, over one period.
-	$(BIN) demo --out $(FIG)/demo.csv
-	$(BIN) learn --demo $(FIG)/demo.csv --out $(FIG)/model.toml
-	$(BIN) rollout --model $(FIG)/model.toml --periods 1 --out $(FIG)/traj.csv
-	$(BIN) plot --demo $(FIG)/demo.csv --traj $(FIG)/traj.csv --out docs/feet_demo_vs_dmp.png
-	# The paper's Fig. 3, kinematic and simulated.
-	$(BIN) generalize --out $(FIG)/generalize --sim
-	cp $(FIG)/generalize/fig3.png docs/fig3_kinematic.png
-	cp $(FIG)/generalize/fig3_sim.png docs/fig3_sim.png
-	cp $(FIG)/generalize/errors.csv docs/results/fig3_errors.csv
-	# The paper's Fig. 4.
-	$(BIN) uneven --out $(FIG)/uneven
-	cp $(FIG)/uneven/fig4.png docs/fig4.png
-	cp $(FIG)/uneven/uneven.csv docs/results/uneven.csv
-	# The README's tables from these and from BENCHMARKS.md (make bench regenerates that).
-	$(BIN) readme

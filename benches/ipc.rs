@@ -1,14 +1,7 @@
 //! Round trips of the loop's payload (a `CommandSample` out, a `SensorSample` back) between two
 //! processes, in one run, over:
-//! - iceoryx2, Rust ↔ Rust: this process uses the controller's own ports the way the loop does
-//!   (`ipc::ControllerPorts` through `ControllerLink`: the next command loaned before the wait
-//!   and filled in place, one look at the queue, the reply read in place), the echo peer is this
-//!   executable started again as a second process;
-//! - the floor under it: a minimal iceoryx2 0.10 ping-pong with the same payloads, the same
-//!   service settings and the same echo peer, written against iceoryx2's API directly, once with
-//!   `send_copy` and once loaning its next sample before it waits, as iceoryx2's own benchmark
-//!   does; and, for the before and after, the controller ports' old path (`send_copy`, the
-//!   queue drained to its newest sample, the sample copied out) written the same way;
+//! - iceoryx2, Rust ↔ Rust: this process opens the controller's own ports
+//!   (`ipc::ControllerPorts`), the echo peer is this executable started again as a second process;
 //! - iceoryx2, Rust ↔ Python: the peer is the sim host's echo mode (`python -m sim_host --echo`),
 //!   the same Python receive/send path as in simulation, with no physics;
 //! - a Unix domain socket (datagrams) and UDP on loopback: the baseline a user would write by
@@ -41,12 +34,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use criterion::Criterion;
-use dmpwalk_runtime::control_loop::ControllerLink;
-use dmpwalk_runtime::ipc::{create_node, open_stream, ControllerPorts, LoanedCommand};
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::sample_mut_uninit::SampleMutUninit;
-use iceoryx2::service::ipc::Service as Ipc;
+use dmpwalk_runtime::ipc::{create_node, open_stream, ControllerPorts};
 use ipc_schema::services::ServiceNames;
 use ipc_schema::{CommandSample, SensorSample, SCHEMA_VERSION};
 
@@ -274,112 +262,21 @@ impl Drop for Peer {
 
 trait Transport {
     fn send(&mut self, cmd: &CommandSample);
-    /// The sequence number of the next reply, if one is waiting.
-    fn try_recv(&mut self) -> Option<u64>;
+    /// The next reply, if one is waiting.
+    fn try_recv(&mut self, reply: &mut SensorSample) -> bool;
 }
 
-/// iceoryx2 through the controller's own ports, as the loop uses them: the next command is
-/// loaned before the wait and filled in place (here: the whole command written, as the tick
-/// writes it), one look at the queue per poll, the reply read where it lies.
-struct ControllerIceoryx2 {
-    ports: ControllerPorts,
-    next: Option<LoanedCommand>,
-}
+/// iceoryx2 through the controller's own ports.
+struct Iceoryx2(ControllerPorts);
 
-impl Transport for ControllerIceoryx2 {
+impl Transport for Iceoryx2 {
     #[inline]
     fn send(&mut self, cmd: &CommandSample) {
-        let mut loan = self
-            .next
-            .take()
-            .or_else(|| self.ports.loan())
-            .expect("iceoryx2 loans a command");
-        *loan = *cmd;
-        assert!(self.ports.send(loan), "iceoryx2 refused a command");
-        self.next = self.ports.loan();
+        assert!(self.0.send_command(cmd), "iceoryx2 refused a command");
     }
     #[inline]
-    fn try_recv(&mut self) -> Option<u64> {
-        self.ports.receive().map(|s| s.seq)
-    }
-}
-
-/// How a [`MinimalIceoryx2`] sends and receives.
-#[derive(Clone, Copy, PartialEq, Eq)]
-enum Minimal {
-    /// `send_copy` (a loan, a copy and a send on the answering path), one look at the queue,
-    /// the reply's seq read in place.
-    SendCopy,
-    /// The next sample loaned before the wait, filled in place; one look; read in place.
-    LoanAhead,
-    /// What the controller's ports did before they loaned ahead: `send_copy`, the queue drained
-    /// to its newest sample (one empty look more each time) and the sample copied out.
-    ControllerBefore,
-}
-
-/// The minimal iceoryx2 ping-pong: a publisher and a subscriber of the same services.
-struct MinimalIceoryx2 {
-    publisher: Publisher<Ipc, CommandSample, ()>,
-    subscriber: Subscriber<Ipc, SensorSample, ()>,
-    mode: Minimal,
-    next: Option<SampleMutUninit<Ipc, core::mem::MaybeUninit<CommandSample>, ()>>,
-    // The services and the node outlive the ports.
-    _keep: (
-        iceoryx2::node::Node<Ipc>,
-        PubSub<CommandSample>,
-        PubSub<SensorSample>,
-    ),
-}
-
-type PubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>;
-
-impl MinimalIceoryx2 {
-    fn open(prefix: &str, mode: Minimal) -> Self {
-        let names = ServiceNames::new(prefix).expect("a valid prefix");
-        let (node, _) = create_node("dmpwalk-bench-floor").expect("node");
-        let command =
-            open_stream::<CommandSample>(&node, &names.command(), CommandSample::TYPE_NAME)
-                .expect("command service");
-        let sensor = open_stream::<SensorSample>(&node, &names.sensor(), SensorSample::TYPE_NAME)
-            .expect("sensor service");
-        Self {
-            publisher: command.publisher_builder().create().expect("publisher"),
-            subscriber: sensor.subscriber_builder().create().expect("subscriber"),
-            mode,
-            next: None,
-            _keep: (node, command, sensor),
-        }
-    }
-}
-
-impl Transport for MinimalIceoryx2 {
-    #[inline]
-    fn send(&mut self, cmd: &CommandSample) {
-        if self.mode == Minimal::LoanAhead {
-            let sample = match self.next.take() {
-                Some(s) => s,
-                None => self.publisher.loan_uninit().expect("a loan"),
-            };
-            sample.write_payload(*cmd).send().expect("send");
-            self.next = Some(self.publisher.loan_uninit().expect("a loan"));
-        } else {
-            self.publisher.send_copy(*cmd).expect("send");
-        }
-    }
-    #[inline]
-    fn try_recv(&mut self) -> Option<u64> {
-        if self.mode == Minimal::ControllerBefore {
-            let mut latest = None;
-            while let Ok(Some(s)) = self.subscriber.receive() {
-                latest = Some(*s.payload());
-            }
-            return black_box(latest).map(|s| s.seq);
-        }
-        self.subscriber
-            .receive()
-            .ok()
-            .flatten()
-            .map(|s| s.payload().seq)
+    fn try_recv(&mut self, reply: &mut SensorSample) -> bool {
+        self.0.receive_latest(reply) > 0
     }
 }
 
@@ -442,21 +339,20 @@ impl<S: DatagramSocket> Transport for Datagram<S> {
         self.send_from(cmd);
     }
     #[inline]
-    fn try_recv(&mut self) -> Option<u64> {
-        let mut reply = SensorSample::zeroed();
-        self.recv_into(&mut reply).then_some(reply.seq)
+    fn try_recv(&mut self, reply: &mut SensorSample) -> bool {
+        self.recv_into(reply)
     }
 }
 
 /// One ping-pong: sends command `seq` and spins until the reply with `seq` arrives.
 #[inline]
-fn round_trip(t: &mut impl Transport, cmd: &mut CommandSample) {
+fn round_trip(t: &mut impl Transport, cmd: &mut CommandSample, reply: &mut SensorSample) {
     cmd.seq = cmd.seq.wrapping_add(1) % QUIT;
     t.send(cmd);
     let mut spins = 0u32;
     let mut since: Option<Instant> = None;
     loop {
-        if t.try_recv() == Some(cmd.seq) {
+        if t.try_recv(reply) && reply.seq == cmd.seq {
             return;
         }
         spins = spins.wrapping_add(1);
@@ -474,6 +370,7 @@ fn round_trip(t: &mut impl Transport, cmd: &mut CommandSample) {
 
 /// Sends commands until the peer answers one, then drains what else arrives.
 fn connect(t: &mut impl Transport, peer: &mut Peer, cmd: &mut CommandSample) {
+    let mut reply = SensorSample::zeroed();
     let t0 = Instant::now();
     'outer: loop {
         if let Some(how) = peer.exited() {
@@ -488,19 +385,20 @@ fn connect(t: &mut impl Transport, peer: &mut Peer, cmd: &mut CommandSample) {
         t.send(cmd);
         let sent = Instant::now();
         while sent.elapsed() < Duration::from_millis(2) {
-            if t.try_recv() == Some(cmd.seq) {
+            if t.try_recv(&mut reply) && reply.seq == cmd.seq {
                 break 'outer;
             }
             std::thread::sleep(Duration::from_micros(50));
         }
     }
     std::thread::sleep(Duration::from_millis(20));
-    while t.try_recv().is_some() {}
+    while t.try_recv(&mut reply) {}
 }
 
 /// Round-trip times of `n` individually timed ping-pongs (ns; fewer if they take longer than
 /// `TAIL_TIME`), sorted.
 fn tail(t: &mut impl Transport, cmd: &mut CommandSample, n: usize) -> Vec<u64> {
+    let mut reply = SensorSample::zeroed();
     let mut v = Vec::with_capacity(n);
     let start = Instant::now();
     for k in 0..n {
@@ -508,7 +406,7 @@ fn tail(t: &mut impl Transport, cmd: &mut CommandSample, n: usize) -> Vec<u64> {
             break;
         }
         let t0 = Instant::now();
-        round_trip(t, cmd);
+        round_trip(t, cmd, &mut reply);
         v.push(t0.elapsed().as_nanos() as u64);
     }
     v.sort_unstable();
@@ -541,12 +439,13 @@ fn measure(
         .measurement_time(Duration::from_secs(3));
     g.bench_function(name, |b| {
         b.iter_custom(|iters| {
+            let mut reply = SensorSample::zeroed();
             let t0 = Instant::now();
             for _ in 0..iters {
-                round_trip(t, cmd);
+                round_trip(t, cmd, &mut reply);
             }
             let dt = t0.elapsed();
-            black_box(&cmd);
+            black_box(&reply);
             dt
         })
     });
@@ -581,34 +480,13 @@ fn quit(t: &mut impl Transport) {
     t.send(&cmd);
 }
 
-fn controller_ports(prefix: &str) -> ControllerIceoryx2 {
-    ControllerIceoryx2 {
-        ports: ControllerPorts::open(prefix).expect("the controller's ports open"),
-        next: None,
-    }
-}
-
 fn bench_iceoryx2_rust(c: &mut Criterion) -> serde_json::Value {
     let prefix = unique("iox");
-    let mut t = controller_ports(&prefix);
+    let mut t = Iceoryx2(ControllerPorts::open(&prefix).expect("the controller's ports open"));
     let mut peer = Peer::rust("iceoryx2", &prefix);
     let mut cmd = command();
     connect(&mut t, &mut peer, &mut cmd);
     let p = measure(c, "iceoryx2_rust_rust", &mut t, &mut cmd);
-    quit(&mut t);
-    peer.stop(false, Duration::from_secs(2));
-    p
-}
-
-/// The floor (a minimal iceoryx2 ping-pong), or the controller's old path, against the same
-/// echo peer.
-fn bench_iceoryx2_minimal(c: &mut Criterion, name: &str, mode: Minimal) -> serde_json::Value {
-    let prefix = unique(name);
-    let mut t = MinimalIceoryx2::open(&prefix, mode);
-    let mut peer = Peer::rust("iceoryx2", &prefix);
-    let mut cmd = command();
-    connect(&mut t, &mut peer, &mut cmd);
-    let p = measure(c, name, &mut t, &mut cmd);
     quit(&mut t);
     peer.stop(false, Duration::from_secs(2));
     p
@@ -625,7 +503,7 @@ fn bench_iceoryx2_python(c: &mut Criterion) -> Option<serde_json::Value> {
         return None;
     }
     let prefix = unique("py");
-    let mut t = controller_ports(&prefix);
+    let mut t = Iceoryx2(ControllerPorts::open(&prefix).expect("the controller's ports open"));
     let dir = results_dir();
     std::fs::create_dir_all(&dir).expect("bench-results directory");
     let log_path = dir.join("python_echo.log");
@@ -811,15 +689,6 @@ fn bench(c: &mut Criterion) {
     if selected("iceoryx2_rust_rust") {
         results.insert("iceoryx2_rust_rust".into(), bench_iceoryx2_rust(c));
     }
-    for (name, mode) in [
-        ("iceoryx2_controller_before", Minimal::ControllerBefore),
-        ("iceoryx2_floor_send_copy", Minimal::SendCopy),
-        ("iceoryx2_floor_loan_ahead", Minimal::LoanAhead),
-    ] {
-        if selected(name) {
-            results.insert(name.into(), bench_iceoryx2_minimal(c, name, mode));
-        }
-    }
     if selected("iceoryx2_rust_python") {
         if let Some(p) = bench_iceoryx2_python(c) {
             results.insert("iceoryx2_rust_python".into(), p);
@@ -853,45 +722,37 @@ fn bench(c: &mut Criterion) {
 // The echo peers (this executable, started with PEER_ENV set).
 
 trait Echo {
-    /// The sequence number of the next command, if one is waiting.
-    fn try_recv(&mut self) -> Option<u64>;
+    fn try_recv(&mut self, cmd: &mut CommandSample) -> bool;
     fn send(&mut self, reply: &SensorSample);
 }
 
-/// The iceoryx2 echo, minimal as the floor's side: the command read in place, the reply written
-/// into a sample loaned before the wait.
 struct IceoryxEcho {
-    sub: Subscriber<Ipc, CommandSample, ()>,
-    publisher: Publisher<Ipc, SensorSample, ()>,
-    next: Option<SampleMutUninit<Ipc, core::mem::MaybeUninit<SensorSample>, ()>>,
+    sub: iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, CommandSample, ()>,
+    publisher:
+        iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, SensorSample, ()>,
 }
 
 impl Echo for IceoryxEcho {
     #[inline]
-    fn try_recv(&mut self) -> Option<u64> {
-        if self.next.is_none() {
-            self.next = self.publisher.loan_uninit().ok();
+    fn try_recv(&mut self, cmd: &mut CommandSample) -> bool {
+        match self.sub.receive() {
+            Ok(Some(s)) => {
+                *cmd = *s;
+                true
+            }
+            _ => false,
         }
-        self.sub.receive().ok().flatten().map(|s| s.payload().seq)
     }
     #[inline]
     fn send(&mut self, reply: &SensorSample) {
-        let sample = match self.next.take() {
-            Some(s) => s,
-            None => match self.publisher.loan_uninit() {
-                Ok(s) => s,
-                Err(_) => return,
-            },
-        };
-        let _ = sample.write_payload(*reply).send();
+        let _ = self.publisher.send_copy(*reply);
     }
 }
 
 impl<S: DatagramSocket> Echo for Datagram<S> {
     #[inline]
-    fn try_recv(&mut self) -> Option<u64> {
-        let mut cmd = CommandSample::zeroed();
-        self.recv_into(&mut cmd).then_some(cmd.seq)
+    fn try_recv(&mut self, cmd: &mut CommandSample) -> bool {
+        self.recv_into(cmd)
     }
     #[inline]
     fn send(&mut self, reply: &SensorSample) {
@@ -902,6 +763,7 @@ impl<S: DatagramSocket> Echo for Datagram<S> {
 /// Answers each command with a sensor sample of its sequence number until told to quit or idle
 /// for too long.
 fn echo(e: &mut impl Echo) {
+    let mut cmd = CommandSample::zeroed();
     let mut reply = SensorSample::zeroed();
     reply.schema_version = SCHEMA_VERSION;
     let mut answered = 0u64;
@@ -909,12 +771,12 @@ fn echo(e: &mut impl Echo) {
     let mut spins = 0u32;
     let mut last_activity = Instant::now();
     loop {
-        if let Some(seq) = e.try_recv() {
-            if seq == QUIT {
+        if e.try_recv(&mut cmd) {
+            if cmd.seq == QUIT {
                 return;
             }
-            reply.seq = seq;
-            reply.applied_cmd_seq = seq;
+            reply.seq = cmd.seq;
+            reply.applied_cmd_seq = cmd.seq;
             e.send(&reply);
             answered += 1;
             continue;
@@ -953,7 +815,6 @@ fn peer_main(kind: &str, arg: &str) {
             let mut e = IceoryxEcho {
                 sub: command.subscriber_builder().create().expect("subscriber"),
                 publisher: sensor.publisher_builder().create().expect("publisher"),
-                next: None,
             };
             echo(&mut e);
         }

@@ -240,12 +240,6 @@ def compute_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[s
 
 IPC_ROWS = [
     ("iceoryx2_rust_rust", "iceoryx2, Rust ↔ Rust (controller's ports ↔ Rust echo)"),
-    (
-        "iceoryx2_controller_before",
-        "iceoryx2, the controller ports' path before loaning ahead (send_copy, drain, copy out)",
-    ),
-    ("iceoryx2_floor_send_copy", "floor: minimal iceoryx2 ping-pong, `send_copy`"),
-    ("iceoryx2_floor_loan_ahead", "floor: minimal iceoryx2 ping-pong, next sample loaned ahead"),
     ("iceoryx2_rust_python", "iceoryx2, Rust ↔ Python (`sim_host --echo`)"),
     ("uds_rust_rust", "Unix domain socket (datagram), Rust ↔ Rust"),
     ("udp_rust_rust", "UDP on loopback, Rust ↔ Rust"),
@@ -326,31 +320,6 @@ def ipc_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[str]:
         ],
         rows,
     )
-    floors = [
-        (key, rtt[key])
-        for key in ("iceoryx2_floor_loan_ahead", "iceoryx2_floor_send_copy")
-        if key in rtt
-    ]
-    if base is not None and floors:
-        parts = [
-            f"{fmt_x(base / r)} the minimal loop with {dict(IPC_ROWS)[k].split(', ')[-1]} "
-            f"({fmt_ns(base)} against {fmt_ns(r)})"
-            for k, r in floors
-        ]
-        before = rtt.get("iceoryx2_controller_before")
-        lines += [
-            "",
-            "The controller's round trip against the floor, same payloads, same echo peer, same "
-            "run: "
-            + "; ".join(parts)
-            + "."
-            + (
-                f" Its path before loaning ahead (measured the same way): {fmt_ns(before)}, "
-                f"{fmt_x(before / base)} the round trip now."
-                if before is not None
-                else ""
-            ),
-        ]
     load = (tails.get("loadavg_before"), tails.get("loadavg_after"))
     if all(load):
         lines += [

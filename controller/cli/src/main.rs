@@ -150,9 +150,6 @@ enum Cmd {
         /// Output PNG.
         #[arg(long)]
         out: PathBuf,
-        /// A controller config whose `[sim] python` draws the figure.
-        #[arg(long, default_value = "configs/walk.toml")]
-        config: PathBuf,
     },
     /// Reproduce the paper's Fig. 3: generalisation over step length x speed.
     Generalize {
@@ -178,16 +175,6 @@ enum Cmd {
         /// Service-name prefix of the runs (each run appends its index).
         #[arg(long)]
         service_prefix: Option<String>,
-    },
-    /// Rewrite the README's measured tables from the committed outputs they come from
-    /// (`docs/results/`, `BENCHMARKS.md`), or check that they agree.
-    Readme {
-        /// The repository root.
-        #[arg(long, default_value = ".")]
-        root: PathBuf,
-        /// Only check: exit 1 if a table differs from its source.
-        #[arg(long)]
-        check: bool,
     },
     /// Start walking (a running controller).
     Start {
@@ -555,25 +542,14 @@ fn main() -> ExitCode {
                 Err(e) => fail(&e.to_string()),
             }
         }
-        Cmd::Plot {
-            demo,
-            traj,
-            out,
-            config,
-        } => {
-            let cfg = match load_config(&config) {
-                Ok(c) => c,
-                Err(code) => return code,
-            };
-            match dmpwalk_lab::tools::plot(&cfg.sim.python, &demo, &traj, &out) {
-                Ok(()) => {
-                    println!("figure written to {}", out.display());
-                    ExitCode::SUCCESS
-                }
-                Err(e @ dmpwalk_lab::tools::ToolError::DemoFile(_)) => usage(&e.to_string()),
-                Err(e) => fail(&e.to_string()),
+        Cmd::Plot { demo, traj, out } => match dmpwalk_lab::tools::plot(&demo, &traj, &out) {
+            Ok(()) => {
+                println!("figure written to {}", out.display());
+                ExitCode::SUCCESS
             }
-        }
+            Err(e @ dmpwalk_lab::tools::ToolError::DemoFile(_)) => usage(&e.to_string()),
+            Err(e) => fail(&e.to_string()),
+        },
         Cmd::Generalize { config, out, sim } => generalize(&config, &out, sim),
         Cmd::Uneven {
             config,
@@ -587,7 +563,6 @@ fn main() -> ExitCode {
             Err(e) => usage(&e),
         },
         Cmd::Status { ipc } => status(&ipc),
-        Cmd::Readme { root, check } => readme(&root, check),
         Cmd::Schema {
             python,
             json,
@@ -719,38 +694,6 @@ fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> Exi
         }
         Err(e @ GeneralizeError::Config { .. }) => usage(&e.to_string()),
         Err(e) => fail(&e.to_string()),
-    }
-}
-
-fn readme(root: &std::path::Path, check: bool) -> ExitCode {
-    let path = root.join("README.md");
-    let text = match std::fs::read_to_string(&path) {
-        Ok(t) => t,
-        Err(e) => return fail(&format!("{}: {e}", path.display())),
-    };
-    let spliced = match dmpwalk_lab::readme::splice(&text, root) {
-        Ok(s) => s,
-        Err(e) => return fail(&e.to_string()),
-    };
-    if spliced == text {
-        println!(
-            "{}: the measured tables agree with their sources",
-            path.display()
-        );
-        return ExitCode::SUCCESS;
-    }
-    if check {
-        return fail(&format!(
-            "{}: a measured table differs from its source; run `dmpwalk readme`",
-            path.display()
-        ));
-    }
-    match std::fs::write(&path, spliced) {
-        Ok(()) => {
-            println!("{}: measured tables rewritten", path.display());
-            ExitCode::SUCCESS
-        }
-        Err(e) => fail(&format!("{}: {e}", path.display())),
     }
 }
 

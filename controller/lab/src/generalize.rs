@@ -688,13 +688,16 @@ pub struct Report {
 /// terminal.
 pub fn run_experiment(config: &Path, out: &Path, sim: bool) -> Result<Report, GeneralizeError> {
     let cfg = GeneralizeConfig::load(config)?;
-    // The walking controller's config: its robot walks the grid with `--sim`, and its
-    // `[sim] python` draws the figures.
-    let walker = Config::load(&cfg.sim_controller).map_err(|e| GeneralizeError::Config {
-        file: cfg.sim_controller.clone(),
-        message: e.to_string(),
-    })?;
-    let controller = sim.then_some(&walker);
+    let controller = if sim {
+        Some(
+            Config::load(&cfg.sim_controller).map_err(|e| GeneralizeError::Config {
+                file: cfg.sim_controller.clone(),
+                message: e.to_string(),
+            })?,
+        )
+    } else {
+        None
+    };
     std::fs::create_dir_all(out).map_err(|source| GeneralizeError::Io {
         path: out.to_path_buf(),
         source,
@@ -714,7 +717,7 @@ pub fn run_experiment(config: &Path, out: &Path, sim: bool) -> Result<Report, Ge
     for (i, &(s, v)) in grid.iter().enumerate() {
         bar.set_message(format!("step {s} m, speed {v} m/s"));
         let point = x.kinematic(s, v).and_then(|mut p| {
-            if let Some(ctl) = controller {
+            if let Some(ctl) = &controller {
                 let dir = out.join("sim").join(format!("s{s}_v{v}"));
                 let prefix = format!("gen-{}-{i}", std::process::id());
                 x.simulate(ctl, &mut p, &dir, &prefix)?;
@@ -754,18 +757,27 @@ pub fn run_experiment(config: &Path, out: &Path, sim: bool) -> Result<Report, Ge
     let mut drawn = Vec::new();
     for (column, name, title) in figures {
         let png = out.join(name);
-        let spec = serde_json::json!({
-            "kind": "fig3",
-            "errors": errors,
-            "out": png,
-            "column": column,
-            "scale": cfg.figure_scale,
-            "base_step": cfg.base.step_length,
-            "base_speed": cfg.base.speed,
-            "title": title,
-        });
-        crate::tools::draw(&walker.sim.python, &spec, &png)
-            .map_err(|e| GeneralizeError::Figure(e.to_string()))?;
+        let scale = cfg.figure_scale.to_string();
+        let bs = cfg.base.step_length.to_string();
+        let bv = cfg.base.speed.to_string();
+        let args: Vec<&std::ffi::OsStr> = vec![
+            "fig3".as_ref(),
+            "--errors".as_ref(),
+            errors.as_os_str(),
+            "--out".as_ref(),
+            png.as_os_str(),
+            "--column".as_ref(),
+            column.as_ref(),
+            "--scale".as_ref(),
+            scale.as_ref(),
+            "--base-step".as_ref(),
+            bs.as_ref(),
+            "--base-speed".as_ref(),
+            bv.as_ref(),
+            "--title".as_ref(),
+            title.as_ref(),
+        ];
+        crate::tools::draw(&args, &png).map_err(|e| GeneralizeError::Figure(e.to_string()))?;
         drawn.push(png);
     }
     Ok(Report {

@@ -6,7 +6,6 @@
 //! | [`tools`] | `dmpwalk demo`, `learn`, `rollout`, `plot`: demonstrations, learning, generalisation, figures |
 //! | [`generalize`] | the paper's Fig. 3: generalisation over step length × speed, kinematic and simulated |
 //! | [`uneven`] | the paper's Fig. 4: a step up or down with and without the ground adaptation |
-//! | [`readme`] | the README's measured tables, from the committed outputs that measured them |
 //!
 //! One point of the paper's Fig. 3, kinematically: the DMPs learned from the base gait,
 //! generalised to a longer and faster step, against the reference pattern of that step:
@@ -24,6 +23,5 @@
 //! ```
 
 pub mod generalize;
-pub mod readme;
 pub mod tools;
 pub mod uneven;

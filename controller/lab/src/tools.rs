@@ -2,13 +2,10 @@
 //! six DMPs from one, generalise by changing task variables, and draw the paper's figures.
 //!
 //! Figures are drawn by the project's Python environment (matplotlib, pinned in
-//! `sim_host/requirements.txt`; the interpreter is a controller config's `[sim] python`) through
-//! `python -m sim_host.figures --spec FILE`, the figure's arguments in a JSON file; everything
-//! else is Rust.
+//! `sim_host/requirements.txt`) through `python -m sim_host.figures`; everything else is Rust.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::atomic::{AtomicU32, Ordering};
 
 use dmpwalk_core::dmp::{DemoError, DmpParams, LearnedModel, PeriodSpec, Provenance};
 use dmpwalk_core::gait::demo_csv::{DemoFileError, DemoRequirements, Demonstration, PeriodClaim};
@@ -213,74 +210,61 @@ pub fn gait_from_file(path: &Path, robot: &RobotModel) -> Result<LearnedGait, To
     })
 }
 
-/// `dmpwalk plot`: the demonstration against a rollout over one period of the demonstration,
-/// drawn by the Python environment `python` (a controller config's `[sim] python`).
-pub fn plot(python: &Path, demo: &Path, traj: &Path, out: &Path) -> Result<(), ToolError> {
+/// `dmpwalk plot`: the demonstration against a rollout over one period of the demonstration.
+pub fn plot(demo: &Path, traj: &Path, out: &Path) -> Result<(), ToolError> {
     let period = read_demo_file(demo, &DemoRequirements::default())?.duration();
-    let spec = serde_json::json!({
-        "kind": "feet",
-        "demo": demo,
-        "traj": traj,
-        "out": out,
-        "period": period,
-    });
-    draw(python, &spec, out)
+    let p = period.to_string();
+    let args: Vec<&std::ffi::OsStr> = vec![
+        "feet".as_ref(),
+        "--demo".as_ref(),
+        demo.as_os_str(),
+        "--traj".as_ref(),
+        traj.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--period".as_ref(),
+        p.as_ref(),
+    ];
+    draw(&args, out)
 }
 
-/// Draws `python -m sim_host.figures --spec FILE` (`spec`: the figure's arguments, written to a
-/// JSON file for the call) and checks that `out` is a PNG afterwards.
-pub fn draw(python: &Path, spec: &serde_json::Value, out: &Path) -> Result<(), ToolError> {
-    run_spec(
-        python,
-        "sim_host.figures",
-        spec,
-        out,
-        &[("MPLBACKEND", "Agg")],
-    )
-}
-
-/// Runs `python -m module --spec FILE` with `spec` in a JSON file of its own (removed after)
-/// and `env` added, and checks that `out` is a PNG afterwards: the renderer's and the figure
-/// scripts' one interface.
-pub fn run_spec(
-    python: &Path,
-    module: &str,
-    spec: &serde_json::Value,
-    out: &Path,
-    env: &[(&str, &str)],
-) -> Result<(), ToolError> {
-    static CALLS: AtomicU32 = AtomicU32::new(0);
-    let fig_err = |message: String| ToolError::Figure {
-        out: out.to_path_buf(),
-        message,
-    };
-    let file = std::env::temp_dir().join(format!(
-        "dmpwalk-{}-{}.spec.json",
-        std::process::id(),
-        CALLS.fetch_add(1, Ordering::Relaxed)
-    ));
-    let text = serde_json::to_string_pretty(spec).map_err(|e| fig_err(e.to_string()))?;
-    std::fs::write(&file, text).map_err(|source| ToolError::Io {
-        path: file.clone(),
-        source,
-    })?;
-    let mut cmd = Command::new(python);
-    cmd.arg("-m").arg(module).arg("--spec").arg(&file);
-    for (k, v) in env {
-        cmd.env(k, v);
+/// The project's Python interpreter: `DMPWALK_PYTHON`, else `.venv/bin/python` of the
+/// repository the binary was built in.
+pub fn python() -> PathBuf {
+    if let Some(p) = std::env::var_os("DMPWALK_PYTHON") {
+        return PathBuf::from(p);
     }
-    let status = cmd.status();
-    let _ = std::fs::remove_file(&file);
-    let status = status.map_err(|e| fig_err(format!("cannot run {}: {e}", python.display())))?;
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python")
+}
+
+/// Runs `python -m sim_host.figures <args>` and checks that `out` is a PNG afterwards.
+pub fn draw(args: &[&std::ffi::OsStr], out: &Path) -> Result<(), ToolError> {
+    let py = python();
+    let status = Command::new(&py)
+        .arg("-m")
+        .arg("sim_host.figures")
+        .args(args)
+        .env("MPLBACKEND", "Agg")
+        .status()
+        .map_err(|e| ToolError::Figure {
+            out: out.to_path_buf(),
+            message: format!("cannot run {}: {e}", py.display()),
+        })?;
     if !status.success() {
-        return Err(fig_err(format!("python -m {module} failed ({status})")));
+        return Err(ToolError::Figure {
+            out: out.to_path_buf(),
+            message: format!("the figure script failed ({status})"),
+        });
     }
     let bytes = std::fs::read(out).map_err(|source| ToolError::Io {
         path: out.to_path_buf(),
         source,
     })?;
     if !bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-        return Err(fig_err("the output is not a PNG".into()));
+        return Err(ToolError::Figure {
+            out: out.to_path_buf(),
+            message: "the output is not a PNG".into(),
+        });
     }
     Ok(())
 }

@@ -32,6 +32,7 @@
 //!   figure's runs, or every run with `keep_telemetry`).
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
 use serde::Deserialize;
 
@@ -940,7 +941,7 @@ fn figure(
         out: png.to_path_buf(),
         message,
     };
-    let mut runs: Vec<serde_json::Value> = Vec::new();
+    let mut runs: Vec<String> = Vec::new();
     if !f.poses.is_empty() {
         let poses = dir.join("poses.csv");
         pose_csv(f, controller, robot, &poses)?;
@@ -951,15 +952,15 @@ fn figure(
             sim_config_text(&robot_path, Ground::Step { height: 0.0 }, 0.0),
         )
         .map_err(io(&flat))?;
-        let times: Vec<f64> = (0..f.poses.len()).map(|k| k as f64).collect();
-        let captions: Vec<&str> = f.poses.iter().map(|p| p.label.as_str()).collect();
-        runs.push(serde_json::json!({
-            "label": "poses",
-            "telemetry": poses,
-            "sim_config": flat,
-            "times": times,
-            "captions": captions,
-        }));
+        let times: Vec<String> = (0..f.poses.len()).map(|k| k.to_string()).collect();
+        let captions: Vec<String> = f.poses.iter().map(|p| p.label.clone()).collect();
+        runs.push(format!(
+            "poses:{}:{}:{}:{}",
+            poses.display(),
+            flat.display(),
+            times.join(","),
+            captions.join("|")
+        ));
     }
     // Adaptation on first, then off.
     let mut ordered: Vec<&(Case, Track, PathBuf, PathBuf)> = tracks.iter().collect();
@@ -978,39 +979,56 @@ fn figure(
                 )
             })
             .collect();
-        // Snapshot times to the millisecond: the telemetry's resolution.
-        let times: Vec<f64> = times.iter().map(|t| (t * 1e3).round() * 1e-3).collect();
-        runs.push(serde_json::json!({
-            "label": case.mode.name(),
-            "telemetry": telemetry,
-            "sim_config": sim,
-            "times": times,
-            "captions": captions,
-        }));
+        let ts: Vec<String> = times.iter().map(|t| format!("{t:.3}")).collect();
+        runs.push(format!(
+            "{}:{}:{}:{}:{}",
+            case.mode.name(),
+            telemetry.display(),
+            sim.display(),
+            ts.join(","),
+            captions.join("|")
+        ));
     }
     if runs.is_empty() {
         return Err(fig_err("nothing to draw (no poses, no runs)".into()));
     }
-    let spec = serde_json::json!({
-        "kind": "strip",
-        "width": f.width,
-        "height": f.height,
-        "camera": "above",
-        "out": png,
-        "runs": runs,
-    });
-    let gl = std::env::var("MUJOCO_GL").unwrap_or_else(|_| "egl".into());
-    crate::tools::run_spec(
-        &controller.sim.python,
-        "sim_host.render",
-        &spec,
-        png,
-        &[("MUJOCO_GL", gl.as_str())],
-    )
-    .map_err(|e| match e {
-        crate::tools::ToolError::Figure { message, .. } => fig_err(message),
-        other => fig_err(other.to_string()),
-    })
+    if let Some(bad) = runs.iter().find(|r| r.matches(':').count() != 4) {
+        return Err(fig_err(format!(
+            "a path holds ':', which the renderer's run spec cannot take: {bad}"
+        )));
+    }
+    let mut cmd = Command::new(&controller.sim.python);
+    cmd.arg("-m")
+        .arg("sim_host.render")
+        .arg("--width")
+        .arg(f.width.to_string())
+        .arg("--height")
+        .arg(f.height.to_string())
+        .arg("strip")
+        .arg("--camera")
+        .arg("above")
+        .arg("--out")
+        .arg(png);
+    for r in &runs {
+        cmd.arg("--run").arg(r);
+    }
+    if std::env::var_os("MUJOCO_GL").is_none() {
+        cmd.env("MUJOCO_GL", "egl");
+    }
+    let status = cmd.status().map_err(|e| {
+        fig_err(format!(
+            "cannot run {}: {e}",
+            controller.sim.python.display()
+        ))
+    })?;
+    if !status.success() {
+        return Err(fig_err(format!("the renderer failed ({status})")));
+    }
+    let bytes = std::fs::read(png).map_err(io(png))?;
+    if !bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+        return Err(fig_err("the output is not a PNG".into()));
+    }
+    Ok(())
 }
 
 #[cfg(test)]

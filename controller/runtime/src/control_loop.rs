@@ -6,17 +6,15 @@
 //! and the deadline sleep. Waiting for a sample in lockstep is a bounded spin followed by short
 //! sleeps, never an unbounded busy loop (the sim host and the controller share two cores).
 
-use std::ops::{Deref, DerefMut};
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use dmpwalk_core::fall::{fallen, tilt_from_quaternion};
 use dmpwalk_core::state::ControllerState;
-use ipc_schema::{
-    command_mode, CommandSample, ControllerStatus, GaitReply, GaitRequest, SensorSample,
-};
+use ipc_schema::{command_mode, CommandSample, ControllerStatus, SensorSample};
 
 use crate::config::Pacing;
-use crate::rt::{Clock, LoopStats, Pacer, Percentiles};
+use crate::ipc::ControllerPorts;
+use crate::rt::{now_ns, LoopStats, Pacer, Percentiles};
 use crate::sample_check::{SampleChecker, SampleVerdict};
 use crate::telemetry::{TelemetrySink, TickRecord};
 use dmpwalk_core::control::Controller;
@@ -27,10 +25,6 @@ const SPIN_NS: u64 = 30_000;
 /// How long it polls between `sched_yield`s after that, before it starts sleeping (ns): on a
 /// loaded machine yielding lets the peer run instead of competing with it.
 const YIELD_NS: u64 = 300_000;
-/// The first sleep of a lockstep wait after its spin and yields (ns); each next one doubles.
-const FIRST_NAP_NS: u64 = 10_000;
-/// How long before the first sample the loop says it is still waiting (ns).
-const WAITING_NOTE_NS: u64 = 1_000_000_000;
 /// The longest single sleep of a lockstep wait (ns).
 const MAX_NAP_NS: u64 = 1_000_000;
 /// Status is published every this many ticks (50 Hz at 1 kHz).
@@ -393,153 +387,9 @@ pub fn fill_tick_record(
     controller.fill_record(record);
 }
 
-/// The loop's view of its ports: the newest sensor sample read in place, a command sample
-/// loaned before it is needed and filled in place, the status and the operators' requests.
-/// `crate::ipc::ControllerPorts` is the real one (iceoryx2); tests drive the loop with a fake.
-pub trait ControllerLink {
-    /// A received sensor sample, read where it lies (shared memory for iceoryx2).
-    type Received: Deref<Target = SensorSample>;
-    /// A loaned command sample, zero-filled, to be filled in place and sent.
-    type Loan: DerefMut<Target = CommandSample>;
-    /// The next queued sensor sample, if any: one look at the queue.
-    fn receive(&self) -> Option<Self::Received>;
-    /// The newest queued sensor sample, if any, dropping older ones (the last look finds the
-    /// queue empty).
-    fn receive_newest(&self) -> Option<Self::Received> {
-        let mut newest = None;
-        while let Some(s) = self.receive() {
-            newest = Some(s);
-        }
-        newest
-    }
-    /// A command sample to fill, if one can be loaned.
-    fn loan(&self) -> Option<Self::Loan>;
-    /// Sends a filled command. False if it could not be sent.
-    fn send(&self, command: Self::Loan) -> bool;
-    /// Publishes the status.
-    fn publish_status(&self, status: &ControllerStatus) -> bool;
-    /// Answers every pending gait request with `handle`.
-    fn serve_gait_requests(&self, handle: impl FnMut(&GaitRequest) -> GaitReply) -> usize;
-}
-
-/// One turn of the loop, as its frame source delivers it.
-struct Frame<S> {
-    /// A sensor sample that came with this frame, if any.
-    sample: Option<S>,
-    /// When the frame began (ns, the loop's clock).
-    start_ns: u64,
-    /// Wake-up lateness (ns; 0 in lockstep).
-    lateness_ns: u64,
-    /// Slots skipped before this one (realtime overruns).
-    missed: u64,
-    /// Whether the controller ticks in this frame: every realtime frame does; in lockstep only
-    /// a frame with a sample (the others are the wait's pauses, for the loop's housekeeping).
-    tick: bool,
-}
-
-/// Where the loop's frames come from: one source per pacing mode.
-enum FrameSource {
-    /// A frame per sensor sample: a bounded spin, then yields, then growing naps, each nap
-    /// returned as a frame without a sample so the loop can look at the link and its stop
-    /// flag.
-    Lockstep {
-        /// When the current wait began (ns), if one is under way.
-        wait_start: Option<u64>,
-        /// The next nap (ns).
-        nap: u64,
-    },
-    /// A frame per deadline of the 1 kHz grid, with the newest sample that arrived by then.
-    Realtime {
-        pacer: Pacer,
-        /// The first and the latest deadline (ns).
-        deadlines: Option<(u64, u64)>,
-    },
-}
-
-impl FrameSource {
-    fn new(pacing: Pacing, period_ns: u64, now_ns: u64) -> Self {
-        match pacing {
-            Pacing::Lockstep => FrameSource::Lockstep {
-                wait_start: None,
-                nap: FIRST_NAP_NS,
-            },
-            Pacing::Realtime => FrameSource::Realtime {
-                pacer: Pacer::starting_at(period_ns, now_ns),
-                deadlines: None,
-            },
-        }
-    }
-
-    fn next<L: ControllerLink>(&mut self, link: &L, clock: &impl Clock) -> Frame<L::Received> {
-        match self {
-            FrameSource::Lockstep { wait_start, nap } => {
-                let start = *wait_start.get_or_insert_with(|| clock.now_ns());
-                loop {
-                    // One look at the queue: the sim host publishes the next sample only when
-                    // it has our answer to this one.
-                    if let Some(s) = link.receive() {
-                        *wait_start = None;
-                        *nap = FIRST_NAP_NS;
-                        return Frame {
-                            sample: Some(s),
-                            start_ns: clock.now_ns(),
-                            lateness_ns: 0,
-                            missed: 0,
-                            tick: true,
-                        };
-                    }
-                    let now = clock.now_ns();
-                    let waited = now.saturating_sub(start);
-                    if waited > SPIN_NS + YIELD_NS {
-                        clock.sleep_until_ns(now + *nap);
-                        *nap = (*nap * 2).min(MAX_NAP_NS);
-                        return Frame {
-                            sample: None,
-                            start_ns: clock.now_ns(),
-                            lateness_ns: 0,
-                            missed: 0,
-                            tick: false,
-                        };
-                    } else if waited > SPIN_NS {
-                        clock.pause();
-                    } else {
-                        core::hint::spin_loop();
-                    }
-                }
-            }
-            FrameSource::Realtime { pacer, deadlines } => {
-                let wake = pacer.wait_on(clock);
-                let first = deadlines.map_or(wake.deadline_ns, |d| d.0);
-                *deadlines = Some((first, wake.deadline_ns));
-                Frame {
-                    sample: link.receive_newest(),
-                    start_ns: wake.woke_ns,
-                    lateness_ns: wake.lateness_ns(),
-                    missed: wake.missed,
-                    tick: true,
-                }
-            }
-        }
-    }
-}
-
-/// The loop's own state between frames.
-struct LoopState {
-    started_ns: u64,
-    last_fresh_ns: u64,
-    last_fresh_time: f64,
-    last_tick_ns: Option<u64>,
-    first_fresh_ns: Option<u64>,
-    linked: bool,
-    said_waiting: bool,
-    have_command: bool,
-}
-
-/// Runs the loop on `link` with `clock` until `stop` is set, `duration` is reached, or the
-/// link cannot be made.
-pub fn run_loop<L: ControllerLink>(
-    link: &L,
-    clock: &impl Clock,
+/// Runs the loop until `stop` is set, `duration` is reached, or the link cannot be made.
+pub fn run_loop(
+    ports: &ControllerPorts,
     controller: &mut Controller,
     opts: &LoopOptions,
     links: LoopLinks<'_>,
@@ -559,174 +409,199 @@ pub fn run_loop<L: ControllerLink>(
         Pacing::Realtime => 0,
     });
     let mut tracker = Tracker::new(opts.pacing);
-    // The newest sample, held where it lies, and the last command sent (for a lockstep resend
-    // and the telemetry record).
-    let mut latest: Option<L::Received> = None;
-    let mut last_cmd = CommandSample::zeroed();
+    let mut latest = SensorSample::zeroed();
+    let mut cmd = CommandSample::zeroed();
     let mut status = ControllerStatus::zeroed();
     let link_timeout_ns = (opts.link_timeout * 1e9) as u64;
     let connect_timeout_ns = (opts.connect_timeout * 1e9) as u64;
-    let period_ns = (opts.period * 1e9) as u64;
-    let started = clock.now_ns();
-    let mut st = LoopState {
-        started_ns: started,
-        last_fresh_ns: started,
-        last_fresh_time: 0.0,
-        last_tick_ns: None,
-        first_fresh_ns: None,
-        linked: false,
-        said_waiting: false,
-        have_command: false,
-    };
+    let started = now_ns();
+    let mut last_fresh_ns = started;
+    let mut linked = false;
+    let mut said_waiting = false;
+    let mut last_fresh_time = 0.0;
+    let mut have_command = false;
+    let mut first_wall_ns: Option<u64> = None;
 
     tracing::info!(
         "waiting for sensor samples ({:?} pacing, connect timeout {} s)",
         opts.pacing,
         opts.connect_timeout
     );
+
+    let mut pacer = Pacer::new((opts.period * 1e9) as u64);
     if opts.pacing == Pacing::Realtime && !crate::rt::tighten_timer_slack() {
         tracing::warn!("cannot set the control thread's timer slack; wake-ups may be late");
     }
-    let mut source = FrameSource::new(opts.pacing, period_ns, started);
-    // The next command sample, loaned before the wait so that the answer goes out at once.
-    let mut next_cmd: Option<L::Loan> = None;
+    let mut last_wake_ns = 0u64;
+    let mut deadlines: Option<(u64, u64)> = None;
 
-    while !stop.load(Ordering::Relaxed) {
-        if next_cmd.is_none() {
-            next_cmd = link.loan();
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            break;
         }
-        // 1. The next frame: lockstep waits for a sample; realtime sleeps to its deadline.
-        let frame = source.next(link, clock);
-        let fresh = match frame.sample {
-            Some(s) => {
-                let verdict = checker.check(&s);
-                latest = Some(s);
-                matches!(verdict, SampleVerdict::Fresh)
+        // 1. Get the newest sample: lockstep waits for one; realtime sleeps to its deadline.
+        let (arrived, tick_start, lateness, missed) = match opts.pacing {
+            Pacing::Lockstep => {
+                let wait_start = now_ns();
+                let mut nap = 10_000u64;
+                let mut n = ports.receive_latest(&mut latest);
+                while n == 0 {
+                    let now = now_ns();
+                    if now - wait_start > SPIN_NS + YIELD_NS {
+                        if stop.load(Ordering::Relaxed) {
+                            break;
+                        }
+                        if let Some(w) = watched.as_deref_mut() {
+                            if let Some(how) = w.exited() {
+                                return Err(LoopError::PeerExited(how));
+                            }
+                        }
+                        if !linked && !said_waiting && now - started > 1_000_000_000 {
+                            // Before the first sample: not yet a realtime tick.
+                            tracing::info!("still waiting for the first sensor sample...");
+                            said_waiting = true;
+                        }
+                        if !linked
+                            && tracker.first_time.is_none()
+                            && now - started > connect_timeout_ns
+                        {
+                            return Err(LoopError::NoPeer(opts.connect_timeout));
+                        }
+                        if linked && now - last_fresh_ns > link_timeout_ns {
+                            linked = false;
+                            tracker.summary.link_losses += 1;
+                            controller.link_lost();
+                            // A restarted peer counts from 0 again.
+                            checker.reset_sequence();
+                            shared.link_losses.fetch_add(1, Ordering::Relaxed);
+                            shared.linked.store(0, Ordering::Relaxed);
+                            shared
+                                .state
+                                .store(controller.state().wire(), Ordering::Relaxed);
+                        }
+                        crate::rt::sleep_until_ns(now + nap);
+                        nap = (nap * 2).min(MAX_NAP_NS);
+                    } else if now - wait_start > SPIN_NS {
+                        std::thread::yield_now();
+                    } else {
+                        core::hint::spin_loop();
+                    }
+                    n = ports.receive_latest(&mut latest);
+                }
+                if n == 0 {
+                    continue;
+                }
+                (n, now_ns(), 0, 0)
             }
-            None => false,
+            Pacing::Realtime => {
+                let wake = pacer.wait();
+                let first = deadlines.map_or(wake.deadline_ns, |d| d.0);
+                deadlines = Some((first, wake.deadline_ns));
+                let n = ports.receive_latest(&mut latest);
+                (n, wake.woke_ns, wake.lateness_ns(), wake.missed)
+            }
         };
-        if !frame.tick {
-            // The lockstep wait's pause: is the peer there, alive, still linked?
-            let now = frame.start_ns;
-            if let Some(w) = watched.as_deref_mut() {
-                if let Some(how) = w.exited() {
-                    return Err(LoopError::PeerExited(how));
-                }
-            }
-            if !st.linked && tracker.first_time.is_none() {
-                if !st.said_waiting && now - st.started_ns > WAITING_NOTE_NS {
-                    // Before the first sample: not yet a realtime tick.
-                    tracing::info!("still waiting for the first sensor sample...");
-                    st.said_waiting = true;
-                }
-                if now - st.started_ns > connect_timeout_ns {
-                    return Err(LoopError::NoPeer(opts.connect_timeout));
-                }
+
+        // 2. Validate and tick.
+        let mut fresh = false;
+        if arrived > 0 {
+            match checker.check(&latest) {
+                SampleVerdict::Fresh => fresh = true,
+                SampleVerdict::Duplicate => {}
+                SampleVerdict::Rejected(_) => {}
             }
         }
-
-        // 2. The link: up with a fresh sample, lost after `link_timeout` without one.
         if fresh {
-            let s = latest.as_deref().expect("a fresh sample is the latest");
-            if !st.linked {
-                st.linked = true;
+            if !linked {
+                linked = true;
                 shared.linked.store(1, Ordering::Relaxed);
             }
-            shared.time_bits.store(s.time.to_bits(), Ordering::Relaxed);
-            st.last_fresh_ns = frame.start_ns;
-            st.first_fresh_ns.get_or_insert(frame.start_ns);
-            tracker.observe(s);
-        } else {
-            if frame.tick && opts.pacing == Pacing::Realtime {
-                tracker.summary.stale_ticks += 1;
-            }
-            if st.linked && frame.start_ns - st.last_fresh_ns > link_timeout_ns {
-                st.linked = false;
+            shared
+                .time_bits
+                .store(latest.time.to_bits(), Ordering::Relaxed);
+            last_fresh_ns = tick_start;
+            first_wall_ns.get_or_insert(tick_start);
+            tracker.observe(&latest);
+        } else if opts.pacing == Pacing::Realtime {
+            tracker.summary.stale_ticks += 1;
+            if linked && tick_start - last_fresh_ns > link_timeout_ns {
+                linked = false;
                 tracker.summary.link_losses += 1;
                 controller.link_lost();
-                // A restarted peer counts from 0 again.
                 checker.reset_sequence();
                 shared.link_losses.fetch_add(1, Ordering::Relaxed);
                 shared.linked.store(0, Ordering::Relaxed);
-                shared
-                    .state
-                    .store(controller.state().wire(), Ordering::Relaxed);
             }
-        }
-        if !frame.tick {
-            continue;
         }
 
-        // 3. Tick into the loaned command, in place, and send it; a lockstep resend of the
-        // peer gets the last command again.
-        let dt = match (opts.pacing, st.last_tick_ns) {
-            (Pacing::Lockstep, _) if fresh && st.have_command => {
-                latest.as_deref().map_or(opts.period, |s| s.time) - st.last_fresh_time
+        // Whether a command goes out, and whether the controller ticked for it.
+        let (send, ticked) = if fresh {
+            let dt = match opts.pacing {
+                Pacing::Lockstep => {
+                    if have_command {
+                        latest.time - last_fresh_time
+                    } else {
+                        opts.period
+                    }
+                }
+                Pacing::Realtime => {
+                    if last_wake_ns == 0 {
+                        opts.period
+                    } else {
+                        (tick_start - last_wake_ns) as f64 * 1e-9
+                    }
+                }
+            };
+            last_fresh_time = latest.time;
+            controller.tick(&latest, dt, &mut cmd);
+            tracker.observe_walk(
+                &latest,
+                dt,
+                controller.state() == ControllerState::Walk,
+                controller.walker().target().speed,
+            );
+            have_command = true;
+            (true, true)
+        } else if linked && have_command {
+            // Lockstep duplicate (the peer resends while it waits): answer it again, unchanged.
+            // Realtime without a new sample: keep integrating on our clock.
+            let realtime = opts.pacing == Pacing::Realtime;
+            if realtime {
+                let dt = (tick_start - last_wake_ns) as f64 * 1e-9;
+                controller.tick(&latest, dt, &mut cmd);
             }
-            (Pacing::Realtime, Some(last)) => (frame.start_ns - last) as f64 * 1e-9,
-            _ => opts.period,
+            (true, realtime)
+        } else {
+            (false, false)
         };
-        let realtime = opts.pacing == Pacing::Realtime;
-        // Whether the controller ticks (a fresh sample, or realtime on its clock), and whether
-        // a command goes out at all.
-        let ticked = fresh || (realtime && st.linked && st.have_command);
-        let answer = ticked || (st.linked && st.have_command);
-        if let Some(s) = latest.as_deref().filter(|_| answer) {
-            // Without a loan (iceoryx2 refused one) the controller still ticks, into the local
-            // copy, and nothing is sent.
-            let mut loaned = next_cmd.take();
-            if ticked {
-                let cmd = match loaned.as_deref_mut() {
-                    Some(c) => c,
-                    None => &mut last_cmd,
-                };
-                controller.tick(s, dt, cmd);
-                if guard_command(cmd, controller.damping()) {
-                    tracker.summary.nonfinite_commands_replaced += 1;
-                }
+        last_wake_ns = tick_start;
+
+        if send {
+            if guard_command(&mut cmd, controller.damping()) {
+                tracker.summary.nonfinite_commands_replaced += 1;
             }
-            if let Some(mut cmd) = loaned {
-                if ticked {
-                    last_cmd = *cmd;
-                } else {
-                    *cmd = last_cmd;
-                }
-                if link.send(cmd) {
-                    tracker.summary.commands_sent += 1;
-                }
+            if ports.send_command(&cmd) {
+                tracker.summary.commands_sent += 1;
             }
-            {
-                if fresh {
-                    tracker.observe_walk(
-                        s,
-                        dt,
-                        controller.state() == ControllerState::Walk,
-                        controller.walker().target().speed,
-                    );
-                    st.last_fresh_time = s.time;
-                    st.have_command = true;
-                }
-                // One record per tick of the controller: a resent answer is not a new tick.
-                if let Some(sink) = telemetry.as_deref_mut().filter(|_| ticked) {
-                    fill_tick_record(&mut record, controller, s, &last_cmd);
-                    record.lateness_ns = frame.lateness_ns;
-                    record.compute_ns = last_compute;
-                    sink.push(&record);
-                }
+            // One record per tick of the controller: a resent answer is not a new tick.
+            if let Some(sink) = telemetry.as_deref_mut().filter(|_| ticked) {
+                fill_tick_record(&mut record, controller, &latest, &cmd);
+                record.lateness_ns = lateness;
+                record.compute_ns = last_compute;
+                sink.push(&record);
             }
         }
-        st.last_tick_ns = Some(frame.start_ns);
 
-        let compute = clock.now_ns() - frame.start_ns;
+        let compute = now_ns() - tick_start;
         last_compute = compute;
         match opts.pacing {
             Pacing::Lockstep => stats.record_compute(compute),
-            Pacing::Realtime => stats.record(frame.lateness_ns, compute, frame.missed),
+            Pacing::Realtime => stats.record(lateness, compute, missed),
         }
 
-        // 4. Operator requests and status, at a lower rate.
+        // 3. Operator requests and status, at a lower rate.
         if stats.ticks.is_multiple_of(REQUESTS_EVERY) {
-            link.serve_gait_requests(|req| controller.handle_request(req));
+            ports.serve_gait_requests(|req| controller.handle_request(req));
             if let Some(q) = local_requests.as_deref_mut() {
                 while let Ok(req) = q.pop() {
                     controller.handle_request(&req);
@@ -743,27 +618,25 @@ pub fn run_loop<L: ControllerLink>(
             status.ticks = stats.ticks;
             status.missed_ticks = stats.missed;
             status.rejected_samples = checker.rejected;
-            status.sim_link = st.linked as u32;
-            if !st.linked && tracker.first_time.is_some() {
+            status.time = latest.time;
+            status.sim_link = linked as u32;
+            if !linked && tracker.first_time.is_some() {
                 status.state = ControllerState::LinkLost.wire();
             }
             status.lateness_ns = stats.lateness().as_array();
             status.compute_ns = stats.compute().as_array();
-            if let Some(s) = latest.as_deref() {
-                status.time = s.time;
-                status.pelvis_height = s.pelvis_position[2];
-                status.tilt = tilt_from_quaternion(&s.pelvis_orientation);
-            }
-            link.publish_status(&status);
+            status.pelvis_height = latest.pelvis_position[2];
+            status.tilt = tilt_from_quaternion(&latest.pelvis_orientation);
+            ports.publish_status(&status);
         }
 
-        // 5. Duration: sensor time in lockstep, wall time in realtime.
+        // 4. Duration.
         if let Some(d) = opts.duration {
             let done = match opts.pacing {
                 Pacing::Lockstep => tracker.elapsed_sensor_time() >= d - 0.5 * opts.period,
-                Pacing::Realtime => st
-                    .first_fresh_ns
-                    .is_some_and(|t0| (frame.start_ns - t0) as f64 * 1e-9 >= d),
+                Pacing::Realtime => {
+                    first_wall_ns.is_some_and(|t0| (tick_start - t0) as f64 * 1e-9 >= d)
+                }
             };
             if done {
                 break;
@@ -773,15 +646,11 @@ pub fn run_loop<L: ControllerLink>(
 
     // Wall time from the first sample on: waiting for the peer to appear is not loop time.
     shared.finished.store(true, Ordering::Relaxed);
-    let wall = (clock.now_ns() - st.first_fresh_ns.unwrap_or(st.started_ns)) as f64 * 1e-9;
+    let wall = (now_ns() - first_wall_ns.unwrap_or(started)) as f64 * 1e-9;
     let mut s = tracker.summary;
     s.ticks = stats.ticks;
     s.missed_ticks = stats.missed;
-    if let FrameSource::Realtime {
-        pacer,
-        deadlines: Some((first, last)),
-    } = &source
-    {
+    if let Some((first, last)) = deadlines {
         s.slots = (last - first) / pacer.period_ns() + 1;
         s.slots_span = (last - first) as f64 * 1e-9;
     }
@@ -838,254 +707,5 @@ mod tests {
         assert_eq!(c.mode, command_mode::DAMP);
         assert!(all_finite(&c));
         assert_eq!(c.kd, [5.0; 12]);
-    }
-
-    use std::cell::{Cell, RefCell};
-    use std::collections::VecDeque;
-
-    use dmpwalk_core::robot::RobotModel;
-
-    use crate::config::Config;
-    use crate::files::LoadFile;
-    use crate::stack::build_controller;
-
-    /// A clock that only moves when the loop looks at it or sleeps: every look costs `step`,
-    /// a pause 2 µs, a sleep jumps to its deadline. It sets `stop` once `stop_at` is passed.
-    struct FakeClock {
-        now: Cell<u64>,
-        step: u64,
-        stop_at: u64,
-        stop: AtomicBool,
-    }
-
-    impl FakeClock {
-        fn new(stop_at_s: f64) -> Self {
-            Self {
-                now: Cell::new(1_000_000_000),
-                step: 200,
-                stop_at: 1_000_000_000 + (stop_at_s * 1e9) as u64,
-                stop: AtomicBool::new(false),
-            }
-        }
-
-        fn advance(&self, ns: u64) {
-            self.now.set(self.now.get() + ns);
-            if self.now.get() > self.stop_at {
-                self.stop.store(true, Ordering::Relaxed);
-            }
-        }
-    }
-
-    impl Clock for FakeClock {
-        fn now_ns(&self) -> u64 {
-            self.advance(self.step);
-            self.now.get()
-        }
-        fn sleep_until_ns(&self, deadline_ns: u64) {
-            let now = self.now.get();
-            self.advance(deadline_ns.saturating_sub(now));
-        }
-        fn pause(&self) {
-            self.advance(2_000);
-        }
-    }
-
-    /// A robot on the other end of the link: a perfect servo standing upright, which in lockstep
-    /// answers each command with the next sample and in realtime publishes a sample every
-    /// millisecond of the fake clock; silent after `answers` samples.
-    struct FakeRobot<'c> {
-        clock: &'c FakeClock,
-        realtime: bool,
-        inbox: RefCell<VecDeque<SensorSample>>,
-        state: RefCell<SensorSample>,
-        answers: Cell<u64>,
-        published_until: Cell<u64>,
-        /// A stall of the machine: the clock jumps this far when this many commands were sent.
-        stall: Option<(u64, u64)>,
-        sent: Cell<u64>,
-    }
-
-    impl<'c> FakeRobot<'c> {
-        fn new(clock: &'c FakeClock, realtime: bool, answers: u64) -> Self {
-            let mut s = SensorSample::zeroed();
-            s.schema_version = ipc_schema::SCHEMA_VERSION;
-            s.pelvis_orientation = [1.0, 0.0, 0.0, 0.0];
-            s.pelvis_position = [0.0, 0.0, 0.56];
-            s.foot_contact = [1, 1];
-            s.applied_cmd_seq = u64::MAX;
-            s.touchdown_seq = [u64::MAX; 2];
-            let robot = Self {
-                clock,
-                realtime,
-                inbox: RefCell::new(VecDeque::new()),
-                state: RefCell::new(s),
-                answers: Cell::new(answers),
-                published_until: Cell::new(clock.now.get()),
-                stall: None,
-                sent: Cell::new(0),
-            };
-            if !realtime {
-                robot.publish();
-            }
-            robot
-        }
-
-        fn publish(&self) {
-            if self.answers.get() == 0 {
-                return;
-            }
-            self.answers.set(self.answers.get() - 1);
-            let s = *self.state.borrow();
-            self.inbox.borrow_mut().push_back(s);
-            let mut st = self.state.borrow_mut();
-            st.seq += 1;
-            st.time += 1e-3;
-        }
-    }
-
-    impl ControllerLink for FakeRobot<'_> {
-        type Received = Box<SensorSample>;
-        type Loan = Box<CommandSample>;
-
-        fn receive(&self) -> Option<Box<SensorSample>> {
-            if self.realtime {
-                // One sample per elapsed millisecond of the clock.
-                while self.published_until.get() + 1_000_000 <= self.clock.now.get() {
-                    self.published_until
-                        .set(self.published_until.get() + 1_000_000);
-                    self.publish();
-                }
-            }
-            self.inbox.borrow_mut().pop_front().map(Box::new)
-        }
-        fn loan(&self) -> Option<Box<CommandSample>> {
-            Some(Box::new(CommandSample::zeroed()))
-        }
-        fn send(&self, command: Box<CommandSample>) -> bool {
-            self.sent.set(self.sent.get() + 1);
-            if let Some((at, ns)) = self.stall {
-                if self.sent.get() == at {
-                    self.clock.advance(ns);
-                }
-            }
-            self.state.borrow_mut().q = command.q_des;
-            if !self.realtime {
-                self.publish();
-            }
-            true
-        }
-        fn publish_status(&self, _: &ControllerStatus) -> bool {
-            true
-        }
-        fn serve_gait_requests(&self, _: impl FnMut(&GaitRequest) -> GaitReply) -> usize {
-            0
-        }
-    }
-
-    fn stand_controller() -> Controller {
-        let file =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/stand.toml");
-        let config = Config::load(&file).unwrap();
-        let robot = RobotModel::load(&config.robot).unwrap();
-        build_controller(&config, &robot).unwrap()
-    }
-
-    fn run(robot: &FakeRobot<'_>, pacing: Pacing, duration: Option<f64>) -> RunSummary {
-        let opts = LoopOptions {
-            pacing,
-            period: 1e-3,
-            duration,
-            link_timeout: 0.5,
-            connect_timeout: 10.0,
-        };
-        let shared = LoopShared::default();
-        run_loop(
-            robot,
-            robot.clock,
-            &mut stand_controller(),
-            &opts,
-            LoopLinks {
-                stop: &robot.clock.stop,
-                watched: None,
-                telemetry: None,
-                shared: &shared,
-                local_requests: None,
-            },
-        )
-        .unwrap()
-    }
-
-    #[test]
-    fn lockstep_answers_every_sample_once_and_is_deterministic() {
-        let digests: Vec<String> = (0..2)
-            .map(|_| {
-                let clock = FakeClock::new(100.0);
-                let robot = FakeRobot::new(&clock, false, u64::MAX);
-                let s = run(&robot, Pacing::Lockstep, Some(0.5));
-                assert_eq!(s.ticks, 501, "{s:?}");
-                assert_eq!((s.samples_fresh, s.commands_sent), (501, 501), "{s:?}");
-                assert!((s.sim_time - 0.5).abs() < 1e-9, "{}", s.sim_time);
-                assert_eq!((s.link_losses, s.missed_ticks, s.stale_ticks), (0, 0, 0));
-                assert!(!s.fell);
-                s.trajectory_digest
-            })
-            .collect();
-        assert_eq!(digests[0], digests[1]);
-    }
-
-    #[test]
-    fn a_silent_link_is_lost_once_after_its_timeout() {
-        // 200 samples, then nothing; the loop is stopped 3 s of the fake clock later.
-        let clock = FakeClock::new(3.0);
-        let robot = FakeRobot::new(&clock, false, 200);
-        let s = run(&robot, Pacing::Lockstep, None);
-        assert_eq!(s.samples_fresh, 200);
-        assert_eq!(s.link_losses, 1, "{s:?}");
-        assert_eq!(s.final_state, "link-lost");
-    }
-
-    #[test]
-    fn realtime_ticks_on_the_clock_and_skips_the_slots_a_stall_took() {
-        let clock = FakeClock::new(100.0);
-        let mut robot = FakeRobot::new(&clock, true, u64::MAX);
-        // A 5.5 ms stall of the machine at the 300th command.
-        robot.stall = Some((300, 5_500_000));
-        let s = run(&robot, Pacing::Realtime, Some(1.0));
-        assert!(s.missed_ticks >= 5, "{s:?}");
-        assert_eq!(s.ticks + s.missed_ticks, s.slots, "{s:?}");
-        assert!((s.slots as i64 - 1000).abs() <= 2, "{s:?}");
-        assert_eq!(s.link_losses, 0);
-        // The stall is in the tick's compute time, and the slots it took are missed, not
-        // caught up: no tick came late.
-        assert!(s.compute_ns.max >= 5_000_000, "{:?}", s.compute_ns);
-        assert!(s.lateness_ns.max < 1_000_000, "{:?}", s.lateness_ns);
-    }
-
-    #[test]
-    fn no_first_sample_within_the_connect_timeout_is_an_error() {
-        let clock = FakeClock::new(100.0);
-        let robot = FakeRobot::new(&clock, false, 0);
-        let opts = LoopOptions {
-            pacing: Pacing::Lockstep,
-            period: 1e-3,
-            duration: None,
-            link_timeout: 0.5,
-            connect_timeout: 2.0,
-        };
-        let shared = LoopShared::default();
-        let r = run_loop(
-            &robot,
-            &clock,
-            &mut stand_controller(),
-            &opts,
-            LoopLinks {
-                stop: &clock.stop,
-                watched: None,
-                telemetry: None,
-                shared: &shared,
-                local_requests: None,
-            },
-        );
-        assert!(matches!(r, Err(LoopError::NoPeer(t)) if t == 2.0), "{r:?}");
     }
 }

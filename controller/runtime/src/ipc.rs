@@ -7,20 +7,14 @@
 //!
 //! Ports of `ipc::Service` are single-threaded: create them on the thread that uses them.
 
-use std::ops::{Deref, DerefMut};
-
 use iceoryx2::config::Config as IoxConfig;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::sample::Sample;
-use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 
 use ipc_schema::services::ServiceNames;
-
-use crate::control_loop::ControllerLink;
 use ipc_schema::{
     service_config, CommandSample, ControllerStatus, GaitReply, GaitRequest, SensorSample,
 };
@@ -295,68 +289,31 @@ impl ControllerPorts {
         })
     }
 
-    /// The node, e.g. to list or clean peers.
-    pub fn node(&self) -> &Node<ipc::Service> {
-        &self.node
-    }
-}
-
-/// A received sensor sample, read where it lies in shared memory (released when dropped).
-pub struct ReceivedSample(Sample<ipc::Service, SensorSample, ()>);
-
-impl Deref for ReceivedSample {
-    type Target = SensorSample;
-
+    /// Drains the sensor subscriber, copying the newest sample into `latest`. Returns how many
+    /// samples arrived (0: nothing new; `latest` is untouched). Allocation-free.
     #[inline]
-    fn deref(&self) -> &SensorSample {
-        self.0.payload()
+    pub fn receive_latest(&self, latest: &mut SensorSample) -> usize {
+        let mut n = 0;
+        while let Ok(Some(s)) = self.sensor.receive() {
+            *latest = *s;
+            n += 1;
+        }
+        n
     }
-}
 
-/// A loaned command sample in shared memory, zero-filled, to be filled in place and sent.
-pub struct LoanedCommand(SampleMut<ipc::Service, CommandSample, ()>);
-
-impl Deref for LoanedCommand {
-    type Target = CommandSample;
-
+    /// Publishes a command (copied into shared memory). Returns false if iceoryx2 refused.
     #[inline]
-    fn deref(&self) -> &CommandSample {
-        self.0.payload()
-    }
-}
-
-impl DerefMut for LoanedCommand {
-    #[inline]
-    fn deref_mut(&mut self) -> &mut CommandSample {
-        self.0.payload_mut()
-    }
-}
-
-impl ControllerLink for ControllerPorts {
-    type Received = ReceivedSample;
-    type Loan = LoanedCommand;
-
-    #[inline]
-    fn receive(&self) -> Option<ReceivedSample> {
-        self.sensor.receive().ok().flatten().map(ReceivedSample)
+    pub fn send_command(&self, cmd: &CommandSample) -> bool {
+        self.command.send_copy(*cmd).is_ok()
     }
 
-    #[inline]
-    fn loan(&self) -> Option<LoanedCommand> {
-        let sample = self.command.loan_uninit().ok()?;
-        Some(LoanedCommand(sample.write_payload(CommandSample::zeroed())))
-    }
-
-    #[inline]
-    fn send(&self, command: LoanedCommand) -> bool {
-        command.0.send().is_ok()
-    }
-
-    fn publish_status(&self, status: &ControllerStatus) -> bool {
+    /// Publishes the status.
+    pub fn publish_status(&self, status: &ControllerStatus) -> bool {
         self.status.send_copy(*status).is_ok()
     }
 
-    fn serve_gait_requests(&self, mut handle: impl FnMut(&GaitRequest) -> GaitReply) -> usize {
+    /// Answers every pending gait request with `handle`. Returns how many were answered.
+    pub fn serve_gait_requests(&self, mut handle: impl FnMut(&GaitRequest) -> GaitReply) -> usize {
         let mut n = 0;
         while let Ok(Some(active)) = self.gait.receive() {
             let reply = handle(active.payload());
@@ -364,6 +321,11 @@ impl ControllerLink for ControllerPorts {
             n += 1;
         }
         n
+    }
+
+    /// The node, e.g. to list or clean peers.
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
     }
 }
 

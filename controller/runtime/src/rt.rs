@@ -43,38 +43,6 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     }
 }
 
-/// The loop's clock: monotonic time, absolute-deadline sleeps, and a pause that lets another
-/// process run. The loop takes it as a parameter, so tests drive it with a fake clock.
-pub trait Clock {
-    /// Nanoseconds on a monotonic clock.
-    fn now_ns(&self) -> u64;
-    /// Sleeps until the absolute time `deadline_ns`.
-    fn sleep_until_ns(&self, deadline_ns: u64);
-    /// Gives up the CPU for a moment (the peer may need it on a loaded machine).
-    fn pause(&self);
-}
-
-/// `CLOCK_MONOTONIC`, `clock_nanosleep` and `sched_yield`.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct MonotonicClock;
-
-impl Clock for MonotonicClock {
-    #[inline]
-    fn now_ns(&self) -> u64 {
-        now_ns()
-    }
-
-    #[inline]
-    fn sleep_until_ns(&self, deadline_ns: u64) {
-        sleep_until_ns(deadline_ns);
-    }
-
-    #[inline]
-    fn pause(&self) {
-        std::thread::yield_now();
-    }
-}
-
 /// One wake-up of the [`Pacer`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Wake {
@@ -105,15 +73,10 @@ pub struct Pacer {
 impl Pacer {
     /// A pacer whose first deadline is one period from now.
     pub fn new(period_ns: u64) -> Self {
-        Self::starting_at(period_ns, now_ns())
-    }
-
-    /// A pacer whose first deadline is one period after `now_ns`.
-    pub fn starting_at(period_ns: u64, now_ns: u64) -> Self {
         let period_ns = period_ns.max(1);
         Self {
             period_ns,
-            next_ns: now_ns + period_ns,
+            next_ns: now_ns() + period_ns,
         }
     }
 
@@ -125,11 +88,6 @@ impl Pacer {
     /// Sleeps until the next deadline and returns the wake-up; call once per tick.
     pub fn wait(&mut self) -> Wake {
         self.wait_with(now_ns, sleep_until_ns)
-    }
-
-    /// [`Pacer::wait`] on `clock`.
-    pub fn wait_on(&mut self, clock: &impl Clock) -> Wake {
-        self.wait_with(|| clock.now_ns(), |t| clock.sleep_until_ns(t))
     }
 
     /// [`Pacer::wait`] with an injected clock and sleep, so the policy is testable without time.

@@ -26,7 +26,6 @@ use crate::control_loop::{
 };
 use crate::files::LoadFile;
 use crate::ipc::{ControllerPorts, IpcError};
-use crate::rt::MonotonicClock;
 use crate::telemetry::{
     TelemetryError, TelemetryFormats, TelemetrySink, TelemetryWriter, WriterReport,
 };
@@ -151,7 +150,6 @@ impl ControllerStack {
     ) -> Result<RunSummary, LoopError> {
         let result = run_loop(
             ports,
-            &MonotonicClock,
             &mut self.controller,
             opts,
             LoopLinks {

@@ -9,9 +9,6 @@ Kinds:
 - ``fig3``: the generalisation errors over the step length x speed grid (circles with radius
   proportional to the error, the base DMP marked).
 
-``--spec FILE`` instead of the command line: the same arguments as a JSON object (what the Rust
-tools write), e.g. ``{"kind": "fig3", "errors": "errors.csv", "out": "fig3.png", ...}``.
-
 Every foot-trajectory CSV has the columns ``t,left_x,left_y,left_z,right_x,right_y,right_z``
 (seconds, metres, hip frame: x forward, y left, z up).
 """
@@ -20,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import sys
 from pathlib import Path
 
@@ -143,21 +139,7 @@ def fig3_figure(
     fig.savefig(out, dpi=130)
 
 
-def spec_argv(argv: list[str] | None) -> list[str] | None:
-    """``--spec FILE``: the arguments as a JSON object in a file (``{"kind": "fig3", "out": ...}``;
-    keys are the long options without dashes, ``_`` for ``-``), as the Rust tools write it."""
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) != 2 or args[0] != "--spec":
-        return argv
-    spec = json.loads(Path(args[1]).read_text())
-    out = [str(spec.pop("kind"))]
-    for key, value in spec.items():
-        out += [f"--{key.replace('_', '-')}", str(value)]
-    return out
-
-
 def main(argv: list[str] | None = None) -> int:
-    argv = spec_argv(argv)
     p = argparse.ArgumentParser(prog="python -m sim_host.figures")
     sub = p.add_subparsers(dest="kind", required=True)
     f = sub.add_parser("feet", help="demonstration vs DMP over one period (Fig. 1 and 2)")

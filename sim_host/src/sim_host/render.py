@@ -11,17 +11,12 @@ Kinds:
 - ``video``: an animated GIF of the run (default 25 frames per second of sensor time).
 - ``strip``: a picture strip of snapshots at given times of one or more runs (the paper's
   Fig. 4).
-
-``--spec FILE`` instead of the command line: the same arguments as a JSON object (what the Rust
-experiments write), e.g. ``{"kind": "strip", "out": "fig4.png", "width": 400, "runs":
-[{"label": "on", "telemetry": "...", "sim_config": "...", "times": [1.0, 2.5]}]}``.
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import os
 import sys
@@ -123,36 +118,22 @@ def video(args: argparse.Namespace) -> None:
     )
 
 
-def parse_run(spec: str) -> dict:
-    """A command-line ``--run`` `label:telemetry.csv:sim_config.toml:t1,t2,...[:c1|c2|...]` as
-    the run object of a ``--spec`` file."""
-    parts = spec.split(":")
-    if len(parts) not in (4, 5):
-        raise SystemExit(f"--run {spec!r}: expected label:telemetry:sim_config:times[:captions]")
-    label, telemetry, sim_config, ts = parts[:4]
-    run = {
-        "label": label,
-        "telemetry": telemetry,
-        "sim_config": sim_config,
-        "times": [float(x) for x in ts.split(",")],
-    }
-    if len(parts) == 5:
-        run["captions"] = parts[4].split("|")
-    return run
-
-
 def strip(args: argparse.Namespace) -> None:
-    """Snapshots of runs (``args.runs``: objects with ``label``, ``telemetry``, ``sim_config``,
-    ``times`` and optionally ``captions``).
+    """Snapshots: each --run is `label:telemetry.csv:sim_config.toml:t1,t2,...[:c1|c2|...]`.
 
     One row per run; each snapshot is captioned with the label and its time, or with its own
-    caption (one per time).
+    caption from the optional fifth field (one per time, `|`-separated).
     """
     rows = []
-    for run in args.runs:
-        label, telemetry, sim_config = run["label"], run["telemetry"], run["sim_config"]
-        times_wanted = [float(x) for x in run["times"]]
-        captions = run.get("captions")
+    for spec in args.run:
+        parts = spec.split(":")
+        if len(parts) not in (4, 5):
+            raise SystemExit(
+                f"--run {spec!r}: expected label:telemetry:sim_config:times[:captions]"
+            )
+        label, telemetry, sim_config, ts = parts[:4]
+        times_wanted = [float(x) for x in ts.split(",")]
+        captions = parts[4].split("|") if len(parts) == 5 else None
         if captions is not None and len(captions) != len(times_wanted):
             raise SystemExit(
                 f"--run {label!r}: {len(captions)} captions for {len(times_wanted)} times"
@@ -176,23 +157,7 @@ def strip(args: argparse.Namespace) -> None:
     sheet.save(args.out)
 
 
-def from_spec(path: str) -> argparse.Namespace:
-    """The arguments of a ``--spec`` JSON file: ``kind`` (``video`` or ``strip``), ``out``, and
-    the options of that kind by their long names with ``_`` (``sim_config``, ``runs``, ...)."""
-    spec = json.loads(Path(path).read_text())
-    defaults = {"robot": None, "width": 480, "height": 360, "camera": CAMERA}
-    if spec.get("kind") == "video":
-        defaults.update({"fps": 20.0, "speedup": 1.0, "start": 0.0, "length": None})
-    return argparse.Namespace(**{**defaults, **spec})
-
-
 def main(argv: list[str] | None = None) -> int:
-    args = sys.argv[1:] if argv is None else argv
-    if len(args) == 2 and args[0] == "--spec":
-        a = from_spec(args[1])
-        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-        (video if a.kind == "video" else strip)(a)
-        return 0
     p = argparse.ArgumentParser(prog="python -m sim_host.render")
     p.add_argument("--robot", help="robot.toml (default: the sim config's)")
     p.add_argument("--width", type=int, default=480)
@@ -219,7 +184,6 @@ def main(argv: list[str] | None = None) -> int:
     if a.kind == "video":
         video(a)
     else:
-        a.runs = [parse_run(r) for r in a.run]
         strip(a)
     return 0
 
