@@ -6,13 +6,21 @@
 //! - Stand: hold the standing pose (the walk's pose at rest, λ = 0);
 //! - Start → Walk → Stop → Stand on operator command: the six DMPs on their shared
 //!   oscillator give the feet's targets every tick (see [`crate::walk`]);
-//! - SafeStop: the ground adaptation found no ground (the stop ramp, then the stance held) or
-//!   the DMPs refused a step (the stance held where it is); an operator's start walks again;
-//! - LinkLost: no motion targets; when samples return the robot stands up again from where it
-//!   is.
+//! - a gap in the sensor samples up to the ride-through bound changes nothing here: the loop
+//!   keeps ticking on the last good sample, so the phase runs on;
+//! - SafeStop ([`SafeStopReason`] says why):
+//!   - after a longer gap ([`Controller::safe_stop`]): the walk ends at once (the robot is not
+//!     being seen) and the feet move from their last targets into the standing pose (a
+//!     minimum-jerk blend, HOLD commands); when samples return the robot stands up from where
+//!     the measured joints are ([`Controller::samples_returned`]) and `start` works again once
+//!     it stands;
+//!   - the ground adaptation found no ground: the stop ramp (the robot is still seen), then the
+//!     stance held; the DMPs refused a step: the stance held where it is; an operator's start
+//!     walks again;
+//! - LinkLost (the wire keeps it) is no longer entered: a lost link is a gap past the bound.
 //!
-//! The walk is the paper's open-loop setting: DMP targets, leg IK and joint PD only; there is no
-//! balance feedback.
+//! With every [`crate::feedback`] term off the walk is the paper's open-loop setting: DMP
+//! targets, leg IK and joint PD only.
 //!
 //! `tick` is allocation-free and never panics; the command it writes is finite whatever the
 //! sample held (the loop's final guard checks once more).
@@ -23,6 +31,7 @@ use ipc_schema::{
 };
 
 use crate::dmp::{DmpParams, LearnedModel, PeriodSpec, Provenance};
+use crate::feedback::Feedback;
 use crate::gait::learned::{learn_gait, LearnedGait, LearnedGaitError};
 use crate::gait::pattern::Feet;
 use crate::gait::pattern::{GaitParameters, ReferencePattern};
@@ -172,8 +181,8 @@ pub struct Controller {
     limits: TaskLimits,
     script: Vec<ScriptEvent>,
     next_event: usize,
-    /// Whether a safe stop is still ramping the walk down (else it holds the stance).
-    safe_stop_ramping: bool,
+    /// How the current safe stop moves the feet.
+    safe_stop_motion: StopMotion,
     /// IK flags of the last tick, per leg.
     pub ik_flags: PerLeg<IkFlags>,
     period: f64,
@@ -189,6 +198,20 @@ pub struct Controller {
     pub safe_stops: u64,
     /// Why the last safe stop happened.
     pub safe_stop_reason: Option<SafeStopReason>,
+    /// Balance feedback, when any of its terms is on.
+    feedback: Option<Feedback>,
+}
+
+/// How a safe stop moves the feet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum StopMotion {
+    /// The walk's stop ramp, still running (the robot is seen).
+    Ramp,
+    /// The stance held (after the ramp, or where the feet were).
+    Hold,
+    /// A minimum-jerk blend from the last targets into the standing pose, held, until samples
+    /// return (the robot is not seen: a gap in the samples).
+    Blend,
 }
 
 impl Controller {
@@ -223,6 +246,9 @@ impl Controller {
             }
         })?;
         walker.set_adaptation(Some(g.adaptation));
+        let fb = &config.feedback;
+        walker.set_coupling(fb.placement.enabled || fb.phase.enabled);
+        let feedback = fb.any().then(|| Feedback::new(*fb, robot, s.hip_height));
         let stance = walker.standing_feet();
         for leg in Leg::BOTH {
             let sol = kin.ik(leg, &FootTarget::flat(stance[leg]));
@@ -251,7 +277,7 @@ impl Controller {
             limits: g.limits,
             script: config.script.clone(),
             next_event: 0,
-            safe_stop_ramping: false,
+            safe_stop_motion: StopMotion::Hold,
             ik_flags: PerLeg::splat(IkFlags::NONE),
             period: config.period,
             ik_clamped_ticks: 0,
@@ -260,6 +286,7 @@ impl Controller {
             last_adjustment: None,
             safe_stops: 0,
             safe_stop_reason: None,
+            feedback,
         })
     }
 
@@ -283,17 +310,33 @@ impl Controller {
         DAMPING
     }
 
-    /// The sensor link was lost: stop sending motion targets until samples return.
-    pub fn link_lost(&mut self) {
-        self.state = ControllerState::LinkLost;
-        self.walker.stop();
+    /// A gap in the sensor samples past the ride-through bound: the walk ends at once (no stop
+    /// ramp: the robot is not being seen) and the feet blend from their last targets into the
+    /// standing pose, held. Before the first sample there is nothing to stop. Allocation-free.
+    pub fn safe_stop(&mut self) {
+        if self.state == ControllerState::Waiting {
+            return;
+        }
+        self.enter_safe_stop(SafeStopReason::LinkGap, StopMotion::Blend);
+        self.walker.abort();
+        self.stance = self.walker.standing_feet();
+        self.from = self.last_feet;
+        self.t_state = 0.0;
+    }
+
+    /// Fresh samples after a gap's safe stop: stand up from where the measured joints are (the
+    /// robot may have moved, or sagged in its own damping hold, while it was not seen).
+    pub fn samples_returned(&mut self, s: &SensorSample) {
+        if self.state == ControllerState::SafeStop && self.safe_stop_motion == StopMotion::Blend {
+            self.begin_stand_up(s);
+        }
     }
 
     /// Whether the stance is held (HOLD commands): standing, or a safe stop past its ramp.
     fn holding(&self) -> bool {
         match self.state {
             ControllerState::Stand => true,
-            ControllerState::SafeStop => !self.safe_stop_ramping,
+            ControllerState::SafeStop => self.safe_stop_motion != StopMotion::Ramp,
             ControllerState::Waiting
             | ControllerState::StandUp
             | ControllerState::Start
@@ -303,9 +346,9 @@ impl Controller {
         }
     }
 
-    fn safe_stop(&mut self, reason: SafeStopReason, ramping: bool) {
+    fn enter_safe_stop(&mut self, reason: SafeStopReason, motion: StopMotion) {
         self.state = ControllerState::SafeStop;
-        self.safe_stop_ramping = ramping;
+        self.safe_stop_motion = motion;
         self.safe_stops += 1;
         self.safe_stop_reason = Some(reason);
     }
@@ -383,11 +426,25 @@ impl Controller {
     }
 
     /// The walk's tick: contacts to the adaptation, then the DMPs.
-    fn walk_feet(&mut self, s: &SensorSample, dt: f64) -> FeetTargets {
+    ///
+    /// With balance feedback on: the body estimate of the sample, its ground term for the
+    /// adaptation, its phase and placement terms before the DMPs' step and its attitude term
+    /// after it (the joint corrections go into `joint_offsets`).
+    fn walk_feet(
+        &mut self,
+        s: &SensorSample,
+        dt: f64,
+        joint_offsets: &mut Option<[[f64; LEG_JOINTS]; 2]>,
+    ) -> FeetTargets {
+        let estimate = self.feedback.as_ref().map(|f| f.estimate(s, &self.kin));
+        let sole_height = match (&self.feedback, &estimate) {
+            (Some(f), Some(e)) if f.ground_on() => PerLeg::from_array(f.contact_heights(e, s)),
+            _ => self.sole_heights(s),
+        };
         let contacts = ContactInput {
             touchdowns: PerLeg::from_array(s.touchdown_count),
             contact: PerLeg::from_array(s.foot_contact.map(|c| c == 1)),
-            sole_height: self.sole_heights(s),
+            sole_height,
         };
         self.walker.observe_contacts(&contacts, dt);
         if let Some(a) = self.walker.last_adjustment() {
@@ -395,17 +452,23 @@ impl Controller {
             self.last_adjustment = Some((s.seq, a));
         }
         if self.walker.safe_stop() && self.state.is_walking() {
-            self.safe_stop(SafeStopReason::NoGround, true);
+            self.enter_safe_stop(SafeStopReason::NoGround, StopMotion::Ramp);
+        }
+        if let (Some(f), Some(e)) = (self.feedback.as_mut(), &estimate) {
+            f.before_walk(e, s, &mut self.walker);
         }
         match self.walker.tick(dt) {
-            Ok(f) => {
+            Ok(mut f) => {
+                if let (Some(fb), Some(e)) = (self.feedback.as_mut(), &estimate) {
+                    *joint_offsets = Some(fb.after_walk(e, s, &self.walker, &mut f, dt));
+                }
                 match self.walker.phase() {
                     WalkPhase::Walking if self.state.is_walking() => {
                         self.state = ControllerState::Walk;
                     }
                     WalkPhase::Stopped => {
                         if self.state == ControllerState::SafeStop {
-                            self.safe_stop_ramping = false;
+                            self.safe_stop_motion = StopMotion::Hold;
                         } else {
                             self.state = ControllerState::Stand;
                         }
@@ -417,7 +480,7 @@ impl Controller {
             }
             Err(_) => {
                 // The DMPs refused the step (non-finite dt or state): hold where we are.
-                self.safe_stop(SafeStopReason::DmpFault, false);
+                self.enter_safe_stop(SafeStopReason::DmpFault, StopMotion::Hold);
                 self.stance = self.last_feet;
                 self.hold_feet()
             }
@@ -435,6 +498,8 @@ impl Controller {
             self.t_run += dt;
         }
         self.run_script();
+        // The attitude feedback's corrections of the IK's setpoints, `[left, right]`.
+        let mut joint_offsets: Option<[[f64; LEG_JOINTS]; 2]> = None;
         let feet = match self.state {
             ControllerState::Waiting | ControllerState::LinkLost => {
                 self.begin_stand_up(s);
@@ -449,10 +514,20 @@ impl Controller {
                 self.stand_up_feet()
             }
             ControllerState::Start | ControllerState::Walk | ControllerState::Stop => {
-                self.walk_feet(s, dt)
+                self.walk_feet(s, dt, &mut joint_offsets)
             }
-            ControllerState::SafeStop if self.safe_stop_ramping => self.walk_feet(s, dt),
-            ControllerState::Stand | ControllerState::SafeStop => {
+            ControllerState::SafeStop => match self.safe_stop_motion {
+                StopMotion::Ramp => self.walk_feet(s, dt, &mut joint_offsets),
+                StopMotion::Blend => {
+                    self.t_state += dt;
+                    self.stand_up_feet()
+                }
+                StopMotion::Hold => {
+                    self.t_state += dt;
+                    self.hold_feet()
+                }
+            },
+            ControllerState::Stand => {
                 self.t_state += dt;
                 self.hold_feet()
             }
@@ -482,6 +557,12 @@ impl Controller {
             self.ik_flags[leg] = sol.flags;
             clamped |= !sol.flags.is_empty();
             out.q_des[o..o + LEG_JOINTS].copy_from_slice(&sol.q);
+            if let Some(dq) = &joint_offsets {
+                let lim = self.kin.limits(leg);
+                for j in 0..LEG_JOINTS {
+                    out.q_des[o + j] = (sol.q[j] + dq[leg.index()][j]).clamp(lim[j][0], lim[j][1]);
+                }
+            }
             out.qd_des[o..o + LEG_JOINTS].copy_from_slice(&qd);
         }
         if clamped {
@@ -503,8 +584,9 @@ impl Controller {
                 match self.limits.apply(self.walker.target(), &update) {
                     Ok(t) => {
                         self.walker.set_target(t);
-                        // Hip height changes the standing pose too.
-                        if self.holding() {
+                        // Hip height changes the standing pose too (a gap's safe stop
+                        // stands up when the samples return, into the new pose).
+                        if self.holding() && self.safe_stop_motion != StopMotion::Blend {
                             self.stance = self.walker.standing_feet();
                             self.from = self.last_feet;
                             self.state = S::StandUp;
@@ -519,9 +601,14 @@ impl Controller {
                 }
             }
             gait_request_kind::START => match self.state {
+                // A gap's safe stop waits for the samples and the stand-up.
+                S::SafeStop if self.safe_stop_motion == StopMotion::Blend => false,
                 S::Stand | S::Stop | S::SafeStop => {
                     let ok = self.walker.start().is_ok();
                     if ok {
+                        if let Some(f) = self.feedback.as_mut() {
+                            f.reset();
+                        }
                         self.state = S::Start;
                     }
                     ok
@@ -574,6 +661,10 @@ impl Controller {
         let (ground, body) = self.walker.ground_estimate();
         r.ground = ground;
         r.body = body;
+        r.feedback = match &self.feedback {
+            Some(f) => f.telemetry(),
+            None => [0.0; crate::feedback::TELEMETRY_COLUMNS.len()],
+        };
         let (g, rr) = self.walker.parameters_now();
         r.dmp_g = g;
         r.dmp_r = rr;

@@ -13,7 +13,8 @@
 //! | [`ik`] | closed-form leg inverse and forward kinematics |
 //! | [`robot`] | the robot model parsed and validated from `robot.toml` text |
 //! | [`walk`] | the walker: the six DMPs over start, walk and stop ramps, and the impact-triggered ground adaptation |
-//! | [`control`] | the control law of one tick (stand-up, walk, operator requests) |
+//! | [`feedback`] | balance feedback as coupling terms on the DMPs: foot placement, torso attitude, phase, ground |
+//! | [`control`] | the control law of one tick (states, stand-up, walk, operator requests) |
 //! | [`state`] | the controller's state, and why a safe stop happened |
 //! | [`leg`] | the one leg type and a value per leg |
 //! | [`fall`] | the one fall rule |
@@ -48,6 +49,7 @@
 pub mod control;
 pub mod dmp;
 pub mod fall;
+pub mod feedback;
 pub mod gait;
 pub mod ik;
 pub mod leg;

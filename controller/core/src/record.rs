@@ -23,6 +23,7 @@ use std::sync::OnceLock;
 use ipc_schema::{JOINT_COUNT, JOINT_NAMES, LEG_JOINTS};
 
 use crate::fall::tilt_from_quaternion;
+use crate::feedback;
 use crate::gait::pattern::Feet;
 use crate::ik::LegKinematics;
 use crate::leg::{Leg, PerLeg};
@@ -76,10 +77,18 @@ pub struct TickRecord {
     pub ground: PerLeg<f64>,
     /// The body's shift towards the support's ground (m).
     pub body: f64,
+    /// Balance feedback, columns [`crate::feedback::TELEMETRY_COLUMNS`] (zero when off).
+    pub feedback: [f64; crate::feedback::TELEMETRY_COLUMNS.len()],
     /// Wake-up lateness (ns; 0 in lockstep).
     pub lateness_ns: u64,
     /// Compute time of the previous tick (ns).
     pub compute_ns: u64,
+    /// 1 if this tick ran on the last good sample inside a gap in the samples (ridden through).
+    pub ridden_through: u32,
+    /// Gaps in the sensor samples so far.
+    pub link_gaps: u64,
+    /// Safe stops so far.
+    pub safe_stops: u64,
 }
 
 impl TickRecord {
@@ -108,8 +117,12 @@ impl TickRecord {
             adjust_r: [0.0; 2],
             ground: PerLeg::splat(0.0),
             body: 0.0,
+            feedback: [0.0; crate::feedback::TELEMETRY_COLUMNS.len()],
             lateness_ns: 0,
             compute_ns: 0,
+            ridden_through: 0,
+            link_gaps: 0,
+            safe_stops: 0,
         }
     }
 
@@ -247,6 +260,14 @@ pub enum Field {
     Ground(Leg),
     /// [`TickRecord::body`].
     BodyShift,
+    /// [`TickRecord::ridden_through`].
+    RiddenThrough,
+    /// [`TickRecord::link_gaps`].
+    LinkGaps,
+    /// [`TickRecord::safe_stops`].
+    SafeStops,
+    /// [`TickRecord::feedback`], column `k` of [`crate::feedback::TELEMETRY_COLUMNS`].
+    Feedback(usize),
     /// [`Derived::feet_measured`].
     Measured(Leg, usize),
 }
@@ -280,6 +301,10 @@ impl Field {
             Field::AdjustR(k) => Float(r.adjust_r[k]),
             Field::Ground(leg) => Float(r.ground[leg]),
             Field::BodyShift => Float(r.body),
+            Field::RiddenThrough => Unsigned(r.ridden_through.into()),
+            Field::LinkGaps => Unsigned(r.link_gaps),
+            Field::SafeStops => Unsigned(r.safe_stops),
+            Field::Feedback(k) => Float(r.feedback[k]),
             Field::Measured(leg, k) => Float(d.feet_measured[leg][k]),
         }
     }
@@ -515,6 +540,40 @@ fn build_columns() -> Vec<Column> {
         "m",
         "the body's shift towards the support's ground".into(),
     );
+    col(
+        Field::RiddenThrough,
+        "ridden_through".into(),
+        vec!["ridden_through"],
+        "1",
+        "1 if the tick ran on the last good sample inside a gap in the samples".into(),
+    );
+    col(
+        Field::LinkGaps,
+        "link_gaps".into(),
+        vec!["link_gaps"],
+        "1",
+        "gaps in the sensor samples so far".into(),
+    );
+    col(
+        Field::SafeStops,
+        "safe_stops".into(),
+        vec!["safe_stops"],
+        "1",
+        "safe stops so far".into(),
+    );
+    for (k, (name, unit)) in feedback::TELEMETRY_COLUMNS
+        .into_iter()
+        .zip(feedback::TELEMETRY_UNITS)
+        .enumerate()
+    {
+        col(
+            Field::Feedback(k),
+            name.into(),
+            vec!["feedback", name],
+            unit,
+            format!("balance feedback term {name} (0 when off)"),
+        );
+    }
     for leg in Leg::BOTH {
         for (k, axis) in AXES.into_iter().enumerate() {
             col(
@@ -574,8 +633,12 @@ mod tests {
             adjust_r: [next(), next()],
             ground: PerLeg::from_fn(|_| next()),
             body: next(),
+            feedback: core::array::from_fn(|_| next()),
             lateness_ns: 1006,
             compute_ns: 1007,
+            ridden_through: 1008,
+            link_gaps: 1009,
+            safe_stops: 1010,
         }
     }
 
@@ -588,7 +651,18 @@ mod tests {
             .map(|c| c.field.get(&r, &d).as_f64().to_bits())
             .collect();
         let mut stored = vec![r.time, r.phase, r.omega, r.tilt, r.body];
-        stored.extend([r.seq, r.lateness_ns, r.compute_ns].map(|v| v as f64));
+        stored.extend(
+            [
+                r.seq,
+                r.lateness_ns,
+                r.compute_ns,
+                r.link_gaps,
+                r.safe_stops,
+            ]
+            .map(|v| v as f64),
+        );
+        stored.push(f64::from(r.ridden_through));
+        stored.extend(r.feedback);
         stored.extend(r.contact.into_array().map(f64::from));
         stored.extend(r.ik_flags.into_array().map(f64::from));
         stored.push(f64::from(r.state.wire()));

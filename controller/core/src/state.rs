@@ -95,6 +95,14 @@ impl SafeStopReason {
             SafeStopReason::DmpFault => safe_stop_reason::DMP_FAULT,
         }
     }
+
+    /// The wire's value of the last safe stop's reason (`NONE` before the first).
+    pub const fn wire_of(reason: Option<SafeStopReason>) -> u32 {
+        match reason {
+            Some(r) => r.wire(),
+            None => safe_stop_reason::NONE,
+        }
+    }
 }
 
 #[cfg(test)]

@@ -16,14 +16,13 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 use dmpwalk_core::fall::fallen;
 use dmpwalk_core::gait::demo_csv::Demonstration;
 use dmpwalk_core::gait::learned::{learn_gait, LearnedGait, LearnedGaitError, ROLLOUT_DT};
 use dmpwalk_core::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
 use dmpwalk_core::gait::task::TaskRequest;
-use dmpwalk_core::gait::task::TaskUpdate;
 use dmpwalk_core::robot::RobotModel;
 use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::Config;
@@ -37,9 +36,6 @@ const SAMPLE_RATE_HZ: f64 = 1000.0;
 /// A drop of the telemetry's phase by more than this between two ticks (rad) is its wrap from
 /// 2π to 0 (a tick advances φ by ω·dt, a few milliradians).
 const PHASE_WRAP: f64 = 3.0;
-
-/// `--sim`: the scripted start comes this long after the stand-up has ended (s).
-const START_AFTER_STANDING: f64 = 0.5;
 
 /// Why the experiment failed.
 #[derive(Debug, thiserror::Error)]
@@ -377,99 +373,215 @@ fn reference(
 }
 
 impl Experiment {
-    /// Walks one grid point in lockstep HIL with `controller` and measures the feet.
-    pub fn simulate(
+    /// The trial that walks one grid point in lockstep HIL with the controller config
+    /// `controller` (loaded from `file`, `text` its TOML) and measures the feet.
+    pub fn trial(
         &self,
         controller: &Config,
-        point: &mut GridPoint,
-        dir: &Path,
-        prefix: &str,
-    ) -> Result<(), GeneralizeError> {
-        let (s, v) = (point.step_length, point.speed);
-        let sim_err = |message: String| GeneralizeError::Sim {
+        text: &str,
+        step_length: f64,
+        speed: f64,
+    ) -> Result<crate::trial::TrialSpec, GeneralizeError> {
+        let (s, v) = (step_length, speed);
+        let ramp = controller.gait.start_steps * s / v;
+        let start_at = controller.stance.stand_up_time + SIM_START_DELAY;
+        let b = &self.config.base;
+        let reference = FeetReference {
             step_length: s,
             speed: v,
-            message,
+            step_width: b.step_width,
+            hip_height: b.hip_height,
+            clearance: b.clearance,
+            double_support: b.double_support,
+            com_height: b.hip_height + self.robot.com_height_above_hip(b.hip_height),
+            metric_samples: self.config.metric_samples,
         };
-        let cfg = sim_config(controller, s, v);
-        let ramp = cfg.gait.start_steps * s / v;
-        let start_at = cfg.script[0].at;
-        let duration = start_at + ramp + self.config.sim_walk_seconds;
-        let opts = dmpwalk_runtime::hil::HilOptions {
-            duration,
-            pacing: dmpwalk_runtime::config::Pacing::Lockstep,
-            service_prefix: Some(prefix.to_string()),
-            out: Some(dir.to_path_buf()),
-            sim_args: Vec::new(),
-            telemetry: dmpwalk_runtime::telemetry::TelemetryFormats::CSV,
-        };
-        dmpwalk_runtime::hil::run_hil(&cfg, &opts).map_err(|e| sim_err(e.to_string()))?;
-        let csv = TelemetryCsv::read(
-            &dir.join("telemetry.csv"),
-            &[
-                Field::Time,
-                Field::State,
-                Field::Phase,
-                Field::Pelvis(0),
-                Field::Pelvis(2),
-                Field::Tilt,
-            ],
+        let sim = &controller.sim.config;
+        let sim_text = std::fs::read_to_string(sim).map_err(|source| GeneralizeError::Io {
+            path: sim.clone(),
+            source,
+        })?;
+        Ok(crate::trial::TrialSpec {
+            version: crate::trial::SPEC_VERSION,
+            name: point_name(s, v),
+            controller: crate::trial::ControllerSpec {
+                file: controller.file.clone(),
+                toml: text.to_string(),
+                overrides: sim_overrides(controller, s, v),
+            },
+            sim: crate::trial::SimSpec { toml: sim_text },
+            duration: start_at + ramp + self.config.sim_walk_seconds,
+            seed: 0,
+            telemetry: crate::trial::TelemetryWanted::Csv,
+            analysis: crate::trial::Analysis::Feet(reference),
+            params: [("step_length".to_string(), s), ("speed".to_string(), v)].into(),
+            tags: Default::default(),
+        })
+    }
+}
+
+/// Seconds between standing up and the scripted start of a simulated grid point.
+const SIM_START_DELAY: f64 = 0.5;
+
+/// The trial name (and directory under `sim/`) of a grid point.
+pub fn point_name(step_length: f64, speed: f64) -> String {
+    format!("s{step_length}_v{speed}")
+}
+
+/// The reference pattern a simulated grid point's feet are compared with, and the metric's
+/// resolution: what a trial needs to measure the generalisation error without the experiment.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeetReference {
+    /// Step length (m).
+    pub step_length: f64,
+    /// Forward speed (m/s).
+    pub speed: f64,
+    /// Step width (m).
+    pub step_width: f64,
+    /// Hip height (m).
+    pub hip_height: f64,
+    /// Clearance (m).
+    pub clearance: f64,
+    /// Double-support fraction.
+    pub double_support: f64,
+    /// Centre-of-mass height above the soles (m): the pendulum's length.
+    pub com_height: f64,
+    /// Phase samples per period for the metric.
+    pub metric_samples: usize,
+}
+
+impl FeetReference {
+    fn pattern(&self) -> Result<ReferencePattern, String> {
+        GaitParameters::from_speed(
+            self.step_length,
+            self.speed,
+            self.step_width,
+            self.hip_height,
+            self.clearance,
+            self.double_support,
+            self.com_height,
         )
-        .map_err(|e| sim_err(e.to_string()))?;
-        let (t, state, phase) = (
-            csv.column(Field::Time),
-            csv.column(Field::State),
-            csv.column(Field::Phase),
-        );
-        let (px, pz, tilt) = (
-            csv.column(Field::Pelvis(0)),
-            csv.column(Field::Pelvis(2)),
-            csv.column(Field::Tilt),
-        );
-        let hip = cfg.stance.hip_height;
-        let fell = pz.iter().zip(tilt).any(|(&z, &a)| fallen(z, a, hip));
-        point.sim_fell = Some(fell);
-        let walking = |x: f64| ControllerState::from_wire(x as u32).is_some_and(|s| s.is_walking());
-        let walk_start = state.iter().position(|&x| walking(x)).unwrap_or(0);
-        let end = t.len() - 1;
-        point.sim_speed = (px[end] - px[walk_start]) / (t[end] - t[walk_start]).max(1e-9);
-        if fell {
-            return Ok(());
-        }
-        // The last phase origin (φ wrapping to 0) with a whole period after it.
-        let original = self.original(s, v)?;
-        let period = original.cycle_period();
-        let origin = (1..t.len())
-            .rev()
-            .find(|&i| phase[i] < phase[i - 1] - PHASE_WRAP && t[i] + period <= t[end])
-            .map(|i| {
-                // Interpolate the wrap instant between the two samples.
-                let before = phase[i - 1];
-                let after = phase[i] + 2.0 * core::f64::consts::PI;
-                let a = (2.0 * core::f64::consts::PI - before) / (after - before);
-                t[i - 1] + a * (t[i] - t[i - 1])
-            })
-            .ok_or_else(|| sim_err("no steady period to measure".into()))?;
-        let measured = dmpwalk_runtime::files::read_demo_file(
-            dir.join("feet_measured.csv"),
-            &dmpwalk_core::gait::demo_csv::DemoRequirements::default(),
-        )
-        .map_err(|e| sim_err(e.to_string()))?;
-        let reference = original
-            .sample(SAMPLE_RATE_HZ, 1)
-            .expect("a valid pattern samples");
-        let e = period_rmse(
-            &reference,
-            0.0,
-            &measured,
-            origin,
-            period,
-            self.config.metric_samples,
-        );
-        point.sim_rmse_left = e[0];
-        point.sim_rmse_right = e[1];
-        point.sim_rmse_mean = 0.5 * (e[0] + e[1]);
-        Ok(())
+        .and_then(ReferencePattern::new)
+        .map_err(|e| format!("reference pattern: {e}"))
+    }
+}
+
+/// The measures of a simulated grid point (columns of the results file).
+pub const FEET_MEASURES: [&str; 4] = [
+    "sim_rmse_left",
+    "sim_rmse_right",
+    "sim_rmse_mean",
+    "sim_speed",
+];
+
+/// What a simulated grid point measured.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FeetMeasures {
+    /// Pelvis below 70 % of the hip height or tilt over 30° at any time.
+    pub fell: bool,
+    /// Pelvis x travelled (m).
+    pub distance: f64,
+    /// Largest torso tilt (deg).
+    pub max_tilt_deg: f64,
+    /// Per-foot RMSE over the last steady period (m); None when fallen.
+    pub rmse: Option<[f64; 2]>,
+    /// Mean forward speed from the start of walking to the end (m/s).
+    pub speed: f64,
+}
+
+impl FeetMeasures {
+    /// As [`FEET_MEASURES`].
+    pub fn measures(&self) -> [(&'static str, Option<f64>); 4] {
+        [
+            ("sim_rmse_left", self.rmse.map(|e| e[0])),
+            ("sim_rmse_right", self.rmse.map(|e| e[1])),
+            ("sim_rmse_mean", self.rmse.map(|e| 0.5 * (e[0] + e[1]))),
+            ("sim_speed", Some(self.speed)),
+        ]
+    }
+}
+
+/// Measures a simulated grid point from the telemetry in `dir` (`telemetry.csv`,
+/// `feet_measured.csv`): the feet over the last whole period after a phase origin, aligned on
+/// the controller's phase, against the reference pattern.
+pub fn measure_feet(
+    dir: &Path,
+    reference: &FeetReference,
+    hip: f64,
+) -> Result<FeetMeasures, String> {
+    const COLUMNS: [Field; 6] = [
+        Field::Time,
+        Field::State,
+        Field::Phase,
+        Field::Pelvis(0),
+        Field::Pelvis(2),
+        Field::Tilt,
+    ];
+    let csv =
+        TelemetryCsv::read(&dir.join("telemetry.csv"), &COLUMNS).map_err(|e| e.to_string())?;
+    let [t, state, phase, px, pz, tilt] = COLUMNS.map(|f| csv.column(f));
+    if t.len() < 2 {
+        return Err("fewer than two telemetry records".into());
+    }
+    let fell = pz.iter().zip(tilt).any(|(&z, &a)| fallen(z, a, hip));
+    let walking = |x: f64| ControllerState::from_wire(x as u32).is_some_and(|s| s.is_walking());
+    let walk_start = state.iter().position(|&x| walking(x)).unwrap_or(0);
+    let end = t.len() - 1;
+    let mut m = FeetMeasures {
+        fell,
+        distance: px[end] - px[0],
+        max_tilt_deg: tilt.iter().cloned().fold(0.0, f64::max).to_degrees(),
+        rmse: None,
+        speed: (px[end] - px[walk_start]) / (t[end] - t[walk_start]).max(1e-9),
+    };
+    if fell {
+        return Ok(m);
+    }
+    // The last phase origin (φ wrapping to 0) with a whole period after it.
+    let original = reference.pattern()?;
+    let period = original.cycle_period();
+    let origin = (1..t.len())
+        .rev()
+        .find(|&i| phase[i] < phase[i - 1] - PHASE_WRAP && t[i] + period <= t[end])
+        .map(|i| {
+            // Interpolate the wrap instant between the two samples.
+            let before = phase[i - 1];
+            let after = phase[i] + 2.0 * core::f64::consts::PI;
+            let a = (2.0 * core::f64::consts::PI - before) / (after - before);
+            t[i - 1] + a * (t[i] - t[i - 1])
+        })
+        .ok_or_else(|| "no steady period to measure".to_string())?;
+    let path = dir.join("feet_measured.csv");
+    let measured = dmpwalk_runtime::files::read_demo_file(
+        &path,
+        &dmpwalk_core::gait::demo_csv::DemoRequirements::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    let pattern = original
+        .sample(SAMPLE_RATE_HZ, 1)
+        .expect("a valid pattern samples");
+    m.rmse = Some(period_rmse(
+        &pattern,
+        0.0,
+        &measured,
+        origin,
+        period,
+        reference.metric_samples,
+    ));
+    Ok(m)
+}
+
+impl GridPoint {
+    /// Fills the simulated columns from the point's trial record (an error record leaves
+    /// them empty).
+    pub fn set_simulated(&mut self, r: &crate::trial::TrialRecord) {
+        let nan = |name: &str| r.measure(name).unwrap_or(f64::NAN);
+        self.sim_rmse_left = nan("sim_rmse_left");
+        self.sim_rmse_right = nan("sim_rmse_right");
+        self.sim_rmse_mean = nan("sim_rmse_mean");
+        self.sim_speed = nan("sim_speed");
+        self.sim_fell = r.core.fell;
     }
 }
 
@@ -650,141 +762,30 @@ pub fn summary(config: &GeneralizeConfig, points: &[GridPoint], simulated: bool)
     out
 }
 
-/// The walking controller's config for one simulated grid point: walk at (s, v) after a
-/// scripted start, with the operator limits opened to the grid.
-pub fn sim_config(base: &Config, step_length: f64, speed: f64) -> Config {
-    let mut c = base.clone();
-    c.gait.target.step_length = step_length;
-    c.gait.target.speed = speed;
-    let l = &mut c.gait.limits;
-    l.step_length = [
-        l.step_length[0].min(step_length),
-        l.step_length[1].max(step_length),
-    ];
-    l.speed = [l.speed[0].min(speed), l.speed[1].max(speed)];
+/// The overrides of the walking controller's config for one simulated grid point: walk at
+/// (s, v) after a scripted start, with the operator limits opened to the grid.
+pub fn sim_overrides(
+    base: &Config,
+    step_length: f64,
+    speed: f64,
+) -> serde_json::Map<String, serde_json::Value> {
+    let l = &base.gait.limits;
     let period = step_length / speed;
-    l.step_period = [l.step_period[0].min(period), l.step_period[1].max(period)];
-    c.script = vec![dmpwalk_runtime::config::ScriptEvent {
-        at: base.stance.stand_up_time + START_AFTER_STANDING,
-        action: dmpwalk_runtime::config::ScriptAction::Start,
-        update: TaskUpdate::default(),
-    }];
-    c
-}
-
-/// What `dmpwalk generalize` wrote.
-#[derive(Debug, Clone)]
-pub struct Report {
-    /// `errors.csv`.
-    pub errors: PathBuf,
-    /// The figures drawn (`fig3.png`, and `fig3_sim.png` with `--sim`).
-    pub figures: Vec<PathBuf>,
-    /// `summary.md`'s text.
-    pub summary: String,
-}
-
-/// `dmpwalk generalize`: every grid point kinematically (and, with `sim`, walked in lockstep
-/// HIL), then `errors.csv`, `summary.md` and the figures into `out`. A progress bar goes to the
-/// terminal.
-pub fn run_experiment(config: &Path, out: &Path, sim: bool) -> Result<Report, GeneralizeError> {
-    let cfg = GeneralizeConfig::load(config)?;
-    let controller = if sim {
-        Some(
-            Config::load(&cfg.sim_controller).map_err(|e| GeneralizeError::Config {
-                file: cfg.sim_controller.clone(),
-                message: e.to_string(),
-            })?,
-        )
-    } else {
-        None
-    };
-    std::fs::create_dir_all(out).map_err(|source| GeneralizeError::Io {
-        path: out.to_path_buf(),
-        source,
-    })?;
-    let x = Experiment::new(cfg.clone())?;
-    let grid: Vec<(f64, f64)> = cfg
-        .step_lengths
-        .iter()
-        .flat_map(|&s| cfg.speeds.iter().map(move |&v| (s, v)))
-        .collect();
-    let bar = indicatif::ProgressBar::new(grid.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>28} [{bar:30}] {pos}/{len} ({elapsed})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let mut points = Vec::with_capacity(grid.len());
-    for (i, &(s, v)) in grid.iter().enumerate() {
-        bar.set_message(format!("step {s} m, speed {v} m/s"));
-        let point = x.kinematic(s, v).and_then(|mut p| {
-            if let Some(ctl) = &controller {
-                let dir = out.join("sim").join(format!("s{s}_v{v}"));
-                let prefix = format!("gen-{}-{i}", std::process::id());
-                x.simulate(ctl, &mut p, &dir, &prefix)?;
-            }
-            Ok(p)
-        });
-        match point {
-            Ok(p) => points.push(p),
-            Err(e) => {
-                bar.abandon();
-                return Err(e);
-            }
-        }
-        bar.inc(1);
+    let value = serde_json::json!({
+        "gait": {
+            "target": { "step_length": step_length, "speed": speed },
+            "limits": {
+                "step_length": [l.step_length[0].min(step_length), l.step_length[1].max(step_length)],
+                "speed": [l.speed[0].min(speed), l.speed[1].max(speed)],
+                "step_period": [l.step_period[0].min(period), l.step_period[1].max(period)],
+            },
+        },
+        "script": [{ "at": base.stance.stand_up_time + SIM_START_DELAY, "action": "start" }],
+    });
+    match value {
+        serde_json::Value::Object(m) => m,
+        _ => unreachable!("an object literal"),
     }
-    bar.finish_with_message("done");
-    let errors = out.join("errors.csv");
-    write_errors(&errors, &points)?;
-    let text = summary(&cfg, &points, sim);
-    let summary_md = out.join("summary.md");
-    std::fs::write(&summary_md, &text).map_err(|source| GeneralizeError::Io {
-        path: summary_md,
-        source,
-    })?;
-    let mut figures = vec![(
-        "kin_rmse_mean",
-        "fig3.png",
-        "Kinematic generalisation error (DMP vs reference pattern)",
-    )];
-    if sim {
-        figures.push((
-            "sim_rmse_mean",
-            "fig3_sim.png",
-            "Simulated robot: measured feet vs reference pattern",
-        ));
-    }
-    let mut drawn = Vec::new();
-    for (column, name, title) in figures {
-        let png = out.join(name);
-        let scale = cfg.figure_scale.to_string();
-        let bs = cfg.base.step_length.to_string();
-        let bv = cfg.base.speed.to_string();
-        let args: Vec<&std::ffi::OsStr> = vec![
-            "fig3".as_ref(),
-            "--errors".as_ref(),
-            errors.as_os_str(),
-            "--out".as_ref(),
-            png.as_os_str(),
-            "--column".as_ref(),
-            column.as_ref(),
-            "--scale".as_ref(),
-            scale.as_ref(),
-            "--base-step".as_ref(),
-            bs.as_ref(),
-            "--base-speed".as_ref(),
-            bv.as_ref(),
-            "--title".as_ref(),
-            title.as_ref(),
-        ];
-        crate::tools::draw(&args, &png).map_err(|e| GeneralizeError::Figure(e.to_string()))?;
-        drawn.push(png);
-    }
-    Ok(Report {
-        errors,
-        figures: drawn,
-        summary: text,
-    })
 }
 
 #[cfg(test)]

@@ -6,6 +6,9 @@
 //! | [`tools`] | `dmpwalk demo`, `learn`, `rollout`, `plot`: demonstrations, learning, generalisation, figures |
 //! | [`generalize`] | the paper's Fig. 3: generalisation over step length × speed, kinematic and simulated |
 //! | [`uneven`] | the paper's Fig. 4: a step up or down with and without the ground adaptation |
+//! | [`trial`] | one trial: a lockstep HIL run from a JSON spec to a result record |
+//! | [`sweep`] | the trial runner: worker processes, the streamed, resumable results file |
+//! | [`robustness`] | issue 15.3's seeded Monte Carlo over terrain and disturbances, feedback off/on |
 //!
 //! One point of the paper's Fig. 3, kinematically: the DMPs learned from the base gait,
 //! generalised to a longer and faster step, against the reference pattern of that step:
@@ -23,5 +26,8 @@
 //! ```
 
 pub mod generalize;
+pub mod robustness;
+pub mod sweep;
 pub mod tools;
+pub mod trial;
 pub mod uneven;

@@ -26,10 +26,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import wire
-from .config import TIMESTEP, Physics, Terrain, load_config
+from . import sole, wire
+from .config import TIMESTEP, Payload, Physics, Terrain, load_config
 from .robot import Robot, load_robot
 from .strict_toml import ConfigError
+from .terrain import Box
+from .terrain import boxes as terrain_boxes
 
 # Collision bits. Terrain collides with every robot geom; the robot does not collide with itself
 # except foot against foot (a crossing swing foot).
@@ -44,10 +46,15 @@ _PELVIS_HALF_HEIGHT = 0.06  # the hip housing spans z in [−0.03, 0.09] about t
 _PELVIS_CENTRE_Z = 0.03
 _TOUCH_MARGIN = 0.005  # the touch site overhangs the sole box by this much on every side
 _TOUCH_DEPTH = 0.01  # ... and reaches this far below the sole
+#: A payload is a solid cube of this side (m): a compact load, whose own inertia is small beside
+#: the torso's (5 kg: 0.008 kg·m² about its centre against the torso's ~1 kg·m²).
+PAYLOAD_SIZE = 0.1
+PAYLOAD_BODY = "payload"
 
 #: Names of things in the model that the sim host and tools look up.
 SOLE_SITES = ("left_sole", "right_sole")
 TOUCH_SENSORS = ("left_foot_touch", "right_foot_touch")
+CONTACT_SENSORS = ("left_foot_contacts", "right_foot_contacts")
 FOOT_BODIES = ("left_foot", "right_foot")
 FOOT_GEOMS = ("left_foot", "right_foot")
 IMU_SITE = "imu"
@@ -71,15 +78,12 @@ def _box_inertia(m: float, sx: float, sy: float, sz: float) -> tuple[float, floa
     return (m * (sy**2 + sz**2) / 12, m * (sx**2 + sz**2) / 12, m * (sx**2 + sy**2) / 12)
 
 
-def terrain_boxes(terrain: Terrain) -> tuple[float, list[tuple[str, float, float, float]]]:
-    """The floor level and the static boxes above it: (floor_z, [(name, x0, x1, top_z)])."""
-    profile = terrain.profile()
-    floor = min(0.0, *(z for _, _, z in profile))
-    boxes = [
-        (f"terrain_{i}", a, b, z)
-        for i, (a, b, z) in enumerate(s for s in profile if s[2] > floor + 1e-12)
-    ]
-    return floor, boxes
+def _terrain_geom(box: Box) -> str:
+    quat = "" if box.quat is None else f' quat="{_v(*box.quat)}"'
+    return (
+        f'<geom name="{box.name}" class="terrain" type="box" pos="{_v(*box.pos)}" '
+        f'size="{_v(*box.size)}"{quat} material="block"/>'
+    )
 
 
 def _leg(robot: Robot, side: str) -> str:
@@ -124,8 +128,28 @@ def _leg(robot: Robot, side: str) -> str:
       </body>"""
 
 
-def build_mjcf(robot: Robot, terrain: Terrain | None = None, physics: Physics | None = None) -> str:
-    """The MJCF of the robot standing (legs straight, soles at z = 0) on the given terrain."""
+def _payload(payload: Payload | None) -> str:
+    """The payload as a body welded to the torso (no collisions), or nothing."""
+    if payload is None:
+        return ""
+    i = payload.mass * PAYLOAD_SIZE**2 / 6  # solid cube about its centre
+    h = PAYLOAD_SIZE / 2
+    return f"""
+        <body name="{PAYLOAD_BODY}" pos="{_v(*payload.offset)}">
+          <inertial pos="0 0 0" mass="{_f(payload.mass)}" diaginertia="{_v(i, i, i)}"/>
+          <geom name="{PAYLOAD_BODY}" type="box" size="{_v(h, h, h)}" contype="0" conaffinity="0"
+                material="limb"/>
+        </body>"""
+
+
+def build_mjcf(
+    robot: Robot,
+    terrain: Terrain | None = None,
+    physics: Physics | None = None,
+    payload: Payload | None = None,
+) -> str:
+    """The MJCF of the robot standing (legs straight, soles at z = 0) on the given terrain,
+    carrying the payload if one is given."""
     terrain = terrain if terrain is not None else Terrain()
     physics = physics if physics is not None else Physics()
     g, m, d = robot.geometry, robot.mass, robot.drive
@@ -134,13 +158,7 @@ def build_mjcf(robot: Robot, terrain: Terrain | None = None, physics: Physics | 
     solref = _v(*physics.solref)
 
     floor_z, boxes = terrain_boxes(terrain)
-    half_w = terrain.width / 2
-    terrain_xml = "\n    ".join(
-        f'<geom name="{name}" class="terrain" type="box" '
-        f'pos="{_v((a + b) / 2, 0, (top + floor_z) / 2)}" '
-        f'size="{_v((b - a) / 2, half_w, (top - floor_z) / 2)}" material="block"/>'
-        for name, a, b, top in boxes
-    )
+    terrain_xml = "\n    ".join(_terrain_geom(b) for b in boxes)
 
     torso_bottom = _PELVIS_CENTRE_Z + _PELVIS_HALF_HEIGHT
     torso_len = g.torso_height - torso_bottom
@@ -211,29 +229,36 @@ def build_mjcf(robot: Robot, terrain: Terrain | None = None, physics: Physics | 
                   diaginertia="{_v(*torso_inertia)}"/>
         <geom name="torso" type="box" pos="{_v(0, 0, torso_c)}"
               size="{_v(g.torso_depth / 2, g.torso_width / 2, torso_len / 2)}" material="body"/>
-        {head_xml}
+        {head_xml}{_payload(payload)}
       </body>{_leg(robot, "left")}{_leg(robot, "right")}
     </body>
   </worldbody>
   <actuator>
     {actuators}
   </actuator>
-  <!-- Order matters: the sim host copies accelerometer + both touches as one slice. -->
+  <!-- Order matters: the sim host copies accelerometer + both touches as one slice, and the
+       sole load cells read the two contact sensors as one block. -->
   <sensor>
     <accelerometer name="{ACCEL_SENSOR}" site="{IMU_SITE}"/>
     <touch name="{TOUCH_SENSORS[0]}" site="left_touch"/>
     <touch name="{TOUCH_SENSORS[1]}" site="right_touch"/>
     <gyro name="{GYRO_SENSOR}" site="{IMU_SITE}"/>
+    {sole.sensor_xml(FOOT_GEOMS, CONTACT_SENSORS)}
   </sensor>
 </mujoco>
 """
 
 
-def compile_model(robot: Robot, terrain: Terrain | None = None, physics: Physics | None = None):
+def compile_model(
+    robot: Robot,
+    terrain: Terrain | None = None,
+    physics: Physics | None = None,
+    payload: Payload | None = None,
+):
     """The compiled MjModel, with its joints and actuators checked against the wire order."""
     import mujoco
 
-    model = mujoco.MjModel.from_xml_string(build_mjcf(robot, terrain, physics))
+    model = mujoco.MjModel.from_xml_string(build_mjcf(robot, terrain, physics, payload))
     for i, name in enumerate(wire.JOINT_NAMES):
         jid = model.joint(name).id
         if model.actuator(i).name != name or model.actuator_trnid[i, 0] != jid:
@@ -255,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.config is not None:
             setup = load_config(args.config, args.robot)
             robot, cfg = setup.robot, setup.config
-            xml = build_mjcf(robot, cfg.terrain, cfg.physics)
+            xml = build_mjcf(robot, cfg.terrain, cfg.physics, cfg.payload)
         else:
             robot = load_robot(args.robot)
             xml = build_mjcf(robot)
