@@ -399,11 +399,22 @@ fn good_sample(seq: u64) -> SensorSample {
 fn corrupt_sensor_samples_are_rejected_and_counted_and_no_command_is_non_finite() {
     let out = Scratch::new("corrupt");
     let prefix = unique_prefix("corrupt");
-    // A long link timeout: the test's pauses (waiting for no answer) are not link losses.
+    // A long link timeout: the test's pauses (waiting for no answer) are not link losses. The
+    // link timeout may not exceed the ride-through bound, so both are at their longest. After
+    // SIGTERM no sample comes any more, and the controller waits out its stop timeout for one:
+    // shorter than the link timeout, or the end of the test would count as a link loss.
     let variant = Variant::new("stand.toml", "corrupt", |t| {
-        t.replace("link_timeout_ms = 15.0", "link_timeout_ms = 2000.0")
+        t.replace("link_timeout_ms = 15.0", "link_timeout_ms = 1000.0")
+            .replace("ride_through_ms = 50.0", "ride_through_ms = 1000.0")
+            .replace("stop_timeout_s = 2.0", "stop_timeout_s = 0.2")
     });
-    assert!(variant.text().contains("link_timeout_ms = 2000.0"));
+    for changed in [
+        "link_timeout_ms = 1000.0",
+        "ride_through_ms = 1000.0",
+        "stop_timeout_s = 0.2",
+    ] {
+        assert!(variant.text().contains(changed), "{changed}");
+    }
     let mut ctl = controller(
         variant.path(),
         &prefix,
@@ -522,18 +533,20 @@ fn corrupt_sensor_samples_are_rejected_and_counted_and_no_command_is_non_finite(
         s.rejected_samples == cases.len() as u64
     });
     assert_ne!(st.state, controller_state::LINK_LOST);
-    ctl.wait_for("sensor sample(s) rejected", Duration::from_secs(2));
+    // Stopped at once: no sample comes any more, and a wait here longer than the link timeout
+    // would be a link loss. The monitor logs what it has not yet logged before it exits.
     ctl.signal(libc::SIGTERM);
     assert!(
         ctl.wait_exit(Duration::from_secs(5)).success(),
         "{}",
         ctl.log.text()
     );
+    ctl.wait_for("sensor sample(s) rejected", Duration::from_secs(2));
     let s = read_json(&out.path().join("summary.json"));
     assert_eq!(s["samples_rejected"], cases.len() as u64, "{s}");
     assert_eq!(s["samples_duplicate"], 1, "{s}");
     assert_eq!(s["nonfinite_commands_replaced"], 0, "{s}");
-    assert_eq!(s["link_losses"], 0, "{s}");
+    assert_eq!(s["link_losses"], 0, "{s}\n{}", ctl.log.text());
     assert!(!commands.is_empty());
     let bad: Vec<_> = commands.iter().filter(|c| !command_finite(c)).collect();
     assert!(bad.is_empty(), "non-finite commands: {bad:?}");

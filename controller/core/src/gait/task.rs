@@ -468,7 +468,7 @@ impl TaskLimits {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum LimitError {
     /// A value is not a finite number.
-    #[error("{} is not a finite number ({value})", .variable.name())]
+    #[error("{} = {value} is not a finite number (allowed {lo} to {hi})", .variable.name())]
     NotFinite {
         /// Which.
         variable: TaskVariable,
@@ -480,11 +480,7 @@ pub enum LimitError {
         hi: f64,
     },
     /// A value is outside its range.
-    #[error(
-        "{} = {value} {unit} is out of range (allowed {lo} to {hi} {unit})",
-        .variable.name(),
-        unit = .variable.unit()
-    )]
+    #[error("{} = {value} is out of range (allowed {lo} to {hi})", .variable.name())]
     OutOfRange {
         /// Which.
         variable: TaskVariable,
