@@ -18,9 +18,9 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use ipc_schema::{
-    command_mode, controller_state, safe_stop_reason, CommandSample, ControllerStatus, SensorSample,
-};
+use dmpwalk_core::fall::{fallen, tilt_from_quaternion};
+use dmpwalk_core::state::{ControllerState, SafeStopReason};
+use ipc_schema::{command_mode, CommandSample, ControllerStatus, SensorSample};
 
 use crate::config::Pacing;
 use crate::ipc::ControllerPorts;
@@ -39,6 +39,8 @@ const YIELD_NS: u64 = 300_000;
 const MAX_NAP_NS: u64 = 1_000_000;
 /// Status is published every this many ticks (50 Hz at 1 kHz).
 const STATUS_EVERY: u64 = 20;
+/// How often the monitor looks at the loop's shared state.
+const MONITOR_PERIOD: std::time::Duration = std::time::Duration::from_millis(5);
 /// Operator requests are polled every this many ticks.
 const REQUESTS_EVERY: u64 = 10;
 /// In realtime a gap in the samples starts once none has come for this many periods: the
@@ -155,7 +157,7 @@ impl GapWatch {
 pub struct LoopShared {
     /// Ticks run: advances only while the loop runs (the watchdog's heartbeat).
     pub ticks: std::sync::atomic::AtomicU64,
-    /// The controller's state (`ipc_schema::controller_state`).
+    /// The controller's state, as the wire's number (`ipc_schema::controller_state`).
     pub state: std::sync::atomic::AtomicU32,
     /// 1 while fresh sensor samples arrive.
     pub linked: std::sync::atomic::AtomicU32,
@@ -184,6 +186,13 @@ impl LoopShared {
     pub fn time(&self) -> f64 {
         f64::from_bits(self.time_bits.load(Ordering::Relaxed))
     }
+
+    /// The controller's state (the loop stores only [`ControllerState::wire`] values; the
+    /// initial 0 is waiting).
+    pub fn state(&self) -> ControllerState {
+        ControllerState::from_wire(self.state.load(Ordering::Relaxed))
+            .unwrap_or(ControllerState::Waiting)
+    }
 }
 
 /// Logs the loop's events (link lost and back, state changes, rejected samples) from a
@@ -191,14 +200,14 @@ impl LoopShared {
 pub fn spawn_monitor(shared: std::sync::Arc<LoopShared>) -> std::thread::JoinHandle<()> {
     std::thread::spawn(move || {
         let mut linked = 0;
-        let mut state = u32::MAX;
+        let mut state = None;
         let mut rejected = 0;
         let mut safe_stops = 0;
         let mut ridden_at_loss = 0;
         loop {
             let done = shared.finished.load(Ordering::Relaxed);
             let l = shared.linked.load(Ordering::Relaxed);
-            let st = shared.state.load(Ordering::Relaxed);
+            let st = Some(shared.state());
             let r = shared.rejected.load(Ordering::Relaxed);
             let stops = shared.safe_stops.load(Ordering::Relaxed);
             let ridden = shared.ridden_through.load(Ordering::Relaxed);
@@ -245,11 +254,8 @@ pub fn spawn_monitor(shared: std::sync::Arc<LoopShared>) -> std::thread::JoinHan
                 tracing::warn!("safe stop ({} so far): {why}", stops);
                 safe_stops = stops;
             }
-            if st != state {
-                tracing::info!(
-                    "controller state: {}",
-                    ipc_schema::controller_state_name(st)
-                );
+            if let Some(s) = st.filter(|_| st != state) {
+                tracing::info!("controller state: {}", s.name());
                 state = st;
             }
             if r != rejected {
@@ -262,14 +268,14 @@ pub fn spawn_monitor(shared: std::sync::Arc<LoopShared>) -> std::thread::JoinHan
             if done {
                 return;
             }
-            std::thread::sleep(std::time::Duration::from_millis(5));
+            std::thread::sleep(MONITOR_PERIOD);
         }
     })
 }
 
 /// What the loop is asked to do.
 #[derive(Debug, Clone)]
-pub struct RunOptions {
+pub struct LoopOptions {
     /// Lockstep or realtime.
     pub pacing: Pacing,
     /// Control period (s).
@@ -288,7 +294,7 @@ pub struct RunOptions {
 
 /// Why the loop ended early.
 #[derive(Debug, thiserror::Error)]
-pub enum RunError {
+pub enum LoopError {
     /// No sensor sample ever arrived.
     #[error("no sensor sample within {0} s: is the sim host (or robot) running with the same service prefix?")]
     NoPeer(f64),
@@ -381,7 +387,8 @@ pub struct RunSummary {
     pub pelvis: PelvisSummary,
     /// The walk: time spent walking, distance and mean speed against the commanded.
     pub walk: WalkSummary,
-    /// Whether the robot fell (pelvis below 70% of the hip height or torso tilt over 30°).
+    /// Whether the robot fell (`dmpwalk_core::fall`: pelvis below 70% of the hip height or torso
+    /// tilt over 30°, at any time of the run).
     pub fell: bool,
     /// Telemetry records handed to the writer.
     pub telemetry_records: u64,
@@ -409,13 +416,6 @@ impl Digest {
             self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
         }
     }
-}
-
-/// Torso tilt from vertical (rad) from the pelvis orientation (w, x, y, z).
-#[inline]
-pub fn tilt_from_quaternion(q: &[f64; 4]) -> f64 {
-    let c = 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]);
-    c.clamp(-1.0, 1.0).acos()
 }
 
 fn all_finite(c: &CommandSample) -> bool {
@@ -547,8 +547,8 @@ pub struct LoopLinks<'a> {
     pub local_requests: Option<&'a mut rtrb::Consumer<ipc_schema::GaitRequest>>,
 }
 
-/// Fills a tick's telemetry record as the loop hands it out: the controller's part, then the
-/// sample's and the command's. Lateness and compute time are the loop's own (the caller's).
+/// Fills a tick's telemetry record as the loop hands it out: the sample's and the command's
+/// part, then the controller's. Lateness and compute time are the loop's own (the caller's).
 #[inline]
 pub fn fill_tick_record(
     record: &mut TickRecord,
@@ -556,25 +556,18 @@ pub fn fill_tick_record(
     sample: &SensorSample,
     cmd: &CommandSample,
 ) {
+    // The sample's part first: the controller's matches its adjustment to the record's seq.
+    record.fill_io(sample, cmd);
     controller.fill_record(record);
-    record.seq = sample.seq;
-    record.time = sample.time;
-    record.q_des = cmd.q_des;
-    record.q = sample.q;
-    record.contact = sample.foot_contact;
-    record.foot_force = sample.foot_force;
-    record.pelvis = sample.pelvis_position;
-    record.tilt = tilt_from_quaternion(&sample.pelvis_orientation);
-    record.orientation = sample.pelvis_orientation;
 }
 
 /// Runs the loop until `stop` is set, `duration` is reached, or the link cannot be made.
-pub fn run(
+pub fn run_loop(
     ports: &ControllerPorts,
     controller: &mut Controller,
-    opts: &RunOptions,
+    opts: &LoopOptions,
     links: LoopLinks<'_>,
-) -> Result<RunSummary, RunError> {
+) -> Result<RunSummary, LoopError> {
     let LoopLinks {
         stop,
         mut watched,
@@ -644,7 +637,7 @@ pub fn run(
                         }
                         if let Some(w) = watched.as_deref_mut() {
                             if let Some(how) = w.exited() {
-                                return Err(RunError::PeerExited(how));
+                                return Err(LoopError::PeerExited(how));
                             }
                         }
                         if !linked && !said_waiting && now - started > 1_000_000_000 {
@@ -656,7 +649,7 @@ pub fn run(
                             && tracker.first_time.is_none()
                             && now - started > connect_timeout_ns
                         {
-                            return Err(RunError::NoPeer(opts.connect_timeout));
+                            return Err(LoopError::NoPeer(opts.connect_timeout));
                         }
                         if linked && now - last_fresh_ns > link_timeout_ns {
                             linked = false;
@@ -669,12 +662,15 @@ pub fn run(
                         // No tick without a sample in lockstep: nothing is ridden through,
                         // but a wait past the bound is a safe stop all the same.
                         if gaps.without_sample(now) == GapEvent::SafeStop {
-                            controller.safe_stop(safe_stop_reason::LINK_GAP);
-                            shared.state.store(controller.state(), Ordering::Relaxed);
-                            shared.link_gaps.store(gaps.gaps, Ordering::Relaxed);
+                            controller.safe_stop();
                             shared
-                                .safe_stop_reason
-                                .store(controller.safe_stop_reason, Ordering::Relaxed);
+                                .state
+                                .store(controller.state().wire(), Ordering::Relaxed);
+                            shared.link_gaps.store(gaps.gaps, Ordering::Relaxed);
+                            shared.safe_stop_reason.store(
+                                SafeStopReason::wire_of(controller.safe_stop_reason),
+                                Ordering::Relaxed,
+                            );
                             shared
                                 .safe_stops
                                 .store(controller.safe_stops, Ordering::Relaxed);
@@ -715,7 +711,7 @@ pub fn run(
         if fresh {
             let end = gaps.fresh(tick_start);
             if end.safe_stop {
-                controller.safe_stop(safe_stop_reason::LINK_GAP);
+                controller.safe_stop();
             }
             if end.returned {
                 controller.samples_returned(&latest);
@@ -737,7 +733,7 @@ pub fn run(
                     gaps.ridden += 1;
                     ridden_through = true;
                 }
-                GapEvent::SafeStop => controller.safe_stop(safe_stop_reason::LINK_GAP),
+                GapEvent::SafeStop => controller.safe_stop(),
                 GapEvent::None | GapEvent::Stopped => {}
             }
             if linked && tick_start - last_fresh_ns > link_timeout_ns {
@@ -749,7 +745,8 @@ pub fn run(
             }
         }
 
-        let send = if fresh {
+        // Whether a command goes out, and whether the controller ticked for it.
+        let (send, ticked) = if fresh {
             let dt = match opts.pacing {
                 Pacing::Lockstep => {
                     if have_command {
@@ -771,22 +768,22 @@ pub fn run(
             tracker.observe_walk(
                 &latest,
                 dt,
-                controller.state() == controller_state::WALK,
+                controller.state() == ControllerState::Walk,
                 controller.walker().target().speed,
             );
             have_command = true;
-            true
+            (true, true)
         } else if have_command && opts.pacing == Pacing::Realtime {
             // Realtime without a new sample: keep integrating on our clock with the last good
             // sample (riding a gap through), or holding the stance of a safe stop.
             let dt = (tick_start - last_wake_ns) as f64 * 1e-9;
             controller.tick(&latest, dt, &mut cmd);
-            true
+            (true, true)
         } else if linked && have_command {
             // Lockstep duplicate (the peer resends while it waits): answer it again, unchanged.
-            true
+            (true, false)
         } else {
-            false
+            (false, false)
         };
         last_wake_ns = tick_start;
 
@@ -797,7 +794,8 @@ pub fn run(
             if ports.send_command(&cmd) {
                 tracker.summary.commands_sent += 1;
             }
-            if let Some(sink) = telemetry.as_deref_mut() {
+            // One record per tick of the controller: a resent answer is not a new tick.
+            if let Some(sink) = telemetry.as_deref_mut().filter(|_| ticked) {
                 fill_tick_record(&mut record, controller, &latest, &cmd);
                 record.lateness_ns = lateness;
                 record.compute_ns = last_compute;
@@ -825,13 +823,16 @@ pub fn run(
             }
         }
         shared.ticks.store(stats.ticks, Ordering::Relaxed);
-        shared.state.store(controller.state(), Ordering::Relaxed);
+        shared
+            .state
+            .store(controller.state().wire(), Ordering::Relaxed);
         shared.rejected.store(checker.rejected, Ordering::Relaxed);
         shared.link_gaps.store(gaps.gaps, Ordering::Relaxed);
         shared.ridden_through.store(gaps.ridden, Ordering::Relaxed);
-        shared
-            .safe_stop_reason
-            .store(controller.safe_stop_reason, Ordering::Relaxed);
+        shared.safe_stop_reason.store(
+            SafeStopReason::wire_of(controller.safe_stop_reason),
+            Ordering::Relaxed,
+        );
         shared
             .safe_stops
             .store(controller.safe_stops, Ordering::Relaxed);
@@ -886,7 +887,9 @@ pub fn run(
     s.link_gaps = gaps.gaps;
     s.ridden_through_ticks = gaps.ridden;
     s.safe_stops = controller.safe_stops;
-    s.safe_stop_reason = ipc_schema::safe_stop_reason_name(controller.safe_stop_reason).into();
+    s.safe_stop_reason =
+        ipc_schema::safe_stop_reason_name(SafeStopReason::wire_of(controller.safe_stop_reason))
+            .into();
     s.pelvis.height_min = if tracker.hmin.is_finite() {
         tracker.hmin
     } else {
@@ -902,9 +905,12 @@ pub fn run(
         s.walk.mean_speed = s.walk.distance / s.walk.time;
         s.walk.commanded_speed = tracker.commanded / s.walk.time;
     }
-    s.fell = s.pelvis.height_min < 0.7 * controller.hip_height()
-        || tracker.tilt_max > 30f64.to_radians();
-    s.final_state = ipc_schema::controller_state_name(controller.state()).to_string();
+    s.fell = fallen(
+        s.pelvis.height_min,
+        tracker.tilt_max,
+        controller.hip_height(),
+    );
+    s.final_state = controller.state().name().to_string();
     s.trajectory_digest = format!("{:016x}", tracker.digest.0);
     if let Some(sink) = telemetry {
         s.telemetry_records = sink.pushed;
@@ -929,16 +935,5 @@ mod tests {
         assert_eq!(c.mode, command_mode::DAMP);
         assert!(all_finite(&c));
         assert_eq!(c.kd, [5.0; 12]);
-    }
-
-    #[test]
-    fn tilt_of_known_rotations() {
-        assert!(tilt_from_quaternion(&[1.0, 0.0, 0.0, 0.0]).abs() < 1e-12);
-        let a: f64 = 0.3;
-        let q = [(a / 2.0).cos(), (a / 2.0).sin(), 0.0, 0.0];
-        assert!((tilt_from_quaternion(&q) - a).abs() < 1e-12);
-        // Yaw is not tilt.
-        let q = [(a / 2.0).cos(), 0.0, 0.0, (a / 2.0).sin()];
-        assert!(tilt_from_quaternion(&q).abs() < 1e-7);
     }
 }
