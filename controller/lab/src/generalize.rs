@@ -18,13 +18,24 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use dmpwalk_core::fall::fallen;
 use dmpwalk_core::gait::demo_csv::Demonstration;
-use dmpwalk_core::gait::model::{learn_gait, GaitModel, GaitModelError};
+use dmpwalk_core::gait::learned::{learn_gait, LearnedGait, LearnedGaitError, ROLLOUT_DT};
 use dmpwalk_core::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
 use dmpwalk_core::gait::task::TaskRequest;
 use dmpwalk_core::robot::RobotModel;
+use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::Config;
 use dmpwalk_runtime::files::LoadFile;
+use dmpwalk_runtime::telemetry::{Field, TelemetryCsv};
+
+/// Sample rate of the reference patterns the movements are compared against (Hz): the
+/// control rate.
+const SAMPLE_RATE_HZ: f64 = 1000.0;
+
+/// A drop of the telemetry's phase by more than this between two ticks (rad) is its wrap from
+/// 2π to 0 (a tick advances φ by ω·dt, a few milliradians).
+const PHASE_WRAP: f64 = 3.0;
 
 /// Why the experiment failed.
 #[derive(Debug, thiserror::Error)]
@@ -49,7 +60,7 @@ pub enum GeneralizeError {
     },
     /// Learning or rolling out failed.
     #[error(transparent)]
-    Model(#[from] GaitModelError),
+    Model(#[from] LearnedGaitError),
     /// The base gait is invalid.
     #[error("base gait: {0}")]
     Base(GaitParameterError),
@@ -61,6 +72,9 @@ pub enum GeneralizeError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// A figure could not be drawn.
+    #[error("{0}")]
+    Figure(String),
     /// A simulated run failed.
     #[error("simulated run at step length {step_length} m, speed {speed} m/s: {message}")]
     Sim {
@@ -238,7 +252,7 @@ pub struct Experiment {
     /// The robot.
     pub robot: RobotModel,
     /// The base demonstration's gait, learned once.
-    pub model: GaitModel,
+    pub model: LearnedGait,
 }
 
 impl Experiment {
@@ -250,7 +264,9 @@ impl Experiment {
         })?;
         let pattern = ReferencePattern::new(self::reference(&config, &robot, None)?)
             .map_err(GeneralizeError::Base)?;
-        let demo = pattern.sample(1000.0, 1).expect("valid pattern samples");
+        let demo = pattern
+            .sample(SAMPLE_RATE_HZ, 1)
+            .expect("valid pattern samples");
         let learned = learn_gait(
             &demo,
             &dmpwalk_core::dmp::DmpParams::default(),
@@ -261,7 +277,7 @@ impl Experiment {
             },
         )?;
         let com = robot.com_height_above_hip(config.base.hip_height);
-        let model = GaitModel::new(learned, com)?;
+        let model = LearnedGait::new(learned, com)?;
         Ok(Self {
             config,
             robot,
@@ -300,12 +316,12 @@ impl Experiment {
         let original = self.original(step_length, speed)?;
         let period = original.cycle_period();
         let reference = original
-            .sample(1000.0, 1)
+            .sample(SAMPLE_RATE_HZ, 1)
             .expect("a valid pattern samples at 1 kHz");
         // Two cycles on the limit cycle from phase 0; the second is the steady one.
         let roll = self
             .model
-            .rollout(&self.request(step_length, speed), 2, 1e-3)?;
+            .rollout(&self.request(step_length, speed), 2, ROLLOUT_DT)?;
         let e = period_rmse(
             &reference,
             0.0,
@@ -494,21 +510,23 @@ pub fn measure_feet(
     reference: &FeetReference,
     hip: f64,
 ) -> Result<FeetMeasures, String> {
-    use crate::trial::{FALL_HEIGHT_FRACTION, FALL_TILT_DEG};
-    let cols = dmpwalk_runtime::telemetry::read_csv_columns(
-        &dir.join("telemetry.csv"),
-        &["t", "state", "phase", "pelvis_x", "pelvis_z", "tilt"],
-    )?;
-    let [t, state, phase, px, pz, tilt] =
-        [&cols[0], &cols[1], &cols[2], &cols[3], &cols[4], &cols[5]];
+    const COLUMNS: [Field; 6] = [
+        Field::Time,
+        Field::State,
+        Field::Phase,
+        Field::Pelvis(0),
+        Field::Pelvis(2),
+        Field::Tilt,
+    ];
+    let csv =
+        TelemetryCsv::read(&dir.join("telemetry.csv"), &COLUMNS).map_err(|e| e.to_string())?;
+    let [t, state, phase, px, pz, tilt] = COLUMNS.map(|f| csv.column(f));
     if t.len() < 2 {
         return Err("fewer than two telemetry records".into());
     }
-    let fell = pz
-        .iter()
-        .zip(tilt)
-        .any(|(&z, &a)| z < FALL_HEIGHT_FRACTION * hip || a > FALL_TILT_DEG.to_radians());
-    let walk_start = state.iter().position(|&x| x >= 3.0).unwrap_or(0);
+    let fell = pz.iter().zip(tilt).any(|(&z, &a)| fallen(z, a, hip));
+    let walking = |x: f64| ControllerState::from_wire(x as u32).is_some_and(|s| s.is_walking());
+    let walk_start = state.iter().position(|&x| walking(x)).unwrap_or(0);
     let end = t.len() - 1;
     let mut m = FeetMeasures {
         fell,
@@ -525,7 +543,7 @@ pub fn measure_feet(
     let period = original.cycle_period();
     let origin = (1..t.len())
         .rev()
-        .find(|&i| phase[i] < phase[i - 1] - 3.0 && t[i] + period <= t[end])
+        .find(|&i| phase[i] < phase[i - 1] - PHASE_WRAP && t[i] + period <= t[end])
         .map(|i| {
             // Interpolate the wrap instant between the two samples.
             let before = phase[i - 1];
@@ -534,8 +552,15 @@ pub fn measure_feet(
             t[i - 1] + a * (t[i] - t[i - 1])
         })
         .ok_or_else(|| "no steady period to measure".to_string())?;
-    let measured = read_measured_feet(&dir.join("feet_measured.csv"))?;
-    let pattern = original.sample(1000.0, 1).expect("a valid pattern samples");
+    let path = dir.join("feet_measured.csv");
+    let measured = dmpwalk_runtime::files::read_demo_file(
+        &path,
+        &dmpwalk_core::gait::demo_csv::DemoRequirements::default(),
+    )
+    .map_err(|e| e.to_string())?;
+    let pattern = original
+        .sample(SAMPLE_RATE_HZ, 1)
+        .expect("a valid pattern samples");
     m.rmse = Some(period_rmse(
         &pattern,
         0.0,
@@ -545,28 +570,6 @@ pub fn measure_feet(
         reference.metric_samples,
     ));
     Ok(m)
-}
-
-/// The measured feet of a run. On a loaded machine the sim host resends a sample it got no
-/// answer to in time, and the answer to the resend is logged again: the same sensor time and
-/// the same joints, so the same feet. Such repeated rows are dropped (the first is kept).
-fn read_measured_feet(path: &Path) -> Result<Demonstration, String> {
-    let names: Vec<&str> = dmpwalk_runtime::telemetry::FEET_HEADER.split(',').collect();
-    let cols = dmpwalk_runtime::telemetry::read_csv_columns(path, &names)?;
-    let mut time = Vec::with_capacity(cols[0].len());
-    let mut feet = Vec::with_capacity(cols[0].len());
-    for (i, &t) in cols[0].iter().enumerate() {
-        if time.last().is_some_and(|&last| t <= last) {
-            continue;
-        }
-        let at = |k: usize| cols[k][i];
-        time.push(t);
-        feet.push(dmpwalk_core::gait::pattern::Feet {
-            left: [at(1), at(2), at(3)],
-            right: [at(4), at(5), at(6)],
-        });
-    }
-    Demonstration::new(time, feet).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 impl GridPoint {

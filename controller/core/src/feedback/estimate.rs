@@ -15,7 +15,8 @@ use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
 use ipc_schema::{SensorSample, LEG_JOINTS};
 
-use crate::ik::{LegKinematics, Side};
+use crate::ik::LegKinematics;
+use crate::leg::Leg;
 
 /// Time step of the central difference that turns measured joint rates into sole velocities
 /// (s): small against the gait's time scale (0.7 s steps), large against rounding.
@@ -62,7 +63,7 @@ impl BodyEstimate {
         let mut sole = [Vector3::zeros(); 2];
         let mut sole_velocity = [Vector3::zeros(); 2];
         let mut foot = [Rotation3::identity(); 2];
-        for side in Side::BOTH {
+        for side in Leg::BOTH {
             let o = side.joint_offset();
             let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
             let qd: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.qd[o + j]);
