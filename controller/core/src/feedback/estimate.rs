@@ -39,6 +39,16 @@ pub struct BodyEstimate {
     pub sole_velocity: [Vector3<f64>; 2],
     /// Each foot's attitude in H: R_H←foot.
     pub foot: [Rotation3<f64>; 2],
+    /// Each foot's angular velocity in the world, in H (rad/s): the pelvis' plus the leg's.
+    pub foot_rate: [Vector3<f64>; 2],
+}
+
+/// A foot pose's rotation as a matrix.
+fn rotation(pose: &crate::ik::FootPose) -> Rotation3<f64> {
+    let r = &pose.rotation;
+    Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
+        r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
+    ))
 }
 
 impl BodyEstimate {
@@ -62,6 +72,7 @@ impl BodyEstimate {
         let mut sole = [Vector3::zeros(); 2];
         let mut sole_velocity = [Vector3::zeros(); 2];
         let mut foot = [Rotation3::identity(); 2];
+        let mut foot_rate = [Vector3::zeros(); 2];
         for side in Side::BOTH {
             let o = side.joint_offset();
             let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
@@ -70,18 +81,17 @@ impl BodyEstimate {
             let ahead: [f64; LEG_JOINTS] = core::array::from_fn(|j| q[j] + 0.5 * RATE_STEP * qd[j]);
             let behind: [f64; LEG_JOINTS] =
                 core::array::from_fn(|j| q[j] - 0.5 * RATE_STEP * qd[j]);
-            let pa = Vector3::from(kin.fk(side, &ahead).sole);
-            let pb = Vector3::from(kin.fk(side, &behind).sole);
+            let (fa, fb) = (kin.fk(side, &ahead), kin.fk(side, &behind));
+            let (pa, pb) = (Vector3::from(fa.sole), Vector3::from(fb.sole));
             let p = Vector3::from(pose.sole);
             let own = (pa - pb) / RATE_STEP;
             let i = side.index();
             sole[i] = tilt * p;
             sole_velocity[i] = tilt * (omega_p.cross(&p) + own);
-            let r = &pose.rotation;
-            foot[i] = tilt
-                * Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(
-                    r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
-                ));
+            foot[i] = tilt * rotation(&pose);
+            // The leg's own turn of the foot over the difference step, as a rotation vector.
+            let turn = (rotation(&fa) * rotation(&fb).inverse()).scaled_axis() / RATE_STEP;
+            foot_rate[i] = tilt * (omega_p + turn);
         }
         Self {
             tilt,
@@ -91,6 +101,7 @@ impl BodyEstimate {
             sole,
             sole_velocity,
             foot,
+            foot_rate,
         }
     }
 }

@@ -40,7 +40,17 @@ pub struct GroundConfig {
     pub conform_time_constant: f64,
     /// Largest correction (rad).
     pub max_conform: f64,
+    /// A loaded sole turning slower than this lies on the ground (rad/s).
+    pub still_rate: f64,
+    /// A loaded end turning its other end down faster than this means no ground there (rad/s).
+    pub fall_rate: f64,
+    /// The centre of pressure this close to an end of the sole loads that end only (m).
+    pub edge_band: f64,
 }
+
+/// Share of the body's weight from which a sole counts as standing on the ground: more than a
+/// touch, less than the single support's whole weight.
+const LOADED: f64 = 0.25;
 
 impl GroundConfig {
     /// Off.
@@ -50,6 +60,9 @@ impl GroundConfig {
         conform: 0.0,
         conform_time_constant: 0.05,
         max_conform: 0.0,
+        still_rate: 0.0,
+        fall_rate: 0.0,
+        edge_band: 0.0,
     };
 
     pub(crate) fn check(&self) -> Result<(), RangeError> {
@@ -74,8 +87,21 @@ impl GroundConfig {
             1.0,
             "s",
         )?;
-        bounded("ground.max_conform", self.max_conform, 0.0, 0.5, "rad")
+        bounded("ground.max_conform", self.max_conform, 0.0, 0.5, "rad")?;
+        bounded("ground.still_rate", self.still_rate, 0.0, 5.0, "rad/s")?;
+        bounded("ground.fall_rate", self.fall_rate, 0.0, 5.0, "rad/s")?;
+        bounded("ground.edge_band", self.edge_band, 0.0, 0.1, "m")
     }
+}
+
+/// What a sole's four corner load cells say, in the sole's own frame (x forward from the foot
+/// reference point, y left).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SoleContact {
+    /// The normal force on the sole (N): the corners' sum.
+    pub force: f64,
+    /// The centre of pressure `[x, y]` (m), meaningful while `force` > 0.
+    pub cop: [f64; 2],
 }
 
 /// The term's geometry and state.
@@ -86,6 +112,22 @@ pub struct Ground {
     corners: [Vector3<f64>; 4],
     /// The ankle corrections in effect, `[leg][roll, pitch]` (rad).
     conform: [[f64; 2]; 2],
+    /// The sole's extent: heel and toe x, half its width (m).
+    heel: f64,
+    toe: f64,
+    half_width: f64,
+}
+
+/// Which end of `[lo, hi]` a centre of pressure `x` is within `band` of: -1 the low end, +1 the
+/// high end, 0 neither.
+fn ends(x: f64, lo: f64, hi: f64, band: f64) -> i32 {
+    if x <= lo + band {
+        -1
+    } else if x >= hi - band {
+        1
+    } else {
+        0
+    }
 }
 
 impl Ground {
@@ -102,7 +144,32 @@ impl Ground {
                 Vector3::new(rear, -half, 0.0),
             ],
             conform: [[0.0; 2]; 2],
+            heel: rear,
+            toe: front,
+            half_width: half,
         }
+    }
+
+    /// Each sole's corner loads as a force and a centre of pressure.
+    pub fn sole_contacts(&self, s: &SensorSample) -> [SoleContact; 2] {
+        core::array::from_fn(|leg| {
+            let f = &s.foot_corner_force[4 * leg..4 * leg + 4];
+            let force: f64 = f.iter().map(|v| v.max(0.0)).sum();
+            if force > 0.0 {
+                let cop = self
+                    .corners
+                    .iter()
+                    .zip(f)
+                    .fold(Vector3::zeros(), |acc, (c, v)| acc + c * v.max(0.0))
+                    / force;
+                SoleContact {
+                    force,
+                    cop: [cop.x, cop.y],
+                }
+            } else {
+                SoleContact::default()
+            }
+        })
     }
 
     /// The ankle corrections in effect, `[leg][roll, pitch]` (rad).
@@ -115,26 +182,66 @@ impl Ground {
         self.conform = [[0.0; 2]; 2];
     }
 
-    /// One tick of the conforming ankles: each sole's measured tilt in the heading frame (IMU
-    /// and leg kinematics), weighted by the share `load[leg]` of the weight it carries, is
-    /// followed with the time constant, so a sole lying tilted on an edge keeps its ankle
-    /// there and the pelvis upright. A flat sole (level ground) asks for nothing.
+    /// One tick of the conforming ankles: the ankle follows the ground under a loaded sole, so
+    /// the pelvis stays upright over a sole lying tilted (on an edge, a slope, rough ground).
+    ///
+    /// - **An end falls**: the centre of pressure sits at one end of the sole (within
+    ///   `edge_band` of its toe, heel or a side) and the sole turns that end *up*-loaded,
+    ///   other end *down* (faster than `fall_rate`): there is no ground under the other end (the
+    ///   sole lies across an edge). The ankle turns with the sole at its measured rate, so the
+    ///   sole settles onto whatever is below and the body does not turn with it.
+    /// - **Lying still** (slower than `still_rate`): the sole has the ground's attitude; the
+    ///   correction moves to a share `conform` of its tilt with the time constant.
+    /// - Otherwise the correction is held. In particular a sole turning about its loaded rim
+    ///   with the other end rising (the whole body tipping over the sole's edge) is not
+    ///   followed: the stiff ankle keeps pushing against it, and the ankle never chases a
+    ///   rotation it causes.
+    /// - An unloaded sole's correction returns to 0, so it lands flat.
+    ///
+    /// On level ground the soles lie flat and nothing moves.
     pub fn conform_tick(
         &mut self,
         cfg: &GroundConfig,
         est: &BodyEstimate,
         load: [f64; 2],
+        contacts: &[SoleContact; 2],
         dt: f64,
     ) -> [[f64; 2]; 2] {
         let a = (dt / cfg.conform_time_constant).min(1.0);
         let m = cfg.max_conform;
         for leg in 0..2 {
             let n = est.foot[leg] * Vector3::z();
-            // Tilts of the sole about x (roll: ankle roll) and y (pitch: ankle pitch).
+            // Tilts of the sole about x (roll, left side up: ankle roll) and y (pitch, toe down:
+            // ankle pitch), and their rates.
             let tilt = [(-n.y).atan2(n.z), n.x.atan2(n.z)];
+            let rate = [est.foot_rate[leg].x, est.foot_rate[leg].y];
+            if load[leg] < LOADED {
+                for k in 0..2 {
+                    self.conform[leg][k] -= a * self.conform[leg][k];
+                }
+                continue;
+            }
+            let c = &contacts[leg];
+            let bearing = c.force >= cfg.min_corner_force;
+            // Which end carries the load, per axis: +1 the toe (pitch) or the left side (roll),
+            // -1 the heel or the right side, 0 neither.
+            let end = [
+                ends(c.cop[1], -self.half_width, self.half_width, cfg.edge_band),
+                ends(c.cop[0], self.heel, self.toe, cfg.edge_band),
+            ];
+            let still = est.foot_rate[leg].norm() < cfg.still_rate;
             for k in 0..2 {
-                let want = (cfg.conform * load[leg] * tilt[k]).clamp(-m, m);
-                self.conform[leg][k] += a * (want - self.conform[leg][k]);
+                let corr = &mut self.conform[leg][k];
+                // Roll > 0 lowers the right side, pitch > 0 the toe: the unloaded end falls when
+                // the turn is away from the loaded end.
+                let away = if k == 0 { rate[k] } else { -rate[k] };
+                let falling = bearing && end[k] != 0 && away * end[k] as f64 > cfg.fall_rate;
+                if falling {
+                    *corr = (*corr + rate[k] * dt).clamp(-m, m);
+                } else if still {
+                    let want = (cfg.conform * tilt[k]).clamp(-m, m);
+                    *corr += a * (want - *corr);
+                }
             }
         }
         self.conform

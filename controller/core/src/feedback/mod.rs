@@ -141,7 +141,7 @@ impl FeedbackConfig {
 }
 
 /// Names of the feedback's telemetry columns, in [`Feedback::telemetry`] order.
-pub const TELEMETRY_COLUMNS: [&str; 10] = [
+pub const TELEMETRY_COLUMNS: [&str; 12] = [
     "fb_dcm_error_x",
     "fb_dcm_error_y",
     "fb_place_left_x",
@@ -152,6 +152,8 @@ pub const TELEMETRY_COLUMNS: [&str; 10] = [
     "fb_ankle_pitch_right",
     "fb_phase_shift",
     "fb_omega_offset",
+    "fb_cop_x_left",
+    "fb_cop_x_right",
 ];
 
 /// The feedback of one controller: configuration, the robot's constants it needs, and the
@@ -165,6 +167,8 @@ pub struct Feedback {
     ground: ground::Ground,
     /// The last joint corrections, `[leg][joint]` (rad).
     last_dq: [[f64; LEG_JOINTS]; 2],
+    /// The last sample's sole contacts.
+    contacts: [ground::SoleContact; 2],
 }
 
 impl Feedback {
@@ -179,6 +183,7 @@ impl Feedback {
             phase: phase::Phase::default(),
             ground: ground::Ground::new(&robot.geometry),
             last_dq: [[0.0; LEG_JOINTS]; 2],
+            contacts: [ground::SoleContact::default(); 2],
         }
     }
 
@@ -232,13 +237,16 @@ impl Feedback {
         dt: f64,
     ) -> [[f64; LEG_JOINTS]; 2] {
         let load = load_share(s, walker);
+        self.contacts = self.ground.sole_contacts(s);
         let mut dq = if self.config.attitude.enabled {
             self.attitude.tick(&self.config.attitude, est, load, feet)
         } else {
             [[0.0; LEG_JOINTS]; 2]
         };
         if self.config.ground.enabled {
-            let c = self.ground.conform_tick(&self.config.ground, est, load, dt);
+            let c = self
+                .ground
+                .conform_tick(&self.config.ground, est, load, &self.contacts, dt);
             for leg in 0..2 {
                 dq[leg][leg_joint::ANKLE_ROLL] += c[leg][0];
                 dq[leg][leg_joint::ANKLE_PITCH] += c[leg][1];
@@ -273,6 +281,8 @@ impl Feedback {
             a[1],
             self.phase.last_shift(),
             self.phase.omega_offset(),
+            self.contacts[0].cop[0],
+            self.contacts[1].cop[0],
         ]
     }
 }

@@ -286,6 +286,9 @@ fn the_contact_is_where_the_sole_meets_the_ground() {
         conform: 0.0,
         conform_time_constant: 0.05,
         max_conform: 0.3,
+        still_rate: 0.2,
+        fall_rate: 0.3,
+        edge_band: 0.03,
     };
     let flat = sample_of(&w, &kin, UnitQuaternion::identity());
     let e = BodyEstimate::of(&flat, &kin);
