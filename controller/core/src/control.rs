@@ -389,14 +389,15 @@ impl Controller {
             }
             controller_state::START | controller_state::WALK | controller_state::STOP => {
                 let estimate = self.feedback.as_ref().map(|f| f.estimate(s, &self.kin));
-                let sole_height = match (&self.feedback, &estimate) {
-                    (Some(f), Some(e)) if f.ground_on() => f.contact_heights(e, s),
-                    _ => self.sole_heights(s),
+                let (sole_height, hold_lift) = match (&self.feedback, &estimate) {
+                    (Some(f), Some(e)) if f.ground_on() => (f.contact_heights(e, s), f.hold_lifts(s)),
+                    _ => (self.sole_heights(s), [0.0; 2]),
                 };
                 let contacts = ContactInput {
                     touchdowns: s.touchdown_count,
                     contact: [s.foot_contact[0] == 1, s.foot_contact[1] == 1],
                     sole_height,
+                    hold_lift,
                 };
                 self.walker.observe_contacts(&contacts, dt);
                 if let Some(a) = self.walker.last_adjustment() {

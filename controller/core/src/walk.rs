@@ -112,6 +112,11 @@ pub struct ContactInput {
     /// Height of each sole relative to the hip, gravity-aligned (m): the measured sole
     /// position (forward kinematics of the measured joints) rotated by the IMU's attitude.
     pub sole_height: [f64; 2],
+    /// Extra height (m) above an early impact at which each foot is held until its planned
+    /// touchdown: the ground feedback's lift over a rim when the impact's load sits at the toe
+    /// (the toe met a riser, or the rim of a step the sole barely reaches), so the foot clears
+    /// it and is set down on what lies beyond; 0 without it.
+    pub hold_lift: [f64; 2],
 }
 
 /// What made an adjustment.
@@ -205,6 +210,22 @@ impl Adaptation {
         let other = self.ground[1 - leg];
         self.ground[leg] =
             (self.ground[leg] + change).clamp(other - GROUND_LIMIT, other + GROUND_LIMIT);
+    }
+
+    /// How much higher (> 0) or lower the ground under `leg` is than planned, at an impact.
+    /// While the other foot stands on its ground, measured: the soles' height difference (less
+    /// the other's commanded lift, if it has begun to rise) is the grounds'. Otherwise (the
+    /// other foot already in the air) from the command: the foot's height above its planned
+    /// stance level when the impact came.
+    fn measured_rise(&self, leg: usize, input: &ContactInput) -> f64 {
+        let other = 1 - leg;
+        if input.contact[other] && !self.foot[other].descending {
+            let lift = (self.z_out[other] - self.stance_level(other)).max(0.0);
+            let diff = input.sole_height[leg] - (input.sole_height[other] - lift);
+            self.ground[other] + diff - self.ground[leg]
+        } else {
+            self.z_out[leg] - self.stance_level(leg)
+        }
     }
 
     /// The stance level of `leg` in the hip frame that the current targets plan (m).
@@ -446,19 +467,7 @@ impl Walker {
                 || f.descending;
             if touched && counts && !f.landed {
                 self.adapt.foot[leg].landed = true;
-                // How much higher (> 0) or lower the ground is than planned. While the other
-                // foot stands on its ground, measured: the soles' height difference (less the
-                // other's commanded lift, if it has begun to rise) is the grounds'. Otherwise
-                // (the other foot already in the air) from the command: the foot's height above
-                // its planned stance level when the impact came.
-                let other = 1 - leg;
-                let delta = if input.contact[other] && !self.adapt.foot[other].descending {
-                    let lift = (self.adapt.z_out[other] - self.adapt.stance_level(other)).max(0.0);
-                    let diff = input.sole_height[leg] - (input.sole_height[other] - lift);
-                    self.adapt.ground[other] + diff - self.adapt.ground[leg]
-                } else {
-                    self.adapt.z_out[leg] - self.adapt.stance_level(leg)
-                };
+                let delta = self.adapt.measured_rise(leg, input);
                 if in_swing && !f.descending {
                     if delta > cfg.min_height {
                         // Early: the new level waits for the planned touchdown. A foot still
@@ -470,8 +479,10 @@ impl Walker {
                         self.adapt.foot[leg].pending = delta;
                         if delta > HOLD_FROM {
                             self.adapt.foot[leg].held = true;
-                            self.adapt.foot[leg].hold_above =
-                                self.adapt.z_out[leg] - self.adapt.stance_level(leg) + HOVER;
+                            self.adapt.foot[leg].hold_above = self.adapt.z_out[leg]
+                                - self.adapt.stance_level(leg)
+                                + HOVER
+                                + input.hold_lift[leg];
                             self.record(&cfg, leg, before, AdjustmentKind::Early);
                         }
                     }
@@ -877,6 +888,7 @@ mod tests {
                 contact: self.contact,
                 // Upright body: the hip frame is gravity-aligned.
                 sole_height: z,
+                hold_lift: [0.0; 2],
             }
         }
     }

@@ -46,6 +46,16 @@ pub struct GroundConfig {
     pub fall_rate: f64,
     /// The centre of pressure this close to an end of the sole loads that end only (m).
     pub edge_band: f64,
+    /// An early impact whose centre of pressure lies this far ahead of the foot reference
+    /// point or more came at the toe (m, sole frame): the toe met a riser on its way down or
+    /// the rim of higher ground that reaches only under the toe. The walk's own centre of
+    /// pressure runs from 0 to about +5 cm in single support, so a sole whose part on the
+    /// higher ground starts ahead of that run cannot carry the body there.
+    pub toe_edge: f64,
+    /// How much higher than such an impact the foot is held until its planned touchdown (m):
+    /// above the rim, so that it is set down beyond it (on the higher ground, or across the rim
+    /// with the heel on the level it came from) rather than hanging at the riser.
+    pub rim_lift: f64,
 }
 
 /// Share of the body's weight from which a sole counts as standing on the ground: more than a
@@ -63,6 +73,8 @@ impl GroundConfig {
         still_rate: 0.0,
         fall_rate: 0.0,
         edge_band: 0.0,
+        toe_edge: 1.0,
+        rim_lift: 0.0,
     };
 
     pub(crate) fn check(&self) -> Result<(), RangeError> {
@@ -90,7 +102,9 @@ impl GroundConfig {
         bounded("ground.max_conform", self.max_conform, 0.0, 0.5, "rad")?;
         bounded("ground.still_rate", self.still_rate, 0.0, 5.0, "rad/s")?;
         bounded("ground.fall_rate", self.fall_rate, 0.0, 5.0, "rad/s")?;
-        bounded("ground.edge_band", self.edge_band, 0.0, 0.1, "m")
+        bounded("ground.edge_band", self.edge_band, 0.0, 0.1, "m")?;
+        bounded("ground.toe_edge", self.toe_edge, -0.5, 1.0, "m")?;
+        bounded("ground.rim_lift", self.rim_lift, 0.0, 0.1, "m")
     }
 }
 
@@ -102,6 +116,13 @@ pub struct SoleContact {
     pub force: f64,
     /// The centre of pressure `[x, y]` (m), meaningful while `force` > 0.
     pub cop: [f64; 2],
+}
+
+/// A sole's tilt in the heading frame, `[roll, pitch]` (rad): about x (the left side up) and
+/// about y (the toe down).
+pub fn sole_tilt(est: &BodyEstimate, leg: usize) -> [f64; 2] {
+    let n = est.foot[leg] * Vector3::z();
+    [(-n.y).atan2(n.z), n.x.atan2(n.z)]
 }
 
 /// The term's geometry and state.
@@ -210,10 +231,9 @@ impl Ground {
         let a = (dt / cfg.conform_time_constant).min(1.0);
         let m = cfg.max_conform;
         for leg in 0..2 {
-            let n = est.foot[leg] * Vector3::z();
-            // Tilts of the sole about x (roll, left side up: ankle roll) and y (pitch, toe down:
-            // ankle pitch), and their rates.
-            let tilt = [(-n.y).atan2(n.z), n.x.atan2(n.z)];
+            // Tilts of the sole about x (roll: ankle roll) and y (pitch: ankle pitch), and their
+            // rates.
+            let tilt = sole_tilt(est, leg);
             let rate = [est.foot_rate[leg].x, est.foot_rate[leg].y];
             if load[leg] < LOADED {
                 for k in 0..2 {

@@ -141,7 +141,7 @@ impl FeedbackConfig {
 }
 
 /// Names of the feedback's telemetry columns, in [`Feedback::telemetry`] order.
-pub const TELEMETRY_COLUMNS: [&str; 12] = [
+pub const TELEMETRY_COLUMNS: [&str; 14] = [
     "fb_dcm_error_x",
     "fb_dcm_error_y",
     "fb_place_left_x",
@@ -154,6 +154,8 @@ pub const TELEMETRY_COLUMNS: [&str; 12] = [
     "fb_omega_offset",
     "fb_cop_x_left",
     "fb_cop_x_right",
+    "fb_foot_pitch_left",
+    "fb_foot_pitch_right",
 ];
 
 /// The feedback of one controller: configuration, the robot's constants it needs, and the
@@ -169,6 +171,8 @@ pub struct Feedback {
     last_dq: [[f64; LEG_JOINTS]; 2],
     /// The last sample's sole contacts.
     contacts: [ground::SoleContact; 2],
+    /// The last estimate's sole pitch (toe down > 0) in the heading frame, `[left, right]`.
+    foot_pitch: [f64; 2],
 }
 
 impl Feedback {
@@ -184,6 +188,7 @@ impl Feedback {
             ground: ground::Ground::new(&robot.geometry),
             last_dq: [[0.0; LEG_JOINTS]; 2],
             contacts: [ground::SoleContact::default(); 2],
+            foot_pitch: [0.0; 2],
         }
     }
 
@@ -213,6 +218,21 @@ impl Feedback {
         self.ground.contact_heights(&self.config.ground, est, s)
     }
 
+    /// The ground term: how much higher than its impact each foot is to be held if an early
+    /// impact comes now (m), `[left, right]`: `rim_lift` while the sole's load sits at its
+    /// toe (the toe met a riser or a rim), else 0.
+    pub fn hold_lifts(&self, s: &SensorSample) -> [f64; 2] {
+        let c = self.ground.sole_contacts(s);
+        let g = &self.config.ground;
+        core::array::from_fn(|leg| {
+            if c[leg].force >= g.min_corner_force && c[leg].cop[0] >= g.toe_edge {
+                g.rim_lift
+            } else {
+                0.0
+            }
+        })
+    }
+
     /// Before the walker's tick: the phase term (touchdown events) and the foot placement term
     /// (once per step) act on the walker's oscillator and goals.
     pub fn before_walk(&mut self, est: &BodyEstimate, s: &SensorSample, walker: &mut Walker) {
@@ -238,6 +258,7 @@ impl Feedback {
     ) -> [[f64; LEG_JOINTS]; 2] {
         let load = load_share(s, walker);
         self.contacts = self.ground.sole_contacts(s);
+        self.foot_pitch = core::array::from_fn(|leg| ground::sole_tilt(est, leg)[1]);
         let mut dq = if self.config.attitude.enabled {
             self.attitude.tick(&self.config.attitude, est, load, feet)
         } else {
@@ -283,6 +304,8 @@ impl Feedback {
             self.phase.omega_offset(),
             self.contacts[0].cop[0],
             self.contacts[1].cop[0],
+            self.foot_pitch[0],
+            self.foot_pitch[1],
         ]
     }
 }

@@ -289,6 +289,8 @@ fn the_contact_is_where_the_sole_meets_the_ground() {
         still_rate: 0.2,
         fall_rate: 0.3,
         edge_band: 0.03,
+        toe_edge: 0.075,
+        rim_lift: 0.02,
     };
     let flat = sample_of(&w, &kin, UnitQuaternion::identity());
     let e = BodyEstimate::of(&flat, &kin);
