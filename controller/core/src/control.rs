@@ -374,6 +374,7 @@ impl Controller {
         self.run_script();
         // The attitude feedback's corrections of the IK's setpoints, `[left, right]`.
         let mut joint_offsets: Option<[[f64; LEG_JOINTS]; 2]> = None;
+        let mut foot_yaw = [0.0; 2];
         let feet = match self.state {
             controller_state::WAITING | controller_state::LINK_LOST => {
                 self.begin_stand_up(s);
@@ -408,12 +409,13 @@ impl Controller {
                     self.state = controller_state::STOP;
                 }
                 if let (Some(f), Some(e)) = (self.feedback.as_mut(), &estimate) {
-                    f.before_walk(e, s, &mut self.walker);
+                    f.before_walk(e, s, &mut self.walker, dt);
                 }
                 match self.walker.tick(dt) {
                     Ok(mut f) => {
                         if let (Some(fb), Some(e)) = (self.feedback.as_mut(), &estimate) {
                             joint_offsets = Some(fb.after_walk(e, s, &self.walker, &mut f, dt));
+                            foot_yaw = fb.foot_yaw();
                         }
                         match self.walker.phase() {
                             WalkPhase::Walking => self.state = controller_state::WALK,
@@ -458,7 +460,10 @@ impl Controller {
             let o = side.joint_offset();
             let mut last = [0.0; LEG_JOINTS];
             last.copy_from_slice(&self.last_q_des[o..o + LEG_JOINTS]);
-            let target = FootTarget::flat(feet.position[i]);
+            let target = FootTarget {
+                position: feet.position[i],
+                yaw: foot_yaw[i],
+            };
             let sol = self.kin.ik_or(side, &target, &last);
             let velocity = FootVelocity {
                 linear: feet.velocity[i],

@@ -56,6 +56,12 @@ pub struct AttitudeConfig {
     pub swing_level: f64,
     /// Largest correction of any joint (rad).
     pub max_correction: f64,
+    /// Share of the heading error (the pelvis yaw against its yaw when the walk started) that
+    /// the feet's yaw targets take out (0 to 1): the swing foot lands turned back towards the
+    /// walk's heading, the stance leg's hip yaw turns the pelvis back over its foot.
+    pub heading: f64,
+    /// Time constant of those yaw targets (s).
+    pub heading_time_constant: f64,
 }
 
 impl AttitudeConfig {
@@ -70,6 +76,8 @@ impl AttitudeConfig {
         rate_dead_band: 0.0,
         swing_level: 0.0,
         max_correction: 0.0,
+        heading: 0.0,
+        heading_time_constant: 0.2,
     };
 
     pub(crate) fn check(&self) -> Result<(), RangeError> {
@@ -100,16 +108,43 @@ impl AttitudeConfig {
     }
 }
 
-/// The term's state: the last correction, for telemetry.
+/// The term's state.
 #[derive(Debug, Clone, Default)]
 pub struct Attitude {
+    /// The last stance ankle correction, for telemetry.
     correction: [f64; 2],
+    /// The heading the walk started with (rad), once seen.
+    heading_ref: Option<f64>,
+    /// The feet's yaw targets relative to the pelvis, `[left, right]` (rad).
+    yaw: [f64; 2],
+}
+
+/// `a − b` wrapped to (−π, π].
+fn angle_diff(a: f64, b: f64) -> f64 {
+    let pi = core::f64::consts::PI;
+    let d = (a - b).rem_euclid(2.0 * pi);
+    if d > pi {
+        d - 2.0 * pi
+    } else {
+        d
+    }
 }
 
 impl Attitude {
     /// The last stance ankle correction `[roll, pitch]` of a fully loaded leg (rad).
     pub fn correction(&self) -> [f64; 2] {
         self.correction
+    }
+
+    /// The feet's yaw targets relative to the pelvis, `[left, right]` (rad).
+    pub fn yaw(&self) -> [f64; 2] {
+        self.yaw
+    }
+
+    /// A new walk: its heading is the one at its first tick.
+    pub fn reset(&mut self) {
+        self.heading_ref = None;
+        self.yaw = [0.0; 2];
     }
 
     /// One tick: rotates the swing targets in `feet` and returns the joint corrections.
@@ -119,7 +154,24 @@ impl Attitude {
         est: &BodyEstimate,
         load: [f64; 2],
         feet: &mut FeetTargets,
+        dt: f64,
     ) -> [[f64; LEG_JOINTS]; 2] {
+        if cfg.heading > 0.0 {
+            let reference = *self.heading_ref.get_or_insert(est.yaw);
+            let error = angle_diff(est.yaw, reference);
+            let a = (dt / cfg.heading_time_constant).min(1.0);
+            let m = cfg.max_correction;
+            for leg in 0..2 {
+                // Stance: the foot's yaw on the ground against the walk's heading, so that the
+                // pelvis comes back to it over the planted foot; swing: land turned back.
+                let (_, _, foot_yaw) = est.foot[leg].euler_angles();
+                let stance = foot_yaw + error;
+                let swing = -error;
+                let want = (cfg.heading * (load[leg] * stance + (1.0 - load[leg]) * swing))
+                    .clamp(-m, m);
+                self.yaw[leg] += a * (want - self.yaw[leg]);
+            }
+        }
         let tilt = [est.roll, est.pitch];
         let m = cfg.max_correction;
         let beyond = |v: f64, band: f64| v - v.clamp(-band, band);

@@ -30,6 +30,8 @@ pub struct BodyEstimate {
     pub roll: f64,
     /// Rotation about its y axis (rad, positive: leaning forward).
     pub pitch: f64,
+    /// The pelvis heading: the IMU's yaw about the vertical (rad, in (−π, π]).
+    pub yaw: f64,
     /// The pelvis angular velocity in H (rad/s).
     pub rate: Vector3<f64>,
     /// Each sole's reference point relative to the pelvis origin, in H (m), `[left, right]`.
@@ -97,6 +99,7 @@ impl BodyEstimate {
             tilt,
             roll,
             pitch,
+            yaw,
             rate,
             sole,
             sole_velocity,

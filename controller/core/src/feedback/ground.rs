@@ -52,6 +52,17 @@ pub struct GroundConfig {
     /// pressure runs from 0 to about +5 cm in single support, so a sole whose part on the
     /// higher ground starts ahead of that run cannot carry the body there.
     pub toe_edge: f64,
+    /// Share of the ground's measured slope that the swing foot is sent out for (0 to 1): at
+    /// the start of a swing, its ground is expected `share · tan(slope) · step length` above
+    /// the stance foot's, and its sole is pitched to the slope, so that on a ramp it lands on
+    /// time and flat. The slope is the stance sole's pitch while it lies still and loaded with
+    /// its centre of pressure inside it (not on an end: not across an edge), low-pass filtered.
+    pub slope: f64,
+    /// Time constant of the slope's filter (s).
+    pub slope_time_constant: f64,
+    /// Slopes within this of level are taken as level (rad): the level walk's soles stay
+    /// within about ±1° of flat.
+    pub slope_dead_band: f64,
     /// How much higher than such an impact the foot is held until its planned touchdown (m):
     /// above the rim, so that it is set down beyond it (on the higher ground, or across the rim
     /// with the heel on the level it came from) rather than hanging at the riser.
@@ -74,6 +85,9 @@ impl GroundConfig {
         fall_rate: 0.0,
         edge_band: 0.0,
         toe_edge: 1.0,
+        slope: 0.0,
+        slope_time_constant: 0.3,
+        slope_dead_band: 0.03,
         rim_lift: 0.0,
     };
 
@@ -104,6 +118,15 @@ impl GroundConfig {
         bounded("ground.fall_rate", self.fall_rate, 0.0, 5.0, "rad/s")?;
         bounded("ground.edge_band", self.edge_band, 0.0, 0.1, "m")?;
         bounded("ground.toe_edge", self.toe_edge, -0.5, 1.0, "m")?;
+        bounded("ground.slope", self.slope, 0.0, 1.0, "share of the slope")?;
+        bounded(
+            "ground.slope_time_constant",
+            self.slope_time_constant,
+            0.01,
+            10.0,
+            "s",
+        )?;
+        bounded("ground.slope_dead_band", self.slope_dead_band, 0.0, 0.3, "rad")?;
         bounded("ground.rim_lift", self.rim_lift, 0.0, 0.1, "m")
     }
 }
@@ -133,6 +156,10 @@ pub struct Ground {
     corners: [Vector3<f64>; 4],
     /// The ankle corrections in effect, `[leg][roll, pitch]` (rad).
     conform: [[f64; 2]; 2],
+    /// The ground's slope along the heading (rad, > 0 descending), as measured.
+    slope: f64,
+    /// Each leg was swinging at the last tick.
+    swinging: [bool; 2],
     /// The sole's extent: heel and toe x, half its width (m).
     heel: f64,
     toe: f64,
@@ -165,6 +192,8 @@ impl Ground {
                 Vector3::new(rear, -half, 0.0),
             ],
             conform: [[0.0; 2]; 2],
+            slope: 0.0,
+            swinging: [false; 2],
             heel: rear,
             toe: front,
             half_width: half,
@@ -201,6 +230,52 @@ impl Ground {
     /// No correction.
     pub fn reset(&mut self) {
         self.conform = [[0.0; 2]; 2];
+        self.slope = 0.0;
+        self.swinging = [false; 2];
+    }
+
+    /// The slope the swing feet are sent out for (rad, > 0 descending): the measured one beyond
+    /// the dead band, times the share.
+    pub fn expected_slope(&self, cfg: &GroundConfig) -> f64 {
+        let s = self.slope;
+        cfg.slope * (s - s.clamp(-cfg.slope_dead_band, cfg.slope_dead_band))
+    }
+
+    /// Before the walker's tick: measures the slope under the stance sole and, when a swing
+    /// begins, sends that foot out for the ground the slope predicts.
+    pub fn slope_tick(
+        &mut self,
+        cfg: &GroundConfig,
+        est: &BodyEstimate,
+        load: [f64; 2],
+        contacts: &[SoleContact; 2],
+        walker: &mut crate::walk::Walker,
+        dt: f64,
+    ) {
+        let swing = walker.swing_span();
+        for leg in 0..2 {
+            let c = &contacts[leg];
+            let inside = c.force >= cfg.min_corner_force
+                && c.cop[0] > self.heel + cfg.edge_band
+                && c.cop[0] < self.toe - cfg.edge_band;
+            let still = est.foot_rate[leg].norm() < cfg.still_rate;
+            if load[leg] >= 0.6 && inside && still {
+                let a = (dt / cfg.slope_time_constant).min(1.0);
+                self.slope += a * (sole_tilt(est, leg)[1] - self.slope);
+            }
+        }
+        for leg in 0..2 {
+            let swinging = walker.leg_phase(leg) < swing;
+            if swinging && !self.swinging[leg] && walker.walking_fully() {
+                let slope = self.expected_slope(cfg);
+                if slope != 0.0 {
+                    let (ground, _) = walker.ground_estimate();
+                    let step = walker.target().step_length;
+                    walker.expect_ground(leg, ground[1 - leg] - slope.tan() * step);
+                }
+            }
+            self.swinging[leg] = swinging;
+        }
     }
 
     /// One tick of the conforming ankles: the ankle follows the ground under a loaded sole, so
@@ -236,8 +311,10 @@ impl Ground {
             let tilt = sole_tilt(est, leg);
             let rate = [est.foot_rate[leg].x, est.foot_rate[leg].y];
             if load[leg] < LOADED {
+                // In the air: flat, or parallel to the slope it is sent out for.
+                let want = [0.0, self.expected_slope(cfg).clamp(-m, m)];
                 for k in 0..2 {
-                    self.conform[leg][k] -= a * self.conform[leg][k];
+                    self.conform[leg][k] += a * (want[k] - self.conform[leg][k]);
                 }
                 continue;
             }

@@ -233,11 +233,24 @@ impl Feedback {
         })
     }
 
-    /// Before the walker's tick: the phase term (touchdown events) and the foot placement term
-    /// (once per step) act on the walker's oscillator and goals.
-    pub fn before_walk(&mut self, est: &BodyEstimate, s: &SensorSample, walker: &mut Walker) {
+    /// Before the walker's tick: the phase term (touchdown events), the ground term's slope
+    /// and the foot placement term (once per step) act on the walker's oscillator, ground
+    /// estimates and goals.
+    pub fn before_walk(
+        &mut self,
+        est: &BodyEstimate,
+        s: &SensorSample,
+        walker: &mut Walker,
+        dt: f64,
+    ) {
         if self.config.phase.enabled {
             self.phase.tick(&self.config.phase, s, walker);
+        }
+        if self.config.ground.enabled {
+            let load = load_share(s, walker);
+            let contacts = self.ground.sole_contacts(s);
+            self.ground
+                .slope_tick(&self.config.ground, est, load, &contacts, walker, dt);
         }
         if self.config.placement.enabled {
             self.placement.tick(&self.config.placement, est, walker);
@@ -260,7 +273,7 @@ impl Feedback {
         self.contacts = self.ground.sole_contacts(s);
         self.foot_pitch = core::array::from_fn(|leg| ground::sole_tilt(est, leg)[1]);
         let mut dq = if self.config.attitude.enabled {
-            self.attitude.tick(&self.config.attitude, est, load, feet)
+            self.attitude.tick(&self.config.attitude, est, load, feet, dt)
         } else {
             [[0.0; LEG_JOINTS]; 2]
         };
@@ -277,11 +290,22 @@ impl Feedback {
         dq
     }
 
+    /// The feet's yaw targets relative to the pelvis from the heading feedback, `[left, right]`
+    /// (rad; 0 without it).
+    pub fn foot_yaw(&self) -> [f64; 2] {
+        if self.config.attitude.enabled {
+            self.attitude.yaw()
+        } else {
+            [0.0; 2]
+        }
+    }
+
     /// The walk stopped or a new one starts: no step in progress.
     pub fn reset(&mut self) {
         self.placement.reset();
         self.phase.reset();
         self.ground.reset();
+        self.attitude.reset();
     }
 
     /// This tick's values for the telemetry columns [`TELEMETRY_COLUMNS`].

@@ -211,6 +211,8 @@ fn attitude_turns_the_loaded_ankle_and_levels_the_swing_foot() {
         rate_dead_band: 0.3,
         swing_level: 1.0,
         max_correction: 0.3,
+        heading: 0.0,
+        heading_time_constant: 0.2,
     };
     let robot = robot();
     let kin = LegKinematics::new(&robot);
@@ -222,7 +224,7 @@ fn attitude_turns_the_loaded_ankle_and_levels_the_swing_foot() {
     let mut feet = w.feet();
     let before = w.feet();
     let load = [1.0, 0.0];
-    let dq = a.tick(&cfg, &e, load, &mut feet);
+    let dq = a.tick(&cfg, &e, load, &mut feet, 1e-3);
     // Stance (left, loaded): k·(θ − dead band) at the ankle and the hip, nothing in roll.
     let excess = pitch - cfg.tilt_dead_band;
     assert!((dq[0][leg_joint::ANKLE_PITCH] - 2.0 * excess).abs() < 1e-12);
@@ -290,6 +292,9 @@ fn the_contact_is_where_the_sole_meets_the_ground() {
         fall_rate: 0.3,
         edge_band: 0.03,
         toe_edge: 0.075,
+        slope: 0.0,
+        slope_time_constant: 0.3,
+        slope_dead_band: 0.03,
         rim_lift: 0.02,
     };
     let flat = sample_of(&w, &kin, UnitQuaternion::identity());
