@@ -73,6 +73,22 @@ fn bench(c: &mut Criterion) {
         w.ticks_to_walk
     );
 
+    // The same tick with balance feedback (`configs/walk_feedback.toml`, every term on).
+    let mut w = Walking::with_all_feedback();
+    let mut record = TickRecord::zeroed();
+    g.bench_function("full_feedback", |b| {
+        b.iter_custom(|iters| {
+            timed(&mut w, iters, |w| {
+                w.tick();
+                let damping = w.controller.damping();
+                black_box(guard_command(&mut w.cmd, damping));
+                fill_tick_record(&mut record, &w.controller, &w.sample, &w.cmd);
+                black_box(&record);
+            })
+        })
+    });
+    assert_eq!(w.controller.state(), controller_state::WALK);
+
     // The timer's own cost in the figures above: an empty timed region.
     let mut w = Walking::new();
     g.bench_function("clock_pair", |b| {

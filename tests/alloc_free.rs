@@ -106,11 +106,21 @@ fn the_counter_sees_an_allocation() {
 
 #[test]
 fn ten_thousand_walking_ticks_allocate_nothing() {
+    walking_ticks_allocate_nothing(Walking::new(), "alloc_free");
+}
+
+#[test]
+fn ten_thousand_walking_ticks_with_every_feedback_term_allocate_nothing() {
+    // `configs/walk_feedback.toml` with all four terms switched on.
+    let w = Walking::with_all_feedback();
+    walking_ticks_allocate_nothing(w, "alloc_free_feedback");
+}
+
+fn walking_ticks_allocate_nothing(mut w: Walking, scratch: &str) {
     // Everything that allocates happens here, outside the counted region: the controller is
     // built, stood up and walking (a second into the walk) when `Walking::new` returns.
-    let mut w = Walking::new();
     let robot = RobotModel::load(config("robot.toml")).expect("the robot model loads");
-    let scratch = Scratch::new("alloc_free");
+    let scratch = Scratch::new(scratch);
     let (mut sink, writer) = telemetry::start(scratch.path(), LegKinematics::new(&robot), 16_384)
         .expect("telemetry starts");
     let mut record = TickRecord::zeroed();

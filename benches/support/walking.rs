@@ -41,6 +41,8 @@ pub struct Walking {
     ground: Option<[f64; 2]>,
     /// Ticks from the first one to the WALK state.
     pub ticks_to_walk: u64,
+    /// The robot's weight (N).
+    weight: f64,
 }
 
 impl Walking {
@@ -49,7 +51,29 @@ impl Walking {
     /// the walk. Panics if it is not walking within 60 s of ticks.
     pub fn new() -> Self {
         let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/walk.toml");
-        let config = Config::load(&file).expect("configs/walk.toml loads");
+        Self::with_config(Config::load(&file).expect("configs/walk.toml loads"))
+    }
+
+    /// As [`Walking::new`] with `configs/walk_feedback.toml` and every one of its feedback terms
+    /// switched on (the same walk; the costliest tick).
+    pub fn with_all_feedback() -> Self {
+        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/walk_feedback.toml");
+        let text = std::fs::read_to_string(&file).expect("configs/walk_feedback.toml reads");
+        let at = text
+            .find("[feedback.")
+            .expect("walk_feedback.toml has [feedback]");
+        let terms = text[at..].replace("enabled = false", "enabled = true");
+        assert_eq!(
+            terms.matches("enabled = true").count(),
+            4,
+            "the four feedback terms"
+        );
+        let on = format!("{}{terms}", &text[..at]);
+        Self::with_config(Config::from_toml_str(&on, &file).expect("walk_feedback.toml loads"))
+    }
+
+    /// As [`Walking::new`] with another controller config.
+    pub fn with_config(config: Config) -> Self {
         let robot = RobotModel::load(&config.robot).expect("the robot model loads");
         let controller = build_controller(&config, &robot).expect("the walk controller builds");
         let mut sample = SensorSample::zeroed();
@@ -67,6 +91,7 @@ impl Walking {
             kin: LegKinematics::new(&robot),
             ground: None,
             ticks_to_walk: 0,
+            weight: robot.total_mass() * 9.81,
         };
         w.start_walking();
         w
@@ -137,6 +162,19 @@ impl Walking {
                 s.touchdown_seq[leg] = s.seq;
             }
             s.foot_contact[leg] = u32::from(contact);
+        }
+        // The body's weight on the feet in contact, each sole loaded evenly at its corners (the
+        // centre of pressure at the sole's centre): what the feedback's load shares and centres
+        // of pressure read.
+        let on = s.foot_contact.iter().filter(|&&c| c == 1).count().max(1) as f64;
+        for leg in 0..2 {
+            let f = if s.foot_contact[leg] == 1 {
+                self.weight / on
+            } else {
+                0.0
+            };
+            s.foot_force[leg] = f;
+            s.foot_corner_force[4 * leg..4 * leg + 4].fill(0.25 * f);
         }
     }
 

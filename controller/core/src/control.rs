@@ -391,7 +391,9 @@ impl Controller {
             controller_state::START | controller_state::WALK | controller_state::STOP => {
                 let estimate = self.feedback.as_ref().map(|f| f.estimate(s, &self.kin));
                 let (sole_height, hold_lift) = match (&self.feedback, &estimate) {
-                    (Some(f), Some(e)) if f.ground_on() => (f.contact_heights(e, s), f.hold_lifts(s)),
+                    (Some(f), Some(e)) if f.ground_on() => {
+                        (f.contact_heights(e, s), f.hold_lifts(s))
+                    }
                     _ => (self.sole_heights(s), [0.0; 2]),
                 };
                 let contacts = ContactInput {

@@ -519,4 +519,68 @@ mod tests {
             .unwrap_err();
         assert!(e.to_string().contains("ipc.service_prefix"), "{e}");
     }
+
+    fn feedback_config() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/walk_feedback.toml")
+    }
+
+    fn with_feedback(edit: impl Fn(String) -> String) -> Result<Config, ConfigError> {
+        let f = feedback_config();
+        let text = std::fs::read_to_string(&f).unwrap();
+        Config::from_toml_str(&edit(text), &f)
+    }
+
+    #[test]
+    fn the_feedback_config_is_walk_toml_with_feedback() {
+        // One walk, two files: everything but `[feedback]` must stay the same.
+        let walk = Config::load(&committed().with_file_name("walk.toml")).unwrap();
+        let fb = Config::load(&feedback_config()).unwrap();
+        assert!(!walk.feedback.any() && fb.feedback.any());
+        assert_eq!(
+            walk.settings().stance.hip_height,
+            fb.settings().stance.hip_height
+        );
+        let strip = |c: &Config| {
+            let mut s = c.settings();
+            s.origin.clear();
+            s.feedback = dmpwalk_core::feedback::FeedbackConfig::OFF;
+            format!("{s:?}")
+        };
+        assert_eq!(strip(&walk), strip(&fb));
+        assert_eq!(format!("{:?}", walk.gains), format!("{:?}", fb.gains));
+    }
+
+    #[test]
+    fn feedback_fields_are_strict_and_ranged() {
+        let e =
+            with_feedback(|t| t.replace("sample_share = 0.5", "sample_share = 0.5\nsampel = 1"))
+                .unwrap_err();
+        let m = e.to_string();
+        assert!(
+            m.contains("walk_feedback.toml") && m.contains("sampel"),
+            "{m}"
+        );
+        let e = with_feedback(|t| t.replace("gain = [0.3, 0.3]", "gain = [0.3, 4.5]")).unwrap_err();
+        let m = e.to_string();
+        assert!(
+            m.contains("walk_feedback.toml")
+                && m.contains("feedback.placement.gain[1]")
+                && m.contains("4.5")
+                && m.contains("0 to 3 m/m"),
+            "{m}"
+        );
+        let e = with_feedback(|t| t.replace("still_rate = 0.2", "still_rate = -1.0")).unwrap_err();
+        assert!(e.to_string().contains("feedback.ground.still_rate"), "{e}");
+        // A sub-section left out is refused: no silent defaults for gains.
+        let e = with_feedback(|t| {
+            let a = t.find("[feedback.phase]").unwrap();
+            let b = a + t[a..].find("[feedback.ground]").unwrap();
+            format!("{}{}", &t[..a], &t[b..])
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("phase"), "{e}");
+        // Out of range while switched off is refused too: the file is wrong either way.
+        let e = with_feedback(|t| t.replace("window = 0.6", "window = 9.0")).unwrap_err();
+        assert!(e.to_string().contains("feedback.phase.window"), "{e}");
+    }
 }

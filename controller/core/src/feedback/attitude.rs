@@ -167,8 +167,8 @@ impl Attitude {
                 let (_, _, foot_yaw) = est.foot[leg].euler_angles();
                 let stance = foot_yaw + error;
                 let swing = -error;
-                let want = (cfg.heading * (load[leg] * stance + (1.0 - load[leg]) * swing))
-                    .clamp(-m, m);
+                let want =
+                    (cfg.heading * (load[leg] * stance + (1.0 - load[leg]) * swing)).clamp(-m, m);
                 self.yaw[leg] += a * (want - self.yaw[leg]);
             }
         }

@@ -126,7 +126,13 @@ impl GroundConfig {
             10.0,
             "s",
         )?;
-        bounded("ground.slope_dead_band", self.slope_dead_band, 0.0, 0.3, "rad")?;
+        bounded(
+            "ground.slope_dead_band",
+            self.slope_dead_band,
+            0.0,
+            0.3,
+            "rad",
+        )?;
         bounded("ground.rim_lift", self.rim_lift, 0.0, 0.1, "m")
     }
 }

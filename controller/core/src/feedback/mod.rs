@@ -273,7 +273,8 @@ impl Feedback {
         self.contacts = self.ground.sole_contacts(s);
         self.foot_pitch = core::array::from_fn(|leg| ground::sole_tilt(est, leg)[1]);
         let mut dq = if self.config.attitude.enabled {
-            self.attitude.tick(&self.config.attitude, est, load, feet, dt)
+            self.attitude
+                .tick(&self.config.attitude, est, load, feet, dt)
         } else {
             [[0.0; LEG_JOINTS]; 2]
         };

@@ -2,21 +2,26 @@
 //! Cheng, Schaal and Kawato 2004, phase resetting at heel strike with an adaptive frequency).
 //!
 //! The pattern plans leg L's touchdown at the end of its swing, at its phase
-//! φ* = π(1 − double-support fraction). When the sole's touchdown counter rises at phase φ_td
-//! (within a window around φ*), the phase error δ = φ* − φ_td (wrapped to (−π, π]) is removed
-//! by a share k_φ at once:
+//! φ* = π(1 − double-support fraction). When the sole's touchdown counter first rises in a
+//! swing, at phase φ_td within a window around φ*, the phase error δ = φ* − φ_td (wrapped to
+//! (−π, π]) beyond a dead band is removed by a share at once:
 //!
-//! φ ← φ + k_φ·δ
+//! φ ← φ + k_φ·(δ − clamp(δ, −d, d)),   k_φ = k_early for δ > 0, k_late for δ < 0
 //!
-//! (an early touchdown moves the pattern on, a late one holds it back; k_φ = 1 is a full
-//! reset). The two legs live on the one oscillator, the right at φ + π, so they stay exactly π
+//! An early touchdown moves the pattern on (the other foot lifts sooner), a late one holds it
+//! back (the other foot stays down until this one has found the ground); k = 1 is a full
+//! reset. The dead band d keeps the level walk's own scatter out: its soles meet the ground up
+//! to about 0.25 rad before the plan (the stance leg gives under the body's weight) and a
+//! landing sole may bounce once, so only the first touchdown of a swing counts. The two legs live on the one oscillator, the right at φ + π, so they stay exactly π
 //! apart whatever the reset does.
 //!
 //! The frequency adapts to the same events: a step of π rad whose touchdown came δ early says
 //! the ground asked for ω(1 + δ/π). The offset Δω is the exponential average of these per-step
 //! frequency errors,
 //!
-//! Δω ← (1 − k_ω)·Δω + k_ω·ω_nom·δ/π,   |Δω| ≤ b·ω_nom,
+//! Δω ← (1 − k_ω)·Δω + k_ω·ω_nom·δ'/π,   |Δω| ≤ b·ω_nom,
+//!
+//! with δ' the error beyond the dead band,
 //!
 //! so touchdowns on time decay it back to 0 (the commanded speed is kept on average). Δω is
 //! added to the walk's ω target, which still goes through the walk's first-order ω filter.
@@ -32,8 +37,11 @@ use crate::walk::Walker;
 pub struct PhaseConfig {
     /// Whether the term acts.
     pub enabled: bool,
-    /// k_φ: share of a touchdown's phase error removed at once (0 to 1).
-    pub reset_gain: f64,
+    /// k_φ: share of a touchdown's phase error beyond the dead band removed at once, `[early,
+    /// late]` (0 to 1).
+    pub reset_gain: [f64; 2],
+    /// d: phase errors within this ask for nothing (rad).
+    pub dead_band: f64,
     /// k_ω: weight of a touchdown's frequency error in the average Δω (0 to 1).
     pub frequency_gain: f64,
     /// b: largest frequency change, as a share of the commanded ω.
@@ -46,20 +54,27 @@ impl PhaseConfig {
     /// Off.
     pub const OFF: Self = Self {
         enabled: false,
-        reset_gain: 0.0,
+        reset_gain: [0.0; 2],
+        dead_band: 0.0,
         frequency_gain: 0.0,
         max_frequency_change: 0.0,
         window: 0.0,
     };
 
     pub(crate) fn check(&self) -> Result<(), RangeError> {
-        bounded(
-            "phase.reset_gain",
-            self.reset_gain,
-            0.0,
-            1.0,
-            "share of the phase error",
-        )?;
+        for (k, field) in ["phase.reset_gain[0]", "phase.reset_gain[1]"]
+            .iter()
+            .enumerate()
+        {
+            bounded(
+                field,
+                self.reset_gain[k],
+                0.0,
+                1.0,
+                "share of the phase error",
+            )?;
+        }
+        bounded("phase.dead_band", self.dead_band, 0.0, 1.5, "rad")?;
         bounded(
             "phase.frequency_gain",
             self.frequency_gain,
@@ -82,6 +97,8 @@ impl PhaseConfig {
 #[derive(Debug, Clone, Default)]
 pub struct Phase {
     last_touchdowns: Option<[u32; 2]>,
+    /// A touchdown of this swing has been counted, per leg.
+    counted: [bool; 2],
     omega_offset: f64,
     last_shift: f64,
 }
@@ -113,21 +130,32 @@ impl Phase {
         let planned = walker.swing_span();
         let nominal = walker.nominal_omega();
         for leg in 0..2 {
-            if s.touchdown_count[leg] == previous[leg] {
+            let phase = walker.leg_phase(leg);
+            if phase < 0.5 * planned {
+                // The first half of a swing: a new step, nothing counted yet.
+                self.counted[leg] = false;
+            }
+            if s.touchdown_count[leg] == previous[leg] || self.counted[leg] {
                 continue;
             }
-            let phase = walker.leg_phase(leg);
             let delta = (planned - phase + pi).rem_euclid(2.0 * pi) - pi;
             if delta.abs() > cfg.window || !walker.walking_fully() {
                 continue;
             }
-            let shift = cfg.reset_gain * delta;
+            self.counted[leg] = true;
+            let excess = delta - delta.clamp(-cfg.dead_band, cfg.dead_band);
+            let gain = if excess > 0.0 {
+                cfg.reset_gain[0]
+            } else {
+                cfg.reset_gain[1]
+            };
+            let shift = gain * excess;
             walker.shift_phase(shift);
             self.last_shift = shift;
             let b = cfg.max_frequency_change * nominal;
             let k = cfg.frequency_gain;
             self.omega_offset =
-                ((1.0 - k) * self.omega_offset + k * nominal * delta / pi).clamp(-b, b);
+                ((1.0 - k) * self.omega_offset + k * nominal * excess / pi).clamp(-b, b);
             walker.set_omega_offset(self.omega_offset);
         }
     }

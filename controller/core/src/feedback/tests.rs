@@ -242,7 +242,8 @@ fn attitude_turns_the_loaded_ankle_and_levels_the_swing_foot() {
 fn phase_resets_part_of_a_touchdowns_error_and_keeps_the_legs_apart() {
     let cfg = PhaseConfig {
         enabled: true,
-        reset_gain: 0.5,
+        reset_gain: [0.5, 0.5],
+        dead_band: 0.0,
         frequency_gain: 0.5,
         max_frequency_change: 0.1,
         window: 0.6,
