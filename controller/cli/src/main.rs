@@ -24,6 +24,52 @@ struct Cli {
     command: Cmd,
 }
 
+/// How a sweep's trials run.
+#[derive(clap::Args, Clone, Debug)]
+struct SweepArgs {
+    /// Worker processes running trials at once (default: the number of cores).
+    #[arg(long, value_parser = dmpwalk_lab::sweep::parse_jobs, allow_hyphen_values = true)]
+    jobs: Option<std::num::NonZeroUsize>,
+    /// Skip the trials already in the output's results file (same spec hash).
+    #[arg(long)]
+    resume: bool,
+}
+
+impl SweepArgs {
+    fn options(
+        &self,
+        results: PathBuf,
+        trials_dir: PathBuf,
+        prefix: String,
+        label: &str,
+    ) -> Result<dmpwalk_lab::sweep::SweepOptions, ExitCode> {
+        let exe = std::env::current_exe()
+            .map_err(|e| fail(&format!("cannot find this program's path: {e}")))?;
+        Ok(dmpwalk_lab::sweep::SweepOptions {
+            results,
+            trials_dir,
+            jobs: self.jobs.unwrap_or_else(dmpwalk_lab::sweep::default_jobs),
+            resume: self.resume,
+            prefix,
+            exe,
+            label: label.to_string(),
+        })
+    }
+}
+
+/// The exit code of an interrupted sweep (as a shell reports SIGINT).
+const EXIT_INTERRUPTED: u8 = 130;
+
+fn sweep_failed(e: &dmpwalk_lab::sweep::SweepError) -> ExitCode {
+    eprintln!("dmpwalk: {e}");
+    match e {
+        dmpwalk_lab::sweep::SweepError::Interrupted { .. } => ExitCode::from(EXIT_INTERRUPTED),
+        dmpwalk_lab::sweep::SweepError::Specs(_)
+        | dmpwalk_lab::sweep::SweepError::Results { .. } => ExitCode::from(EXIT_CONFIG),
+        dmpwalk_lab::sweep::SweepError::Io { .. } => ExitCode::FAILURE,
+    }
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Start the MuJoCo sim host and the controller as two processes, run, stop both, summarise.
@@ -158,6 +204,8 @@ enum Cmd {
         /// Also walk every grid point in lockstep HIL and measure the simulated feet.
         #[arg(long)]
         sim: bool,
+        #[command(flatten)]
+        sweep: SweepArgs,
     },
     /// Reproduce the paper's Fig. 4: walk over a sweep of step heights, with and without the
     /// ground adaptation, in lockstep HIL.
@@ -169,6 +217,54 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
         /// Service-name prefix of the runs (each run appends its index).
+        #[arg(long)]
+        service_prefix: Option<String>,
+        #[command(flatten)]
+        sweep: SweepArgs,
+    },
+    /// A seeded Monte Carlo over terrain and disturbances, feedback off and on (issue 15.3).
+    Robustness {
+        /// The protocol.
+        #[arg(long, default_value = "configs/robustness.toml")]
+        config: PathBuf,
+        /// Output directory (results.csv, trials.csv, summary.md, robustness.png, trials/).
+        #[arg(long)]
+        out: PathBuf,
+        /// Draws per category (default: the config's).
+        #[arg(long, allow_hyphen_values = true)]
+        trials: Option<i64>,
+        /// The draws' seed (default: the config's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Service-name prefix of the trials (each appends its index).
+        #[arg(long)]
+        service_prefix: Option<String>,
+        #[command(flatten)]
+        sweep: SweepArgs,
+    },
+    /// Run a list of trial specs through the runner into DIR/results.csv (DIR/trials/<name>/).
+    Sweep {
+        /// The specs: a JSON array or JSON lines, one `dmpwalk_lab::trial::TrialSpec` each.
+        #[arg(long)]
+        specs: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Service-name prefix of the trials (each appends its index).
+        #[arg(long)]
+        service_prefix: Option<String>,
+        #[command(flatten)]
+        sweep: SweepArgs,
+    },
+    /// Run one trial (a lockstep HIL run) from its JSON spec and write its record.
+    Trial {
+        /// The trial's spec (JSON, see `dmpwalk_lab::trial::TrialSpec`).
+        #[arg(long)]
+        spec: PathBuf,
+        /// The trial's directory: sim.toml, record.json, summary.json, telemetry kept.
+        #[arg(long)]
+        out: PathBuf,
+        /// Service-name prefix (default: `trial-<key>-<pid>`).
         #[arg(long)]
         service_prefix: Option<String>,
     },
@@ -227,24 +323,38 @@ impl TelemetryChoice {
     }
 }
 
-/// Task variables on the command line.
+/// Task variables on the command line. Values may start with a hyphen (`-1`, `-inf`): a
+/// number out of range is the controller's (or the tool's) to refuse, with the allowed range,
+/// not the argument parser's.
 #[derive(clap::Args, Clone, Copy)]
 struct TaskArgs {
     /// Step length (m).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     step_length: Option<f64>,
     /// Forward speed (m/s).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     speed: Option<f64>,
     /// Swing foot clearance (m).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     clearance: Option<f64>,
     /// Hip height (m).
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     hip_height: Option<f64>,
 }
 
 impl TaskArgs {
+    /// The values as given, unchecked: `dmpwalk set` sends them to the controller, whose range
+    /// check answers NaN, infinities and out-of-range values with the allowed range.
+    fn raw(&self) -> TaskOverrides {
+        TaskOverrides {
+            step_length: self.step_length,
+            speed: self.speed,
+            clearance: self.clearance,
+            hip_height: self.hip_height,
+        }
+    }
+
+    /// The values for an offline tool (no controller to ask): each must be finite.
     fn overrides(&self) -> Result<TaskOverrides, String> {
         for (name, v) in [
             ("--step-length", self.step_length),
@@ -579,18 +689,42 @@ fn main() -> ExitCode {
                 Err(e) => fail(&e.to_string()),
             }
         }
-        Cmd::Generalize { config, out, sim } => generalize(&config, &out, sim),
+        Cmd::Generalize {
+            config,
+            out,
+            sim,
+            sweep,
+        } => generalize(&config, &out, sim, &sweep),
         Cmd::Uneven {
             config,
             out,
             service_prefix,
-        } => uneven(&config, &out, service_prefix),
+            sweep,
+        } => uneven(&config, &out, service_prefix, &sweep),
+        Cmd::Trial {
+            spec,
+            out,
+            service_prefix,
+        } => trial(&spec, &out, service_prefix),
+        Cmd::Sweep {
+            specs,
+            out,
+            service_prefix,
+            sweep,
+        } => sweep_specs(&specs, &out, service_prefix, &sweep),
+        Cmd::Robustness {
+            config,
+            out,
+            trials,
+            seed,
+            service_prefix,
+            sweep,
+        } => robustness(&config, &out, trials, seed, service_prefix, &sweep),
         Cmd::Start { ipc } => operator(&ipc, ipc_schema::gait_request_kind::START, None),
         Cmd::Stop { ipc } => operator(&ipc, ipc_schema::gait_request_kind::STOP, None),
-        Cmd::Set { task, ipc } => match task.overrides() {
-            Ok(o) => operator(&ipc, ipc_schema::gait_request_kind::SET, Some(o)),
-            Err(e) => usage(&e),
-        },
+        Cmd::Set { task, ipc } => {
+            operator(&ipc, ipc_schema::gait_request_kind::SET, Some(task.raw()))
+        }
         Cmd::Status { ipc } => status(&ipc),
         Cmd::Schema { python, json } => {
             if python {
@@ -617,7 +751,7 @@ fn fail(message: &str) -> ExitCode {
 }
 
 fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
-    use ipc_schema::{refusal, task_field, GaitRequest, TaskVariables};
+    use ipc_schema::{task_field, GaitRequest, TaskVariables};
     let client = match dmpwalk_runtime::ipc::OperatorClient::new(&ipc.service_prefix) {
         Ok(c) => c,
         Err(e) => return usage(&e.to_string()),
@@ -651,26 +785,67 @@ fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
             ExitCode::SUCCESS
         }
         Ok(reply) => {
-            let field = TaskVariables::field_name(reply.field);
-            let why = match reply.reason {
-                refusal::NOT_FINITE => format!("{field} is not a finite number"),
-                refusal::OUT_OF_RANGE => format!(
-                    "{field} = {} is out of range (allowed {} to {})",
-                    reply.value, reply.lo, reply.hi
-                ),
-                refusal::INFEASIBLE => format!(
-                    "step length / speed = {:.3} s per step is outside {} to {} s",
-                    reply.value, reply.lo, reply.hi
-                ),
-                refusal::WRONG_STATE => {
-                    "not possible in the controller's current state".to_string()
-                }
-                _ => "unknown request".to_string(),
-            };
-            eprintln!("dmpwalk: refused: {why}; the walk goes on unchanged");
+            eprintln!(
+                "dmpwalk: refused: {}; the walk goes on unchanged",
+                refusal_text(kind, &reply)
+            );
             ExitCode::from(EXIT_CONFIG)
         }
         Err(e) => fail(&e.to_string()),
+    }
+}
+
+/// What a refused request was refused for, in the controller's words: the field, its value
+/// and the allowed range, or the state it was in and what would make the request possible.
+fn refusal_text(kind: u32, reply: &ipc_schema::GaitReply) -> String {
+    use ipc_schema::{controller_state as st, gait_request_kind, refusal, TaskVariables};
+    let field = TaskVariables::field_name(reply.field);
+    let state = ipc_schema::controller_state_name(reply.state);
+    match reply.reason {
+        refusal::NOT_FINITE => format!(
+            "{field} = {} is not a finite number (allowed {} to {})",
+            reply.value, reply.lo, reply.hi
+        ),
+        refusal::OUT_OF_RANGE => format!(
+            "{field} = {} is out of range (allowed {} to {})",
+            reply.value, reply.lo, reply.hi
+        ),
+        refusal::INFEASIBLE => format!(
+            "step length / speed = {:.3} s per step is outside {} to {} s",
+            reply.value, reply.lo, reply.hi
+        ),
+        refusal::WRONG_STATE => {
+            let when = match reply.state {
+                _ if kind == gait_request_kind::STOP => {
+                    "the robot is not walking, so there is nothing to stop".to_string()
+                }
+                st::WAITING => "no sensor sample has arrived yet: start the sim host (or the \
+                                robot's interface) with the same service prefix; the robot then \
+                                stands up"
+                    .to_string(),
+                st::STAND_UP => "the robot is standing up: wait until `dmpwalk status` shows \
+                                 state stand (a few seconds)"
+                    .to_string(),
+                st::LINK_LOST | st::SAFE_STOP => "the controller is in a safe stop after a \
+                                                  fault or a gap in the sensor samples: once \
+                                                  samples arrive again the robot stands up, \
+                                                  then it can walk"
+                    .to_string(),
+                _ if kind == gait_request_kind::START => {
+                    "the walk could not be started from here: stop it, let the robot stand, \
+                     then start"
+                        .to_string()
+                }
+                _ => format!("not possible in state {state}"),
+            };
+            let what = match kind {
+                gait_request_kind::START => "start",
+                gait_request_kind::STOP => "stop",
+                _ => "the request",
+            };
+            format!("{what} is not possible in state {state}: {when}")
+        }
+        _ => format!("unknown request kind {kind}"),
     }
 }
 
@@ -688,7 +863,8 @@ fn status(ipc: &IpcArgs) -> ExitCode {
                  task target: step {:.3} m, speed {:.3} m/s, clearance {:.3} m, hip {:.3} m\n\
                  loop: {} ticks, {} missed; lateness p50/p99/p99.9/max {:.1}/{:.1}/{:.1}/{:.1} us; \
                  compute p50/max {:.1}/{:.1} us\n\
-                 rejected samples {}; telemetry dropped {}; pelvis {:.3} m, tilt {:.1} deg",
+                 rejected samples {}; telemetry dropped {}; pelvis {:.3} m, tilt {:.1} deg\n\
+                 link gaps {} ({} ticks ridden through); safe stops {} (last: {})",
                 ipc_schema::controller_state_name(s.state),
                 if s.sim_link == 1 { "up" } else { "LOST" },
                 s.time,
@@ -713,7 +889,11 @@ fn status(ipc: &IpcArgs) -> ExitCode {
                 s.rejected_samples,
                 s.telemetry_dropped,
                 s.pelvis_height,
-                s.tilt.to_degrees()
+                s.tilt.to_degrees(),
+                s.link_gaps,
+                s.ridden_through_ticks,
+                s.safe_stops,
+                ipc_schema::safe_stop_reason_name(s.safe_stop_reason)
             );
             ExitCode::SUCCESS
         }
@@ -721,7 +901,12 @@ fn status(ipc: &IpcArgs) -> ExitCode {
     }
 }
 
-fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> ExitCode {
+fn generalize(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    sim: bool,
+    sweep: &SweepArgs,
+) -> ExitCode {
     use dmpwalk_lab::generalize::{summary, write_errors, Experiment, GeneralizeConfig};
     let started = std::time::Instant::now();
     let cfg = match GeneralizeConfig::load(config) {
@@ -729,8 +914,17 @@ fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> Exi
         Err(e) => return usage(&e.to_string()),
     };
     let controller = if sim {
-        match Config::load(&cfg.sim_controller) {
-            Ok(c) => Some(c),
+        let text = match std::fs::read_to_string(&cfg.sim_controller) {
+            Ok(t) => t,
+            Err(e) => {
+                return usage(&format!(
+                    "cannot read {}: {e}",
+                    cfg.sim_controller.display()
+                ))
+            }
+        };
+        match Config::from_toml_str(&text, &cfg.sim_controller) {
+            Ok(c) => Some((c, text)),
             Err(e) => return usage(&e.to_string()),
         }
     } else {
@@ -748,33 +942,57 @@ fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> Exi
         .iter()
         .flat_map(|&s| cfg.speeds.iter().map(move |&v| (s, v)))
         .collect();
-    let bar = indicatif::ProgressBar::new(grid.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg:>28} [{bar:30}] {pos}/{len} ({elapsed})")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
     let mut points = Vec::with_capacity(grid.len());
-    for (i, &(s, v)) in grid.iter().enumerate() {
-        bar.set_message(format!("step {s} m, speed {v} m/s"));
-        let mut p = match x.kinematic(s, v) {
-            Ok(p) => p,
-            Err(e) => {
-                bar.abandon();
-                return fail(&e.to_string());
-            }
-        };
-        if let Some(ctl) = &controller {
-            let dir = out.join("sim").join(format!("s{s}_v{v}"));
-            let prefix = format!("gen-{}-{i}", std::process::id());
-            if let Err(e) = x.simulate(ctl, &mut p, &dir, &prefix) {
-                bar.abandon();
-                return fail(&e.to_string());
+    for &(s, v) in &grid {
+        match x.kinematic(s, v) {
+            Ok(p) => points.push(p),
+            Err(e) => return fail(&e.to_string()),
+        }
+    }
+    if let Some((ctl, text)) = &controller {
+        let mut specs = Vec::with_capacity(grid.len());
+        for &(s, v) in &grid {
+            match x.trial(ctl, text, s, v) {
+                Ok(spec) => specs.push(spec),
+                Err(e) => return fail(&e.to_string()),
             }
         }
-        points.push(p);
-        bar.inc(1);
+        let opts = match sweep.options(
+            out.join("results.csv"),
+            out.join("sim"),
+            format!("gen-{}", std::process::id()),
+            "generalize --sim",
+        ) {
+            Ok(o) => o,
+            Err(code) => return code,
+        };
+        let report = match dmpwalk_lab::sweep::run_sweep(&specs, &opts) {
+            Ok(r) => r,
+            Err(e) => return sweep_failed(&e),
+        };
+        for (p, r) in points.iter_mut().zip(&report.records) {
+            p.set_simulated(r);
+        }
+        let errors: Vec<String> = report
+            .errors()
+            .map(|r| {
+                format!(
+                    "{}: {} (log {})",
+                    r.core.name,
+                    r.core.error,
+                    r.core.log.display()
+                )
+            })
+            .collect();
+        if !errors.is_empty() {
+            eprintln!(
+                "dmpwalk generalize: {} of {} simulated points failed (their columns are empty):\n  {}",
+                errors.len(),
+                grid.len(),
+                errors.join("\n  ")
+            );
+        }
     }
-    bar.finish_with_message("done");
     let errors = out.join("errors.csv");
     if let Err(e) = write_errors(&errors, &points) {
         return fail(&e.to_string());
@@ -832,10 +1050,19 @@ fn generalize(config: &std::path::Path, out: &std::path::Path, sim: bool) -> Exi
     ExitCode::SUCCESS
 }
 
-fn uneven(config: &std::path::Path, out: &std::path::Path, prefix: Option<String>) -> ExitCode {
+fn uneven(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    prefix: Option<String>,
+    sweep: &SweepArgs,
+) -> ExitCode {
     let started = std::time::Instant::now();
     let prefix = prefix.unwrap_or_else(|| format!("uneven-{}", std::process::id()));
-    match dmpwalk_lab::uneven::run(config, out, &prefix) {
+    let opts = match sweep.options(out.join("results.csv"), out.join("runs"), prefix, "uneven") {
+        Ok(o) => o,
+        Err(code) => return code,
+    };
+    match dmpwalk_lab::uneven::run(config, out, &opts) {
         Ok(report) => {
             println!("{}", report.summary);
             println!(
@@ -850,7 +1077,140 @@ fn uneven(config: &std::path::Path, out: &std::path::Path, prefix: Option<String
             );
             ExitCode::SUCCESS
         }
+        Err(dmpwalk_lab::uneven::UnevenError::Sweep(e)) => sweep_failed(&e),
         Err(e) if e.is_config() => usage(&e.to_string()),
         Err(e) => fail(&e.to_string()),
+    }
+}
+
+fn trial(spec: &std::path::Path, out: &std::path::Path, prefix: Option<String>) -> ExitCode {
+    let spec = match dmpwalk_lab::trial::TrialSpec::load(spec) {
+        Ok(s) => s,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let prefix = prefix.unwrap_or_else(|| format!("trial-{}-{}", spec.key(), std::process::id()));
+    if let Err(e) = ipc_schema::services::ServiceNames::new(&prefix) {
+        return usage(&format!("--service-prefix {prefix:?}: {e}"));
+    }
+    let stop = dmpwalk_runtime::signals::termination_flag();
+    match dmpwalk_lab::trial::run_trial(&spec, out, &prefix, &stop) {
+        Ok(Some(r)) if r.core.status == dmpwalk_lab::trial::Status::Ok => {
+            println!(
+                "trial {} ({}): fell {:?}, crossed {:?}, distance {:?} m, digest {}, {:.2} s",
+                r.core.name,
+                r.core.key,
+                r.core.fell,
+                r.core.crossed,
+                r.core.distance_m,
+                r.core.digest,
+                r.core.wall_time_s.unwrap_or(f64::NAN)
+            );
+            ExitCode::SUCCESS
+        }
+        Ok(Some(r)) => fail(&format!("trial {}: {}", r.core.name, r.core.error)),
+        Ok(None) => {
+            eprintln!("dmpwalk trial: interrupted; no record written");
+            ExitCode::from(EXIT_INTERRUPTED)
+        }
+        Err(e) => fail(&e.to_string()),
+    }
+}
+
+fn robustness(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    trials: Option<i64>,
+    seed: Option<u64>,
+    prefix: Option<String>,
+    sweep: &SweepArgs,
+) -> ExitCode {
+    use dmpwalk_lab::robustness::{RobustnessConfig, RobustnessError};
+    let started = std::time::Instant::now();
+    let cfg = match RobustnessConfig::load(config, trials, seed) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let python = match dmpwalk_lab::robustness::python(&cfg) {
+        Ok(p) => p,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let prefix = prefix.unwrap_or_else(|| format!("robust-{}", std::process::id()));
+    let opts = match sweep.options(
+        out.join("results.csv"),
+        out.join("trials"),
+        prefix,
+        "robustness",
+    ) {
+        Ok(o) => o,
+        Err(code) => return code,
+    };
+    match dmpwalk_lab::robustness::run(&cfg, out, &opts, &python) {
+        Ok(report) => {
+            println!("{}", report.summary);
+            println!(
+                "{} trials run, {} already recorded, {} errors; wrote {}, {}, {} in {:.1} s",
+                report.ran,
+                report.skipped,
+                report.errors,
+                out.join("trials.csv").display(),
+                out.join("summary.md").display(),
+                out.join("robustness.png").display(),
+                started.elapsed().as_secs_f64()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(RobustnessError::Sweep(e)) => sweep_failed(&e),
+        Err(e @ (RobustnessError::Config { .. } | RobustnessError::Controller(_))) => {
+            usage(&e.to_string())
+        }
+        Err(e) => fail(&e.to_string()),
+    }
+}
+
+fn sweep_specs(
+    specs: &std::path::Path,
+    out: &std::path::Path,
+    prefix: Option<String>,
+    sweep: &SweepArgs,
+) -> ExitCode {
+    let started = std::time::Instant::now();
+    let specs = match dmpwalk_lab::sweep::load_specs(specs) {
+        Ok(s) => s,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let prefix = prefix.unwrap_or_else(|| format!("sweep-{}", std::process::id()));
+    let results = out.join("results.csv");
+    let opts = match sweep.options(results.clone(), out.join("trials"), prefix, "sweep") {
+        Ok(o) => o,
+        Err(code) => return code,
+    };
+    match dmpwalk_lab::sweep::run_sweep(&specs, &opts) {
+        Ok(report) => {
+            let errors: Vec<String> = report
+                .errors()
+                .map(|r| {
+                    format!(
+                        "{}: {} (log {})",
+                        r.core.name,
+                        r.core.error,
+                        r.core.log.display()
+                    )
+                })
+                .collect();
+            println!(
+                "{} trials run, {} already recorded, {} errors; {} in {:.1} s",
+                report.ran,
+                report.skipped,
+                errors.len(),
+                results.display(),
+                started.elapsed().as_secs_f64()
+            );
+            if errors.is_empty() {
+                ExitCode::SUCCESS
+            } else {
+                fail(&format!("failed trials:\n  {}", errors.join("\n  ")))
+            }
+        }
+        Err(e) => sweep_failed(&e),
     }
 }

@@ -58,6 +58,12 @@ pub struct TickRecord {
     pub lateness_ns: u64,
     /// Compute time of the previous tick (ns).
     pub compute_ns: u64,
+    /// 1 if this tick ran on the last good sample inside a gap in the samples (ridden through).
+    pub ridden_through: u32,
+    /// Gaps in the sensor samples so far.
+    pub link_gaps: u64,
+    /// Safe stops so far.
+    pub safe_stops: u64,
 }
 
 impl TickRecord {
@@ -89,6 +95,9 @@ impl TickRecord {
             feedback: [0.0; crate::feedback::TELEMETRY_COLUMNS.len()],
             lateness_ns: 0,
             compute_ns: 0,
+            ridden_through: 0,
+            link_gaps: 0,
+            safe_stops: 0,
         }
     }
 }

@@ -6,6 +6,9 @@
 //! | [`tools`] | `dmpwalk demo`, `learn`, `rollout`, `plot`: demonstrations, learning, generalisation, figures |
 //! | [`generalize`] | the paper's Fig. 3: generalisation over step length × speed, kinematic and simulated |
 //! | [`uneven`] | the paper's Fig. 4: a step up or down with and without the ground adaptation |
+//! | [`trial`] | one trial: a lockstep HIL run from a JSON spec to a result record |
+//! | [`sweep`] | the trial runner: worker processes, the streamed, resumable results file |
+//! | [`robustness`] | issue 15.3's seeded Monte Carlo over terrain and disturbances, feedback off/on |
 //!
 //! ```no_run
 //! use dmpwalk_lab::generalize::{Experiment, GeneralizeConfig};
@@ -18,5 +21,8 @@
 //! ```
 
 pub mod generalize;
+pub mod robustness;
+pub mod sweep;
 pub mod tools;
+pub mod trial;
 pub mod uneven;
