@@ -640,6 +640,32 @@ mod tests {
         };
         assert_eq!(strip(&walk), strip(&fb));
         assert_eq!(format!("{:?}", walk.gains), format!("{:?}", fb.gains));
+        // And as text, comments included, but for the files' opening comment, blank lines and
+        // `[feedback]` (from its comment to the next section outside it), so an edit of
+        // walk.toml that the feedback file misses fails here.
+        let text = |file: &Path| {
+            let t = std::fs::read_to_string(file).unwrap();
+            let mut out = Vec::new();
+            let mut in_feedback = false;
+            for line in t.lines().skip_while(|l| l.starts_with('#')) {
+                if line.starts_with("# Balance feedback") || line.starts_with("[feedback") {
+                    in_feedback = true;
+                } else if line.starts_with('[') || line.starts_with("# A scripted") {
+                    in_feedback = false;
+                }
+                if !in_feedback && !line.trim().is_empty() {
+                    out.push(line.to_string());
+                }
+            }
+            out
+        };
+        let w = text(&committed().with_file_name("walk.toml"));
+        let f = text(&feedback_config());
+        assert!(w.len() > 50, "walk.toml read: {} lines", w.len());
+        assert_eq!(
+            w, f,
+            "walk.toml and walk_feedback.toml differ outside [feedback]"
+        );
     }
 
     #[test]

@@ -1,0 +1,110 @@
+//! Issue 15.2's cross-process tests: balance feedback as coupling terms on the DMPs, in lockstep
+//! HIL runs (`dmpwalk trial`: the sim host and the controller as two processes over iceoryx2).
+//!
+//! - With every feedback term off the walk is the paper's open-loop one, bit for bit: the
+//!   trajectory digest of `configs/walk.toml` (TEAM.md), and `configs/walk_feedback.toml` with
+//!   its four switches off gives the same digest.
+//! - The training protocol has the evaluation protocol's distributions.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use dmpwalk_lab::robustness::RobustnessConfig;
+use dmpwalk_lab::trial::{TrialRecord, TrialSpec};
+use dmpwalk_tests::{config, dmpwalk_bin, repo_root, run_bounded, unique_prefix, Scratch};
+
+/// The open-loop walk's digest over 20 s (TEAM.md, measured on `main` at e19569c).
+const WALK_DIGEST_20S: &str = "6181fad5a9af69b1";
+
+/// Ample for one lockstep trial on a loaded 2-core machine.
+const TRIAL_TIMEOUT: Duration = Duration::from_secs(600);
+
+/// Runs one spec through `dmpwalk trial` and reads its record.
+fn trial(spec: &TrialSpec, name: &str) -> TrialRecord {
+    let out = Scratch::new(name);
+    let file = out.path().join("spec.json");
+    std::fs::write(&file, serde_json::to_string(spec).unwrap()).unwrap();
+    let dir = out.path().join("trial");
+    let mut cmd = Command::new(dmpwalk_bin());
+    cmd.arg("trial")
+        .arg("--spec")
+        .arg(&file)
+        .arg("--out")
+        .arg(&dir)
+        .arg("--service-prefix")
+        .arg(unique_prefix(name))
+        .current_dir(repo_root());
+    let o = run_bounded(cmd, TRIAL_TIMEOUT);
+    assert_eq!(
+        o.code(),
+        0,
+        "{name}: stdout:\n{}\nstderr:\n{}",
+        o.stdout,
+        o.stderr
+    );
+    let text = std::fs::read_to_string(dir.join("record.json")).unwrap();
+    serde_json::from_str(&text).unwrap()
+}
+
+#[test]
+fn open_loop_digest_is_unchanged_and_the_switches_restore_it() {
+    // The open-loop walk and walk_feedback.toml with its four switches off, 20 s on flat
+    // ground, through the trial runner (the same run as `hil`).
+    let flat = std::fs::read_to_string(config("sim/flat.toml")).unwrap();
+    let spec = |file: &Path, toml: String| {
+        let v = serde_json::json!({
+            "version": dmpwalk_lab::trial::SPEC_VERSION,
+            "name": "digest",
+            "controller": { "file": file, "toml": toml },
+            "sim": { "toml": flat },
+            "duration": 20.0,
+            "seed": 0,
+            "telemetry": "none",
+            "analysis": { "kind": "walk", "cross_x": null },
+        });
+        serde_json::from_value::<TrialSpec>(v).unwrap()
+    };
+    let walk = config("walk.toml");
+    let r = trial(
+        &spec(&walk, std::fs::read_to_string(&walk).unwrap()),
+        "fb-digest-walk",
+    );
+    assert_eq!(r.core.digest, WALK_DIGEST_20S, "configs/walk.toml, 20 s");
+    let fb = config("walk_feedback.toml");
+    let text = std::fs::read_to_string(&fb).unwrap();
+    let at = text.find("[feedback.").unwrap();
+    let (head, tail) = text.split_at(at);
+    assert!(
+        tail.contains("enabled = true"),
+        "walk_feedback.toml has a term on"
+    );
+    let off = format!(
+        "{head}{}",
+        tail.replace("enabled = true", "enabled = false")
+    );
+    let r = trial(&spec(&fb, off), "fb-digest-off");
+    assert_eq!(
+        r.core.digest, WALK_DIGEST_20S,
+        "walk_feedback.toml, every term off"
+    );
+}
+
+#[test]
+fn the_training_protocol_draws_from_the_evaluation_protocols_distributions() {
+    let eval = RobustnessConfig::load(&config("robustness.toml"), None, None).unwrap();
+    let train = RobustnessConfig::load(&config("robustness_train.toml"), None, None).unwrap();
+    assert_ne!(
+        eval.seed, train.seed,
+        "training and evaluation share a seed"
+    );
+    assert_eq!(eval.controllers.off, train.controllers.off);
+    assert_eq!(eval.controllers.on, train.controllers.on);
+    let strip = |c: &RobustnessConfig| {
+        let mut c = c.clone();
+        c.seed = 0;
+        c.trials = 1;
+        format!("{c:?}")
+    };
+    assert_eq!(strip(&eval), strip(&train));
+}

@@ -1,0 +1,137 @@
+"""How the balance feedback's committed gains are chosen (issue 15.2; docs/feedback_gains.md).
+
+``.venv/bin/python tools/feedback_gains.py --out out/feedback-gains [--trials N] [--jobs J]``
+
+Every candidate in ``configs/feedback_gains/`` (a ``[feedback]`` section each) is walked on the
+training draws of ``configs/robustness_train.toml``: the protocol's distributions
+(``configs/robustness.toml``) with another seed, so no evaluation draw is ever seen while
+choosing. The candidates run in pairs through ``dmpwalk robustness`` (its ``off`` and ``on``
+columns are then two candidates on the same draws, which halves the runs against walking each
+beside open loop). The controller of a candidate is ``configs/walk_feedback.toml`` with its
+``[feedback]`` section replaced; nothing else changes.
+
+The choice: the candidate with the most successful trials over all categories; a tie goes to
+the one with fewer terms on. Writes ``DIR/PAIR/`` (the robustness outputs) and
+``DIR/choice.md`` (successes per candidate and category, the choice), and prints the latter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import re
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = ROOT / "configs"
+#: Generated configs live beside the committed ones (relative paths hold); git ignores them.
+TEMP_PREFIX = ".tune-gains-"
+
+
+def feedback_section(text: str) -> str:
+    """The ``[feedback.*]`` tables of a controller config or candidate file."""
+    start = text.index("[feedback.")
+    end = text.find("\n[[script]]", start)
+    end = text.find("\n# A scripted operator", start) if end < 0 else end
+    return text[start:end if end >= 0 else len(text)].rstrip("\n") + "\n"
+
+
+def controller_text(candidate: Path) -> str:
+    base = (CONFIGS / "walk_feedback.toml").read_text()
+    old = feedback_section(base)
+    return base.replace(old, feedback_section(candidate.read_text()), 1)
+
+
+def terms_on(candidate: Path) -> int:
+    return len(re.findall(r"^enabled = true", feedback_section(candidate.read_text()), re.M))
+
+
+def protocol_text(off: str, on: str) -> str:
+    text = (CONFIGS / "robustness_train.toml").read_text()
+    text, n = re.subn(r'^off = "[^"]*"', f'off = "{off}"', text, count=1, flags=re.M)
+    text, m = re.subn(r'^on = "[^"]*"', f'on = "{on}"', text, count=1, flags=re.M)
+    if n != 1 or m != 1:
+        raise SystemExit("configs/robustness_train.toml: no `off = ...` / `on = ...` lines")
+    return text
+
+
+def successes(trials_csv: Path) -> dict[tuple[str, str], list[int]]:
+    """(setting, category) -> [successes, trials]."""
+    out: dict[tuple[str, str], list[int]] = defaultdict(lambda: [0, 0])
+    with open(trials_csv, newline="") as f:
+        for row in csv.DictReader(f):
+            cell = out[(row["feedback"], row["category"])]
+            cell[0] += row["crossed"] == "true"
+            cell[1] += 1
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--trials", type=int, help="draws per category (default: the config's)")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--bin", type=Path, default=ROOT / "target/release/dmpwalk")
+    a = ap.parse_args()
+    candidates = sorted((CONFIGS / "feedback_gains").glob("*.toml"))
+    if len(candidates) < 2:
+        raise SystemExit("configs/feedback_gains/: fewer than two candidates")
+    a.out.mkdir(parents=True, exist_ok=True)
+    table: dict[str, dict[str, list[int]]] = {}
+    written: list[Path] = []
+    try:
+        for c in candidates:
+            p = CONFIGS / f"{TEMP_PREFIX}{c.stem}.toml"
+            p.write_text(controller_text(c))
+            written.append(p)
+        pairs = [candidates[i : i + 2] for i in range(0, len(candidates), 2)]
+        if len(pairs[-1]) == 1:
+            pairs[-1] = [candidates[0], pairs[-1][0]]
+        for off, on in pairs:
+            name = f"{off.stem}--{on.stem}"
+            proto = CONFIGS / f"{TEMP_PREFIX}{name}.toml"
+            proto.write_text(
+                protocol_text(f"{TEMP_PREFIX}{off.stem}.toml", f"{TEMP_PREFIX}{on.stem}.toml")
+            )
+            written.append(proto)
+            cmd = [str(a.bin), "robustness", "--config", str(proto), "--out", str(a.out / name)]
+            cmd += ["--jobs", str(a.jobs), "--service-prefix", f"gains-{name}"]
+            if a.trials:
+                cmd += ["--trials", str(a.trials)]
+            print("+", " ".join(cmd), flush=True)
+            subprocess.run(cmd, check=True)
+            got = successes(a.out / name / "trials.csv")
+            for setting, cand in (("off", off.stem), ("on", on.stem)):
+                table.setdefault(cand, {})
+                for (s, cat), cell in got.items():
+                    if s == setting:
+                        table[cand][cat] = cell
+    finally:
+        for p in written:
+            p.unlink(missing_ok=True)
+    cats = sorted({c for row in table.values() for c in row})
+    total = {k: sum(v[0] for v in row.values()) for k, row in table.items()}
+    terms = {c.stem: terms_on(c) for c in candidates}
+    chosen = max(table, key=lambda k: (total[k], -terms[k]))
+    lines = [
+        "# Feedback gain candidates on the training draws (configs/robustness_train.toml)",
+        "",
+        "| candidate | terms on | " + " | ".join(cats) + " | total |",
+        "|---|---|" + "---|" * len(cats) + "---|",
+    ]
+    for k in sorted(table, key=lambda k: (-total[k], terms[k])):
+        cells = [f"{table[k][c][0]}/{table[k][c][1]}" if c in table[k] else "-" for c in cats]
+        n = sum(v[1] for v in table[k].values())
+        lines.append(f"| {k} | {terms[k]} | " + " | ".join(cells) + f" | {total[k]}/{n} |")
+    lines += ["", f"Chosen: `{chosen}` (most successes; a tie goes to fewer terms)."]
+    text = "\n".join(lines) + "\n"
+    (a.out / "choice.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
