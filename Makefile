@@ -57,8 +57,8 @@ demo: setup
 lint: venv check-layers
 	$(CARGO) fmt --all -- --check
 	$(CARGO) clippy --release --workspace --all-targets -- -D warnings
-	$(VENV)/bin/ruff check sim_host
-	$(VENV)/bin/ruff format --check sim_host
+	$(VENV)/bin/ruff check sim_host tools
+	$(VENV)/bin/ruff format --check sim_host tools
 
 # The layering rule: the pure core (controller/core) depends on none of CORE_FORBIDDEN and opens
 # no file, process or socket. Its tree is resolved with `-p dmpwalk-core` alone: with the runtime

@@ -36,7 +36,7 @@ def feedback_section(text: str) -> str:
     start = text.index("[feedback.")
     end = text.find("\n[[script]]", start)
     end = text.find("\n# A scripted operator", start) if end < 0 else end
-    return text[start:end if end >= 0 else len(text)].rstrip("\n") + "\n"
+    return text[start : end if end >= 0 else len(text)].rstrip("\n") + "\n"
 
 
 def controller_text(candidate: Path) -> str:
@@ -46,15 +46,25 @@ def controller_text(candidate: Path) -> str:
 
 
 def terms_on(candidate: Path) -> int:
-    return len(re.findall(r"^enabled = true", feedback_section(candidate.read_text()), re.M))
+    return len(
+        re.findall(
+            r"^enabled = true", feedback_section(candidate.read_text()), re.MULTILINE
+        )
+    )
 
 
 def protocol_text(off: str, on: str) -> str:
     text = (CONFIGS / "robustness_train.toml").read_text()
-    text, n = re.subn(r'^off = "[^"]*"', f'off = "{off}"', text, count=1, flags=re.M)
-    text, m = re.subn(r'^on = "[^"]*"', f'on = "{on}"', text, count=1, flags=re.M)
+    text, n = re.subn(
+        r'^off = "[^"]*"', f'off = "{off}"', text, count=1, flags=re.MULTILINE
+    )
+    text, m = re.subn(
+        r'^on = "[^"]*"', f'on = "{on}"', text, count=1, flags=re.MULTILINE
+    )
     if n != 1 or m != 1:
-        raise SystemExit("configs/robustness_train.toml: no `off = ...` / `on = ...` lines")
+        raise SystemExit(
+            "configs/robustness_train.toml: no `off = ...` / `on = ...` lines"
+        )
     return text
 
 
@@ -72,9 +82,12 @@ def successes(trials_csv: Path) -> dict[tuple[str, str], list[int]]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--trials", type=int, help="draws per category (default: the config's)")
+    ap.add_argument(
+        "--trials", type=int, help="draws per category (default: the config's)"
+    )
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--bin", type=Path, default=ROOT / "target/release/dmpwalk")
+    ap.add_argument("--resume", action="store_true", help="finish interrupted runs")
     a = ap.parse_args()
     candidates = sorted((CONFIGS / "feedback_gains").glob("*.toml"))
     if len(candidates) < 2:
@@ -94,11 +107,22 @@ def main() -> int:
             name = f"{off.stem}--{on.stem}"
             proto = CONFIGS / f"{TEMP_PREFIX}{name}.toml"
             proto.write_text(
-                protocol_text(f"{TEMP_PREFIX}{off.stem}.toml", f"{TEMP_PREFIX}{on.stem}.toml")
+                protocol_text(
+                    f"{TEMP_PREFIX}{off.stem}.toml", f"{TEMP_PREFIX}{on.stem}.toml"
+                )
             )
             written.append(proto)
-            cmd = [str(a.bin), "robustness", "--config", str(proto), "--out", str(a.out / name)]
+            cmd = [
+                str(a.bin),
+                "robustness",
+                "--config",
+                str(proto),
+                "--out",
+                str(a.out / name),
+            ]
             cmd += ["--jobs", str(a.jobs), "--service-prefix", f"gains-{name}"]
+            if a.resume:
+                cmd.append("--resume")
             if a.trials:
                 cmd += ["--trials", str(a.trials)]
             print("+", " ".join(cmd), flush=True)
@@ -123,9 +147,13 @@ def main() -> int:
         "|---|---|" + "---|" * len(cats) + "---|",
     ]
     for k in sorted(table, key=lambda k: (-total[k], terms[k])):
-        cells = [f"{table[k][c][0]}/{table[k][c][1]}" if c in table[k] else "-" for c in cats]
+        cells = [
+            f"{table[k][c][0]}/{table[k][c][1]}" if c in table[k] else "-" for c in cats
+        ]
         n = sum(v[1] for v in table[k].values())
-        lines.append(f"| {k} | {terms[k]} | " + " | ".join(cells) + f" | {total[k]}/{n} |")
+        lines.append(
+            f"| {k} | {terms[k]} | " + " | ".join(cells) + f" | {total[k]}/{n} |"
+        )
     lines += ["", f"Chosen: `{chosen}` (most successes; a tie goes to fewer terms)."]
     text = "\n".join(lines) + "\n"
     (a.out / "choice.md").write_text(text)

@@ -51,8 +51,10 @@ def draw(rows: list[dict[str, str]], out: Path) -> None:
                 continue
             x = [0.5 * (float(r["bin_lo"]) + float(r["bin_hi"])) for r in pts]
             y = [100.0 * float(r["rate"]) for r in pts]
-            lo = [100.0 * (float(r["rate"]) - float(r["ci_lo"])) for r in pts]
-            hi = [100.0 * (float(r["ci_hi"]) - float(r["rate"])) for r in pts]
+            # The interval's ends come rounded (k = 0 gives a lower end of ~1e-17, not 0):
+            # a bar is never negative.
+            lo = [100.0 * max(0.0, float(r["rate"]) - float(r["ci_lo"])) for r in pts]
+            hi = [100.0 * max(0.0, float(r["ci_hi"]) - float(r["rate"])) for r in pts]
             n = sum(int(r["n"]) for r in pts)
             ax.errorbar(
                 x, y, yerr=[lo, hi], color=colour, marker=marker, capsize=3,
