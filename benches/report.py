@@ -826,6 +826,11 @@ def render() -> str:
     if notes.exists():
         lines += ["", notes.read_text().strip()]
     lines += ["", *compute, *ipc, *lockstep, *realtime, *soak]
+    # The robustness protocol is not a speed benchmark and has its own command (`make
+    # robustness`); its last quoted run is kept beside the benchmarks, by hand.
+    robustness = Path(__file__).with_name("robustness.md")
+    if robustness.exists():
+        lines += ["", robustness.read_text().strip()]
     return "\n".join(lines).rstrip() + "\n"
 
 

@@ -4,13 +4,21 @@
 //! - With every feedback term off the walk is the paper's open-loop one, bit for bit: the
 //!   trajectory digest of `configs/walk.toml` (TEAM.md), and `configs/walk_feedback.toml` with
 //!   its four switches off gives the same digest.
-//! - The training protocol has the evaluation protocol's distributions.
+//! - Cases where the feedback helps: draws of the robustness protocol's own sampler
+//!   (`dmpwalk_lab::robustness::specs` on `configs/robustness.toml`), each walked by the
+//!   protocol's two controllers (open loop and `walk_feedback.toml`) with the protocol's success
+//!   criterion (the very trials of the protocol). The draws are ones of the `make robustness` run quoted in README ("Robustness") that fall open
+//!   loop and are crossed with feedback, not placed by hand; each test checks both halves.
+//!   Categories where the feedback does not help yet have no such test (README says which).
+//! - The gains: `walk_feedback.toml`'s `[feedback]` is the candidate the documented procedure
+//!   chose (docs/feedback_gains.md), and the training protocol it used has the evaluation
+//!   protocol's distributions with another seed.
 
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use dmpwalk_lab::robustness::RobustnessConfig;
+use dmpwalk_lab::robustness::{self, RobustnessConfig};
 use dmpwalk_lab::trial::{TrialRecord, TrialSpec};
 use dmpwalk_tests::{config, dmpwalk_bin, repo_root, run_bounded, unique_prefix, Scratch};
 
@@ -45,6 +53,50 @@ fn trial(spec: &TrialSpec, name: &str) -> TrialRecord {
     );
     let text = std::fs::read_to_string(dir.join("record.json")).unwrap();
     serde_json::from_str(&text).unwrap()
+}
+
+/// The protocol's (off, on) specs of draw `index` of `category`, exactly as `make robustness`
+/// runs them (lockstep: the same trials, bit for bit).
+fn draw(category: &str, index: u32) -> (TrialSpec, TrialSpec) {
+    let cfg = RobustnessConfig::load(&config("robustness.toml"), Some(i64::from(index) + 1), None)
+        .unwrap();
+    let specs = robustness::specs(&cfg).unwrap();
+    let pick = |setting: &str| {
+        let name = format!("{category}-{index:05}-{setting}");
+        specs.iter().find(|s| s.name == name).unwrap().clone()
+    };
+    (pick("off"), pick("on"))
+}
+
+/// The draw falls (or does not get past its line) open loop and is crossed with feedback.
+fn falls_open_loop_and_crossed_with_feedback(category: &str, index: u32) {
+    let (off, on) = draw(category, index);
+    let what = format!("{category} draw {index} {:?}", on.params);
+    let r = trial(&off, &format!("fb-{category}-{index}-off"));
+    assert_eq!(
+        r.core.crossed,
+        Some(false),
+        "{what}: open loop crossed: {:?}",
+        r.core
+    );
+    let r = trial(&on, &format!("fb-{category}-{index}-on"));
+    assert_eq!(
+        r.core.crossed,
+        Some(true),
+        "{what}: with feedback: {:?}",
+        r.core
+    );
+}
+
+// Rough ground: the protocol's draws 0 (amplitude 3.6 mm) and 2 (9.0 mm) of seed 1.
+#[test]
+fn rough_ground_draw_0() {
+    falls_open_loop_and_crossed_with_feedback("rough", 0);
+}
+
+#[test]
+fn rough_ground_draw_2() {
+    falls_open_loop_and_crossed_with_feedback("rough", 2);
 }
 
 #[test]
@@ -107,4 +159,19 @@ fn the_training_protocol_draws_from_the_evaluation_protocols_distributions() {
         format!("{c:?}")
     };
     assert_eq!(strip(&eval), strip(&train));
+}
+
+#[test]
+fn the_committed_feedback_is_the_chosen_candidate() {
+    // docs/feedback_gains.md: `attitude_ground` won on the training draws.
+    let section = |file: &str| {
+        let t = std::fs::read_to_string(config(file)).unwrap();
+        let a = t.find("[feedback.placement]").unwrap();
+        let b = a + t[a..].find("\nrim_lift").unwrap();
+        t[a..b].to_string()
+    };
+    assert_eq!(
+        section("walk_feedback.toml"),
+        section("feedback_gains/attitude_ground.toml")
+    );
 }
