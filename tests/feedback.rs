@@ -9,7 +9,9 @@
 //!   protocol's two controllers (open loop and `walk_feedback.toml`) with the protocol's success
 //!   criterion (the very trials of the protocol). The draws are ones of the `make robustness` run quoted in README ("Robustness") that fall open
 //!   loop and are crossed with feedback, not placed by hand; each test checks both halves.
-//!   Categories where the feedback does not help yet have no such test (README says which).
+//!   Categories where the feedback does not help yet have no such test: stairs (1 of 20 draws
+//!   with feedback, 0 open loop), ramps (fewer with feedback than without), friction and payload
+//!   (every draw walked open loop already); README ("Robustness") has the rates.
 //! - The gains: `walk_feedback.toml`'s `[feedback]` is the candidate the documented procedure
 //!   chose (docs/feedback_gains.md), and the training protocol it used has the evaluation
 //!   protocol's distributions with another seed.
@@ -86,6 +88,28 @@ fn falls_open_loop_and_crossed_with_feedback(category: &str, index: u32) {
         "{what}: with feedback: {:?}",
         r.core
     );
+}
+
+// Level changes: the protocol's draws 1 (+2.0 cm, edge at 1.41 m) and 3 (+1.0 cm at 1.49 m).
+#[test]
+fn level_change_draw_1() {
+    falls_open_loop_and_crossed_with_feedback("level", 1);
+}
+
+#[test]
+fn level_change_draw_3() {
+    falls_open_loop_and_crossed_with_feedback("level", 3);
+}
+
+// Pushes: the protocol's draws 11 (11.9 N·s towards −54°) and 17 (13.1 N·s towards 107°).
+#[test]
+fn push_draw_11() {
+    falls_open_loop_and_crossed_with_feedback("push", 11);
+}
+
+#[test]
+fn push_draw_17() {
+    falls_open_loop_and_crossed_with_feedback("push", 17);
 }
 
 // Rough ground: the protocol's draws 0 (amplitude 3.6 mm) and 2 (9.0 mm) of seed 1.
@@ -174,4 +198,22 @@ fn the_committed_feedback_is_the_chosen_candidate() {
         section("walk_feedback.toml"),
         section("feedback_gains/attitude_ground.toml")
     );
+}
+
+#[test]
+fn the_feedback_fig3_grid_is_the_open_loop_one() {
+    // configs/generalize_feedback.toml: generalize.toml walked by walk_feedback.toml.
+    let lines = |file: &str| {
+        std::fs::read_to_string(config(file))
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with('#') && !l.starts_with("sim_controller"))
+            .map(str::to_string)
+            .collect::<Vec<_>>()
+    };
+    let open = lines("generalize.toml");
+    assert!(open.len() > 10, "generalize.toml read");
+    assert_eq!(open, lines("generalize_feedback.toml"));
+    let fb = std::fs::read_to_string(config("generalize_feedback.toml")).unwrap();
+    assert!(fb.contains("sim_controller = \"walk_feedback.toml\""));
 }
