@@ -5,13 +5,17 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use dmpwalk_lab::tools::TaskOverrides;
+use dmpwalk_core::gait::task::{LimitError, TaskUpdate};
 use dmpwalk_runtime::config::{Config, Pacing};
 use dmpwalk_runtime::files::{LoadFile, SaveFile};
 use dmpwalk_runtime::hil::{format_summary, run_hil, HilOptions};
 
 /// Exit code of a refused configuration or command line (nothing was started).
 const EXIT_CONFIG: u8 = 2;
+
+/// How long `start`, `stop`, `set` and `status` wait for a running controller's answer: it
+/// serves requests every 10 ticks and publishes its status at 50 Hz.
+const OPERATOR_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
 
 #[derive(Parser)]
 #[command(
@@ -290,14 +294,18 @@ enum Cmd {
         #[command(flatten)]
         ipc: IpcArgs,
     },
-    /// Print the wire schema: the generated Python mirror or a JSON layout summary.
+    /// Print the wire schema (the generated Python mirror or a JSON layout summary), or the
+    /// robot model's rules for the sim host.
     Schema {
         /// Print the Python ctypes module (sim_host/src/sim_host/wire.py).
-        #[arg(long, conflicts_with = "json")]
+        #[arg(long, conflicts_with_all = ["json", "robot_limits"])]
         python: bool,
         /// Print the JSON layout summary.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "robot_limits")]
         json: bool,
+        /// Print robot.toml's numeric rules as Python (sim_host/src/sim_host/robot_limits.py).
+        #[arg(long)]
+        robot_limits: bool,
     },
 }
 
@@ -345,8 +353,8 @@ struct TaskArgs {
 impl TaskArgs {
     /// The values as given, unchecked: `dmpwalk set` sends them to the controller, whose range
     /// check answers NaN, infinities and out-of-range values with the allowed range.
-    fn raw(&self) -> TaskOverrides {
-        TaskOverrides {
+    fn raw(&self) -> TaskUpdate {
+        TaskUpdate {
             step_length: self.step_length,
             speed: self.speed,
             clearance: self.clearance,
@@ -354,26 +362,16 @@ impl TaskArgs {
         }
     }
 
-    /// The values for an offline tool (no controller to ask): each must be finite.
-    fn overrides(&self) -> Result<TaskOverrides, String> {
-        for (name, v) in [
-            ("--step-length", self.step_length),
-            ("--speed", self.speed),
-            ("--clearance", self.clearance),
-            ("--hip-height", self.hip_height),
-        ] {
-            if let Some(v) = v {
-                if !v.is_finite() {
-                    return Err(format!("{name} must be a finite number, got {v}"));
-                }
+    /// The change for an offline tool (no controller to ask): each given value finite.
+    fn update(&self) -> Result<TaskUpdate, String> {
+        let update = self.raw();
+        for (variable, v) in update.given() {
+            if !v.is_finite() {
+                let flag = variable.name().replace('_', "-");
+                return Err(format!("--{flag} must be a finite number, got {v}"));
             }
         }
-        Ok(TaskOverrides {
-            step_length: self.step_length,
-            speed: self.speed,
-            clearance: self.clearance,
-            hip_height: self.hip_height,
-        })
+        Ok(update)
     }
 }
 
@@ -554,7 +552,7 @@ fn main() -> ExitCode {
             robot,
             out,
         } => {
-            let over = match task.overrides() {
+            let over = match task.update() {
                 Ok(o) => o,
                 Err(e) => return usage(&e),
             };
@@ -619,7 +617,7 @@ fn main() -> ExitCode {
             robot,
             out,
         } => {
-            let over = match task.overrides() {
+            let over = match task.update() {
                 Ok(o) => o,
                 Err(e) => return usage(&e),
             };
@@ -627,20 +625,9 @@ fn main() -> ExitCode {
                 Ok(r) => r,
                 Err(e) => return usage(&e.to_string()),
             };
-            let learned = match dmpwalk_core::dmp::LearnedModel::load(&model) {
-                Ok(m) => m,
-                Err(e) => return usage(&e.to_string()),
-            };
-            let base_hip = learned
-                .primitive("left_z")
-                .map(|p| -(p.goal - p.amplitude))
-                .unwrap_or(0.56);
-            let gait = match dmpwalk_core::gait::model::GaitModel::new(
-                learned,
-                robot.com_height_above_hip(base_hip),
-            ) {
+            let gait = match dmpwalk_lab::tools::gait_from_file(&model, &robot) {
                 Ok(g) => g,
-                Err(e) => return usage(&format!("{}: {e}", model.display())),
+                Err(e) => return usage(&e.to_string()),
             };
             match dmpwalk_lab::tools::rollout_file(&gait, &over, periods, &out) {
                 Ok((req, traj)) => {
@@ -659,36 +646,14 @@ fn main() -> ExitCode {
                 Err(e) => fail(&e.to_string()),
             }
         }
-        Cmd::Plot { demo, traj, out } => {
-            let period = dmpwalk_runtime::files::read_demo_file(
-                &demo,
-                &dmpwalk_core::gait::demo_csv::DemoRequirements::default(),
-            )
-            .map(|d| d.duration());
-            let period = match period {
-                Ok(p) => p,
-                Err(e) => return usage(&e.to_string()),
-            };
-            let p = period.to_string();
-            let args: Vec<&std::ffi::OsStr> = vec![
-                "feet".as_ref(),
-                "--demo".as_ref(),
-                demo.as_os_str(),
-                "--traj".as_ref(),
-                traj.as_os_str(),
-                "--out".as_ref(),
-                out.as_os_str(),
-                "--period".as_ref(),
-                p.as_ref(),
-            ];
-            match dmpwalk_lab::tools::draw(&args, &out) {
-                Ok(()) => {
-                    println!("figure written to {}", out.display());
-                    ExitCode::SUCCESS
-                }
-                Err(e) => fail(&e.to_string()),
+        Cmd::Plot { demo, traj, out } => match dmpwalk_lab::tools::plot(&demo, &traj, &out) {
+            Ok(()) => {
+                println!("figure written to {}", out.display());
+                ExitCode::SUCCESS
             }
-        }
+            Err(e @ dmpwalk_lab::tools::ToolError::DemoFile(_)) => usage(&e.to_string()),
+            Err(e) => fail(&e.to_string()),
+        },
         Cmd::Generalize {
             config,
             out,
@@ -726,13 +691,19 @@ fn main() -> ExitCode {
             operator(&ipc, ipc_schema::gait_request_kind::SET, Some(task.raw()))
         }
         Cmd::Status { ipc } => status(&ipc),
-        Cmd::Schema { python, json } => {
+        Cmd::Schema {
+            python,
+            json,
+            robot_limits,
+        } => {
             if python {
                 print!("{}", ipc_schema::python_module());
             } else if json {
                 print!("{}", ipc_schema::schema_json());
+            } else if robot_limits {
+                print!("{}", dmpwalk_core::robot::robot_limits_python());
             } else {
-                eprintln!("dmpwalk schema: give --python or --json");
+                eprintln!("dmpwalk schema: give --python, --json or --robot-limits");
                 return ExitCode::from(EXIT_CONFIG);
             }
             ExitCode::SUCCESS
@@ -750,8 +721,8 @@ fn fail(message: &str) -> ExitCode {
     ExitCode::FAILURE
 }
 
-fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
-    use ipc_schema::{task_field, GaitRequest, TaskVariables};
+fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskUpdate>) -> ExitCode {
+    use ipc_schema::GaitRequest;
     let client = match dmpwalk_runtime::ipc::OperatorClient::new(&ipc.service_prefix) {
         Ok(c) => c,
         Err(e) => return usage(&e.to_string()),
@@ -760,26 +731,14 @@ fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
     req.id = std::process::id() as u64;
     req.kind = kind;
     if let Some(t) = task {
-        let mut v = TaskVariables::zeroed();
-        for (bit, value, slot) in [
-            (task_field::STEP_LENGTH, t.step_length, &mut v.step_length),
-            (task_field::SPEED, t.speed, &mut v.speed),
-            (task_field::CLEARANCE, t.clearance, &mut v.clearance),
-            (task_field::HIP_HEIGHT, t.hip_height, &mut v.hip_height),
-        ] {
-            if let Some(x) = value {
-                req.fields |= bit;
-                *slot = x;
-            }
-        }
-        if req.fields == 0 {
+        if t.is_empty() {
             return usage(
                 "set: give at least one of --step-length, --speed, --clearance, --hip-height",
             );
         }
-        req.targets = v;
+        (req.fields, req.targets) = t.to_wire();
     }
-    match client.request(req, std::time::Duration::from_secs(2)) {
+    match client.request(req, OPERATOR_TIMEOUT) {
         Ok(reply) if reply.accepted == 1 => {
             println!("accepted");
             ExitCode::SUCCESS
@@ -798,55 +757,43 @@ fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskOverrides>) -> ExitCode {
 /// What a refused request was refused for, in the controller's words: the field, its value
 /// and the allowed range, or the state it was in and what would make the request possible.
 fn refusal_text(kind: u32, reply: &ipc_schema::GaitReply) -> String {
-    use ipc_schema::{controller_state as st, gait_request_kind, refusal, TaskVariables};
-    let field = TaskVariables::field_name(reply.field);
-    let state = ipc_schema::controller_state_name(reply.state);
-    match reply.reason {
-        refusal::NOT_FINITE => format!(
-            "{field} = {} is not a finite number (allowed {} to {})",
-            reply.value, reply.lo, reply.hi
-        ),
-        refusal::OUT_OF_RANGE => format!(
-            "{field} = {} is out of range (allowed {} to {})",
-            reply.value, reply.lo, reply.hi
-        ),
-        refusal::INFEASIBLE => format!(
-            "step length / speed = {:.3} s per step is outside {} to {} s",
-            reply.value, reply.lo, reply.hi
-        ),
-        refusal::WRONG_STATE => {
-            let when = match reply.state {
-                _ if kind == gait_request_kind::STOP => {
-                    "the robot is not walking, so there is nothing to stop".to_string()
-                }
-                st::WAITING => "no sensor sample has arrived yet: start the sim host (or the \
-                                robot's interface) with the same service prefix; the robot then \
-                                stands up"
-                    .to_string(),
-                st::STAND_UP => "the robot is standing up: wait until `dmpwalk status` shows \
-                                 state stand (a few seconds)"
-                    .to_string(),
-                st::LINK_LOST | st::SAFE_STOP => "the controller is in a safe stop after a \
-                                                  fault or a gap in the sensor samples: once \
-                                                  samples arrive again the robot stands up, \
-                                                  then it can walk"
-                    .to_string(),
-                _ if kind == gait_request_kind::START => {
-                    "the walk could not be started from here: stop it, let the robot stand, \
-                     then start"
-                        .to_string()
-                }
-                _ => format!("not possible in state {state}"),
-            };
-            let what = match kind {
-                gait_request_kind::START => "start",
-                gait_request_kind::STOP => "stop",
-                _ => "the request",
-            };
-            format!("{what} is not possible in state {state}: {when}")
-        }
-        _ => format!("unknown request kind {kind}"),
+    use dmpwalk_core::state::ControllerState as S;
+    use ipc_schema::{gait_request_kind, refusal};
+    if let Some(limit) = LimitError::from_reply(reply) {
+        return limit.to_string();
     }
+    if reply.reason != refusal::WRONG_STATE {
+        return format!("unknown request kind {kind}");
+    }
+    let state = S::from_wire(reply.state);
+    let name = ipc_schema::controller_state_name(reply.state);
+    let when = match state {
+        _ if kind == gait_request_kind::STOP => {
+            "the robot is not walking, so there is nothing to stop".to_string()
+        }
+        Some(S::Waiting) => "no sensor sample has arrived yet: start the sim host (or the \
+                             robot's interface) with the same service prefix; the robot then \
+                             stands up"
+            .to_string(),
+        Some(S::StandUp) => "the robot is standing up: wait until `dmpwalk status` shows state \
+                             stand (a few seconds)"
+            .to_string(),
+        Some(S::LinkLost | S::SafeStop) => "the controller is in a safe stop after a fault or a \
+                                            gap in the sensor samples: once samples arrive \
+                                            again the robot stands up, then it can walk"
+            .to_string(),
+        _ if kind == gait_request_kind::START => {
+            "the walk could not be started from here: stop it, let the robot stand, then start"
+                .to_string()
+        }
+        _ => format!("not possible in state {name}"),
+    };
+    let what = match kind {
+        gait_request_kind::START => "start",
+        gait_request_kind::STOP => "stop",
+        _ => "the request",
+    };
+    format!("{what} is not possible in state {name}: {when}")
 }
 
 fn status(ipc: &IpcArgs) -> ExitCode {
@@ -854,7 +801,7 @@ fn status(ipc: &IpcArgs) -> ExitCode {
         Ok(c) => c,
         Err(e) => return usage(&e.to_string()),
     };
-    match client.status(std::time::Duration::from_secs(2)) {
+    match client.status(OPERATOR_TIMEOUT) {
         Ok(s) => {
             let us = |ns: u64| ns as f64 * 1e-3;
             println!(

@@ -1,40 +1,47 @@
 //! The control law of one tick: from a validated sensor sample to a joint command.
 //!
-//! States (`ipc_schema::controller_state`):
-//! - WAITING for the first sample → STAND_UP: the feet move in the hip frame from where the
+//! States ([`ControllerState`]):
+//! - Waiting for the first sample → StandUp: the feet move in the hip frame from where the
 //!   measured joints put them to the standing pose, on a minimum-jerk profile, through the IK;
-//! - STAND: hold the standing pose (the walk's pose at rest, λ = 0);
-//! - START → WALK → STOP → STAND on operator command: the six DMPs on their shared
+//! - Stand: hold the standing pose (the walk's pose at rest, λ = 0);
+//! - Start → Walk → Stop → Stand on operator command: the six DMPs on their shared
 //!   oscillator give the feet's targets every tick (see [`crate::walk`]);
 //! - a gap in the sensor samples up to the ride-through bound changes nothing here: the loop
-//!   keeps ticking on the last good sample, so the phase runs on (see [`crate::run`]);
-//! - SAFE_STOP after a longer gap ([`Controller::safe_stop`]): the walk ends at once and the
-//!   feet move from their last targets into the standing pose (a minimum-jerk blend, HOLD
-//!   commands); when samples return the robot stands up from where the measured joints are
-//!   ([`Controller::samples_returned`]) and `start` works again once it stands. LINK_LOST (the
-//!   wire keeps it) is no longer entered: a lost link is a gap past the bound.
+//!   keeps ticking on the last good sample, so the phase runs on;
+//! - SafeStop ([`SafeStopReason`] says why):
+//!   - after a longer gap ([`Controller::safe_stop`]): the walk ends at once (the robot is not
+//!     being seen) and the feet move from their last targets into the standing pose (a
+//!     minimum-jerk blend, HOLD commands); when samples return the robot stands up from where
+//!     the measured joints are ([`Controller::samples_returned`]) and `start` works again once
+//!     it stands;
+//!   - the ground adaptation found no ground: the stop ramp (the robot is still seen), then the
+//!     stance held; the DMPs refused a step: the stance held where it is; an operator's start
+//!     walks again;
+//! - LinkLost (the wire keeps it) is no longer entered: a lost link is a gap past the bound.
 //!
-//! The walk is the paper's open-loop setting: DMP targets, leg IK and joint PD only; there is no
-//! balance feedback.
+//! With every [`crate::feedback`] term off the walk is the paper's open-loop setting: DMP
+//! targets, leg IK and joint PD only.
 //!
 //! `tick` is allocation-free and never panics; the command it writes is finite whatever the
 //! sample held (the loop's final guard checks once more).
 
 use ipc_schema::{
-    command_mode, controller_state, gait_request_kind, refusal, safe_stop_reason, task_field,
-    CommandSample, ControllerStatus, GaitReply, GaitRequest, SensorSample, TaskVariables,
-    JOINT_COUNT, LEG_JOINTS, SCHEMA_VERSION,
+    command_mode, gait_request_kind, refusal, CommandSample, ControllerStatus, GaitReply,
+    GaitRequest, SensorSample, TaskVariables, JOINT_COUNT, LEG_JOINTS, SCHEMA_VERSION,
 };
 
 use crate::dmp::{DmpParams, LearnedModel, PeriodSpec, Provenance};
 use crate::feedback::Feedback;
-use crate::gait::model::{learn_gait, GaitModel, GaitModelError};
+use crate::gait::learned::{learn_gait, LearnedGait, LearnedGaitError};
+use crate::gait::pattern::Feet;
 use crate::gait::pattern::{GaitParameters, ReferencePattern};
-use crate::gait::task::TaskRequest;
-use crate::ik::{FootTarget, FootVelocity, IkFlags, LegKinematics, Side};
+use crate::gait::task::{self, TaskLimits, TaskUpdate};
+use crate::ik::{FootTarget, FootVelocity, IkFlags, LegKinematics};
+use crate::leg::{Leg, PerLeg};
 use crate::record::TickRecord;
 use crate::robot::RobotModel;
-use crate::settings::{ControllerSettings, GaitLimits, ScriptAction, ScriptEvent};
+use crate::settings::{ControllerSettings, ScriptAction, ScriptEvent};
+use crate::state::{ControllerState, SafeStopReason};
 use crate::walk::{Adjustment, ContactInput, FeetTargets, WalkPhase, WalkTiming, Walker};
 
 /// Why a controller could not be built.
@@ -66,7 +73,7 @@ pub enum ControllerError {
         /// The config file.
         file: String,
         /// Why.
-        source: GaitModelError,
+        source: LearnedGaitError,
     },
     /// The model file could not be loaded.
     #[error("{file}: gait.model: {source}")]
@@ -88,17 +95,32 @@ pub fn min_jerk(x: f64) -> (f64, f64) {
     (s, ds)
 }
 
-/// Joint damping of the controller's damping commands (N·m·s/rad).
+/// Joint damping of a damping command (N·m·s/rad), the loop's last resort when a command
+/// would not be finite: about the lowest kd of the committed gains, so the joints are slowed
+/// without the position servo's stiffness, and the robot sinks instead of dropping.
 const DAMPING: f64 = 20.0;
 
-/// Builds the gait model the settings ask for: `learned` (the model file of `gait.model`, read
+/// The longest tick the controller integrates (s): after a stall of the machine the DMPs,
+/// ramps and filters step by at most this (ω·dt stays far below one turn), so a stall does not
+/// turn into a jump of the targets.
+const MAX_TICK: f64 = 0.1;
+
+/// A scripted event this close before the controller's clock is due now (s): the sensor time
+/// accumulates rounding over many ticks.
+const SCRIPT_TIME_SLACK: f64 = 1e-9;
+
+/// Sample rate of the reference pattern the DMPs are learned from at start-up (Hz): the
+/// control rate.
+const DEMO_RATE_HZ: f64 = 1000.0;
+
+/// Builds the learned gait the settings ask for: `learned` (the model file of `gait.model`, read
 /// by the caller), or, without one, the DMPs learned now from the reference pattern's
 /// demonstration.
-pub fn gait_model(
+pub fn learned_gait(
     config: &ControllerSettings,
     robot: &RobotModel,
     learned: Option<LearnedModel>,
-) -> Result<GaitModel, ControllerError> {
+) -> Result<LearnedGait, ControllerError> {
     let file = config.origin.clone();
     let hip = config.stance.hip_height;
     let com_above_hip = robot.com_height_above_hip(hip);
@@ -121,7 +143,7 @@ pub fn gait_model(
                     source,
                 })?;
             let demo = pattern
-                .sample(1000.0, 1)
+                .sample(DEMO_RATE_HZ, 1)
                 .expect("a validated pattern samples at 1 kHz");
             learn_gait(
                 &demo,
@@ -138,7 +160,8 @@ pub fn gait_model(
             })?
         }
     };
-    GaitModel::new(learned, com_above_hip).map_err(|source| ControllerError::Gait { file, source })
+    LearnedGait::new(learned, com_above_hip)
+        .map_err(|source| ControllerError::Gait { file, source })
 }
 
 /// The controller of one robot.
@@ -146,20 +169,22 @@ pub struct Controller {
     kin: LegKinematics,
     kp: [f64; JOINT_COUNT],
     kd: [f64; JOINT_COUNT],
-    stance: [[f64; 3]; 2],
+    stance: Feet,
     stand_up_time: f64,
-    state: u32,
+    state: ControllerState,
     t_state: f64,
     t_run: f64,
-    from: [[f64; 3]; 2],
+    from: Feet,
     last_q_des: [f64; JOINT_COUNT],
-    last_feet: [[f64; 3]; 2],
+    last_feet: Feet,
     walker: Walker,
-    limits: GaitLimits,
+    limits: TaskLimits,
     script: Vec<ScriptEvent>,
     next_event: usize,
+    /// How the current safe stop moves the feet.
+    safe_stop_motion: StopMotion,
     /// IK flags of the last tick, per leg.
-    pub ik_flags: [IkFlags; 2],
+    pub ik_flags: PerLeg<IkFlags>,
     period: f64,
     /// Ticks whose IK clamped a target.
     pub ik_clamped_ticks: u64,
@@ -169,50 +194,46 @@ pub struct Controller {
     pub adjustments: u64,
     /// The latest adaptation: the sensor seq (tick) it was made at, and what changed.
     pub last_adjustment: Option<(u64, Adjustment)>,
-    /// Safe stops so far: link gaps past the ride-through bound, swing feet that found no
-    /// ground, steps the DMPs refused.
+    /// Safe stops since start.
     pub safe_stops: u64,
-    /// Why the last one happened (`ipc_schema::safe_stop_reason`; NONE before the first).
-    pub safe_stop_reason: u32,
+    /// Why the last safe stop happened.
+    pub safe_stop_reason: Option<SafeStopReason>,
     /// Balance feedback, when any of its terms is on.
     feedback: Option<Feedback>,
 }
 
-fn to_wire(t: &TaskRequest) -> TaskVariables {
-    TaskVariables {
-        step_length: t.step_length,
-        speed: t.speed,
-        clearance: t.clearance,
-        hip_height: t.hip_height,
-    }
+/// How a safe stop moves the feet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum StopMotion {
+    /// The walk's stop ramp, still running (the robot is seen).
+    Ramp,
+    /// The stance held (after the ramp, or where the feet were).
+    Hold,
+    /// A minimum-jerk blend from the last targets into the standing pose, held, until samples
+    /// return (the robot is not seen: a gap in the samples).
+    Blend,
 }
 
 impl Controller {
     /// A controller for `robot` configured by `config`, walking with `model` (see
-    /// [`gait_model`]).
+    /// [`learned_gait`]).
     pub fn new(
         config: &ControllerSettings,
         robot: &RobotModel,
-        model: &GaitModel,
+        model: &LearnedGait,
     ) -> Result<Self, ControllerError> {
         let kin = LegKinematics::new(robot);
         let mut kp = [0.0; JOINT_COUNT];
         let mut kd = [0.0; JOINT_COUNT];
-        for leg in 0..2 {
+        for leg in Leg::BOTH {
             for j in 0..LEG_JOINTS {
-                kp[leg * LEG_JOINTS + j] = config.gains.kp[j];
-                kd[leg * LEG_JOINTS + j] = config.gains.kd[j];
+                kp[leg.joint_offset() + j] = config.gains.kp[j];
+                kd[leg.joint_offset() + j] = config.gains.kd[j];
             }
         }
         let s = &config.stance;
         let g = &config.gait;
-        let initial = TaskRequest {
-            step_length: g.target.step_length,
-            speed: g.target.speed,
-            clearance: g.target.clearance,
-            hip_height: s.hip_height,
-            step_width: s.step_width,
-        };
+        let initial = config.initial_target();
         let timing = WalkTiming {
             start_steps: g.start_steps,
             stop_steps: g.stop_steps,
@@ -229,14 +250,14 @@ impl Controller {
         walker.set_coupling(fb.placement.enabled || fb.phase.enabled);
         let feedback = fb.any().then(|| Feedback::new(*fb, robot, s.hip_height));
         let stance = walker.standing_feet();
-        for side in Side::BOTH {
-            let sol = kin.ik(side, &FootTarget::flat(stance[side.index()]));
+        for leg in Leg::BOTH {
+            let sol = kin.ik(leg, &FootTarget::flat(stance[leg]));
             if !sol.flags.is_empty() {
                 return Err(ControllerError::UnreachableStance {
                     file: config.origin.clone(),
                     hip_height: s.hip_height,
                     step_width: s.step_width,
-                    why: format!("{:?} ({:?} leg)", sol.flags, side),
+                    why: format!("{:?} ({:?} leg)", sol.flags, leg),
                 });
             }
         }
@@ -246,7 +267,7 @@ impl Controller {
             kd,
             stance,
             stand_up_time: s.stand_up_time,
-            state: controller_state::WAITING,
+            state: ControllerState::Waiting,
             t_state: 0.0,
             t_run: 0.0,
             from: stance,
@@ -256,20 +277,21 @@ impl Controller {
             limits: g.limits,
             script: config.script.clone(),
             next_event: 0,
-            ik_flags: [IkFlags::NONE; 2],
+            safe_stop_motion: StopMotion::Hold,
+            ik_flags: PerLeg::splat(IkFlags::NONE),
             period: config.period,
             ik_clamped_ticks: 0,
             refused_requests: 0,
             adjustments: 0,
             last_adjustment: None,
             safe_stops: 0,
-            safe_stop_reason: safe_stop_reason::NONE,
+            safe_stop_reason: None,
             feedback,
         })
     }
 
-    /// The current state (`ipc_schema::controller_state`).
-    pub fn state(&self) -> u32 {
+    /// The current state.
+    pub fn state(&self) -> ControllerState {
         self.state
     }
 
@@ -278,7 +300,7 @@ impl Controller {
         self.walker.target().hip_height
     }
 
-    /// The walking pattern.
+    /// The walker.
     pub fn walker(&self) -> &Walker {
         &self.walker
     }
@@ -288,44 +310,66 @@ impl Controller {
         DAMPING
     }
 
-    /// A safe stop (`reason`: one of `ipc_schema::safe_stop_reason`), e.g. a gap in the sensor
-    /// samples past the ride-through bound: the walk ends at once (no stop ramp: the robot is
-    /// not being seen) and the feet blend from their last targets into the standing pose, held.
-    /// Before the first sample there is nothing to stop. Allocation-free.
-    pub fn safe_stop(&mut self, reason: u32) {
-        if self.state == controller_state::WAITING {
+    /// A gap in the sensor samples past the ride-through bound: the walk ends at once (no stop
+    /// ramp: the robot is not being seen) and the feet blend from their last targets into the
+    /// standing pose, held. Before the first sample there is nothing to stop. Allocation-free.
+    pub fn safe_stop(&mut self) {
+        if self.state == ControllerState::Waiting {
             return;
         }
-        self.safe_stops += 1;
-        self.safe_stop_reason = reason;
+        self.enter_safe_stop(SafeStopReason::LinkGap, StopMotion::Blend);
         self.walker.abort();
         self.stance = self.walker.standing_feet();
         self.from = self.last_feet;
-        self.state = controller_state::SAFE_STOP;
         self.t_state = 0.0;
     }
 
-    /// Fresh samples after a safe stop: stand up from where the measured joints are (the robot
-    /// may have moved, or sagged in its own damping hold, while it was not seen).
+    /// Fresh samples after a gap's safe stop: stand up from where the measured joints are (the
+    /// robot may have moved, or sagged in its own damping hold, while it was not seen).
     pub fn samples_returned(&mut self, s: &SensorSample) {
-        if self.state == controller_state::SAFE_STOP {
+        if self.state == ControllerState::SafeStop && self.safe_stop_motion == StopMotion::Blend {
             self.begin_stand_up(s);
         }
     }
 
-    fn begin_stand_up(&mut self, s: &SensorSample) {
-        for side in Side::BOTH {
-            let o = side.joint_offset();
-            let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
-            self.from[side.index()] = self.kin.fk(side, &q).sole;
+    /// Whether the stance is held (HOLD commands): standing, or a safe stop past its ramp.
+    fn holding(&self) -> bool {
+        match self.state {
+            ControllerState::Stand => true,
+            ControllerState::SafeStop => self.safe_stop_motion != StopMotion::Ramp,
+            ControllerState::Waiting
+            | ControllerState::StandUp
+            | ControllerState::Start
+            | ControllerState::Walk
+            | ControllerState::Stop
+            | ControllerState::LinkLost => false,
         }
-        self.state = controller_state::STAND_UP;
+    }
+
+    fn enter_safe_stop(&mut self, reason: SafeStopReason, motion: StopMotion) {
+        self.state = ControllerState::SafeStop;
+        self.safe_stop_motion = motion;
+        self.safe_stops += 1;
+        self.safe_stop_reason = Some(reason);
+    }
+
+    /// One leg's measured joint angles, from the wire's joint array.
+    fn leg_joints(s: &SensorSample, leg: Leg) -> [f64; LEG_JOINTS] {
+        let o = leg.joint_offset();
+        core::array::from_fn(|j| s.q[o + j])
+    }
+
+    fn begin_stand_up(&mut self, s: &SensorSample) {
+        for leg in Leg::BOTH {
+            self.from[leg] = self.kin.fk(leg, &Self::leg_joints(s, leg)).sole;
+        }
+        self.state = ControllerState::StandUp;
         self.t_state = 0.0;
     }
 
     /// Each measured sole's height relative to the hip, gravity-aligned: forward kinematics of
     /// the measured joints rotated by the pelvis attitude (the IMU's).
-    fn sole_heights(&self, s: &SensorSample) -> [f64; 2] {
+    fn sole_heights(&self, s: &SensorSample) -> PerLeg<f64> {
         let [w, x, y, z] = s.pelvis_orientation;
         // Third row of the rotation matrix, world from pelvis.
         let r = [
@@ -333,33 +377,36 @@ impl Controller {
             2.0 * (y * z + w * x),
             1.0 - 2.0 * (x * x + y * y),
         ];
-        let mut h = [0.0; 2];
-        for side in Side::BOTH {
-            let o = side.joint_offset();
-            let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
-            let p = self.kin.fk(side, &q).sole;
-            h[side.index()] = r[0] * p[0] + r[1] * p[1] + r[2] * p[2];
-        }
-        h
+        PerLeg::from_fn(|leg| {
+            let p = self.kin.fk(leg, &Self::leg_joints(s, leg)).sole;
+            r[0] * p[0] + r[1] * p[1] + r[2] * p[2]
+        })
     }
 
     fn stand_up_feet(&self) -> FeetTargets {
         let (s, ds) = min_jerk(self.t_state / self.stand_up_time);
         let rate = ds / self.stand_up_time;
         let mut f = FeetTargets::default();
-        for side in 0..2 {
+        for leg in Leg::BOTH {
             for k in 0..3 {
-                let d = self.stance[side][k] - self.from[side][k];
-                f.position[side][k] = self.from[side][k] + d * s;
-                f.velocity[side][k] = d * rate;
+                let d = self.stance[leg][k] - self.from[leg][k];
+                f.position[leg][k] = self.from[leg][k] + d * s;
+                f.velocity[leg][k] = d * rate;
             }
         }
         f
     }
 
+    fn hold_feet(&self) -> FeetTargets {
+        FeetTargets {
+            position: self.stance,
+            velocity: Feet::default(),
+        }
+    }
+
     fn run_script(&mut self) {
         while let Some(e) = self.script.get(self.next_event).copied() {
-            if e.at > self.t_run + 1e-9 {
+            if e.at > self.t_run + SCRIPT_TIME_SLACK {
                 break;
             }
             self.next_event += 1;
@@ -370,36 +417,91 @@ impl Controller {
                 ScriptAction::Stop => gait_request_kind::STOP,
                 ScriptAction::Set => gait_request_kind::SET,
             };
-            let t = self.walker.target();
-            req.targets = to_wire(t);
-            for (bit, v) in [
-                (task_field::STEP_LENGTH, e.step_length),
-                (task_field::SPEED, e.speed),
-                (task_field::CLEARANCE, e.clearance),
-                (task_field::HIP_HEIGHT, e.hip_height),
-            ] {
-                if let Some(v) = v {
-                    req.fields |= bit;
-                    match bit {
-                        task_field::STEP_LENGTH => req.targets.step_length = v,
-                        task_field::SPEED => req.targets.speed = v,
-                        task_field::CLEARANCE => req.targets.clearance = v,
-                        _ => req.targets.hip_height = v,
-                    }
-                }
-            }
+            // The variables not given keep their target values, on the wire too.
+            let (fields, _) = e.update.to_wire();
+            req.fields = fields;
+            req.targets = task::to_wire(&e.update.applied_to(*self.walker.target()));
             self.handle_request(&req);
+        }
+    }
+
+    /// The walk's tick: contacts to the adaptation, then the DMPs.
+    ///
+    /// With balance feedback on: the body estimate of the sample, its ground term for the
+    /// adaptation, its phase and placement terms before the DMPs' step and its attitude term
+    /// after it (the joint corrections go into `joint_offsets`, the feet's yaw targets into
+    /// `foot_yaw`).
+    fn walk_feet(
+        &mut self,
+        s: &SensorSample,
+        dt: f64,
+        joint_offsets: &mut Option<[[f64; LEG_JOINTS]; 2]>,
+        foot_yaw: &mut [f64; 2],
+    ) -> FeetTargets {
+        let estimate = self.feedback.as_ref().map(|f| f.estimate(s, &self.kin));
+        let (sole_height, hold_lift) = match (&self.feedback, &estimate) {
+            (Some(f), Some(e)) if f.ground_on() => (
+                PerLeg::from_array(f.contact_heights(e, s)),
+                PerLeg::from_array(f.hold_lifts(s)),
+            ),
+            _ => (self.sole_heights(s), PerLeg::splat(0.0)),
+        };
+        let contacts = ContactInput {
+            touchdowns: PerLeg::from_array(s.touchdown_count),
+            contact: PerLeg::from_array(s.foot_contact.map(|c| c == 1)),
+            sole_height,
+            hold_lift,
+        };
+        self.walker.observe_contacts(&contacts, dt);
+        if let Some(a) = self.walker.last_adjustment() {
+            self.adjustments += 1;
+            self.last_adjustment = Some((s.seq, a));
+        }
+        if self.walker.safe_stop() && self.state.is_walking() {
+            self.enter_safe_stop(SafeStopReason::NoGround, StopMotion::Ramp);
+        }
+        if let (Some(f), Some(e)) = (self.feedback.as_mut(), &estimate) {
+            f.before_walk(e, s, &mut self.walker, dt);
+        }
+        match self.walker.tick(dt) {
+            Ok(mut f) => {
+                if let (Some(fb), Some(e)) = (self.feedback.as_mut(), &estimate) {
+                    *joint_offsets = Some(fb.after_walk(e, s, &self.walker, &mut f, dt));
+                    *foot_yaw = fb.foot_yaw();
+                }
+                match self.walker.phase() {
+                    WalkPhase::Walking if self.state.is_walking() => {
+                        self.state = ControllerState::Walk;
+                    }
+                    WalkPhase::Stopped => {
+                        if self.state == ControllerState::SafeStop {
+                            self.safe_stop_motion = StopMotion::Hold;
+                        } else {
+                            self.state = ControllerState::Stand;
+                        }
+                        self.stance = f.position;
+                    }
+                    WalkPhase::Walking | WalkPhase::Starting | WalkPhase::Stopping => {}
+                }
+                f
+            }
+            Err(_) => {
+                // The DMPs refused the step (non-finite dt or state): hold where we are.
+                self.enter_safe_stop(SafeStopReason::DmpFault, StopMotion::Hold);
+                self.stance = self.last_feet;
+                self.hold_feet()
+            }
         }
     }
 
     /// One control tick: `dt` is the true time since the previous tick (s).
     pub fn tick(&mut self, s: &SensorSample, dt: f64, out: &mut CommandSample) {
         let dt = if dt.is_finite() && dt > 0.0 {
-            dt.min(0.1)
+            dt.min(MAX_TICK)
         } else {
             0.0
         };
-        if self.state != controller_state::WAITING {
+        if self.state != ControllerState::Waiting {
             self.t_run += dt;
         }
         self.run_script();
@@ -407,119 +509,69 @@ impl Controller {
         let mut joint_offsets: Option<[[f64; LEG_JOINTS]; 2]> = None;
         let mut foot_yaw = [0.0; 2];
         let feet = match self.state {
-            controller_state::WAITING | controller_state::LINK_LOST => {
+            ControllerState::Waiting | ControllerState::LinkLost => {
                 self.begin_stand_up(s);
                 self.stand_up_feet()
             }
-            controller_state::STAND_UP => {
+            ControllerState::StandUp => {
                 self.t_state += dt;
                 if self.t_state >= self.stand_up_time {
-                    self.state = controller_state::STAND;
+                    self.state = ControllerState::Stand;
                     self.t_state = 0.0;
                 }
                 self.stand_up_feet()
             }
-            controller_state::START | controller_state::WALK | controller_state::STOP => {
-                let estimate = self.feedback.as_ref().map(|f| f.estimate(s, &self.kin));
-                let (sole_height, hold_lift) = match (&self.feedback, &estimate) {
-                    (Some(f), Some(e)) if f.ground_on() => {
-                        (f.contact_heights(e, s), f.hold_lifts(s))
-                    }
-                    _ => (self.sole_heights(s), [0.0; 2]),
-                };
-                let contacts = ContactInput {
-                    touchdowns: s.touchdown_count,
-                    contact: [s.foot_contact[0] == 1, s.foot_contact[1] == 1],
-                    sole_height,
-                    hold_lift,
-                };
-                self.walker.observe_contacts(&contacts, dt);
-                if let Some(a) = self.walker.last_adjustment() {
-                    self.adjustments += 1;
-                    self.last_adjustment = Some((s.seq, a));
-                }
-                if self.walker.safe_stop() && self.state != controller_state::STOP {
-                    // The walk's own safe stop: its stop ramp, since the robot is still seen.
-                    self.state = controller_state::STOP;
-                    self.safe_stops += 1;
-                    self.safe_stop_reason = safe_stop_reason::NO_GROUND;
-                }
-                if let (Some(f), Some(e)) = (self.feedback.as_mut(), &estimate) {
-                    f.before_walk(e, s, &mut self.walker, dt);
-                }
-                match self.walker.tick(dt) {
-                    Ok(mut f) => {
-                        if let (Some(fb), Some(e)) = (self.feedback.as_mut(), &estimate) {
-                            joint_offsets = Some(fb.after_walk(e, s, &self.walker, &mut f, dt));
-                            foot_yaw = fb.foot_yaw();
-                        }
-                        match self.walker.phase() {
-                            WalkPhase::Walking => self.state = controller_state::WALK,
-                            WalkPhase::Stopped => {
-                                self.state = controller_state::STAND;
-                                self.stance = f.position;
-                            }
-                            _ => {}
-                        }
-                        f
-                    }
-                    Err(_) => {
-                        // The DMPs refused the step (non-finite dt or state): hold where we are.
-                        self.safe_stops += 1;
-                        self.safe_stop_reason = safe_stop_reason::DMP_FAULT;
-                        self.state = controller_state::STAND;
-                        self.stance = self.last_feet;
-                        FeetTargets {
-                            position: self.stance,
-                            velocity: [[0.0; 3]; 2],
-                        }
-                    }
-                }
+            ControllerState::Start | ControllerState::Walk | ControllerState::Stop => {
+                self.walk_feet(s, dt, &mut joint_offsets, &mut foot_yaw)
             }
-            controller_state::SAFE_STOP => {
-                self.t_state += dt;
-                self.stand_up_feet()
-            }
-            _ => {
-                self.t_state += dt;
-                FeetTargets {
-                    position: self.stance,
-                    velocity: [[0.0; 3]; 2],
+            ControllerState::SafeStop => match self.safe_stop_motion {
+                StopMotion::Ramp => self.walk_feet(s, dt, &mut joint_offsets, &mut foot_yaw),
+                StopMotion::Blend => {
+                    self.t_state += dt;
+                    self.stand_up_feet()
                 }
+                StopMotion::Hold => {
+                    self.t_state += dt;
+                    self.hold_feet()
+                }
+            },
+            ControllerState::Stand => {
+                self.t_state += dt;
+                self.hold_feet()
             }
         };
         self.last_feet = feet.position;
         out.seq = s.seq;
         out.schema_version = SCHEMA_VERSION;
-        out.mode = match self.state {
-            controller_state::STAND | controller_state::SAFE_STOP => command_mode::HOLD,
-            _ => command_mode::ACTIVE,
+        out.mode = if self.holding() {
+            command_mode::HOLD
+        } else {
+            command_mode::ACTIVE
         };
         let mut clamped = false;
-        for side in Side::BOTH {
-            let i = side.index();
-            let o = side.joint_offset();
+        for leg in Leg::BOTH {
+            let o = leg.joint_offset();
             let mut last = [0.0; LEG_JOINTS];
             last.copy_from_slice(&self.last_q_des[o..o + LEG_JOINTS]);
             let target = FootTarget {
-                position: feet.position[i],
-                yaw: foot_yaw[i],
+                position: feet.position[leg],
+                yaw: foot_yaw[leg.index()],
             };
-            let sol = self.kin.ik_or(side, &target, &last);
+            let sol = self.kin.ik_or(leg, &target, &last);
             let velocity = FootVelocity {
-                linear: feet.velocity[i],
+                linear: feet.velocity[leg],
                 yaw_rate: 0.0,
             };
             let (qd, _) = self
                 .kin
-                .joint_velocities(side, &target, &velocity, self.period);
-            self.ik_flags[i] = sol.flags;
+                .joint_velocities(leg, &target, &velocity, self.period);
+            self.ik_flags[leg] = sol.flags;
             clamped |= !sol.flags.is_empty();
             out.q_des[o..o + LEG_JOINTS].copy_from_slice(&sol.q);
             if let Some(dq) = &joint_offsets {
-                let lim = self.kin.limits(side);
+                let lim = self.kin.limits(leg);
                 for j in 0..LEG_JOINTS {
-                    out.q_des[o + j] = (sol.q[j] + dq[i][j]).clamp(lim[j][0], lim[j][1]);
+                    out.q_des[o + j] = (sol.q[j] + dq[leg.index()][j]).clamp(lim[j][0], lim[j][1]);
                 }
             }
             out.qd_des[o..o + LEG_JOINTS].copy_from_slice(&qd);
@@ -532,123 +584,72 @@ impl Controller {
         self.last_q_des = out.q_des;
     }
 
-    fn check(&self, req: &GaitRequest) -> Result<TaskRequest, GaitReply> {
-        let mut reply = GaitReply::zeroed();
-        reply.id = req.id;
-        let mut t = *self.walker.target();
-        let lim = &self.limits;
-        for (bit, [lo, hi]) in [
-            (task_field::STEP_LENGTH, lim.step_length),
-            (task_field::SPEED, lim.speed),
-            (task_field::CLEARANCE, lim.clearance),
-            (task_field::HIP_HEIGHT, lim.hip_height),
-        ] {
-            if req.fields & bit == 0 {
-                continue;
-            }
-            let v = req.targets.get(bit).unwrap_or(f64::NAN);
-            reply.field = bit;
-            reply.value = v;
-            reply.lo = lo;
-            reply.hi = hi;
-            if !v.is_finite() {
-                reply.reason = refusal::NOT_FINITE;
-                return Err(reply);
-            }
-            if v < lo || v > hi {
-                reply.reason = refusal::OUT_OF_RANGE;
-                return Err(reply);
-            }
-            match bit {
-                task_field::STEP_LENGTH => t.step_length = v,
-                task_field::SPEED => t.speed = v,
-                task_field::CLEARANCE => t.clearance = v,
-                _ => t.hip_height = v,
-            }
-        }
-        let period = t.step_period();
-        let [lo, hi] = lim.step_period;
-        if !(period >= lo && period <= hi) {
-            reply.reason = refusal::INFEASIBLE;
-            reply.field = task_field::STEP_LENGTH | task_field::SPEED;
-            reply.value = period;
-            reply.lo = lo;
-            reply.hi = hi;
-            return Err(reply);
-        }
-        Ok(t)
-    }
-
     /// Answers an operator's gait request. A refusal leaves the walk untouched.
     pub fn handle_request(&mut self, req: &GaitRequest) -> GaitReply {
         let mut reply = GaitReply::zeroed();
         reply.id = req.id;
-        let walking = matches!(
-            self.state,
-            controller_state::START | controller_state::WALK | controller_state::STOP
-        );
-        let result = match req.kind {
-            gait_request_kind::SET => match self.check(req) {
-                Ok(t) => {
-                    // Hip height changes the standing pose too.
-                    self.walker.set_target(t);
-                    if self.state == controller_state::STAND {
-                        self.stance = self.walker.standing_feet();
-                        self.from = self.last_feet;
-                        self.state = controller_state::STAND_UP;
-                        self.t_state = 0.0;
+        use ControllerState as S;
+        let accepted = match req.kind {
+            gait_request_kind::SET => {
+                let update = TaskUpdate::from_wire(req.fields, &req.targets);
+                match self.limits.apply(self.walker.target(), &update) {
+                    Ok(t) => {
+                        self.walker.set_target(t);
+                        // Hip height changes the standing pose too (a gap's safe stop
+                        // stands up when the samples return, into the new pose).
+                        if self.holding() && self.safe_stop_motion != StopMotion::Blend {
+                            self.stance = self.walker.standing_feet();
+                            self.from = self.last_feet;
+                            self.state = S::StandUp;
+                            self.t_state = 0.0;
+                        }
+                        true
                     }
-                    Ok(())
+                    Err(e) => {
+                        e.fill_reply(&mut reply);
+                        false
+                    }
                 }
-                Err(r) => Err(r),
-            },
-            gait_request_kind::START => {
-                if self.state == controller_state::STAND || self.state == controller_state::STOP {
-                    if self.walker.start().is_ok() {
+            }
+            gait_request_kind::START => match self.state {
+                // A gap's safe stop waits for the samples and the stand-up.
+                S::SafeStop if self.safe_stop_motion == StopMotion::Blend => false,
+                S::Stand | S::Stop | S::SafeStop => {
+                    let ok = self.walker.start().is_ok();
+                    if ok {
                         if let Some(f) = self.feedback.as_mut() {
                             f.reset();
                         }
-                        self.state = controller_state::START;
-                        Ok(())
-                    } else {
-                        reply.reason = refusal::WRONG_STATE;
-                        Err(reply)
+                        self.state = S::Start;
                     }
-                } else if walking {
-                    Ok(())
-                } else {
-                    reply.reason = refusal::WRONG_STATE;
-                    Err(reply)
+                    ok
                 }
-            }
-            gait_request_kind::STOP => {
-                if walking {
+                S::Start | S::Walk => true,
+                S::Waiting | S::StandUp | S::LinkLost => false,
+            },
+            gait_request_kind::STOP => match self.state {
+                S::Start | S::Walk | S::Stop => {
                     self.walker.stop();
-                    self.state = controller_state::STOP;
-                    Ok(())
-                } else if self.state == controller_state::STAND {
-                    Ok(())
-                } else {
-                    reply.reason = refusal::WRONG_STATE;
-                    Err(reply)
+                    self.state = S::Stop;
+                    true
                 }
-            }
+                S::Stand | S::SafeStop => true,
+                S::Waiting | S::StandUp | S::LinkLost => false,
+            },
             _ => {
                 reply.reason = refusal::UNKNOWN_KIND;
-                Err(reply)
+                false
             }
         };
-        let mut reply = match result {
-            Ok(()) => {
-                reply.accepted = 1;
-                reply
+        if accepted {
+            reply.accepted = 1;
+        } else {
+            if reply.reason == refusal::NONE {
+                reply.reason = refusal::WRONG_STATE;
             }
-            Err(r) => {
-                self.refused_requests += 1;
-                r
-            }
-        };
-        reply.state = self.state;
+            self.refused_requests += 1;
+        }
+        reply.state = self.state.wire();
         reply
     }
 
@@ -656,14 +657,14 @@ impl Controller {
     pub fn fill_record(&self, r: &mut TickRecord) {
         r.state = self.state;
         r.foot_target = self.last_feet;
-        r.ik_flags = [self.ik_flags[0].bits(), self.ik_flags[1].bits()];
+        r.ik_flags = self.ik_flags.map(IkFlags::bits);
         let (phase, omega) = self.walker.phase_and_omega();
         r.phase = phase;
         r.omega = omega;
-        r.adjust_foot = -1;
+        r.adjust_foot = None;
         if let Some((seq, a)) = self.last_adjustment {
             if seq == r.seq {
-                r.adjust_foot = a.foot as i32;
+                r.adjust_foot = Some(a.foot);
                 r.adjust_g = a.g;
                 r.adjust_r = a.r;
             }
@@ -676,26 +677,19 @@ impl Controller {
             None => [0.0; crate::feedback::TELEMETRY_COLUMNS.len()],
         };
         let (g, rr) = self.walker.parameters_now();
-        let f = self.walker.feet();
-        for leg in 0..2 {
-            for k in 0..3 {
-                r.dmp_g[3 * leg + k] = g[leg][k];
-                r.dmp_r[3 * leg + k] = rr[leg][k];
-                r.dmp_y[3 * leg + k] = f.position[leg][k];
-            }
-        }
+        r.dmp_g = g;
+        r.dmp_r = rr;
+        r.dmp_y = self.walker.feet().position;
     }
 
     /// Fills the controller's part of the status sample.
     pub fn fill_status(&self, st: &mut ControllerStatus) {
-        st.state = self.state;
-        st.safe_stops = self.safe_stops;
-        st.safe_stop_reason = self.safe_stop_reason;
+        st.state = self.state.wire();
         let (phase, omega) = self.walker.phase_and_omega();
         st.phase = phase;
         st.omega = omega;
         let target = self.walker.target();
-        st.target = to_wire(target);
+        st.target = task::to_wire(target);
         // In effect now: the walk's amplitude ramp scales step length and clearance.
         let lambda = self.walker.lambda();
         st.current = TaskVariables {
@@ -704,6 +698,10 @@ impl Controller {
             clearance: lambda * target.clearance,
             hip_height: target.hip_height,
         };
+        st.safe_stops = self.safe_stops;
+        st.safe_stop_reason = self
+            .safe_stop_reason
+            .map_or(ipc_schema::safe_stop_reason::NONE, SafeStopReason::wire);
     }
 }
 

@@ -23,6 +23,7 @@ use nalgebra::Vector3;
 use ipc_schema::SensorSample;
 
 use super::{bounded, BodyEstimate, RangeError};
+use crate::leg::Leg;
 use crate::robot::Geometry;
 
 /// `[feedback.ground]`
@@ -277,7 +278,8 @@ impl Ground {
                 if slope != 0.0 {
                     let (ground, _) = walker.ground_estimate();
                     let step = walker.target().step_length;
-                    walker.expect_ground(leg, ground[1 - leg] - slope.tan() * step);
+                    let leg = Leg::BOTH[leg];
+                    walker.expect_ground(leg, ground[leg.other()] - slope.tan() * step);
                 }
             }
             self.swinging[leg] = swinging;

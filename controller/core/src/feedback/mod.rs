@@ -158,6 +158,11 @@ pub const TELEMETRY_COLUMNS: [&str; 14] = [
     "fb_foot_pitch_right",
 ];
 
+/// Units of [`TELEMETRY_COLUMNS`], in the same order.
+pub const TELEMETRY_UNITS: [&str; TELEMETRY_COLUMNS.len()] = [
+    "m", "m", "m", "m", "m", "m", "rad", "rad", "rad", "rad/s", "m", "m", "rad", "rad",
+];
+
 /// The feedback of one controller: configuration, the robot's constants it needs, and the
 /// terms' state between ticks.
 #[derive(Debug, Clone)]
