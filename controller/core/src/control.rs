@@ -429,22 +429,28 @@ impl Controller {
     ///
     /// With balance feedback on: the body estimate of the sample, its ground term for the
     /// adaptation, its phase and placement terms before the DMPs' step and its attitude term
-    /// after it (the joint corrections go into `joint_offsets`).
+    /// after it (the joint corrections go into `joint_offsets`, the feet's yaw targets into
+    /// `foot_yaw`).
     fn walk_feet(
         &mut self,
         s: &SensorSample,
         dt: f64,
         joint_offsets: &mut Option<[[f64; LEG_JOINTS]; 2]>,
+        foot_yaw: &mut [f64; 2],
     ) -> FeetTargets {
         let estimate = self.feedback.as_ref().map(|f| f.estimate(s, &self.kin));
-        let sole_height = match (&self.feedback, &estimate) {
-            (Some(f), Some(e)) if f.ground_on() => PerLeg::from_array(f.contact_heights(e, s)),
-            _ => self.sole_heights(s),
+        let (sole_height, hold_lift) = match (&self.feedback, &estimate) {
+            (Some(f), Some(e)) if f.ground_on() => (
+                PerLeg::from_array(f.contact_heights(e, s)),
+                PerLeg::from_array(f.hold_lifts(s)),
+            ),
+            _ => (self.sole_heights(s), PerLeg::splat(0.0)),
         };
         let contacts = ContactInput {
             touchdowns: PerLeg::from_array(s.touchdown_count),
             contact: PerLeg::from_array(s.foot_contact.map(|c| c == 1)),
             sole_height,
+            hold_lift,
         };
         self.walker.observe_contacts(&contacts, dt);
         if let Some(a) = self.walker.last_adjustment() {
@@ -455,12 +461,13 @@ impl Controller {
             self.enter_safe_stop(SafeStopReason::NoGround, StopMotion::Ramp);
         }
         if let (Some(f), Some(e)) = (self.feedback.as_mut(), &estimate) {
-            f.before_walk(e, s, &mut self.walker);
+            f.before_walk(e, s, &mut self.walker, dt);
         }
         match self.walker.tick(dt) {
             Ok(mut f) => {
                 if let (Some(fb), Some(e)) = (self.feedback.as_mut(), &estimate) {
                     *joint_offsets = Some(fb.after_walk(e, s, &self.walker, &mut f, dt));
+                    *foot_yaw = fb.foot_yaw();
                 }
                 match self.walker.phase() {
                     WalkPhase::Walking if self.state.is_walking() => {
@@ -500,6 +507,7 @@ impl Controller {
         self.run_script();
         // The attitude feedback's corrections of the IK's setpoints, `[left, right]`.
         let mut joint_offsets: Option<[[f64; LEG_JOINTS]; 2]> = None;
+        let mut foot_yaw = [0.0; 2];
         let feet = match self.state {
             ControllerState::Waiting | ControllerState::LinkLost => {
                 self.begin_stand_up(s);
@@ -514,10 +522,10 @@ impl Controller {
                 self.stand_up_feet()
             }
             ControllerState::Start | ControllerState::Walk | ControllerState::Stop => {
-                self.walk_feet(s, dt, &mut joint_offsets)
+                self.walk_feet(s, dt, &mut joint_offsets, &mut foot_yaw)
             }
             ControllerState::SafeStop => match self.safe_stop_motion {
-                StopMotion::Ramp => self.walk_feet(s, dt, &mut joint_offsets),
+                StopMotion::Ramp => self.walk_feet(s, dt, &mut joint_offsets, &mut foot_yaw),
                 StopMotion::Blend => {
                     self.t_state += dt;
                     self.stand_up_feet()
@@ -545,7 +553,10 @@ impl Controller {
             let o = leg.joint_offset();
             let mut last = [0.0; LEG_JOINTS];
             last.copy_from_slice(&self.last_q_des[o..o + LEG_JOINTS]);
-            let target = FootTarget::flat(feet.position[leg]);
+            let target = FootTarget {
+                position: feet.position[leg],
+                yaw: foot_yaw[leg.index()],
+            };
             let sol = self.kin.ik_or(leg, &target, &last);
             let velocity = FootVelocity {
                 linear: feet.velocity[leg],

@@ -141,7 +141,7 @@ impl FeedbackConfig {
 }
 
 /// Names of the feedback's telemetry columns, in [`Feedback::telemetry`] order.
-pub const TELEMETRY_COLUMNS: [&str; 10] = [
+pub const TELEMETRY_COLUMNS: [&str; 14] = [
     "fb_dcm_error_x",
     "fb_dcm_error_y",
     "fb_place_left_x",
@@ -152,11 +152,16 @@ pub const TELEMETRY_COLUMNS: [&str; 10] = [
     "fb_ankle_pitch_right",
     "fb_phase_shift",
     "fb_omega_offset",
+    "fb_cop_x_left",
+    "fb_cop_x_right",
+    "fb_foot_pitch_left",
+    "fb_foot_pitch_right",
 ];
 
 /// Units of [`TELEMETRY_COLUMNS`], in the same order.
-pub const TELEMETRY_UNITS: [&str; TELEMETRY_COLUMNS.len()] =
-    ["m", "m", "m", "m", "m", "m", "rad", "rad", "rad", "rad/s"];
+pub const TELEMETRY_UNITS: [&str; TELEMETRY_COLUMNS.len()] = [
+    "m", "m", "m", "m", "m", "m", "rad", "rad", "rad", "rad/s", "m", "m", "rad", "rad",
+];
 
 /// The feedback of one controller: configuration, the robot's constants it needs, and the
 /// terms' state between ticks.
@@ -169,6 +174,10 @@ pub struct Feedback {
     ground: ground::Ground,
     /// The last joint corrections, `[leg][joint]` (rad).
     last_dq: [[f64; LEG_JOINTS]; 2],
+    /// The last sample's sole contacts.
+    contacts: [ground::SoleContact; 2],
+    /// The last estimate's sole pitch (toe down > 0) in the heading frame, `[left, right]`.
+    foot_pitch: [f64; 2],
 }
 
 impl Feedback {
@@ -183,6 +192,8 @@ impl Feedback {
             phase: phase::Phase::default(),
             ground: ground::Ground::new(&robot.geometry),
             last_dq: [[0.0; LEG_JOINTS]; 2],
+            contacts: [ground::SoleContact::default(); 2],
+            foot_pitch: [0.0; 2],
         }
     }
 
@@ -212,11 +223,39 @@ impl Feedback {
         self.ground.contact_heights(&self.config.ground, est, s)
     }
 
-    /// Before the walker's tick: the phase term (touchdown events) and the foot placement term
-    /// (once per step) act on the walker's oscillator and goals.
-    pub fn before_walk(&mut self, est: &BodyEstimate, s: &SensorSample, walker: &mut Walker) {
+    /// The ground term: how much higher than its impact each foot is to be held if an early
+    /// impact comes now (m), `[left, right]`: `rim_lift` while the sole's load sits at its
+    /// toe (the toe met a riser or a rim), else 0.
+    pub fn hold_lifts(&self, s: &SensorSample) -> [f64; 2] {
+        let c = self.ground.sole_contacts(s);
+        let g = &self.config.ground;
+        core::array::from_fn(|leg| {
+            if c[leg].force >= g.min_corner_force && c[leg].cop[0] >= g.toe_edge {
+                g.rim_lift
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// Before the walker's tick: the phase term (touchdown events), the ground term's slope
+    /// and the foot placement term (once per step) act on the walker's oscillator, ground
+    /// estimates and goals.
+    pub fn before_walk(
+        &mut self,
+        est: &BodyEstimate,
+        s: &SensorSample,
+        walker: &mut Walker,
+        dt: f64,
+    ) {
         if self.config.phase.enabled {
             self.phase.tick(&self.config.phase, s, walker);
+        }
+        if self.config.ground.enabled {
+            let load = load_share(s, walker);
+            let contacts = self.ground.sole_contacts(s);
+            self.ground
+                .slope_tick(&self.config.ground, est, load, &contacts, walker, dt);
         }
         if self.config.placement.enabled {
             self.placement.tick(&self.config.placement, est, walker);
@@ -236,13 +275,18 @@ impl Feedback {
         dt: f64,
     ) -> [[f64; LEG_JOINTS]; 2] {
         let load = load_share(s, walker);
+        self.contacts = self.ground.sole_contacts(s);
+        self.foot_pitch = core::array::from_fn(|leg| ground::sole_tilt(est, leg)[1]);
         let mut dq = if self.config.attitude.enabled {
-            self.attitude.tick(&self.config.attitude, est, load, feet)
+            self.attitude
+                .tick(&self.config.attitude, est, load, feet, dt)
         } else {
             [[0.0; LEG_JOINTS]; 2]
         };
         if self.config.ground.enabled {
-            let c = self.ground.conform_tick(&self.config.ground, est, load, dt);
+            let c = self
+                .ground
+                .conform_tick(&self.config.ground, est, load, &self.contacts, dt);
             for leg in 0..2 {
                 dq[leg][leg_joint::ANKLE_ROLL] += c[leg][0];
                 dq[leg][leg_joint::ANKLE_PITCH] += c[leg][1];
@@ -252,11 +296,22 @@ impl Feedback {
         dq
     }
 
+    /// The feet's yaw targets relative to the pelvis from the heading feedback, `[left, right]`
+    /// (rad; 0 without it).
+    pub fn foot_yaw(&self) -> [f64; 2] {
+        if self.config.attitude.enabled {
+            self.attitude.yaw()
+        } else {
+            [0.0; 2]
+        }
+    }
+
     /// The walk stopped or a new one starts: no step in progress.
     pub fn reset(&mut self) {
         self.placement.reset();
         self.phase.reset();
         self.ground.reset();
+        self.attitude.reset();
     }
 
     /// This tick's values for the telemetry columns [`TELEMETRY_COLUMNS`].
@@ -277,6 +332,10 @@ impl Feedback {
             a[1],
             self.phase.last_shift(),
             self.phase.omega_offset(),
+            self.contacts[0].cop[0],
+            self.contacts[1].cop[0],
+            self.foot_pitch[0],
+            self.foot_pitch[1],
         ]
     }
 }
