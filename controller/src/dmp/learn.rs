@@ -1,5 +1,5 @@
-//! Learning rhythmic DMPs from one demonstration ([`learn`]) and estimating
-//! a period ([`estimate_period`]).
+//! Learning rhythmic DMPs from one demonstration ([`learn`], [`learn_detailed`]): one period
+//! of it, or the average of its whole cycles.
 
 use std::f64::consts::TAU;
 
@@ -8,6 +8,10 @@ use nalgebra::{DMatrix, DVector};
 use super::canonical::Leg;
 use super::model_file::{LearnedModel, LearnedPrimitive, ModelError, Provenance};
 use super::params::Formulation;
+use super::period::{
+    estimate_period, median_interval, whole, PeriodEstimate, PeriodSearch, RecordKind, MAX_OPEN_GAP,
+};
+use super::spline::NaturalSpline;
 
 /// One coordinate of a demonstration, sampled at the shared time stamps.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -46,9 +50,10 @@ pub enum PeriodSpec {
     /// The record is exactly one period and its last sample is the first
     /// sample of the next period: T = t_last − t_0.
     SinglePeriod,
-    /// The period in seconds; the record must span at least T.
+    /// The period in seconds; the record must span at least T (less at most
+    /// [`MAX_OPEN_GAP`] sample intervals: one cycle without its closing sample).
     Known(f64),
-    /// Estimate it from a record of at least two periods ([`estimate_period`]).
+    /// Found from the record, one cycle or several ([`estimate_period`]).
     Estimate,
 }
 
@@ -60,6 +65,8 @@ pub struct LearnOptions {
     /// For [`PeriodSpec::SinglePeriod`]: largest allowed |y_last − y_first| as
     /// a fraction of the channel's range. Default 0.01 (1 %).
     pub closure_tolerance: f64,
+    /// For [`PeriodSpec::Estimate`]: how the period is searched.
+    pub search: PeriodSearch,
 }
 
 impl Default for LearnOptions {
@@ -67,8 +74,41 @@ impl Default for LearnOptions {
         Self {
             regularisation: 1e-9,
             closure_tolerance: 0.01,
+            search: PeriodSearch::default(),
         }
     }
+}
+
+/// How the period used for learning was known.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PeriodSource {
+    /// Given by the caller.
+    Given,
+    /// The record declared to be one closed period.
+    WholeRecord,
+    /// Found from the record.
+    Estimated(PeriodEstimate),
+}
+
+/// What learning took from the record, beside the model.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnedSpan {
+    /// T (s).
+    pub period: f64,
+    /// How T was known.
+    pub source: PeriodSource,
+    /// Cycles the record spans, (t_last − t₀)/T.
+    pub cycles: f64,
+    /// Whole cycles learned from: 1 is the first period [t₀, t₀ + T); more are averaged.
+    pub whole_cycles: usize,
+    /// Samples `0..span_end` lie in the cycles learned from.
+    pub span_end: usize,
+    /// Per channel, the linear drift removed before averaging several cycles (units/s; 0 when
+    /// learning from one).
+    pub drift: Vec<f64>,
+    /// Per channel, the RMS deviation of the cycles from their average (0 for one cycle): noise
+    /// and cycle-to-cycle variation.
+    pub spread: Vec<f64>,
 }
 
 /// A demonstration that cannot be learned. Sample indices are 0-based
@@ -207,7 +247,8 @@ pub enum DemoError {
 /// Learns one DMP per channel from a demonstration sampled at `times`
 /// (seconds, any rate, strictly increasing), all sharing one period and
 /// the phase origin t_0 = `times[0]`. The model gets an empty provenance;
-/// set it with [`LearnedModel::set_provenance`].
+/// set it with [`LearnedModel::set_provenance`]. [`learn_detailed`] also says which part of
+/// the record was used.
 ///
 /// # Procedure
 /// 1. **Check** the input: time stamps finite and strictly increasing,
@@ -215,15 +256,19 @@ pub enum DemoError {
 /// 2. **Period** T: given ([`PeriodSpec::Known`]), the whole record
 ///    ([`PeriodSpec::SinglePeriod`]: the last sample closes the period, so
 ///    T = t_last − t_0 and each channel's last value must meet its first within
-///    `closure_tolerance` of its range), or estimated ([`PeriodSpec::Estimate`],
-///    see [`estimate_period`]). ω = 2π/T.
-/// 3. **One period** [t_0, t_0 + T) of every channel (the first one when the
-///    record holds several; a sample at t_0 + T is averaged into the first)
-///    is interpolated by a periodic cubic spline through its samples (C², so
-///    ÿ exists; periodic, so the wrap from the last sample back to the first
-///    is as smooth as the rest), and **resampled** onto a uniform grid of M
-///    phase points
-///    (M = the smallest multiple of N that is ≥ max(1024, 8N)).
+///    `closure_tolerance` of its range), or found from the record
+///    ([`PeriodSpec::Estimate`], see [`estimate_period`]). ω = 2π/T.
+/// 3. **One period on a phase grid** of M points
+///    (M = the smallest multiple of N that is ≥ max(1024, 8N)):
+///    - a record of **one cycle** (fewer than two whole cycles): its first period
+///      [t_0, t_0 + T) (a sample at t_0 + T is averaged into the first) is interpolated by a
+///      periodic cubic spline through its samples (C², so ÿ exists; periodic, so the wrap
+///      from the last sample back to the first is as smooth as the rest) and resampled;
+///    - a record of **k ≥ 2 whole cycles**: every channel is interpolated by a natural cubic
+///      spline through all its samples, its linear drift (the mean of y(t + T) − y(t) over
+///      the record, divided by T) is removed, and the k cycles are averaged at each grid
+///      phase (a last cycle lacking its final sample averages the others there). Averaging k
+///      cycles divides white noise by √k before anything is differentiated.
 /// 4. **Circular differentiation**: ẏ and ÿ by fourth-order central
 ///    differences with indices taken modulo M, so there are no edge effects.
 /// 5. **g and r**: g = (min + max)/2, r = (max − min)/2 over the period, so g
@@ -257,73 +302,196 @@ pub fn learn(
     period: PeriodSpec,
     options: &LearnOptions,
 ) -> Result<LearnedModel, DemoError> {
+    learn_detailed(formulation, times, channels, period, options).map(|(model, _)| model)
+}
+
+/// As [`learn`], also saying which period was used, how it was known, and which cycles of the
+/// record were learned from.
+pub fn learn_detailed(
+    formulation: &Formulation,
+    times: &[f64],
+    channels: &[DemoChannel<'_>],
+    period: PeriodSpec,
+    options: &LearnOptions,
+) -> Result<(LearnedModel, LearnedSpan), DemoError> {
     check_options(options)?;
     check_demonstration(times, channels, formulation.basis_count())?;
     let last = times.len() - 1;
     let duration = times[last] - times[0];
-    let period = match period {
+    let interval = median_interval(times);
+    let (period, source) = match period {
         PeriodSpec::SinglePeriod => {
             for c in channels {
                 check_closure(c, options.closure_tolerance)?;
             }
-            duration
+            (duration, PeriodSource::WholeRecord)
         }
         PeriodSpec::Known(t) => {
             if !(t.is_finite() && t > 0.0) {
                 return Err(DemoError::InvalidPeriod { period: t });
             }
-            // One part in 1e9 of slack for a period computed from the stamps.
-            if t > duration * (1.0 + 1e-9) {
+            // One part in 1e9 of slack for a period computed from the stamps, and the gap of
+            // an open cycle's missing closing sample.
+            if t > duration * (1.0 + 1e-9) + MAX_OPEN_GAP * interval {
                 return Err(DemoError::PeriodLongerThanData {
                     period: t,
                     duration,
                     last_sample: last,
                 });
             }
-            t
+            (t, PeriodSource::Given)
         }
         PeriodSpec::Estimate => {
             let values: Vec<&[f64]> = channels.iter().map(|c| c.values).collect();
-            estimate_period(times, &values)?
+            let e = estimate_period(times, &values, &options.search)?;
+            (e.period, PeriodSource::Estimated(e))
         }
     };
     if period.is_nan() || period <= 0.0 {
         return Err(DemoError::InvalidPeriod { period });
     }
-    let window = PeriodWindow::new(times, period);
+    let span = match source {
+        PeriodSource::Estimated(e) => e,
+        // A declared single period is one cycle, whatever its length says.
+        PeriodSource::WholeRecord => whole(times, period, 0.0, RecordKind::OneClosedCycle, 0.0),
+        PeriodSource::Given => whole(times, period, interval, RecordKind::SeveralCycles, 0.0),
+    };
     let n = formulation.basis_count();
     let needed = n.max(4);
-    if window.knots.len() < needed {
-        return Err(DemoError::TooFewSamples {
-            needed,
-            found: window.knots.len(),
-            basis_count: n,
-            first_sample: 0,
-            end_sample: window.knots.len(),
-        });
-    }
-
     let grid = phase_grid_len(n);
     let omega = TAU / period;
+    let flat = vec![0.0; channels.len()];
+    let (grids, drift, spread) = if span.whole_cycles <= 1 {
+        let window = PeriodWindow::new(times, period);
+        if window.knots.len() < needed {
+            return Err(DemoError::TooFewSamples {
+                needed,
+                found: window.knots.len(),
+                basis_count: n,
+                first_sample: 0,
+                end_sample: window.knots.len(),
+            });
+        }
+        let grids: Vec<Vec<f64>> = channels
+            .iter()
+            .map(|c| window.resample(c.values, grid))
+            .collect();
+        (grids, flat.clone(), flat)
+    } else {
+        let per_cycle = span.span_end / span.whole_cycles;
+        if per_cycle < needed {
+            return Err(DemoError::TooFewSamples {
+                needed,
+                found: per_cycle,
+                basis_count: n,
+                first_sample: 0,
+                end_sample: span.span_end,
+            });
+        }
+        let mut grids = Vec::with_capacity(channels.len());
+        let (mut drift, mut spread) = (flat.clone(), flat);
+        for (k, c) in channels.iter().enumerate() {
+            let folded = fold_cycles(times, c.values, period, span.whole_cycles, grid);
+            grids.push(folded.grid);
+            drift[k] = folded.drift;
+            spread[k] = folded.spread;
+        }
+        (grids, drift, spread)
+    };
+
     let mut primitives = Vec::with_capacity(channels.len());
-    for c in channels {
-        let y = window.resample(c.values, grid);
+    for (c, y) in channels.iter().zip(&grids) {
         primitives.push(fit_channel(
             formulation,
             c,
-            &y,
+            y,
             omega,
             options.regularisation,
         )?);
     }
     // Fails only when the numbers overflow (values near f64::MAX).
-    LearnedModel::new(
+    let model = LearnedModel::new(
         *formulation.params(),
         period,
         Provenance::default(),
         primitives,
     )
-    .map_err(DemoError::InvalidModel)
+    .map_err(DemoError::InvalidModel)?;
+    Ok((
+        model,
+        LearnedSpan {
+            period,
+            source,
+            cycles: span.cycles,
+            whole_cycles: span.whole_cycles,
+            span_end: span.span_end,
+            drift,
+            spread,
+        },
+    ))
+}
+
+/// One channel's whole cycles averaged on the phase grid.
+struct Folded {
+    grid: Vec<f64>,
+    drift: f64,
+    spread: f64,
+}
+
+/// Step 3 for k ≥ 2 whole cycles of one channel (see [`learn`]).
+fn fold_cycles(times: &[f64], values: &[f64], period: f64, cycles: usize, m: usize) -> Folded {
+    let spline = NaturalSpline::new(times, values);
+    let t0 = times[0];
+    let t_end = times[times.len() - 1];
+    // Drift: the mean change over one period, per second.
+    let (mut change, mut count) = (0.0, 0usize);
+    let mut hint = 0;
+    for (&t, &y) in times.iter().zip(values) {
+        if t + period > t_end {
+            break;
+        }
+        change += spline.eval(t + period, &mut hint) - y;
+        count += 1;
+    }
+    let drift = if count > 0 {
+        change / count as f64 / period
+    } else {
+        0.0
+    };
+    let step = period / m as f64;
+    // A last cycle may lack its closing sample: its grid points past the record (at most
+    // MAX_OPEN_GAP intervals) are left to the other cycles.
+    let slack = 1e-9 * period;
+    let mut sum = vec![0.0; m];
+    let mut sum2 = vec![0.0; m];
+    let mut n = vec![0usize; m];
+    for k in 0..cycles {
+        let mut hint = 0;
+        for j in 0..m {
+            let since = k as f64 * period + j as f64 * step;
+            let t = t0 + since;
+            if t > t_end + slack {
+                break;
+            }
+            let y = spline.eval(t, &mut hint) - drift * since;
+            sum[j] += y;
+            sum2[j] += y * y;
+            n[j] += 1;
+        }
+    }
+    let grid: Vec<f64> = sum.iter().zip(&n).map(|(s, &c)| s / c as f64).collect();
+    let (dev, total) = sum2
+        .iter()
+        .zip(&grid)
+        .zip(&n)
+        .fold((0.0, 0usize), |(d, t), ((s2, g), &c)| {
+            (d + (s2 - c as f64 * g * g).max(0.0), t + c)
+        });
+    Folded {
+        grid,
+        drift,
+        spread: (dev / total as f64).sqrt(),
+    }
 }
 
 fn check_options(options: &LearnOptions) -> Result<(), DemoError> {
@@ -423,7 +591,7 @@ fn check_closure(c: &DemoChannel<'_>, tolerance: f64) -> Result<(), DemoError> {
     Ok(())
 }
 
-fn min_max(values: &[f64]) -> (f64, f64) {
+pub(crate) fn min_max(values: &[f64]) -> (f64, f64) {
     values
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
@@ -575,7 +743,7 @@ fn solve_cyclic(
     x.iter().zip(&z).map(|(x, z)| x - fact * z).collect()
 }
 
-fn solve_tridiagonal(sub: &[f64], diag: &[f64], sup: &[f64], rhs: &[f64]) -> Vec<f64> {
+pub(crate) fn solve_tridiagonal(sub: &[f64], diag: &[f64], sup: &[f64], rhs: &[f64]) -> Vec<f64> {
     let n = diag.len();
     let mut c = vec![0.0; n];
     let mut x = vec![0.0; n];
@@ -666,141 +834,6 @@ fn fit_weights(
         return Err(singular());
     }
     Ok(w.iter().copied().collect())
-}
-
-/// Estimates the period (s) shared by `channels`, sampled at `times`, from
-/// a record of at least two periods.
-///
-/// The record is resampled uniformly (linear interpolation, at most 4096
-/// points), each non-flat channel's mean is removed, and the normalised
-/// autocorrelation over the overlap, ρ(ℓ) = Σx_i x_{i+ℓ}/√(Σx_i² Σx_{i+ℓ}²),
-/// is averaged over the channels for lags up to half the record. The period
-/// is the first local maximum of ρ after its first negative value that
-/// reaches 90 % of the highest maximum there (so a strong harmonic does not
-/// win over the fundamental), refined by a parabola through its
-/// neighbours, then refined again at the highest multiple k·T that fits in
-/// half the record (dividing the lag by k gives k times the resolution).
-/// Fails when ρ never goes negative, when the best maximum is below 0.5,
-/// or when the record holds fewer than two periods.
-pub fn estimate_period(times: &[f64], channels: &[&[f64]]) -> Result<f64, DemoError> {
-    let fail = |reason| DemoError::PeriodEstimationFailed { reason };
-    let n = times.len();
-    if n < 16 {
-        return Err(fail("fewer than 16 samples"));
-    }
-    let names: Vec<String> = (0..channels.len())
-        .map(|i| format!("channel {i}"))
-        .collect();
-    let named: Vec<DemoChannel<'_>> = channels
-        .iter()
-        .zip(&names)
-        .map(|(v, name)| DemoChannel::new(name, v))
-        .collect();
-    check_demonstration(times, &named, 0)?;
-    let len = n.min(4096);
-    let t0 = times[0];
-    let dt = (times[n - 1] - t0) / (len - 1) as f64;
-    let max_lag = len / 2;
-    let mut acf = vec![0.0; max_lag + 1];
-    let mut used = 0usize;
-    for values in channels {
-        let mut x = resample_linear(times, values, len, dt);
-        let mean = x.iter().sum::<f64>() / len as f64;
-        x.iter_mut().for_each(|v| *v -= mean);
-        let energy: f64 = x.iter().map(|v| v * v).sum();
-        let (lo, hi) = min_max(values);
-        let scale = 1.0f64.max(lo.abs()).max(hi.abs());
-        if hi - lo <= 1e-12 * scale || energy <= 0.0 {
-            continue;
-        }
-        used += 1;
-        // prefix[i] = Σ_{j<i} x_j²
-        let mut prefix = vec![0.0; len + 1];
-        for i in 0..len {
-            prefix[i + 1] = prefix[i] + x[i] * x[i];
-        }
-        for (lag, a) in acf.iter_mut().enumerate() {
-            let overlap = len - lag;
-            let dot: f64 = x[..overlap].iter().zip(&x[lag..]).map(|(p, q)| p * q).sum();
-            let e1 = prefix[overlap];
-            let e2 = prefix[len] - prefix[lag];
-            let denom = (e1 * e2).sqrt();
-            if denom > 0.0 {
-                *a += dot / denom;
-            }
-        }
-    }
-    if used == 0 {
-        return Err(fail("every channel is flat"));
-    }
-    acf.iter_mut().for_each(|a| *a /= used as f64);
-
-    let first_negative = acf.iter().position(|&a| a < 0.0).ok_or_else(|| {
-        fail("the autocorrelation never becomes negative (no oscillation within half the record)")
-    })?;
-    let is_peak = |l: usize| l > 0 && l < max_lag && acf[l] >= acf[l - 1] && acf[l] >= acf[l + 1];
-    let best = (first_negative..max_lag)
-        .filter(|&l| is_peak(l))
-        .max_by(|&a, &b| acf[a].total_cmp(&acf[b]))
-        .ok_or_else(|| {
-            fail("no autocorrelation peak within half the record (fewer than two periods?)")
-        })?;
-    if acf[best] < 0.5 {
-        return Err(fail(
-            "the best autocorrelation peak is below 0.5 (signal not periodic enough)",
-        ));
-    }
-    let fundamental = (first_negative..=best)
-        .find(|&l| is_peak(l) && acf[l] >= 0.9 * acf[best])
-        .unwrap_or(best);
-    let rough = refine_peak(&acf, fundamental) * dt;
-
-    // Refine at the highest multiple of the period within the lag range.
-    let cycles = ((max_lag - 1) as f64 * dt / rough).floor();
-    let mut period = rough;
-    if cycles >= 2.0 {
-        let centre = cycles * rough / dt;
-        let lo = ((centre - 0.25 * rough / dt).floor() as usize).max(1);
-        let hi = ((centre + 0.25 * rough / dt).ceil() as usize).min(max_lag - 1);
-        if let Some(peak) = (lo..=hi).max_by(|&a, &b| acf[a].total_cmp(&acf[b])) {
-            if is_peak(peak) {
-                period = refine_peak(&acf, peak) * dt / cycles;
-            }
-        }
-    }
-    if times[n - 1] - t0 < 2.0 * period * (1.0 - 1e-9) {
-        return Err(fail("the record holds fewer than two periods"));
-    }
-    Ok(period)
-}
-
-/// Lag of the parabola's vertex through acf[l−1], acf[l], acf[l+1].
-fn refine_peak(acf: &[f64], l: usize) -> f64 {
-    let (a, b, c) = (acf[l - 1], acf[l], acf[l + 1]);
-    let denom = a - 2.0 * b + c;
-    let shift = if denom < 0.0 {
-        0.5 * (a - c) / denom
-    } else {
-        0.0
-    };
-    l as f64 + shift.clamp(-0.5, 0.5)
-}
-
-/// `values` at t_0 + i·dt, i < len, by linear interpolation.
-fn resample_linear(times: &[f64], values: &[f64], len: usize, dt: f64) -> Vec<f64> {
-    let t0 = times[0];
-    let last = times.len() - 1;
-    let mut k = 0;
-    (0..len)
-        .map(|i| {
-            let t = (t0 + i as f64 * dt).min(times[last]);
-            while k + 1 < last && times[k + 1] <= t {
-                k += 1;
-            }
-            let s = ((t - times[k]) / (times[k + 1] - times[k])).clamp(0.0, 1.0);
-            values[k] + s * (values[k + 1] - values[k])
-        })
-        .collect()
 }
 
 #[cfg(test)]

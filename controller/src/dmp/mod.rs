@@ -111,8 +111,8 @@
 //!
 //! # Learning and model files
 //! [`learn`] fits one DMP per channel of a demonstration (any sample rate,
-//! period given, declared or estimated; see [`learn`] for the
-//! procedure) into a [`LearnedModel`], which reads and writes a versioned,
+//! one cycle or several; period given, declared or found by [`estimate_period`]; see [`learn`]
+//! for the procedure) into a [`LearnedModel`], which reads and writes a versioned,
 //! human-readable TOML file ([`LearnedModel::save`], [`LearnedModel::load`]).
 //! Bad demonstrations are [`DemoError`]s naming the sample index; bad files
 //! are [`ModelFileError`]s naming the line and column.
@@ -164,6 +164,8 @@ mod error;
 mod learn;
 mod model_file;
 mod params;
+pub(crate) mod period;
+mod spline;
 #[cfg(test)]
 mod tests;
 mod transform;
@@ -172,10 +174,14 @@ pub use basis::{BasisActivation, VonMisesBasis, KERNEL_CUTOFF};
 pub use biped::{Axis, BipedError, BipedOutput, BipedPrimitives};
 pub use canonical::{GaitOscillator, Leg, PhaseStep};
 pub use error::{ModulationError, StepError};
-pub use learn::{estimate_period, learn, DemoChannel, DemoError, LearnOptions, PeriodSpec};
+pub use learn::{
+    learn, learn_detailed, DemoChannel, DemoError, LearnOptions, LearnedSpan, PeriodSource,
+    PeriodSpec,
+};
 pub use model_file::{
     LearnedModel, LearnedPrimitive, ModelError, ModelFileError, Provenance, TextLocation,
     FORMAT_VERSION,
 };
 pub use params::{DmpParams, Formulation, ParamsError, MAX_BASIS};
+pub use period::{estimate_period, PeriodEstimate, PeriodSearch, RecordKind};
 pub use transform::{DmpError, DmpOutput, RhythmicDmp, MAX_SETTLE_STEPS};

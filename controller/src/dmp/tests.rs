@@ -656,10 +656,12 @@ fn period_is_estimated_from_several_cycles() {
         .map(|&a| times.iter().map(|&t| foot(a, t)).collect())
         .collect();
     let refs: Vec<&[f64]> = channels.iter().map(|c| c.as_slice()).collect();
-    let estimate = estimate_period(&times, &refs).unwrap();
-    // The autocorrelation is sampled every 5 ms; the parabola and the
-    // refinement at 2T bring the error well below a sample, i.e. < 2.5 ms/2.
-    assert!((estimate - PERIOD).abs() < 1e-3, "estimated {estimate} s");
+    let estimate = estimate_period(&times, &refs, &PeriodSearch::default())
+        .unwrap()
+        .period;
+    // Sampled every 5 ms; the refinement on the samples at the longest multiple brings the
+    // error far below a sample.
+    assert!((estimate - PERIOD).abs() < 1e-5, "estimated {estimate} s");
     // Learning with the estimate reproduces the gait.
     let f = Formulation::new(DmpParams::default()).unwrap();
     let chans: Vec<DemoChannel<'_>> = refs.iter().map(|v| DemoChannel::new("foot", v)).collect();
@@ -671,8 +673,13 @@ fn period_is_estimated_from_several_cycles() {
         &LearnOptions::default(),
     )
     .unwrap();
-    assert_eq!(model.period(), estimate_period(&times, &refs[..1]).unwrap());
-    assert!((model.period() - PERIOD).abs() < 1e-3);
+    assert_eq!(
+        model.period(),
+        estimate_period(&times, &refs[..1], &PeriodSearch::default())
+            .unwrap()
+            .period
+    );
+    assert!((model.period() - PERIOD).abs() < 1e-5);
     let by_known = learn(
         &f,
         &times,
@@ -711,7 +718,7 @@ fn a_flat_channel_learns_r_zero_without_nan() {
     }
     // Estimation on flat data fails cleanly.
     assert!(matches!(
-        estimate_period(&times, &[&flat]),
+        estimate_period(&times, &[&flat], &PeriodSearch::default()),
         Err(DemoError::PeriodEstimationFailed { .. })
     ));
 }
@@ -795,9 +802,22 @@ fn bad_demonstrations_give_typed_errors_that_say_where() {
     )
     .is_ok());
 
-    // One period only: nothing to estimate a period from.
+    // One closed period, estimated: the record's duration, the same model as declared.
+    let z = [DemoChannel::new("z", &values)];
+    assert_eq!(
+        learn(&f, &times, &z, PeriodSpec::Estimate, &opts).unwrap(),
+        learn(&f, &times, &z, PeriodSpec::SinglePeriod, &opts).unwrap()
+    );
+    // 90 % of a period: nothing to estimate a period from.
     assert!(matches!(
-        run(&times, &values, PeriodSpec::Estimate),
+        learn(
+            &f,
+            &times[..n],
+            &[DemoChannel::new("x", &x)],
+            PeriodSpec::Estimate,
+            &opts
+        )
+        .unwrap_err(),
         DemoError::PeriodEstimationFailed { .. }
     ));
 
@@ -824,7 +844,7 @@ fn bad_demonstrations_give_typed_errors_that_say_where() {
             DemoError::TooFewSamples { needed: 50, .. }
         ));
         assert!(matches!(
-            estimate_period(&times[..len], &[&values[..len]]),
+            estimate_period(&times[..len], &[&values[..len]], &PeriodSearch::default()),
             Err(DemoError::PeriodEstimationFailed { .. })
         ));
     }

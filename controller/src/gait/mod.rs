@@ -29,6 +29,8 @@
 //! ```
 
 pub mod demo_csv;
+#[cfg(test)]
+mod learning_tests;
 pub mod model;
 pub mod pattern;
 pub mod task;

@@ -6,9 +6,9 @@
 //! oscillator and stay exactly half a period apart at any ω.
 
 use crate::dmp::{
-    learn, Axis, BipedError, BipedPrimitives, DemoChannel, DemoError, DmpParams, Formulation,
-    LearnOptions, LearnedModel, Leg, ModulationError, ParamsError, PeriodSpec, Provenance,
-    StepError,
+    learn_detailed, Axis, BipedError, BipedPrimitives, DemoChannel, DemoError, DmpParams,
+    Formulation, LearnOptions, LearnedModel, LearnedSpan, Leg, ModulationError, ParamsError,
+    PeriodSpec, Provenance, StepError,
 };
 
 use super::demo_csv::{Demonstration, DemonstrationError};
@@ -54,6 +54,16 @@ pub fn learn_gait(
     period: PeriodSpec,
     provenance: Provenance,
 ) -> Result<LearnedModel, GaitModelError> {
+    learn_gait_detailed(demo, params, period, provenance).map(|(model, _)| model)
+}
+
+/// As [`learn_gait`], also saying which period and cycles were used.
+pub fn learn_gait_detailed(
+    demo: &Demonstration,
+    params: &DmpParams,
+    period: PeriodSpec,
+    provenance: Provenance,
+) -> Result<(LearnedModel, LearnedSpan), GaitModelError> {
     let formulation = Formulation::new(*params)?;
     let columns: Vec<Vec<f64>> = (0..6)
         .map(|k| {
@@ -69,7 +79,7 @@ pub fn learn_gait(
             DemoChannel::for_leg(DMP_NAMES[k / 3][k % 3], &columns[k], leg)
         })
         .collect();
-    let mut model = learn(
+    let (mut model, span) = learn_detailed(
         &formulation,
         demo.time(),
         &channels,
@@ -77,7 +87,7 @@ pub fn learn_gait(
         &LearnOptions::default(),
     )?;
     model.set_provenance(provenance);
-    Ok(model)
+    Ok((model, span))
 }
 
 /// A learned gait and its task-variable mapping.
