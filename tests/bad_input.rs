@@ -172,5 +172,9 @@ fn schema_mismatch_is_refused_naming_both_types() {
     let o = run_bounded(cmd, Duration::from_secs(30));
     assert_ne!(o.code(), 0);
     assert!(o.stderr.contains("dmpwalk.SensorSample.v0"), "{}", o.stderr);
-    assert!(o.stderr.contains(ipc_schema::SensorSample::TYPE_NAME), "{}", o.stderr);
+    assert!(
+        o.stderr.contains(ipc_schema::SensorSample::TYPE_NAME),
+        "{}",
+        o.stderr
+    );
 }
