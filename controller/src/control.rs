@@ -92,10 +92,15 @@ pub fn gait_model(config: &Config, robot: &RobotModel) -> Result<GaitModel, Cont
     let com_above_hip = robot.com_height_above_hip(hip);
     let learned = match &config.gait.model {
         Some(path) => {
-            crate::dmp::LearnedModel::load(path).map_err(|source| ControllerError::ModelFile {
-                file: file.clone(),
-                source,
-            })?
+            // A model file of one demonstration or several (issue 14).
+            let document = crate::dmp::ModelDocument::load(path).map_err(|source| {
+                ControllerError::ModelFile {
+                    file: file.clone(),
+                    source,
+                }
+            })?;
+            return GaitModel::from_document(document, com_above_hip)
+                .map_err(|source| ControllerError::Gait { file, source });
         }
         None => {
             let g = &config.gait;

@@ -245,6 +245,8 @@ const GROUND_LIMIT: f64 = 0.25;
 pub struct Walker {
     prims: BipedPrimitives,
     mapping: TaskMapping,
+    /// A gait learned from several demonstrations: the mapping and weights follow the target.
+    shape: Option<std::sync::Arc<crate::gait::multi::MultiGait>>,
     timing: WalkTiming,
     target: TaskRequest,
     lambda: f64,
@@ -264,13 +266,14 @@ impl Walker {
         initial: TaskRequest,
         x_offset: f64,
     ) -> Result<Self, GaitModelError> {
-        let mut mapping = *model.mapping();
+        let mut mapping = model.mapping_for(&initial);
         mapping.x_offset = x_offset;
-        let prims = model.primitives()?;
+        let prims = model.primitives_for(&initial)?;
         let omega = mapping.parameters(&initial, 0.0).omega;
         let mut w = Self {
             prims,
             mapping,
+            shape: model.shape().cloned(),
             timing,
             target: initial,
             lambda: 0.0,
@@ -573,9 +576,17 @@ impl Walker {
         }
     }
 
-    /// New target task variables (checked by the caller); applied through the filters.
+    /// New target task variables (checked by the caller); applied through the filters. A gait
+    /// of several demonstrations takes the target's mapping and weights at once (the weights
+    /// change the forcing's shape: y and ẏ stay continuous). Allocation-free.
     pub fn set_target(&mut self, target: TaskRequest) {
         self.target = target;
+        if let Some(shape) = &self.shape {
+            self.mapping = shape.mapping_at(&target, self.mapping.x_offset);
+            // The mapping's weights are finite for any checked target; a refusal keeps the
+            // previous ones.
+            let _ = shape.apply_weights(&target, &mut self.prims);
+        }
     }
 
     /// One tick of `dt` seconds. Allocation-free.

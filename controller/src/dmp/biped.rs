@@ -118,20 +118,25 @@ impl BipedPrimitives {
     }
 
     /// The pattern of a learned model: `names[leg][axis]` are the primitive
-    /// names (left x, y, z, then right), each learned at its leg's phase
-    /// offset (within 1e-9 rad). Starts at phase 0 and the model's ω, with
-    /// the DMPs at rest at y = g; call
+    /// names (left x, y, z, then right), all of a leg learned at one phase
+    /// offset, the right leg's π after the left's (within 1e-9 rad): the
+    /// offsets of [`Leg::phase_offset`] plus a common shift ψ (a demonstration
+    /// whose first sample was learned at phase ψ). Starts at phase 0 and the
+    /// model's ω, with the DMPs at rest at y = g; call
     /// [`settle_on_limit_cycle`](Self::settle_on_limit_cycle) to start on
     /// the pattern.
     pub fn from_model(model: &LearnedModel, names: [[&str; 3]; 2]) -> Result<Self, BipedError> {
         let formulation = model.formulation()?;
+        let shift = model
+            .primitive(names[0][0])
+            .map_or(0.0, |p| p.phase_offset - Leg::Left.phase_offset());
         let build = |leg: Leg, name: &str| -> Result<RhythmicDmp, BipedError> {
             let p = model
                 .primitive(name)
                 .ok_or_else(|| BipedError::MissingPrimitive {
                     name: name.to_owned(),
                 })?;
-            let expected = leg.phase_offset();
+            let expected = leg.phase_offset() + shift;
             let diff = (p.phase_offset - expected).rem_euclid(2.0 * PI);
             if diff.min(2.0 * PI - diff) > 1e-9 {
                 return Err(BipedError::PhaseOffsetMismatch {

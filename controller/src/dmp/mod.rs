@@ -153,7 +153,7 @@
 //!     let out = pattern.tick(0.001)?;          // every millisecond
 //!     let _left_x = out.get(Leg::Left, Axis::X).y;
 //! }
-//! # assert!(text.contains("format_version = 1"));
+//! # assert!(text.contains("format_version = 2"));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
@@ -165,7 +165,7 @@ mod learn;
 mod model_file;
 mod params;
 pub(crate) mod period;
-mod spline;
+pub(crate) mod spline;
 #[cfg(test)]
 mod tests;
 mod transform;
@@ -179,8 +179,8 @@ pub use learn::{
     PeriodSpec,
 };
 pub use model_file::{
-    LearnedModel, LearnedPrimitive, ModelError, ModelFileError, Provenance, TextLocation,
-    FORMAT_VERSION,
+    DemonstrationSet, LearnedModel, LearnedPrimitive, ModelDocument, ModelError, ModelFileError,
+    Provenance, TextLocation, FORMAT_VERSION, READABLE_VERSIONS,
 };
 pub use params::{DmpParams, Formulation, ParamsError, MAX_BASIS};
 pub use period::{estimate_period, PeriodEstimate, PeriodSearch, RecordKind};

@@ -10,8 +10,11 @@ use serde::{Deserialize, Serialize};
 use super::params::{DmpParams, Formulation, ParamsError};
 use super::transform::{DmpError, RhythmicDmp};
 
-/// The model file version this code writes and reads.
-pub const FORMAT_VERSION: i64 = 1;
+/// The model file version this code writes.
+pub const FORMAT_VERSION: i64 = 2;
+
+/// The versions this code reads: 1 (one demonstration, as written before issue 14) and 2.
+pub const READABLE_VERSIONS: [i64; 2] = [1, 2];
 
 /// One learned DMP: a coordinate's g, r, phase offset and weights.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -137,17 +140,30 @@ pub enum ModelFileError {
         message: String,
     },
     /// There is no top-level `format_version`.
-    #[error("model file has no format_version (this build reads version {FORMAT_VERSION})")]
+    #[error("model file has no format_version (this build reads versions 1 and 2)")]
     MissingVersion,
-    /// The file's version is not the one this build reads.
+    /// The file's version is not one this build reads.
     #[error(
-        "model file format_version {found} is not supported (this build reads version {supported})"
+        "model file format_version {found} is not supported (this build reads versions 1 and \
+         {supported})"
     )]
     UnsupportedVersion {
         /// The value found, as written.
         found: String,
-        /// [`FORMAT_VERSION`].
+        /// [`FORMAT_VERSION`], the newest read.
         supported: i64,
+    },
+    /// A version-2 file's layout is inconsistent (which tables and fields go together).
+    #[error("model file: {0}")]
+    Layout(&'static str),
+    /// A model of several demonstrations was read where one is expected.
+    #[error(
+        "the model file holds {count} demonstrations; this use needs a model of one \
+         (learn it from a single demonstration)"
+    )]
+    SeveralDemonstrations {
+        /// How many.
+        count: usize,
     },
     /// `omega` does not match 2π/`period`.
     #[error("provenance.omega = {omega} rad/s does not match 2π/period = {expected} rad/s")]
@@ -168,7 +184,7 @@ pub enum ModelFileError {
 /// A set of named DMPs sharing one formulation and one period, as learned
 /// from a demonstration or loaded from a model file. Always valid.
 ///
-/// # File format (version 1)
+/// # File format (version 1; version 2 is the same for one demonstration, see [`ModelDocument`])
 /// ```toml
 /// format_version = 1
 ///
@@ -201,6 +217,7 @@ pub struct LearnedModel {
     params: DmpParams,
     period: f64,
     provenance: Provenance,
+    robot: Option<String>,
     primitives: Vec<LearnedPrimitive>,
 }
 
@@ -259,6 +276,7 @@ impl LearnedModel {
             params,
             period,
             provenance,
+            robot: None,
             primitives,
         })
     }
@@ -293,6 +311,17 @@ impl LearnedModel {
         self.provenance = provenance;
     }
 
+    /// The robot model file the model was learned for, when the learner was told
+    /// (`provenance.robot` in the file; tools find the robot there).
+    pub fn robot(&self) -> Option<&str> {
+        self.robot.as_deref()
+    }
+
+    /// Records the robot model file the model is for.
+    pub fn set_robot(&mut self, robot: Option<String>) {
+        self.robot = robot;
+    }
+
     /// All primitives, in the order they were learned or written.
     pub fn primitives(&self) -> &[LearnedPrimitive] {
         &self.primitives
@@ -314,60 +343,22 @@ impl LearnedModel {
             .map(|p| RhythmicDmp::new(formulation, p.weights.clone(), p.goal, p.amplitude))
     }
 
-    /// The model as a version-1 TOML document.
+    /// The model as a TOML document of the current version ([`FORMAT_VERSION`]); with one
+    /// demonstration its content is version 1's but for the version number (and
+    /// `provenance.robot` when set).
     pub fn to_toml_string(&self) -> Result<String, ModelFileError> {
-        let file = ModelFile {
-            format_version: FORMAT_VERSION,
-            formulation: self.params,
-            provenance: FileProvenance {
-                source: self.provenance.source.clone(),
-                created: self.provenance.created.clone(),
-                period: self.period,
-                omega: self.omega(),
-            },
-            primitive: self.primitives.clone(),
-        };
-        toml::to_string_pretty(&file).map_err(|e| ModelFileError::Serialize(e.to_string()))
+        ModelDocument::One(self.clone()).to_toml_string()
     }
 
-    /// Parses and validates a model file's text (format in [`LearnedModel`]).
+    /// Parses and validates a model file's text (format in [`LearnedModel`]): version 1, or
+    /// version 2 holding one demonstration.
     pub fn from_toml_str(text: &str) -> Result<Self, ModelFileError> {
-        let malformed = |e: toml::de::Error| ModelFileError::Malformed {
-            location: e.span().map(|s| TextLocation::of_offset(text, s.start)),
-            message: e.message().to_owned(),
-        };
-        // The version first, so that a future format is reported as such
-        // rather than as a list of unknown fields.
-        let table: toml::Table = toml::from_str(text).map_err(malformed)?;
-        match table.get("format_version") {
-            None => return Err(ModelFileError::MissingVersion),
-            Some(toml::Value::Integer(v)) if *v == FORMAT_VERSION => {}
-            Some(other) => {
-                return Err(ModelFileError::UnsupportedVersion {
-                    found: other.to_string(),
-                    supported: FORMAT_VERSION,
-                })
-            }
+        match ModelDocument::from_toml_str(text)? {
+            ModelDocument::One(model) => Ok(model),
+            ModelDocument::Several(set) => Err(ModelFileError::SeveralDemonstrations {
+                count: set.demonstrations().len(),
+            }),
         }
-        let file: ModelFile = toml::from_str(text).map_err(malformed)?;
-        let p = &file.provenance;
-        let model = Self::new(
-            file.formulation,
-            p.period,
-            Provenance {
-                source: p.source.clone(),
-                created: p.created.clone(),
-            },
-            file.primitive,
-        )?;
-        let expected = model.omega();
-        if p.omega.is_nan() || (p.omega - expected).abs() > 1e-9 * expected {
-            return Err(ModelFileError::InconsistentOmega {
-                omega: p.omega,
-                expected,
-            });
-        }
-        Ok(model)
     }
 
     /// Writes the model to `path` as TOML.
@@ -389,14 +380,38 @@ impl LearnedModel {
     }
 }
 
-/// The file's layout; see [`LearnedModel`].
+/// Version 1's layout, read strictly as it was (see [`LearnedModel`]).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ModelFileV1 {
+    #[allow(dead_code)]
+    format_version: i64,
+    formulation: DmpParams,
+    provenance: FileProvenanceV1,
+    primitive: Vec<LearnedPrimitive>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileProvenanceV1 {
+    source: String,
+    created: String,
+    period: f64,
+    omega: f64,
+}
+
+/// Version 2's layout (see [`ModelDocument`]). Field order is the written order, which keeps a
+/// model of one demonstration laid out as in version 1.
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ModelFile {
+struct ModelFileV2 {
     format_version: i64,
     formulation: DmpParams,
     provenance: FileProvenance,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     primitive: Vec<LearnedPrimitive>,
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    demonstration: Vec<FileDemonstration>,
 }
 
 #[derive(Debug, Serialize, Deserialize)]
@@ -404,8 +419,277 @@ struct ModelFile {
 struct FileProvenance {
     source: String,
     created: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    period: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    omega: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    robot: Option<String>,
+}
+
+#[derive(Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileDemonstration {
+    source: String,
     period: f64,
     omega: f64,
+    primitive: Vec<LearnedPrimitive>,
+}
+
+/// The learned models of several demonstrations of one gait, sharing a formulation: what a
+/// gait whose parameters depend on the task variables is learned from (`gait::multi`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DemonstrationSet {
+    provenance: Provenance,
+    robot: Option<String>,
+    demonstrations: Vec<LearnedModel>,
+}
+
+impl DemonstrationSet {
+    /// At least two models of one formulation. Each keeps its own provenance (its source);
+    /// `provenance` describes the set.
+    pub fn new(
+        provenance: Provenance,
+        demonstrations: Vec<LearnedModel>,
+    ) -> Result<Self, ModelFileError> {
+        if demonstrations.len() < 2 {
+            return Err(ModelFileError::Layout(
+                "a set of demonstrations needs at least two",
+            ));
+        }
+        if demonstrations
+            .iter()
+            .any(|d| d.params() != demonstrations[0].params())
+        {
+            return Err(ModelFileError::Layout(
+                "every demonstration of a model must share one formulation",
+            ));
+        }
+        Ok(Self {
+            provenance,
+            robot: None,
+            demonstrations,
+        })
+    }
+
+    /// The demonstrations' models, in the order given.
+    pub fn demonstrations(&self) -> &[LearnedModel] {
+        &self.demonstrations
+    }
+
+    /// The set's provenance.
+    pub fn provenance(&self) -> &Provenance {
+        &self.provenance
+    }
+
+    /// The robot model file, when recorded.
+    pub fn robot(&self) -> Option<&str> {
+        self.robot.as_deref()
+    }
+
+    /// Records the robot model file.
+    pub fn set_robot(&mut self, robot: Option<String>) {
+        self.robot = robot;
+    }
+}
+
+/// What a model file holds: the primitives of one demonstration ([`LearnedModel`]) or of
+/// several ([`DemonstrationSet`]).
+///
+/// # File format (version 2)
+/// A model of one demonstration is laid out exactly as version 1 (see [`LearnedModel`]), with
+/// `format_version = 2` and optionally `provenance.robot`, the robot model file it was learned
+/// for. A model of several has no top-level `[[primitive]]`; `[provenance]` describes the set
+/// (no period: each demonstration has its own), and each demonstration is a table:
+/// ```toml
+/// [[demonstration]]
+/// source = "slow.csv (2801 samples)"
+/// period = 3.62                 # s
+/// omega = 1.7357                # rad/s, 2π/period
+/// [[demonstration.primitive]]   # as in version 1, six of them
+/// ```
+/// The regression of the primitives' parameters over the task variables is not stored: it is
+/// recomputed from the demonstrations when the model is loaded, so the file holds only what
+/// was learned. Version-1 files are read as before.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ModelDocument {
+    /// One demonstration.
+    One(LearnedModel),
+    /// Several demonstrations.
+    Several(DemonstrationSet),
+}
+
+impl ModelDocument {
+    /// The document as version-2 TOML.
+    pub fn to_toml_string(&self) -> Result<String, ModelFileError> {
+        let file = match self {
+            ModelDocument::One(m) => ModelFileV2 {
+                format_version: FORMAT_VERSION,
+                formulation: m.params,
+                provenance: FileProvenance {
+                    source: m.provenance.source.clone(),
+                    created: m.provenance.created.clone(),
+                    period: Some(m.period),
+                    omega: Some(m.omega()),
+                    robot: m.robot.clone(),
+                },
+                primitive: m.primitives.clone(),
+                demonstration: Vec::new(),
+            },
+            ModelDocument::Several(set) => ModelFileV2 {
+                format_version: FORMAT_VERSION,
+                formulation: set.demonstrations[0].params,
+                provenance: FileProvenance {
+                    source: set.provenance.source.clone(),
+                    created: set.provenance.created.clone(),
+                    period: None,
+                    omega: None,
+                    robot: set.robot.clone(),
+                },
+                primitive: Vec::new(),
+                demonstration: set
+                    .demonstrations
+                    .iter()
+                    .map(|d| FileDemonstration {
+                        source: d.provenance.source.clone(),
+                        period: d.period,
+                        omega: d.omega(),
+                        primitive: d.primitives.clone(),
+                    })
+                    .collect(),
+            },
+        };
+        toml::to_string_pretty(&file).map_err(|e| ModelFileError::Serialize(e.to_string()))
+    }
+
+    /// Parses and validates a model file's text, version 1 or 2.
+    pub fn from_toml_str(text: &str) -> Result<Self, ModelFileError> {
+        let malformed = |e: toml::de::Error| ModelFileError::Malformed {
+            location: e.span().map(|s| TextLocation::of_offset(text, s.start)),
+            message: e.message().to_owned(),
+        };
+        // The version first, so that a future format is reported as such
+        // rather than as a list of unknown fields.
+        let table: toml::Table = toml::from_str(text).map_err(malformed)?;
+        let version = match table.get("format_version") {
+            None => return Err(ModelFileError::MissingVersion),
+            Some(toml::Value::Integer(v)) if READABLE_VERSIONS.contains(v) => *v,
+            Some(other) => {
+                return Err(ModelFileError::UnsupportedVersion {
+                    found: other.to_string(),
+                    supported: FORMAT_VERSION,
+                })
+            }
+        };
+        if version == 1 {
+            let file: ModelFileV1 = toml::from_str(text).map_err(malformed)?;
+            let p = file.provenance;
+            let model = one(
+                file.formulation,
+                p.period,
+                p.omega,
+                Provenance {
+                    source: p.source,
+                    created: p.created,
+                },
+                file.primitive,
+            )?;
+            return Ok(ModelDocument::One(model));
+        }
+        let file: ModelFileV2 = toml::from_str(text).map_err(malformed)?;
+        let p = file.provenance;
+        let provenance = Provenance {
+            source: p.source,
+            created: p.created,
+        };
+        match (file.primitive.is_empty(), file.demonstration.is_empty()) {
+            (false, true) => {
+                let (Some(period), Some(omega)) = (p.period, p.omega) else {
+                    return Err(ModelFileError::Layout(
+                        "a model of one demonstration needs provenance.period and \
+                         provenance.omega",
+                    ));
+                };
+                let mut model = one(file.formulation, period, omega, provenance, file.primitive)?;
+                model.robot = p.robot;
+                Ok(ModelDocument::One(model))
+            }
+            (true, false) => {
+                if p.period.is_some() || p.omega.is_some() {
+                    return Err(ModelFileError::Layout(
+                        "a model of several demonstrations has a period per [[demonstration]], \
+                         not in [provenance]",
+                    ));
+                }
+                let demonstrations = file
+                    .demonstration
+                    .into_iter()
+                    .map(|d| {
+                        one(
+                            file.formulation,
+                            d.period,
+                            d.omega,
+                            Provenance {
+                                source: d.source,
+                                created: provenance.created.clone(),
+                            },
+                            d.primitive,
+                        )
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
+                let mut set = DemonstrationSet::new(provenance, demonstrations)?;
+                set.robot = p.robot;
+                Ok(ModelDocument::Several(set))
+            }
+            (false, false) => Err(ModelFileError::Layout(
+                "a model holds either [[primitive]] (one demonstration) or [[demonstration]] \
+                 (several), not both",
+            )),
+            (true, true) => Err(ModelFileError::Invalid(ModelError::NoPrimitives)),
+        }
+    }
+
+    /// Writes the document to `path`.
+    pub fn save(&self, path: &Path) -> Result<(), ModelFileError> {
+        let text = self.to_toml_string()?;
+        std::fs::write(path, text).map_err(|source| ModelFileError::Io {
+            path: path.to_owned(),
+            source,
+        })
+    }
+
+    /// Reads and validates a model file.
+    pub fn load(path: &Path) -> Result<Self, ModelFileError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelFileError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_toml_str(&text)
+    }
+
+    /// The robot model file recorded in the provenance, if any.
+    pub fn robot(&self) -> Option<&str> {
+        match self {
+            ModelDocument::One(m) => m.robot(),
+            ModelDocument::Several(s) => s.robot(),
+        }
+    }
+}
+
+/// One demonstration's model from a file's fields, with ω checked against the period.
+fn one(
+    params: DmpParams,
+    period: f64,
+    omega: f64,
+    provenance: Provenance,
+    primitives: Vec<LearnedPrimitive>,
+) -> Result<LearnedModel, ModelFileError> {
+    let model = LearnedModel::new(params, period, provenance, primitives)?;
+    let expected = model.omega();
+    if omega.is_nan() || (omega - expected).abs() > 1e-9 * expected {
+        return Err(ModelFileError::InconsistentOmega { omega, expected });
+    }
+    Ok(model)
 }
 
 #[cfg(test)]
@@ -437,7 +721,7 @@ mod tests {
     fn round_trip_is_exact() {
         let m = model();
         let text = m.to_toml_string().unwrap();
-        assert!(text.starts_with("format_version = 1"), "{text}");
+        assert!(text.starts_with("format_version = 2"), "{text}");
         let back = LearnedModel::from_toml_str(&text).unwrap();
         // toml writes the shortest representation that reads back to the
         // same f64, so equality is bitwise.
@@ -451,21 +735,21 @@ mod tests {
     #[test]
     fn version_is_checked_first() {
         let text = model().to_toml_string().unwrap();
-        let v2 = text.replacen(
-            "format_version = 1",
-            "format_version = 2\nfuture_field = true",
+        let v3 = text.replacen(
+            "format_version = 2",
+            "format_version = 3\nfuture_field = true",
             1,
         );
         assert!(matches!(
-            LearnedModel::from_toml_str(&v2),
-            Err(ModelFileError::UnsupportedVersion { ref found, supported: 1 }) if found == "2"
+            LearnedModel::from_toml_str(&v3),
+            Err(ModelFileError::UnsupportedVersion { ref found, supported: 2 }) if found == "3"
         ));
-        let quoted = text.replacen("format_version = 1", "format_version = \"1\"", 1);
+        let quoted = text.replacen("format_version = 2", "format_version = \"2\"", 1);
         assert!(matches!(
             LearnedModel::from_toml_str(&quoted),
             Err(ModelFileError::UnsupportedVersion { .. })
         ));
-        let missing = text.replacen("format_version = 1", "", 1);
+        let missing = text.replacen("format_version = 2", "", 1);
         assert!(matches!(
             LearnedModel::from_toml_str(&missing),
             Err(ModelFileError::MissingVersion)
@@ -555,5 +839,71 @@ mod tests {
             LearnedModel::load(Path::new("/nonexistent/dmpwalk/model.toml")),
             Err(ModelFileError::Io { .. })
         ));
+    }
+
+    #[test]
+    fn version_1_reads_as_before_and_differs_only_in_the_version() {
+        let m = model();
+        let v2 = m.to_toml_string().unwrap();
+        let v1 = v2.replacen("format_version = 2", "format_version = 1", 1);
+        assert_eq!(LearnedModel::from_toml_str(&v1).unwrap(), m);
+        // Version 1 knows no robot: the field is refused there, read in version 2.
+        let mut with_robot = m.clone();
+        with_robot.set_robot(Some("/robots/asimo.toml".into()));
+        let text = with_robot.to_toml_string().unwrap();
+        assert!(text.contains("robot = \"/robots/asimo.toml\""), "{text}");
+        assert_eq!(LearnedModel::from_toml_str(&text).unwrap(), with_robot);
+        let old = text.replacen("format_version = 2", "format_version = 1", 1);
+        assert!(matches!(
+            LearnedModel::from_toml_str(&old),
+            Err(ModelFileError::Malformed { message, .. }) if message.contains("robot")
+        ));
+    }
+
+    #[test]
+    fn several_demonstrations_round_trip_and_are_refused_where_one_is_needed() {
+        let a = model();
+        let mut b = model();
+        b.period = 2.0;
+        b.provenance.source = "slow".into();
+        let mut set = DemonstrationSet::new(
+            Provenance {
+                source: "two takes".into(),
+                created: "test".into(),
+            },
+            vec![a, b.clone()],
+        )
+        .unwrap();
+        set.set_robot(Some("r.toml".into()));
+        let doc = ModelDocument::Several(set);
+        let text = doc.to_toml_string().unwrap();
+        assert!(text.contains("[[demonstration]]") && text.contains("[[demonstration.primitive]]"));
+        let back = ModelDocument::from_toml_str(&text).unwrap();
+        // Each demonstration's provenance: its own source, the set's creation.
+        let ModelDocument::Several(read) = &back else {
+            panic!("{back:?}")
+        };
+        assert_eq!(read.demonstrations()[1].provenance().source, "slow");
+        assert_eq!(read.demonstrations()[1].provenance().created, "test");
+        assert_eq!(read.demonstrations()[1].period(), 2.0);
+        assert_eq!(back.robot(), Some("r.toml"));
+        assert!(matches!(
+            LearnedModel::from_toml_str(&text),
+            Err(ModelFileError::SeveralDemonstrations { count: 2 })
+        ));
+        // Inconsistent layouts are refused.
+        let both = format!(
+            "{}\n{}",
+            text,
+            model()
+                .to_toml_string()
+                .unwrap()
+                .split("[[primitive]]")
+                .nth(1)
+                .map(|p| format!("[[primitive]]{p}"))
+                .unwrap()
+        );
+        assert!(ModelDocument::from_toml_str(&both).is_err());
+        assert!(DemonstrationSet::new(Provenance::default(), vec![model()]).is_err());
     }
 }

@@ -297,6 +297,23 @@ impl RhythmicDmp {
         &self.weights
     }
 
+    /// Replaces the weights w_i (N of them, finite), for a gait whose shape follows the task
+    /// variables. No allocation; on error nothing changes. The forcing takes the new shape
+    /// from the next step on: y and ẏ stay continuous, ÿ jumps with it.
+    pub fn set_weights(&mut self, weights: &[f64]) -> Result<(), DmpError> {
+        if weights.len() != self.weights.len() {
+            return Err(DmpError::WeightCount {
+                expected: self.weights.len(),
+                found: weights.len(),
+            });
+        }
+        if let Some((index, &value)) = weights.iter().enumerate().find(|(_, w)| !w.is_finite()) {
+            return Err(DmpError::NonFiniteWeight { index, value });
+        }
+        self.weights.copy_from_slice(weights);
+        Ok(())
+    }
+
     /// Current (filtered) offset g.
     pub fn goal(&self) -> f64 {
         self.goal

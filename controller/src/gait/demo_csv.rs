@@ -216,6 +216,22 @@ pub enum DemoFormatError {
         column: &'static str,
         value: f64,
     },
+    /// Foot values that are empty or not finite, every one of them, in line order.
+    #[error("{} with missing or non-finite values: {}", plural_rows(*.rows), describe(.values))]
+    MissingValues {
+        /// Number of rows concerned.
+        rows: usize,
+        /// Each value, in line order.
+        values: Vec<MissingValue>,
+    },
+    /// Missing values that [`FillPolicy`] may not bridge.
+    #[error("{column}, lines {first_line}-{last_line}: {reason}")]
+    Unfillable {
+        column: &'static str,
+        first_line: u64,
+        last_line: u64,
+        reason: String,
+    },
     #[error("line {line}: time {current} s does not increase (line {} has {previous} s)", .line - 1)]
     NonIncreasingTime {
         line: u64,
@@ -243,6 +259,83 @@ pub enum DemoFormatError {
     InvalidRequirement { what: &'static str, value: f64 },
     #[error("line {line}: {message}")]
     Malformed { line: u64, message: String },
+}
+
+/// A foot value that is empty or not a finite number.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MissingValue {
+    /// 1-based line.
+    pub line: u64,
+    /// Column name.
+    pub column: &'static str,
+    /// The text found (empty for a missing value).
+    pub text: String,
+}
+
+/// Most values listed in a [`DemoFormatError::MissingValues`] message (all are in the error).
+const LISTED_VALUES: usize = 10;
+
+fn plural_rows(rows: usize) -> String {
+    if rows == 1 {
+        "1 row".into()
+    } else {
+        format!("{rows} rows")
+    }
+}
+
+fn describe(values: &[MissingValue]) -> String {
+    let mut parts: Vec<String> = values
+        .iter()
+        .take(LISTED_VALUES)
+        .map(|v| {
+            if v.text.is_empty() {
+                format!("line {} {} empty", v.line, v.column)
+            } else {
+                format!("line {} {} = {}", v.line, v.column, v.text)
+            }
+        })
+        .collect();
+    if values.len() > LISTED_VALUES {
+        parts.push(format!("and {} more", values.len() - LISTED_VALUES));
+    }
+    parts.join("; ")
+}
+
+/// How missing foot values (empty or non-finite) are treated when reading: refused (the
+/// default, [`read_demo`]) or bridged ([`read_demo_filled`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FillPolicy {
+    /// Longest run of consecutive missing values of one column that is bridged. Runs at the
+    /// start or the end of the record are never bridged (nothing to interpolate from).
+    pub max_gap_rows: usize,
+}
+
+impl FillPolicy {
+    /// Gaps of up to 10 rows: 10 ms at 1 kHz, 100 ms at 100 Hz, a short dropout of a marker;
+    /// a longer gap is a part of the movement that was not seen.
+    pub const DEFAULT: Self = Self { max_gap_rows: 10 };
+}
+
+/// A run of missing values of one column that was bridged.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilledGap {
+    pub column: &'static str,
+    pub first_line: u64,
+    pub last_line: u64,
+}
+
+impl fmt::Display for FilledGap {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.first_line == self.last_line {
+            write!(f, "{} on line {}", self.column, self.first_line)
+        } else {
+            write!(
+                f,
+                "{} on lines {}-{}",
+                self.column, self.first_line, self.last_line
+            )
+        }
+    }
 }
 
 impl From<DemonstrationError> for DemoFormatError {
@@ -507,11 +600,24 @@ pub fn write_demo_file(path: impl AsRef<Path>, demo: &Demonstration) -> Result<(
 }
 
 /// Reads a demonstration from CSV and checks it against `requirements`. Errors name the line
-/// (1-based, header = 1) and, for a value, the column.
+/// (1-based, header = 1) and, for a value, the column; every row with a missing or non-finite
+/// foot value is listed ([`DemoFormatError::MissingValues`]).
 pub fn read_demo<R: Read>(
     reader: R,
     requirements: &DemoRequirements,
 ) -> Result<Demonstration, DemoFormatError> {
+    read_demo_filled(reader, requirements, None).map(|(demo, _)| demo)
+}
+
+/// As [`read_demo`], bridging missing foot values under `fill`: each run of a column's missing
+/// values (at most `max_gap_rows` long, not at either end of the record) is interpolated in time
+/// by a natural cubic spline through the column's valid samples. Returns the runs bridged, so
+/// that nothing is filled silently. A missing or non-finite time stamp is always refused.
+pub fn read_demo_filled<R: Read>(
+    reader: R,
+    requirements: &DemoRequirements,
+    fill: Option<FillPolicy>,
+) -> Result<(Demonstration, Vec<FilledGap>), DemoFormatError> {
     let mut lines = Lines::new(reader);
     let Some(header) = lines.next_line()? else {
         return Err(DemoFormatError::Empty);
@@ -538,6 +644,7 @@ pub fn read_demo<R: Read>(
 
     let mut time = Vec::new();
     let mut feet = Vec::new();
+    let mut absent: Vec<MissingValue> = Vec::new();
     let mut blank_since = None;
     while let Some(text) = lines.next_line()? {
         let line = lines.number;
@@ -558,13 +665,41 @@ pub fn read_demo<R: Read>(
             });
         }
         let mut values = [0.0; 7];
-        for ((value, &position), &name) in values.iter_mut().zip(&positions).zip(&DEMO_HEADER) {
+        for (k, ((value, &position), &name)) in values
+            .iter_mut()
+            .zip(&positions)
+            .zip(&DEMO_HEADER)
+            .enumerate()
+        {
             let text = fields[position];
-            *value = text.parse().map_err(|_| DemoFormatError::Unparsable {
-                line,
-                column: name,
-                text: text.to_owned(),
-            })?;
+            let parsed: Option<f64> = if text.is_empty() {
+                None
+            } else {
+                Some(text.parse().map_err(|_| DemoFormatError::Unparsable {
+                    line,
+                    column: name,
+                    text: text.to_owned(),
+                })?)
+            };
+            match parsed {
+                Some(v) if v.is_finite() || k == 0 => *value = v,
+                // The time column is checked with the sample below (never filled).
+                None if k == 0 => {
+                    return Err(DemoFormatError::Unparsable {
+                        line,
+                        column: name,
+                        text: String::new(),
+                    })
+                }
+                _ => {
+                    *value = f64::NAN;
+                    absent.push(MissingValue {
+                        line,
+                        column: name,
+                        text: text.to_owned(),
+                    });
+                }
+            }
         }
         let sample = Feet {
             left: [values[1], values[2], values[3]],
@@ -572,11 +707,23 @@ pub fn read_demo<R: Read>(
         };
         let index = time.len();
         debug_assert_eq!(line_of_sample(index), line);
-        check_sample(index, time.last().copied(), values[0], &sample)?;
+        check_time(index, time.last().copied(), values[0])?;
         time.push(values[0]);
         feet.push(sample);
     }
 
+    let filled = match (absent.is_empty(), fill) {
+        (true, _) => Vec::new(),
+        (false, None) => {
+            let mut rows: Vec<u64> = absent.iter().map(|v| v.line).collect();
+            rows.dedup();
+            return Err(DemoFormatError::MissingValues {
+                rows: rows.len(),
+                values: absent,
+            });
+        }
+        (false, Some(policy)) => bridge(&time, &mut feet, policy)?,
+    };
     if time.len() < Demonstration::MIN_SAMPLES {
         return Err(DemoFormatError::TooFewSamples {
             found: time.len(),
@@ -585,7 +732,101 @@ pub fn read_demo<R: Read>(
     }
     let demo = Demonstration { time, feet };
     demo.check(requirements)?;
-    Ok(demo)
+    Ok((demo, filled))
+}
+
+/// Checks one sample's time: finite, above the previous one.
+fn check_time(index: usize, previous: Option<f64>, t: f64) -> Result<(), DemonstrationError> {
+    if !t.is_finite() {
+        return Err(DemonstrationError::NonFinite {
+            index,
+            column: TIME_COLUMN,
+            value: t,
+        });
+    }
+    match previous {
+        Some(previous) if t <= previous => Err(DemonstrationError::NonIncreasingTime {
+            index,
+            previous,
+            current: t,
+        }),
+        _ => Ok(()),
+    }
+}
+
+/// Bridges every run of missing (NaN) foot values under `policy`; see [`read_demo_filled`].
+fn bridge(
+    time: &[f64],
+    feet: &mut [Feet],
+    policy: FillPolicy,
+) -> Result<Vec<FilledGap>, DemoFormatError> {
+    let n = feet.len();
+    let mut filled = Vec::new();
+    for c in FootCoordinate::ALL {
+        let values: Vec<f64> = feet.iter().map(|f| f.get(c)).collect();
+        let mut runs = Vec::new();
+        let mut i = 0;
+        while i < n {
+            if values[i].is_nan() {
+                let start = i;
+                while i < n && values[i].is_nan() {
+                    i += 1;
+                }
+                runs.push((start, i));
+            } else {
+                i += 1;
+            }
+        }
+        if runs.is_empty() {
+            continue;
+        }
+        let refuse = |(a, b): (usize, usize), reason: String| DemoFormatError::Unfillable {
+            column: c.column(),
+            first_line: line_of_sample(a),
+            last_line: line_of_sample(b - 1),
+            reason,
+        };
+        for &(a, b) in &runs {
+            if a == 0 || b == n {
+                return Err(refuse(
+                    (a, b),
+                    "missing at the start or the end of the record, where there is nothing to \
+                     interpolate from; cut those rows off"
+                        .into(),
+                ));
+            }
+            if b - a > policy.max_gap_rows {
+                return Err(refuse(
+                    (a, b),
+                    format!(
+                        "{} missing rows in a row, more than the {} that may be bridged",
+                        b - a,
+                        policy.max_gap_rows
+                    ),
+                ));
+            }
+        }
+        let (known_t, known_v): (Vec<f64>, Vec<f64>) = time
+            .iter()
+            .zip(&values)
+            .filter(|(_, v)| !v.is_nan())
+            .map(|(&t, &v)| (t, v))
+            .unzip();
+        let spline = crate::dmp::spline::NaturalSpline::new(&known_t, &known_v);
+        let mut hint = 0;
+        for &(a, b) in &runs {
+            for (k, f) in feet.iter_mut().enumerate().take(b).skip(a) {
+                f.set(c, spline.eval(time[k], &mut hint));
+            }
+            filled.push(FilledGap {
+                column: c.column(),
+                first_line: line_of_sample(a),
+                last_line: line_of_sample(b - 1),
+            });
+        }
+    }
+    filled.sort_by_key(|g| g.first_line);
+    Ok(filled)
 }
 
 /// Reads a demonstration from a CSV file (see [`read_demo`]).
@@ -820,14 +1061,19 @@ mod tests {
             "line 4, column left_y: cannot read \"abc\" as a number"
         );
         body[2] = "0.02,0.002,0.09,,-0.002,-0.09,-0.56".into();
-        assert!(matches!(
-            read(&file(HEADER, &body), &lenient()),
-            Err(DemoFormatError::Unparsable {
-                line: 4,
-                column: "left_z",
-                ..
-            })
-        ));
+        match read(&file(HEADER, &body), &lenient()) {
+            Err(DemoFormatError::MissingValues { rows: 1, values }) => {
+                assert_eq!(
+                    values,
+                    vec![MissingValue {
+                        line: 4,
+                        column: "left_z",
+                        text: String::new()
+                    }]
+                );
+            }
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
@@ -840,13 +1086,9 @@ mod tests {
             let mut body = rows(4);
             body[1] = format!("0.01,0.001,0.09,-0.56,-0.001,-0.09,{text}");
             match read(&file(HEADER, &body), &lenient()) {
-                Err(DemoFormatError::NonFinite {
-                    line: 3,
-                    column: c,
-                    value,
-                }) => {
-                    assert_eq!(c, column);
-                    assert!(!value.is_finite());
+                Err(DemoFormatError::MissingValues { rows: 1, values }) => {
+                    assert_eq!((values[0].line, values[0].column), (3, column));
+                    assert_eq!(values[0].text, text);
                 }
                 other => panic!("{text}: {other:?}"),
             }
@@ -1061,5 +1303,108 @@ mod tests {
         };
         let values: Vec<f64> = FootCoordinate::ALL.iter().map(|&c| feet.get(c)).collect();
         assert_eq!(values, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+    }
+
+    #[test]
+    fn every_row_with_a_missing_value_is_listed() {
+        let mut body = rows(30);
+        body[4] = "0.04,NaN,0.09,-0.56,-0.004,-0.09,-0.56".into();
+        body[5] = "0.05,,0.09,-0.56,-0.005,,-0.56".into();
+        body[20] = "0.2,0.02,0.09,inf,-0.02,-0.09,-0.56".into();
+        let error = read(&file(HEADER, &body), &lenient()).unwrap_err();
+        let DemoFormatError::MissingValues { rows, values } = &error else {
+            panic!("{error:?}")
+        };
+        assert_eq!(*rows, 3);
+        let at: Vec<(u64, &str)> = values.iter().map(|v| (v.line, v.column)).collect();
+        assert_eq!(
+            at,
+            [(6, "left_x"), (7, "left_x"), (7, "right_y"), (22, "left_z")]
+        );
+        assert_eq!(
+            error.to_string(),
+            "3 rows with missing or non-finite values: line 6 left_x = NaN; line 7 left_x \
+             empty; line 7 right_y empty; line 22 left_z = inf"
+        );
+    }
+
+    #[test]
+    fn fill_bridges_short_gaps_and_says_which() {
+        // A smooth curve with a 3-row gap and a 1-row gap: the spline puts the values back to
+        // within its interpolation error.
+        let curve = |t: f64| 0.1 * (3.0 * t).sin();
+        let mut body: Vec<String> = (0..200)
+            .map(|i| {
+                let t = i as f64 * 0.01;
+                format!("{t},{},0.09,-0.56,{},-0.09,-0.56", curve(t), -curve(t))
+            })
+            .collect();
+        for i in [50, 51, 52] {
+            let t = i as f64 * 0.01;
+            body[i] = format!("{t},,0.09,-0.56,{},-0.09,-0.56", -curve(t));
+        }
+        body[120] = format!("1.2,{},0.09,-0.56,nan,-0.09,-0.56", curve(1.2));
+        let text = file(HEADER, &body);
+        assert!(matches!(
+            read(&text, &lenient()),
+            Err(DemoFormatError::MissingValues { rows: 4, .. })
+        ));
+        let (demo, filled) =
+            read_demo_filled(text.as_bytes(), &lenient(), Some(FillPolicy::DEFAULT)).unwrap();
+        assert_eq!(
+            filled,
+            vec![
+                FilledGap {
+                    column: "left_x",
+                    first_line: 52,
+                    last_line: 54
+                },
+                FilledGap {
+                    column: "right_x",
+                    first_line: 122,
+                    last_line: 122
+                }
+            ]
+        );
+        assert_eq!(filled[0].to_string(), "left_x on lines 52-54");
+        for i in [50, 51, 52] {
+            let t = demo.time()[i];
+            assert!((demo.feet()[i].left[0] - curve(t)).abs() < 1e-6);
+        }
+        assert!((demo.feet()[120].right[0] + curve(1.2)).abs() < 1e-6);
+        // A gap too long, or at an end, is refused with its lines.
+        let long = FillPolicy { max_gap_rows: 2 };
+        assert!(matches!(
+            read_demo_filled(text.as_bytes(), &lenient(), Some(long)),
+            Err(DemoFormatError::Unfillable {
+                column: "left_x",
+                first_line: 52,
+                last_line: 54,
+                ..
+            })
+        ));
+        body[0] = "0,,0.09,-0.56,0,-0.09,-0.56".into();
+        assert!(matches!(
+            read_demo_filled(
+                file(HEADER, &body).as_bytes(),
+                &lenient(),
+                Some(FillPolicy::DEFAULT)
+            ),
+            Err(DemoFormatError::Unfillable { first_line: 2, .. })
+        ));
+        // The time column is never filled.
+        body[0] = ",0,0.09,-0.56,0,-0.09,-0.56".into();
+        assert!(matches!(
+            read_demo_filled(
+                file(HEADER, &body).as_bytes(),
+                &lenient(),
+                Some(FillPolicy::DEFAULT)
+            ),
+            Err(DemoFormatError::Unparsable {
+                line: 2,
+                column: "t",
+                ..
+            })
+        ));
     }
 }

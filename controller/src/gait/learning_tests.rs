@@ -6,7 +6,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
 use super::demo_csv::Demonstration;
-use super::model::{learn_gait_detailed, GaitModel, ROLLOUT_DT};
+use super::model::{learn_gait_detailed, learn_gait_set, GaitModel, SetMember, ROLLOUT_DT};
 use super::pattern::{Feet, GaitParameters, ReferencePattern};
 use super::task::TaskRequest;
 use crate::dmp::period::tests::{random_records, wilson, RecordSpace, Signal};
@@ -190,4 +190,150 @@ fn random_recordings_reproduce_their_walk_within_a_millimetre() {
         1e3 * worst[worst.len() - 1]
     );
     assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
+
+/// The walk at step length `s` and step period `t` (0.18 m wide, 4 cm clearance, no double
+/// support, the pendulum at the hip height).
+fn walk(s: f64, t: f64) -> ReferencePattern {
+    ReferencePattern::new(
+        GaitParameters::from_speed(s, s / t, 0.18, 0.56, 0.04, 0.0, 0.56).unwrap(),
+    )
+    .unwrap()
+}
+
+fn request(s: f64, t: f64) -> TaskRequest {
+    TaskRequest {
+        step_length: s,
+        speed: s / t,
+        clearance: 0.04,
+        hip_height: 0.56,
+        step_width: 0.18,
+    }
+}
+
+/// One closed cycle of the walk at `(s, t)` at 500 Hz, from `start` (s) into its cycle.
+fn record(s: f64, t: f64, start: f64) -> Demonstration {
+    let p = walk(s, t);
+    let n = (p.cycle_period() * 500.0).round() as usize;
+    let time: Vec<f64> = (0..=n)
+        .map(|i| start + i as f64 * p.cycle_period() / n as f64)
+        .collect();
+    let feet = time.iter().map(|&t| p.feet_at(t)).collect();
+    Demonstration::new(time, feet).unwrap()
+}
+
+/// One demonstration's model of [`record`].
+fn single(s: f64, t: f64) -> GaitModel {
+    let (learned, _) = learn_gait_detailed(
+        &record(s, t, 0.0),
+        &DmpParams::default(),
+        PeriodSpec::Estimate,
+        Provenance::default(),
+    )
+    .unwrap();
+    GaitModel::new(learned, 0.0).unwrap()
+}
+
+/// A model of the demonstrations at `(s, t)`; each starts at `start` (s) into its cycle.
+fn multi(points: &[(f64, f64)], start: f64) -> GaitModel {
+    let demos: Vec<Demonstration> = points.iter().map(|&(s, t)| record(s, t, start)).collect();
+    let members: Vec<SetMember<'_>> = demos
+        .iter()
+        .map(|d| SetMember {
+            demo: d,
+            period: PeriodSpec::Estimate,
+            provenance: Provenance::default(),
+        })
+        .collect();
+    let (set, _) =
+        learn_gait_set(&members, &DmpParams::default(), Provenance::default(), 0.0).unwrap();
+    GaitModel::from_set(set, 0.0).unwrap()
+}
+
+fn error_at(model: &GaitModel, s: f64, t: f64) -> f64 {
+    let pattern = walk(s, t);
+    let req = request(s, t);
+    let roll = model.rollout(&req, 1, ROLLOUT_DT).unwrap();
+    let e = rmse_against(&pattern, &roll, pattern.cycle_period());
+    0.5 * (e[0] + e[1])
+}
+
+#[test]
+fn several_demonstrations_reproduce_each_and_generalise_better_than_one() {
+    // Three step periods at one step length (the Fig. 3 choice: the base gait and Chebyshev
+    // nodes of ln T over the experiment's range), and a held-out point at another step length
+    // and period.
+    let points = [(0.2, 0.7), (0.2, 0.270), (0.2, 1.813)];
+    let model = multi(&points, 0.0);
+    for &(s, t) in &points {
+        let e = error_at(&model, s, t);
+        assert!(e < 1e-3, "demonstration ({s}, {t}): {e}");
+    }
+    let single = single(0.2, 0.7);
+    let (s, t) = (0.3, 2.1);
+    let (e_multi, e_single) = (error_at(&model, s, t), error_at(&single, s, t));
+    println!(
+        "held-out (0.3 m, 2.1 s steps): one demonstration {:.2} mm, three {:.2} mm",
+        1e3 * e_single,
+        1e3 * e_multi
+    );
+    assert!(e_multi < 0.25 * e_single, "{e_multi} vs {e_single}");
+}
+
+#[test]
+fn demonstrations_starting_anywhere_in_the_cycle_are_aligned() {
+    // The same three walks recorded from 0.3 s into the cycle: the same gait, within the
+    // alignment's precision.
+    let points = [(0.2, 0.7), (0.2, 0.45), (0.2, 1.1)];
+    let a = multi(&points, 0.0);
+    let b = multi(&points, 0.3);
+    for &(s, t) in &[(0.25, 0.9), (0.15, 0.5)] {
+        let (ea, eb) = (error_at(&a, s, t), error_at(&b, s, t));
+        assert!(ea < 2e-3, "{ea}");
+        // Phase 0 of `b` is the first demonstration's first sample, 0.3 s into its cycle: the
+        // error is measured against the pattern from that instant.
+        let pattern = walk(s, t);
+        let req = request(s, t);
+        let roll = b.rollout(&req, 1, ROLLOUT_DT).unwrap();
+        let shift = 0.3 / 1.4 * pattern.cycle_period();
+        let mut sum = 0.0;
+        let samples = 1000;
+        for k in 0..samples {
+            let u = k as f64 / samples as f64;
+            let want = pattern.feet_at(shift + u * pattern.cycle_period());
+            let j =
+                ((u * pattern.cycle_period() / ROLLOUT_DT).round() as usize).min(roll.len() - 1);
+            let got = roll.feet()[j];
+            sum += (0..3)
+                .map(|c| (got.left[c] - want.left[c]).powi(2))
+                .sum::<f64>();
+        }
+        let eb_shifted = (sum / samples as f64).sqrt();
+        assert!(eb_shifted < 2e-3, "{eb_shifted} (unshifted {eb})");
+    }
+}
+
+#[test]
+fn one_demonstration_is_todays_model() {
+    // The same record learned alone and as the first of a set: the same model, bit for bit,
+    // and at its own task variables the set's gait is that model's.
+    let alone = single(0.2, 0.7);
+    let model = multi(&[(0.2, 0.7), (0.2, 1.0)], 0.0);
+    assert_eq!(
+        &model.shape().unwrap().set().demonstrations()[0],
+        alone.learned()
+    );
+    let req = TaskRequest::of(alone.base());
+    let (a, b) = (
+        alone.rollout(&req, 1, ROLLOUT_DT).unwrap(),
+        model.rollout(&req, 1, ROLLOUT_DT).unwrap(),
+    );
+    let worst = a
+        .feet()
+        .iter()
+        .zip(b.feet())
+        .flat_map(|(p, q)| (0..3).map(move |c| (p.left[c] - q.left[c]).abs()))
+        .fold(0.0, f64::max);
+    // The same up to the rounding of the regression's arithmetic.
+    assert!(worst < 1e-9, "{worst}");
 }

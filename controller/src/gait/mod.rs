@@ -32,13 +32,15 @@ pub mod demo_csv;
 #[cfg(test)]
 mod learning_tests;
 pub mod model;
+pub mod multi;
 pub mod pattern;
 pub mod task;
 
 pub use demo_csv::{
-    line_of_sample, read_demo, read_demo_file, write_demo, write_demo_file, DemoFileError,
-    DemoFormatError, DemoRequirements, Demonstration, DemonstrationError, FootCoordinate,
-    PeriodClaim, DEFAULT_MIN_SAMPLES, DEMO_HEADER,
+    line_of_sample, read_demo, read_demo_file, read_demo_filled, write_demo, write_demo_file,
+    DemoFileError, DemoFormatError, DemoRequirements, Demonstration, DemonstrationError,
+    FillPolicy, FilledGap, FootCoordinate, MissingValue, PeriodClaim, DEFAULT_MIN_SAMPLES,
+    DEMO_HEADER,
 };
 pub use pattern::{
     lipm_stance_excursion, lipm_sway_amplitude, pendulum_rate, ComState, Feet, FeetMotion,

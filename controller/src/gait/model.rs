@@ -1,17 +1,21 @@
 //! A learned gait: six rhythmic DMPs (x, y, z of each foot in the hip frame) learned from one
-//! demonstration, with the task-variable mapping measured from it, and kinematic rollouts.
+//! demonstration, with the task-variable mapping measured from it, and kinematic rollouts; or
+//! learned from several, with parameters that follow the task variables ([`super::multi`]).
 //!
 //! Phase origin: the demonstration's first sample is phase 0 of the left leg; the right foot's
 //! DMPs are learned at phase π of the same sample, so at run time both legs share one
 //! oscillator and stay exactly half a period apart at any ω.
 
+use std::sync::Arc;
+
 use crate::dmp::{
-    learn_detailed, Axis, BipedError, BipedPrimitives, DemoChannel, DemoError, DmpParams,
-    Formulation, LearnOptions, LearnedModel, LearnedSpan, Leg, ModulationError, ParamsError,
-    PeriodSpec, Provenance, StepError,
+    learn_detailed, Axis, BipedError, BipedPrimitives, DemoChannel, DemoError, DemonstrationSet,
+    DmpError, DmpParams, Formulation, LearnOptions, LearnedModel, LearnedSpan, Leg, ModelDocument,
+    ModelFileError, ModulationError, ParamsError, PeriodSpec, Provenance, StepError,
 };
 
 use super::demo_csv::{Demonstration, DemonstrationError};
+use super::multi::MultiGait;
 use super::pattern::Feet;
 use super::task::{DmpParameters, TaskError, TaskEstimate, TaskMapping, TaskRequest};
 
@@ -45,6 +49,15 @@ pub enum GaitModelError {
     /// A rollout produced an invalid trajectory.
     #[error(transparent)]
     Trajectory(#[from] DemonstrationError),
+    /// A DMP refused its parameters.
+    #[error(transparent)]
+    Dmp(#[from] DmpError),
+    /// The demonstrations of a multi-demonstration model do not fit together.
+    #[error("several demonstrations: {0}")]
+    Regression(String),
+    /// A set of demonstrations could not be assembled.
+    #[error(transparent)]
+    Set(#[from] ModelFileError),
 }
 
 /// Learns the six DMPs from `demo` (one period when `period` is `SinglePeriod`).
@@ -64,6 +77,18 @@ pub fn learn_gait_detailed(
     period: PeriodSpec,
     provenance: Provenance,
 ) -> Result<(LearnedModel, LearnedSpan), GaitModelError> {
+    learn_gait_shifted(demo, params, period, provenance, 0.0)
+}
+
+/// As [`learn_gait_detailed`] with the first sample learned at phase `shift` (rad) of the left
+/// leg (π + `shift` of the right).
+fn learn_gait_shifted(
+    demo: &Demonstration,
+    params: &DmpParams,
+    period: PeriodSpec,
+    provenance: Provenance,
+    shift: f64,
+) -> Result<(LearnedModel, LearnedSpan), GaitModelError> {
     let formulation = Formulation::new(*params)?;
     let columns: Vec<Vec<f64>> = (0..6)
         .map(|k| {
@@ -76,7 +101,11 @@ pub fn learn_gait_detailed(
     let channels: Vec<DemoChannel<'_>> = (0..6)
         .map(|k| {
             let leg = if k < 3 { Leg::Left } else { Leg::Right };
-            DemoChannel::for_leg(DMP_NAMES[k / 3][k % 3], &columns[k], leg)
+            let mut c = DemoChannel::for_leg(DMP_NAMES[k / 3][k % 3], &columns[k], leg);
+            if shift != 0.0 {
+                c.phase_offset += shift;
+            }
+            c
         })
         .collect();
     let (mut model, span) = learn_detailed(
@@ -90,11 +119,102 @@ pub fn learn_gait_detailed(
     Ok((model, span))
 }
 
+/// One demonstration of a set: the record, how its period is known, where it came from.
+#[derive(Debug, Clone)]
+pub struct SetMember<'a> {
+    /// The record.
+    pub demo: &'a Demonstration,
+    /// Its period.
+    pub period: PeriodSpec,
+    /// Its provenance (source).
+    pub provenance: Provenance,
+}
+
+/// What the left foot's lift-off is located by: the phase where its height first rises
+/// through half of its clearance. A mid-height crossing is sharp (the foot moves fastest
+/// there) and, for swings of one shape at any period, at the same share of the cycle.
+const LIFT_OFF_LEVEL: f64 = 0.5;
+
+/// Learns several demonstrations of one gait into a [`DemonstrationSet`]: each as
+/// [`learn_gait_detailed`] does, then every one after the first is learned again with its
+/// phase shifted so that its left foot lifts off at the first one's phase ([`lift_off_phase`]),
+/// so the weights of all describe the same instant of the cycle at the same phase (a capture
+/// may start anywhere in the cycle). `com_above_hip` is needed to measure the gaits.
+pub fn learn_gait_set(
+    members: &[SetMember<'_>],
+    params: &DmpParams,
+    provenance: Provenance,
+    com_above_hip: f64,
+) -> Result<(DemonstrationSet, Vec<LearnedSpan>), GaitModelError> {
+    let mut models = Vec::with_capacity(members.len());
+    let mut spans = Vec::with_capacity(members.len());
+    let mut reference_phase = 0.0;
+    for (k, m) in members.iter().enumerate() {
+        let (model, span) = learn_gait_detailed(m.demo, params, m.period, m.provenance.clone())?;
+        let phase = lift_off_phase(&GaitModel::new(model.clone(), com_above_hip)?)?;
+        if k == 0 {
+            reference_phase = phase;
+            models.push(model);
+            spans.push(span);
+            continue;
+        }
+        // Learned again at the period found above (the same record, so the same period).
+        let shift = wrap(reference_phase - phase);
+        let (aligned, _) = learn_gait_shifted(
+            m.demo,
+            params,
+            PeriodSpec::Known(model.period()),
+            m.provenance.clone(),
+            shift,
+        )?;
+        models.push(aligned);
+        spans.push(span);
+    }
+    Ok((DemonstrationSet::new(provenance, models)?, spans))
+}
+
+/// An angle in (−π, π].
+fn wrap(a: f64) -> f64 {
+    let t = core::f64::consts::TAU;
+    let w = a.rem_euclid(t);
+    if w > 0.5 * t {
+        w - t
+    } else {
+        w
+    }
+}
+
+/// The phase (rad, [0, 2π)) of the left foot's lift-off on `model`'s rollout at its own task
+/// variables: where its height first rises through [`LIFT_OFF_LEVEL`] of its clearance.
+pub fn lift_off_phase(model: &GaitModel) -> Result<f64, GaitModelError> {
+    let period = model.learned().period();
+    let roll = model.rollout(&TaskRequest::of(model.base()), 1, ROLLOUT_DT)?;
+    let z: Vec<f64> = roll.feet().iter().map(|f| f.left[2]).collect();
+    let (lo, hi) = z
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| {
+            (l.min(v), h.max(v))
+        });
+    let level = lo + LIFT_OFF_LEVEL * (hi - lo);
+    let n = z.len() - 1; // the last sample repeats the first period's start
+    (0..n)
+        .map(|i| (i, (i + 1) % n))
+        .find(|&(i, j)| z[i] < level && z[j] >= level)
+        .map(|(i, j)| {
+            let a = (level - z[i]) / (z[j] - z[i]);
+            let t = (i as f64 + a) * ROLLOUT_DT;
+            (core::f64::consts::TAU * t / period).rem_euclid(core::f64::consts::TAU)
+        })
+        .ok_or_else(|| GaitModelError::Regression("the left foot never lifts".into()))
+}
+
 /// A learned gait and its task-variable mapping.
 #[derive(Debug, Clone)]
 pub struct GaitModel {
     learned: LearnedModel,
     mapping: TaskMapping,
+    /// Several demonstrations: the parameters at each request.
+    shape: Option<Arc<MultiGait>>,
 }
 
 const AXES: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
@@ -120,7 +240,7 @@ impl GaitModel {
         let period = learned.period();
         // Measured on the limit cycle: the first period from rest is a transient.
         prims.settle_on_limit_cycle(ROLLOUT_DT)?;
-        let demo = rollout_primitives(prims, period, 1, ROLLOUT_DT, None)?;
+        let demo = rollout_primitives(prims, period, 1, ROLLOUT_DT, None, None)?;
         let base = TaskEstimate::from_feet(&demo, period)?;
         Ok(Self {
             learned,
@@ -131,7 +251,52 @@ impl GaitModel {
                 com_above_hip,
                 x_offset: 0.0,
             },
+            shape: None,
         })
+    }
+
+    /// A gait learned from several demonstrations ([`super::multi`]). Its mapping and
+    /// primitives are the first demonstration's; [`GaitModel::mapping_for`] and
+    /// [`GaitModel::primitives_for`] give them at any request.
+    pub fn from_set(set: DemonstrationSet, com_above_hip: f64) -> Result<Self, GaitModelError> {
+        let shape = MultiGait::new(set, com_above_hip)?;
+        let mut model = Self::new(shape.reference().clone(), com_above_hip)?;
+        model.shape = Some(Arc::new(shape));
+        Ok(model)
+    }
+
+    /// The gait of a model file's content, one demonstration or several.
+    pub fn from_document(
+        document: ModelDocument,
+        com_above_hip: f64,
+    ) -> Result<Self, GaitModelError> {
+        match document {
+            ModelDocument::One(m) => Self::new(m, com_above_hip),
+            ModelDocument::Several(set) => Self::from_set(set, com_above_hip),
+        }
+    }
+
+    /// The multi-demonstration shape, if the gait was learned from several.
+    pub fn shape(&self) -> Option<&Arc<MultiGait>> {
+        self.shape.as_ref()
+    }
+
+    /// The mapping that gives the parameters at `req`: the learned one, or for several
+    /// demonstrations the one anchored at `req`.
+    pub fn mapping_for(&self, req: &TaskRequest) -> TaskMapping {
+        match &self.shape {
+            Some(shape) => shape.mapping_at(req, self.mapping.x_offset),
+            None => self.mapping,
+        }
+    }
+
+    /// Fresh DMPs with the weights for `req` (the learned ones for one demonstration).
+    pub fn primitives_for(&self, req: &TaskRequest) -> Result<BipedPrimitives, GaitModelError> {
+        let mut prims = self.primitives()?;
+        if let Some(shape) = &self.shape {
+            shape.apply_weights(req, &mut prims)?;
+        }
+        Ok(prims)
     }
 
     /// The learned model.
@@ -162,14 +327,15 @@ impl GaitModel {
         periods: u32,
         dt: f64,
     ) -> Result<Demonstration, GaitModelError> {
-        let p = self.mapping.parameters(req, 1.0);
-        let mut prims = self.primitives()?;
+        let p = self.mapping_for(req).parameters(req, 1.0);
+        let mut prims = self.primitives_for(req)?;
         apply_immediately(&mut prims, &p)?;
         rollout_primitives(
             prims,
             2.0 * core::f64::consts::PI / p.omega,
             periods,
             dt,
+            None,
             None,
         )
     }
@@ -184,13 +350,14 @@ impl GaitModel {
         duration: f64,
         dt: f64,
     ) -> Result<Demonstration, GaitModelError> {
-        let p = self.mapping.parameters(from, 1.0);
-        let q = self.mapping.parameters(to, 1.0);
-        let mut prims = self.primitives()?;
+        let p = self.mapping_for(from).parameters(from, 1.0);
+        let q = self.mapping_for(to).parameters(to, 1.0);
+        let mut prims = self.primitives_for(from)?;
         apply_immediately(&mut prims, &p)?;
         let steps = (duration / dt).round() as u32;
         let period = steps as f64 * dt;
-        rollout_primitives(prims, period, 1, dt, Some((switch_at, q)))
+        let shape = self.shape.as_ref().map(|s| (s.as_ref(), *to));
+        rollout_primitives(prims, period, 1, dt, Some((switch_at, q)), shape)
     }
 }
 
@@ -224,12 +391,15 @@ pub fn apply_targets(
     Ok(())
 }
 
+/// `shape`: for several demonstrations, the gait and the request whose weights the change
+/// switches to.
 fn rollout_primitives(
     mut prims: BipedPrimitives,
     period: f64,
     periods: u32,
     dt: f64,
     change: Option<(f64, DmpParameters)>,
+    shape: Option<(&MultiGait, TaskRequest)>,
 ) -> Result<Demonstration, GaitModelError> {
     let n = ((period * periods as f64) / dt - 1e-9).ceil() as usize;
     let mut time = Vec::with_capacity(n + 1);
@@ -257,6 +427,9 @@ fn rollout_primitives(
         if let Some((at, p)) = pending {
             if t > at {
                 apply_targets(&mut prims, &p)?;
+                if let Some((shape, to)) = &shape {
+                    shape.apply_weights(to, &mut prims)?;
+                }
                 pending = None;
             }
         }

@@ -113,6 +113,15 @@ impl Feet {
         self.leg(coordinate.leg())[coordinate.axis()]
     }
 
+    /// Sets one of the six foot coordinates.
+    pub fn set(&mut self, coordinate: FootCoordinate, value: f64) {
+        let foot = match coordinate.leg() {
+            Leg::Left => &mut self.left,
+            Leg::Right => &mut self.right,
+        };
+        foot[coordinate.axis()] = value;
+    }
+
     /// The mirror image in the sagittal plane: legs swapped, y negated. For the reference
     /// pattern, `feet_at(t + cycle/2) == feet_at(t).mirrored()`.
     pub const fn mirrored(&self) -> Self {
