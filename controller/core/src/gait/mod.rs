@@ -40,8 +40,7 @@ pub mod task;
 pub use demo_csv::{
     line_of_sample, read_demo, read_demo_filled, write_demo, DemoFileError, DemoFormatError,
     DemoRequirements, Demonstration, DemonstrationError, FillPolicy, FilledGap, FootCoordinate,
-    MissingValue, PeriodClaim, DEFAULT_MIN_SAMPLES,
-    DEMO_HEADER,
+    MissingValue, PeriodClaim, DEFAULT_MIN_SAMPLES, DEMO_HEADER,
 };
 pub use pattern::{
     lipm_stance_excursion, lipm_sway_amplitude, pendulum_rate, ComState, Feet, FeetMotion,
