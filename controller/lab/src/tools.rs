@@ -9,7 +9,7 @@ use std::process::Command;
 
 use dmpwalk_core::dmp::{DemoError, DmpParams, LearnedModel, PeriodSpec, Provenance};
 use dmpwalk_core::gait::demo_csv::{DemoFileError, DemoRequirements, Demonstration, PeriodClaim};
-use dmpwalk_core::gait::model::{learn_gait, GaitModel, GaitModelError};
+use dmpwalk_core::gait::model::{GaitModel, GaitModelError};
 use dmpwalk_core::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
 use dmpwalk_core::gait::task::TaskRequest;
 use dmpwalk_core::robot::{RobotModel, RobotModelError};
@@ -155,8 +155,56 @@ fn with_lines(e: &DemoError) -> String {
 pub struct LearnReport {
     /// The model.
     pub model: LearnedModel,
-    /// How the period was found.
-    pub period_source: &'static str,
+    /// How the period was found, how many cycles the file holds, which span was learned and
+    /// the gait measured on the model.
+    pub period_source: String,
+}
+
+/// Says how the period was found and which part of the file was learned (issue 14).
+fn describe_span(span: &dmpwalk_core::dmp::LearnedSpan, times: &[f64]) -> String {
+    use dmpwalk_core::dmp::{PeriodSource, RecordKind};
+    let line = dmpwalk_core::gait::demo_csv::line_of_sample;
+    let how = match span.source {
+        PeriodSource::Given => "given".to_string(),
+        PeriodSource::WholeRecord => "the file is one closed cycle".to_string(),
+        PeriodSource::Estimated(e) => match e.kind {
+            RecordKind::OneClosedCycle => "found: the file is one closed cycle".to_string(),
+            RecordKind::OneOpenCycle => {
+                "found: the file is one cycle without its closing sample".to_string()
+            }
+            RecordKind::SeveralCycles => format!("found: the file holds {:.2} cycles", e.cycles),
+        },
+    };
+    let end = span.span_end.max(1) - 1;
+    let used = if span.whole_cycles > 1 {
+        format!(
+            "learned from its {} whole cycles, t = {} to {:.4} s (lines {}-{})",
+            span.whole_cycles,
+            times[0],
+            times[0] + span.whole_cycles as f64 * span.period,
+            line(0),
+            line(end)
+        )
+    } else {
+        format!(
+            "learned from one cycle, t = {} to {:.4} s (lines {}-{})",
+            times[0],
+            times[0] + span.period,
+            line(0),
+            line(end)
+        )
+    };
+    let unused = times.len().saturating_sub(span.span_end);
+    let rest = if unused > 0 {
+        format!(
+            "; lines {}-{} not used",
+            line(span.span_end),
+            line(times.len() - 1)
+        )
+    } else {
+        String::new()
+    };
+    format!("{how}; {used}{rest}")
 }
 
 /// `dmpwalk learn`: learns the six DMPs from the demonstration in `demo_path`.
@@ -179,7 +227,9 @@ pub fn learn_file(
         source: format!("{} ({} samples)", demo_path.display(), demo.len()),
         created: format!("dmpwalk learn {}", env!("CARGO_PKG_VERSION")),
     };
-    let learn_with = |spec: PeriodSpec| learn_gait(&demo, params, spec, provenance.clone());
+    let learn_with = |spec: PeriodSpec| {
+        dmpwalk_core::gait::model::learn_gait_detailed(&demo, params, spec, provenance.clone())
+    };
     let err = |e: GaitModelError| match e {
         GaitModelError::Demo(d) => ToolError::Learn {
             file: demo_path.to_path_buf(),
@@ -187,17 +237,21 @@ pub fn learn_file(
         },
         other => ToolError::Model(other),
     };
-    let (model, source) = match period {
-        Some(p) => (learn_with(PeriodSpec::Known(p)).map_err(err)?, "given"),
-        None => match learn_with(PeriodSpec::SinglePeriod) {
-            Ok(m) => (m, "the file is one closed period"),
-            Err(GaitModelError::Demo(DemoError::EndsDoNotMeet { .. })) => (
-                learn_with(PeriodSpec::Estimate).map_err(err)?,
-                "estimated from several cycles",
-            ),
-            Err(e) => return Err(err(e)),
-        },
+    // The period from the file itself, whatever it holds (one closed cycle or several), or
+    // as given.
+    let spec = match period {
+        Some(p) => PeriodSpec::Known(p),
+        None => PeriodSpec::Estimate,
     };
+    let (model, span) = learn_with(spec).map_err(err)?;
+    let mut source = describe_span(&span, demo.time());
+    if let Ok(g) = GaitModel::new(model.clone(), 0.0) {
+        let b = g.base();
+        source.push_str(&format!(
+            "; gait: step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m",
+            b.step_length, b.speed, b.clearance, b.hip_height
+        ));
+    }
     Ok(LearnReport {
         model,
         period_source: source,

@@ -249,7 +249,8 @@ pub(crate) fn whole(
     let duration = times[times.len() - 1] - t0;
     let cycles = duration / period;
     let whole_cycles = (((duration + MAX_OPEN_GAP * interval) / period).floor() as usize).max(1);
-    let end = t0 + whole_cycles as f64 * period * (1.0 + 1e-12);
+    // Half an interval of slack: the closing sample of the last cycle belongs to it.
+    let end = t0 + whole_cycles as f64 * period + 0.5 * interval;
     let span_end = times.partition_point(|&t| t <= end);
     PeriodEstimate {
         period,
