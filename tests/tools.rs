@@ -32,7 +32,7 @@ fn demo_learn_rollout_plot() {
     let o = dmpwalk(&["learn", "--demo", &p("demo.csv"), "--out", &p("model.toml")]);
     assert_eq!(o.code(), 0, "{}", o.stderr);
     let model = std::fs::read_to_string(p("model.toml")).unwrap();
-    assert!(model.starts_with("format_version = 1"), "{model}");
+    assert!(model.starts_with("format_version = 2"), "{model}");
     let o = dmpwalk(&[
         "rollout",
         "--model",
@@ -144,4 +144,78 @@ fn generalize_writes_errors_figure_and_summary() {
         "{summary}"
     );
     assert!(summary.contains("**Metric.**"));
+}
+
+/// FNV-1a of a file's bytes.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+#[test]
+fn three_closed_cycles_learn_their_period_and_step() {
+    // Issue 14: `demo --periods 3` used to be learned as one 4 s cycle.
+    let dir = Scratch::new("cycles3");
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let o = dmpwalk(&[
+        "demo",
+        "--step-length",
+        "0.2",
+        "--speed",
+        "0.3",
+        "--periods",
+        "3",
+        "--out",
+        &p("demo.csv"),
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let o = dmpwalk(&["learn", "--demo", &p("demo.csv"), "--out", &p("model.toml")]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert!(o.stdout.contains("period 1.3333 s"), "{}", o.stdout);
+    assert!(o.stdout.contains("3.00 cycles"), "{}", o.stdout);
+    assert!(o.stdout.contains("3 whole cycles"), "{}", o.stdout);
+    assert!(o.stdout.contains("step 0.2000 m"), "{}", o.stdout);
+}
+
+#[test]
+fn a_version_1_model_still_loads_and_one_demonstration_is_todays_model() {
+    // The fixture was learned by e19569c (format version 1) from the committed demonstration.
+    let dir = Scratch::new("v1");
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let fixture = repo_root().join("tests/fixtures/model_v1.toml");
+    let o = dmpwalk(&[
+        "learn",
+        "--demo",
+        "tests/fixtures/demo_base_200hz.csv",
+        "--out",
+        &p("model.toml"),
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let old = std::fs::read_to_string(&fixture).unwrap();
+    let new = std::fs::read_to_string(p("model.toml")).unwrap();
+    assert!(new.starts_with("format_version = 2\n"), "{new}");
+    assert_eq!(
+        new.replacen("format_version = 2", "format_version = 1", 1),
+        old,
+        "one demonstration must give the same model file but for the version"
+    );
+    // The version-1 file rolls out as e19569c rolled it out, bit for bit (FNV-1a of the CSV
+    // written by e19569c's `rollout` with these arguments).
+    let o = dmpwalk(&[
+        "rollout",
+        "--model",
+        fixture.to_str().unwrap(),
+        "--step-length",
+        "0.25",
+        "--speed",
+        "0.33",
+        "--periods",
+        "2",
+        "--out",
+        &p("traj.csv"),
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let traj = std::fs::read(p("traj.csv")).unwrap();
+    assert_eq!(fnv1a(&traj), 0xc4d2_27b2_a0cc_d3a1, "{} bytes", traj.len());
 }
