@@ -11,7 +11,7 @@ use crate::gait::pattern::{GaitParameters, ReferencePattern};
 /// variables, or, for generality, a random smooth periodic signal (a few harmonics).
 #[derive(Debug, Clone)]
 pub(crate) enum Signal {
-    Walk(ReferencePattern),
+    Walk(Box<ReferencePattern>),
     Harmonics { period: f64, terms: Vec<[f64; 3]> },
 }
 
@@ -114,7 +114,7 @@ pub(crate) fn random_walk(rng: &mut StdRng) -> ReferencePattern {
 /// One random record of `space`.
 pub(crate) fn random_record(rng: &mut StdRng, space: &RecordSpace) -> Record {
     let signal = if space.walks_only || rng.random_bool(0.75) {
-        Signal::Walk(random_walk(rng))
+        Signal::Walk(Box::new(random_walk(rng)))
     } else {
         let period = rng.random_range(0.5..3.0);
         let count = rng.random_range(1..6);
@@ -167,8 +167,8 @@ pub(crate) fn random_record(rng: &mut StdRng, space: &RecordSpace) -> Record {
             ]
         })
         .collect();
-    let mut clean = vec![Vec::with_capacity(n + 1); 6];
-    let mut channels = vec![Vec::with_capacity(n + 1); 6];
+    let mut clean: Vec<Vec<f64>> = (0..6).map(|_| Vec::with_capacity(n + 1)).collect();
+    let mut channels: Vec<Vec<f64>> = (0..6).map(|_| Vec::with_capacity(n + 1)).collect();
     for &t in &times {
         let y = signal.at(t);
         for c in 0..6 {
