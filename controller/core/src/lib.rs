@@ -13,6 +13,7 @@
 //! | [`ik`] | closed-form leg inverse and forward kinematics |
 //! | [`robot`] | the robot model parsed and validated from `robot.toml` text |
 //! | [`walk`] | the walker: the six DMPs over start, walk and stop ramps, and the impact-triggered ground adaptation |
+//! | [`feedback`] | balance feedback as coupling terms on the DMPs: foot placement, torso attitude, phase, ground |
 //! | [`control`] | the control law of one tick (states, stand-up, walk, operator requests) |
 //! | [`settings`] | the controller's settings (the config sections the control law reads) |
 //! | [`record`] | the per-tick record the telemetry writes |
@@ -44,6 +45,7 @@
 #![allow(clippy::needless_range_loop)]
 pub mod control;
 pub mod dmp;
+pub mod feedback;
 pub mod gait;
 pub mod ik;
 pub mod record;

@@ -52,10 +52,18 @@ pub struct TickRecord {
     pub ground: [f64; 2],
     /// The body's shift towards the support's ground (m).
     pub body: f64,
+    /// Balance feedback, columns [`crate::feedback::TELEMETRY_COLUMNS`] (zero when off).
+    pub feedback: [f64; crate::feedback::TELEMETRY_COLUMNS.len()],
     /// Wake-up lateness (ns; 0 in lockstep).
     pub lateness_ns: u64,
     /// Compute time of the previous tick (ns).
     pub compute_ns: u64,
+    /// 1 if this tick ran on the last good sample inside a gap in the samples (ridden through).
+    pub ridden_through: u32,
+    /// Gaps in the sensor samples so far.
+    pub link_gaps: u64,
+    /// Safe stops so far.
+    pub safe_stops: u64,
 }
 
 impl TickRecord {
@@ -84,8 +92,12 @@ impl TickRecord {
             adjust_r: [0.0; 2],
             ground: [0.0; 2],
             body: 0.0,
+            feedback: [0.0; crate::feedback::TELEMETRY_COLUMNS.len()],
             lateness_ns: 0,
             compute_ns: 0,
+            ridden_through: 0,
+            link_gaps: 0,
+            safe_stops: 0,
         }
     }
 }
