@@ -1,6 +1,7 @@
 //! The offline tools end to end: `dmpwalk demo`, `learn`, `rollout`, `plot` and `generalize`
 //! write what they document; bad demonstrations are refused with line numbers.
 
+use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
@@ -218,4 +219,148 @@ fn a_version_1_model_still_loads_and_one_demonstration_is_todays_model() {
     assert_eq!(o.code(), 0, "{}", o.stderr);
     let traj = std::fs::read(p("traj.csv")).unwrap();
     assert_eq!(fnv1a(&traj), 0xc4d2_27b2_a0cc_d3a1, "{} bytes", traj.len());
+}
+
+/// Runs `bin` with `args` in `dir`.
+fn run_in(bin: &Path, dir: &Path, args: &[&str]) -> dmpwalk_tests::Output {
+    let mut cmd = Command::new(bin);
+    cmd.args(args).current_dir(dir);
+    run_bounded(cmd, Duration::from_secs(120))
+}
+
+/// demo, learn, rollout and plot with `bin`, run in `dir` (outside the checkout): the robot
+/// comes from --robot, --config or the model's provenance, and without any the error says what
+/// to pass.
+fn tools_work_in(bin: &Path, dir: &Path) {
+    assert!(!dir.join("configs/robot.toml").exists());
+    let robot = repo_root().join("configs/robot.toml");
+    let robot = robot.to_str().unwrap();
+    let config = repo_root().join("configs/walk.toml");
+    let run = |args: &[&str]| run_in(bin, dir, args);
+
+    let o = run(&["demo", "--out", "demo.csv"]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains("--robot FILE") && o.stderr.contains("--config FILE"),
+        "{}",
+        o.stderr
+    );
+    assert!(!dir.join("demo.csv").exists());
+    let o = run(&["demo", "--robot", robot, "--out", "demo.csv"]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let o = run(&[
+        "demo",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        "demo_config.csv",
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert_eq!(
+        std::fs::read(dir.join("demo.csv")).unwrap(),
+        std::fs::read(dir.join("demo_config.csv")).unwrap(),
+        "walk.toml names the same robot"
+    );
+
+    // A model learned without a robot records none: rollout says what to pass.
+    let o = run(&["learn", "--demo", "demo.csv", "--out", "plain.toml"]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let o = run(&["rollout", "--model", "plain.toml", "--out", "traj.csv"]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains("--robot FILE") && o.stderr.contains("plain.toml records no robot"),
+        "{}",
+        o.stderr
+    );
+    let o = run(&[
+        "rollout",
+        "--model",
+        "plain.toml",
+        "--robot",
+        robot,
+        "--out",
+        "traj.csv",
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let explicit = std::fs::read(dir.join("traj.csv")).unwrap();
+
+    // Learned with --robot, the model finds its robot by itself.
+    let o = run(&[
+        "learn",
+        "--demo",
+        "demo.csv",
+        "--robot",
+        robot,
+        "--out",
+        "model.toml",
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let text = std::fs::read_to_string(dir.join("model.toml")).unwrap();
+    assert!(text.contains("robot = "), "{text}");
+    let o = run(&["rollout", "--model", "model.toml", "--out", "traj.csv"]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert_eq!(std::fs::read(dir.join("traj.csv")).unwrap(), explicit);
+
+    // A recorded robot that is gone is named, not replaced by another.
+    let gone = text.replacen(
+        &format!(
+            "robot = \"{}\"",
+            std::fs::canonicalize(robot).unwrap().display()
+        ),
+        "robot = \"moved/robot.toml\"",
+        1,
+    );
+    assert_ne!(gone, text);
+    std::fs::write(dir.join("gone.toml"), gone).unwrap();
+    let o = run(&["rollout", "--model", "gone.toml", "--out", "gone.csv"]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains("moved/robot.toml") && o.stderr.contains("--robot FILE"),
+        "{}",
+        o.stderr
+    );
+
+    let o = run(&[
+        "plot", "--demo", "demo.csv", "--traj", "traj.csv", "--out", "fig.png",
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert!(is_png(&dir.join("fig.png")));
+}
+
+#[test]
+fn the_tools_work_from_a_directory_outside_the_checkout() {
+    let dir = Scratch::outside_checkout("anydir");
+    tools_work_in(&dmpwalk_bin(), dir.path());
+}
+
+#[test]
+fn an_installed_binary_works_outside_the_checkout() {
+    // `cargo install` into a temporary root, reusing this build's target directory (the
+    // release binary is already built, so it is a copy, not a rebuild).
+    let dir = Scratch::outside_checkout("installed");
+    let root = dir.path().join("root");
+    let work = dir.path().join("work");
+    std::fs::create_dir_all(&work).unwrap();
+    let cargo = std::env::var_os("CARGO").expect("CARGO is set by cargo test");
+    let target = dmpwalk_bin()
+        .parent()
+        .and_then(Path::parent)
+        .unwrap()
+        .to_path_buf();
+    let mut cmd = Command::new(cargo);
+    cmd.current_dir(repo_root())
+        .args([
+            "install",
+            "--path",
+            "controller/cli",
+            "--locked",
+            "--offline",
+            "--root",
+        ])
+        .arg(&root)
+        .arg("--target-dir")
+        .arg(&target);
+    let o = run_bounded(cmd, Duration::from_secs(600));
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    tools_work_in(&root.join("bin/dmpwalk"), &work);
 }

@@ -70,6 +70,19 @@ impl Scratch {
         Scratch(dir)
     }
 
+    /// A new empty directory under the system's temporary directory, outside the checkout
+    /// (for commands that must work from anywhere).
+    pub fn outside_checkout(test: &str) -> Self {
+        let dir = std::env::temp_dir().join(format!("dmpwalk-{}", unique_prefix(test)));
+        assert!(
+            !dir.starts_with(repo_root()),
+            "{} is inside the checkout",
+            dir.display()
+        );
+        std::fs::create_dir_all(&dir).unwrap();
+        Scratch(dir)
+    }
+
     /// Its path.
     pub fn path(&self) -> &Path {
         &self.0

@@ -142,24 +142,34 @@ enum Cmd {
         #[arg(long, default_value_t = 1000.0)]
         rate: f64,
         /// Robot model (for the centre-of-mass height of the pendulum).
-        #[arg(long, default_value = "configs/robot.toml")]
-        robot: PathBuf,
+        #[command(flatten)]
+        robot: RobotArgs,
         /// Output CSV.
         #[arg(long)]
         out: PathBuf,
     },
-    /// Learn the six DMPs from one demonstration CSV.
+    /// Learn the six DMPs from one demonstration CSV, or a multi-demonstration model from 2 to
+    /// 5 of them (repeat --demo).
     Learn {
-        /// Demonstration CSV (t,left_x,left_y,left_z,right_x,right_y,right_z).
+        /// Demonstration CSV (t,left_x,left_y,left_z,right_x,right_y,right_z); repeat for a
+        /// multi-demonstration model (2 to 5, at different step periods and lengths).
+        #[arg(long, required = true)]
+        demo: Vec<PathBuf>,
+        /// The gait cycle's period (s); default: found from the file. With several --demo, give
+        /// it once per demonstration, in the same order, or not at all.
         #[arg(long)]
-        demo: PathBuf,
-        /// The gait cycle's period (s); default: the file is one closed period, or the period
-        /// is estimated from several cycles.
-        #[arg(long)]
-        period: Option<f64>,
+        period: Vec<f64>,
+        /// Bridge runs of up to MAX_ROWS missing or non-finite foot values per column (default
+        /// 10) by interpolation, listing each; without it such rows are refused.
+        #[arg(long, value_name = "MAX_ROWS", num_args = 0..=1)]
+        fill: Option<Option<usize>>,
         /// Number of basis functions N.
         #[arg(long, default_value_t = 50)]
         basis: usize,
+        /// The robot model to record in the model (its provenance), so that `rollout` and the
+        /// controller find it from any directory.
+        #[command(flatten)]
+        robot: RobotArgs,
         /// Output model (TOML).
         #[arg(long)]
         out: PathBuf,
@@ -174,9 +184,9 @@ enum Cmd {
         /// Gait cycles to roll out.
         #[arg(long, default_value_t = 2)]
         periods: u32,
-        /// Robot model (for the pendulum's sway).
-        #[arg(long, default_value = "configs/robot.toml")]
-        robot: PathBuf,
+        /// Robot model (for the pendulum's sway); default: the model's provenance.robot.
+        #[command(flatten)]
+        robot: RobotArgs,
         /// Output CSV.
         #[arg(long)]
         out: PathBuf,
@@ -299,6 +309,32 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// The robot model of an offline tool: `--robot FILE`, or the `robot` of a controller config
+/// (`--config FILE`); without either, the model's provenance, then `configs/robot.toml` under
+/// the working directory (see `dmpwalk_lab::tools::RobotLookup`).
+#[derive(clap::Args, Clone, Debug)]
+struct RobotArgs {
+    /// Robot model (TOML).
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// A controller config whose robot model to use.
+    #[arg(long, conflicts_with = "robot")]
+    config: Option<PathBuf>,
+}
+
+impl RobotArgs {
+    fn lookup<'a>(
+        &'a self,
+        model: Option<(&'a std::path::Path, Option<&'a str>)>,
+    ) -> dmpwalk_lab::tools::RobotLookup<'a> {
+        dmpwalk_lab::tools::RobotLookup {
+            robot: self.robot.as_deref(),
+            config: self.config.as_deref(),
+            model,
+        }
+    }
 }
 
 /// Which telemetry files `dmpwalk run --out` and `dmpwalk hil --out` write.
@@ -558,8 +594,8 @@ fn main() -> ExitCode {
                 Ok(o) => o,
                 Err(e) => return usage(&e),
             };
-            let robot = match dmpwalk_core::robot::RobotModel::load(&robot) {
-                Ok(r) => r,
+            let robot = match dmpwalk_lab::tools::find_robot(&robot.lookup(None)) {
+                Ok(r) => r.model,
                 Err(e) => return usage(&e.to_string()),
             };
             let params = match dmpwalk_lab::tools::pattern_parameters(
@@ -588,77 +624,18 @@ fn main() -> ExitCode {
         Cmd::Learn {
             demo,
             period,
+            fill,
             basis,
+            robot,
             out,
-        } => {
-            let params = dmpwalk_core::dmp::DmpParams::with_basis_count(basis);
-            if let Err(e) = params.validate() {
-                return usage(&format!("--basis {basis}: {e}"));
-            }
-            match dmpwalk_lab::tools::learn_file(&demo, period, &params) {
-                Ok(report) => {
-                    if let Err(e) = report.model.save(&out) {
-                        return fail(&e.to_string());
-                    }
-                    println!(
-                        "learned 6 DMPs (N = {basis}) from {}: period {:.4} s ({}); model written to {}",
-                        demo.display(),
-                        report.model.period(),
-                        report.period_source,
-                        out.display()
-                    );
-                    ExitCode::SUCCESS
-                }
-                Err(e) => usage(&e.to_string()),
-            }
-        }
+        } => learn(&demo, &period, fill, basis, &robot, &out),
         Cmd::Rollout {
             model,
             task,
             periods,
             robot,
             out,
-        } => {
-            let over = match task.overrides() {
-                Ok(o) => o,
-                Err(e) => return usage(&e),
-            };
-            let robot = match dmpwalk_core::robot::RobotModel::load(&robot) {
-                Ok(r) => r,
-                Err(e) => return usage(&e.to_string()),
-            };
-            let learned = match dmpwalk_core::dmp::LearnedModel::load(&model) {
-                Ok(m) => m,
-                Err(e) => return usage(&e.to_string()),
-            };
-            let base_hip = learned
-                .primitive("left_z")
-                .map(|p| -(p.goal - p.amplitude))
-                .unwrap_or(0.56);
-            let gait = match dmpwalk_core::gait::model::GaitModel::new(
-                learned,
-                robot.com_height_above_hip(base_hip),
-            ) {
-                Ok(g) => g,
-                Err(e) => return usage(&format!("{}: {e}", model.display())),
-            };
-            match dmpwalk_lab::tools::rollout_file(&gait, &over, periods, &out) {
-                Ok((req, traj)) => {
-                    let b = gait.base();
-                    println!(
-                        "demonstration: step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m\n\
-                         rollout:       step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m\n\
-                         wrote {} samples to {}",
-                        b.step_length, b.speed, b.clearance, b.hip_height,
-                        req.step_length, req.speed, req.clearance, req.hip_height,
-                        traj.len(),
-                        out.display()
-                    );
-                    ExitCode::SUCCESS
-                }
-                Err(e) => fail(&e.to_string()),
-            }
-        }
+        } => rollout(&model, &task, periods, &robot, &out),
         Cmd::Plot { demo, traj, out } => {
             let period = dmpwalk_runtime::files::read_demo_file(
                 &demo,
@@ -737,6 +714,155 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
+    }
+}
+
+/// `dmpwalk learn`.
+fn learn(
+    demos: &[PathBuf],
+    periods: &[f64],
+    fill: Option<Option<usize>>,
+    basis: usize,
+    robot: &RobotArgs,
+    out: &std::path::Path,
+) -> ExitCode {
+    use dmpwalk_core::gait::demo_csv::FillPolicy;
+    let params = dmpwalk_core::dmp::DmpParams::with_basis_count(basis);
+    if let Err(e) = params.validate() {
+        return usage(&format!("--basis {basis}: {e}"));
+    }
+    if !periods.is_empty() && periods.len() != demos.len() {
+        return usage(&format!(
+            "{} --period for {} --demo: give one per demonstration, in the same order, or none",
+            periods.len(),
+            demos.len()
+        ));
+    }
+    let fill = match fill {
+        None => None,
+        Some(None) => Some(FillPolicy::DEFAULT),
+        Some(Some(0)) => {
+            return usage(
+                "--fill 0 bridges nothing: give the longest gap to bridge, 1 or more rows",
+            )
+        }
+        Some(Some(rows)) => Some(FillPolicy { max_gap_rows: rows }),
+    };
+    // Only a robot named here is recorded (a model learned without one is today's model).
+    let recorded = if robot.robot.is_some() || robot.config.is_some() {
+        match dmpwalk_lab::tools::find_robot(&robot.lookup(None)) {
+            Ok(found) => dmpwalk_lab::tools::robot_to_record(&found),
+            Err(e) => return usage(&e.to_string()),
+        }
+    } else {
+        None
+    };
+    let inputs: Vec<dmpwalk_lab::tools::LearnInput<'_>> = demos
+        .iter()
+        .enumerate()
+        .map(|(k, file)| dmpwalk_lab::tools::LearnInput {
+            file,
+            period: periods.get(k).copied(),
+        })
+        .collect();
+    let report = match dmpwalk_lab::tools::learn_files(&inputs, &params, fill, recorded.clone()) {
+        Ok(r) => r,
+        Err(e) => return usage(&e.to_string()),
+    };
+    if let Err(e) = report.document.save(out) {
+        return fail(&e.to_string());
+    }
+    let filled = |d: &dmpwalk_lab::tools::LearnedDemonstration| {
+        if d.filled.is_empty() {
+            String::new()
+        } else {
+            let gaps: Vec<String> = d.filled.iter().map(ToString::to_string).collect();
+            format!("; bridged by --fill: {}", gaps.join(", "))
+        }
+    };
+    match report.demonstrations.as_slice() {
+        [one] => println!(
+            "learned 6 DMPs (N = {basis}) from {}: period {:.4} s ({}{}); model written to {}",
+            one.file.display(),
+            one.period,
+            one.description,
+            filled(one),
+            out.display()
+        ),
+        several => {
+            println!(
+                "learned 6 DMPs (N = {basis}) from each of {} demonstrations:",
+                several.len()
+            );
+            for d in several {
+                println!(
+                    "  {}: period {:.4} s ({}{})",
+                    d.file.display(),
+                    d.period,
+                    d.description,
+                    filled(d)
+                );
+            }
+            println!(
+                "r, g and the weights regressed on: {}\nmodel of {} demonstrations written to {}",
+                report.features.as_deref().unwrap_or("?"),
+                several.len(),
+                out.display()
+            );
+        }
+    }
+    if let Some(r) = recorded {
+        println!("robot model recorded in the model: {r}");
+    }
+    ExitCode::SUCCESS
+}
+
+/// `dmpwalk rollout`.
+fn rollout(
+    model: &std::path::Path,
+    task: &TaskArgs,
+    periods: u32,
+    robot: &RobotArgs,
+    out: &std::path::Path,
+) -> ExitCode {
+    let over = match task.overrides() {
+        Ok(o) => o,
+        Err(e) => return usage(&e),
+    };
+    let document = match dmpwalk_core::dmp::ModelDocument::load(model) {
+        Ok(m) => m,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let robot = match dmpwalk_lab::tools::find_robot(&robot.lookup(Some((model, document.robot()))))
+    {
+        Ok(r) => r.model,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let gait = match dmpwalk_lab::tools::gait_of_document(document, &robot) {
+        Ok(g) => g,
+        Err(e) => return usage(&format!("{}: {e}", model.display())),
+    };
+    match dmpwalk_lab::tools::rollout_file(&gait, &over, periods, out) {
+        Ok((req, traj)) => {
+            let b = gait.base();
+            println!(
+                "demonstration: step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m\n\
+                 rollout:       step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m\n\
+                 wrote {} samples to {}",
+                b.step_length,
+                b.speed,
+                b.clearance,
+                b.hip_height,
+                req.step_length,
+                req.speed,
+                req.clearance,
+                req.hip_height,
+                traj.len(),
+                out.display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => fail(&e.to_string()),
     }
 }
 

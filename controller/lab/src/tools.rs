@@ -7,13 +7,15 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use dmpwalk_core::dmp::{DemoError, DmpParams, LearnedModel, PeriodSpec, Provenance};
-use dmpwalk_core::gait::demo_csv::{DemoFileError, DemoRequirements, Demonstration, PeriodClaim};
-use dmpwalk_core::gait::model::{GaitModel, GaitModelError};
+use dmpwalk_core::dmp::{DemoError, DmpParams, ModelDocument, PeriodSpec, Provenance};
+use dmpwalk_core::gait::demo_csv::{
+    DemoFileError, DemoRequirements, Demonstration, FillPolicy, FilledGap, PeriodClaim,
+};
+use dmpwalk_core::gait::model::{learn_gait_set, GaitModel, GaitModelError, SetMember};
 use dmpwalk_core::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
 use dmpwalk_core::gait::task::TaskRequest;
 use dmpwalk_core::robot::{RobotModel, RobotModelError};
-use dmpwalk_runtime::files::{read_demo_file, write_demo_file};
+use dmpwalk_runtime::files::{read_demo_file_filled, write_demo_file, LoadFile};
 
 /// Why a tool failed.
 #[derive(Debug, thiserror::Error)]
@@ -32,6 +34,17 @@ pub enum ToolError {
         /// What is wrong, with line numbers.
         message: String,
     },
+    /// `learn` takes one to five demonstrations.
+    #[error(
+        "{found} demonstrations: learn takes 1 (the paper's model) to 5 (--demo FILE, repeated)"
+    )]
+    DemonstrationCount {
+        /// How many were given.
+        found: usize,
+    },
+    /// The demonstrations do not make one multi-demonstration model.
+    #[error("the demonstrations together: {0}")]
+    Set(String),
     /// The model is bad or cannot be rolled out.
     #[error(transparent)]
     Model(#[from] GaitModelError),
@@ -49,6 +62,31 @@ pub enum ToolError {
         /// What went wrong.
         message: String,
     },
+    /// No robot model was named and none was found.
+    #[error(
+        "no robot model: pass --robot FILE (a robot model such as {example}), or --config FILE \
+         (a controller config; its `robot`){model_hint}"
+    )]
+    NoRobot {
+        /// A robot model to suggest (the checkout's, when it exists).
+        example: String,
+        /// What a model would have needed, when the tool reads one.
+        model_hint: String,
+    },
+    /// The model's `provenance.robot` names a file that is not there.
+    #[error(
+        "{model}: provenance.robot names {robot}, which does not exist; pass --robot FILE or \
+         --config FILE"
+    )]
+    ModelRobotMissing {
+        /// The model file.
+        model: PathBuf,
+        /// The robot model file it names (resolved against the model's directory).
+        robot: PathBuf,
+    },
+    /// The controller config given for its robot is bad.
+    #[error(transparent)]
+    Config(#[from] dmpwalk_runtime::config::ConfigError),
     /// Writing failed.
     #[error("cannot write {path}: {source}")]
     Io {
@@ -57,6 +95,114 @@ pub enum ToolError {
         /// The I/O error.
         source: std::io::Error,
     },
+}
+
+/// Where the offline tools look for the robot model, first to last (issue 14.2): an explicit
+/// `--robot`, a controller config's `robot` (`--config`), the model's `provenance.robot`
+/// (relative paths against the model file's directory), and last `configs/robot.toml` under
+/// the working directory (the checkout's layout, so the commands keep working there as before).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RobotLookup<'a> {
+    /// `--robot FILE`.
+    pub robot: Option<&'a Path>,
+    /// `--config FILE`.
+    pub config: Option<&'a Path>,
+    /// The model file read, and the robot it records.
+    pub model: Option<(&'a Path, Option<&'a str>)>,
+}
+
+/// Where the robot model was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotOrigin {
+    /// `--robot`.
+    Flag,
+    /// The controller config's `robot`.
+    Config,
+    /// The model's `provenance.robot`.
+    Model,
+    /// `configs/robot.toml` under the working directory.
+    WorkingDirectory,
+}
+
+/// A robot model and where it was found.
+#[derive(Debug, Clone)]
+pub struct FoundRobot {
+    /// Its file.
+    pub path: PathBuf,
+    /// Where it was found.
+    pub origin: RobotOrigin,
+    /// The model.
+    pub model: RobotModel,
+}
+
+/// The robot model file of the checkout's layout, under the working directory.
+const WORKING_DIRECTORY_ROBOT: &str = "configs/robot.toml";
+
+/// Finds and loads the robot model as [`RobotLookup`] says.
+pub fn find_robot(lookup: &RobotLookup<'_>) -> Result<FoundRobot, ToolError> {
+    let found = |path: PathBuf, origin| -> Result<FoundRobot, ToolError> {
+        let model = RobotModel::load(&path)?;
+        Ok(FoundRobot {
+            path,
+            origin,
+            model,
+        })
+    };
+    if let Some(p) = lookup.robot {
+        return found(p.to_path_buf(), RobotOrigin::Flag);
+    }
+    if let Some(c) = lookup.config {
+        let config = dmpwalk_runtime::config::Config::load(c)?;
+        return found(config.robot, RobotOrigin::Config);
+    }
+    if let Some((model, Some(robot))) = lookup.model {
+        let base = model.parent().unwrap_or(Path::new("."));
+        let path = base.join(robot);
+        if !path.exists() {
+            return Err(ToolError::ModelRobotMissing {
+                model: model.to_path_buf(),
+                robot: path,
+            });
+        }
+        return found(path, RobotOrigin::Model);
+    }
+    let here = Path::new(WORKING_DIRECTORY_ROBOT);
+    if here.exists() {
+        return found(here.to_path_buf(), RobotOrigin::WorkingDirectory);
+    }
+    // The checkout this binary was built from, if it is still there (an installed binary
+    // remembers it), is the most useful example to name.
+    let checkout = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/robot.toml");
+    let example = std::fs::canonicalize(&checkout)
+        .map(|p| p.display().to_string())
+        .unwrap_or_else(|_| WORKING_DIRECTORY_ROBOT.to_string());
+    let model_hint = match lookup.model {
+        Some((model, _)) => format!(
+            "; {} records no robot (learn it with --robot to record one)",
+            model.display()
+        ),
+        None => String::new(),
+    };
+    Err(ToolError::NoRobot {
+        example,
+        model_hint,
+    })
+}
+
+/// The robot model file to record in a learned model's provenance: only one named on the
+/// command line (`--robot` or `--config`), as an absolute path so that the model finds it from
+/// any directory. A model learned without one records none (and is byte for byte the model
+/// learned before the field existed).
+pub fn robot_to_record(found: &FoundRobot) -> Option<String> {
+    match found.origin {
+        RobotOrigin::Flag | RobotOrigin::Config => Some(
+            std::fs::canonicalize(&found.path)
+                .unwrap_or_else(|_| found.path.clone())
+                .display()
+                .to_string(),
+        ),
+        RobotOrigin::Model | RobotOrigin::WorkingDirectory => None,
+    }
 }
 
 /// Task-variable overrides from the command line (absent = the default or base value).
@@ -153,11 +299,40 @@ fn with_lines(e: &DemoError) -> String {
 /// What `learn` did.
 #[derive(Debug, Clone)]
 pub struct LearnReport {
-    /// The model.
-    pub model: LearnedModel,
-    /// How the period was found, how many cycles the file holds, which span was learned and
-    /// the gait measured on the model.
-    pub period_source: String,
+    /// The model file's content: one demonstration's model, or several.
+    pub document: ModelDocument,
+    /// Per demonstration, in the order given: how the period was found, how many cycles the
+    /// file holds, which span was learned, the values bridged by `--fill` and the gait measured
+    /// on its model.
+    pub demonstrations: Vec<LearnedDemonstration>,
+    /// With several demonstrations, the features the regression uses (e.g. `1, ln(T/T0)`).
+    pub features: Option<String>,
+}
+
+/// One demonstration as `learn` learned it.
+#[derive(Debug, Clone)]
+pub struct LearnedDemonstration {
+    /// Its file.
+    pub file: PathBuf,
+    /// Its model's period (s).
+    pub period: f64,
+    /// How the period was found and which part of the file was learned.
+    pub description: String,
+    /// Values bridged by the fill policy (empty without `--fill`).
+    pub filled: Vec<FilledGap>,
+}
+
+/// Fewest and most demonstrations `learn` takes (issue 14.3: 2 to 5 for a multi-demonstration
+/// model; one is the paper's model).
+pub const DEMONSTRATIONS: std::ops::RangeInclusive<usize> = 1..=5;
+
+/// One demonstration to learn: its file and, when given, its period (s).
+#[derive(Debug, Clone, Copy)]
+pub struct LearnInput<'a> {
+    /// The CSV file.
+    pub file: &'a Path,
+    /// `--period`; `None`: found from the file.
+    pub period: Option<f64>,
 }
 
 /// Says how the period was found and which part of the file was learned (issue 14).
@@ -207,55 +382,148 @@ fn describe_span(span: &dmpwalk_core::dmp::LearnedSpan, times: &[f64]) -> String
     format!("{how}; {used}{rest}")
 }
 
-/// `dmpwalk learn`: learns the six DMPs from the demonstration in `demo_path`.
-/// `period`: `None` = a single closed period if the file is one, else estimated from several.
-pub fn learn_file(
-    demo_path: &Path,
-    period: Option<f64>,
+/// `dmpwalk learn`: learns the six DMPs from each demonstration; one gives the paper's model,
+/// 2 to 5 a multi-demonstration model ([`dmpwalk_core::gait::multi`]). `fill`: bridge missing
+/// foot values (listed in the report) instead of refusing them. `robot`: recorded in the
+/// model's provenance so that the tools find it from any directory.
+pub fn learn_files(
+    inputs: &[LearnInput<'_>],
     params: &DmpParams,
+    fill: Option<FillPolicy>,
+    robot: Option<String>,
 ) -> Result<LearnReport, ToolError> {
-    let min = params.basis_count + 2;
-    let requirements = DemoRequirements {
-        min_samples: min,
-        period: match period {
-            Some(p) => PeriodClaim::AtLeast { period: p },
-            None => PeriodClaim::Unknown,
-        },
-    };
-    let demo = read_demo_file(demo_path, &requirements)?;
-    let provenance = Provenance {
-        source: format!("{} ({} samples)", demo_path.display(), demo.len()),
-        created: format!("dmpwalk learn {}", env!("CARGO_PKG_VERSION")),
-    };
-    let learn_with = |spec: PeriodSpec| {
-        dmpwalk_core::gait::model::learn_gait_detailed(&demo, params, spec, provenance.clone())
-    };
-    let err = |e: GaitModelError| match e {
-        GaitModelError::Demo(d) => ToolError::Learn {
-            file: demo_path.to_path_buf(),
-            message: with_lines(&d),
-        },
-        other => ToolError::Model(other),
-    };
-    // The period from the file itself, whatever it holds (one closed cycle or several), or
-    // as given.
-    let spec = match period {
-        Some(p) => PeriodSpec::Known(p),
-        None => PeriodSpec::Estimate,
-    };
-    let (model, span) = learn_with(spec).map_err(err)?;
-    let mut source = describe_span(&span, demo.time());
-    if let Ok(g) = GaitModel::new(model.clone(), 0.0) {
-        let b = g.base();
-        source.push_str(&format!(
+    if !DEMONSTRATIONS.contains(&inputs.len()) {
+        return Err(ToolError::DemonstrationCount {
+            found: inputs.len(),
+        });
+    }
+    let created = format!("dmpwalk learn {}", env!("CARGO_PKG_VERSION"));
+    let mut demos = Vec::with_capacity(inputs.len());
+    let mut models = Vec::with_capacity(inputs.len());
+    let mut learned = Vec::with_capacity(inputs.len());
+    for input in inputs {
+        let requirements = DemoRequirements {
+            min_samples: params.basis_count + 2,
+            period: match input.period {
+                Some(p) => PeriodClaim::AtLeast { period: p },
+                None => PeriodClaim::Unknown,
+            },
+        };
+        let (demo, filled) = read_demo_file_filled(input.file, &requirements, fill)?;
+        let provenance = Provenance {
+            source: format!("{} ({} samples)", input.file.display(), demo.len()),
+            created: created.clone(),
+        };
+        // The period from the file itself, whatever it holds (one closed cycle or several),
+        // or as given.
+        let spec = match input.period {
+            Some(p) => PeriodSpec::Known(p),
+            None => PeriodSpec::Estimate,
+        };
+        let (model, span) =
+            dmpwalk_core::gait::model::learn_gait_detailed(&demo, params, spec, provenance)
+                .map_err(|e| learn_error(input.file, e))?;
+        let mut description = describe_span(&span, demo.time());
+        let gait = GaitModel::new(model.clone(), 0.0).map_err(|e| learn_error(input.file, e))?;
+        let b = gait.base();
+        description.push_str(&format!(
             "; gait: step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m",
             b.step_length, b.speed, b.clearance, b.hip_height
         ));
+        learned.push(LearnedDemonstration {
+            file: input.file.to_path_buf(),
+            period: model.period(),
+            description,
+            filled,
+        });
+        models.push(model);
+        demos.push((demo, spec));
     }
+    if models.len() == 1 {
+        let mut model = models.remove(0);
+        model.set_robot(robot);
+        return Ok(LearnReport {
+            document: ModelDocument::One(model),
+            demonstrations: learned,
+            features: None,
+        });
+    }
+    let members: Vec<SetMember<'_>> = demos
+        .iter()
+        .zip(&models)
+        .map(|((demo, spec), model)| SetMember {
+            demo,
+            period: *spec,
+            provenance: model.provenance().clone(),
+        })
+        .collect();
+    let provenance = Provenance {
+        source: format!(
+            "{} demonstrations: {}",
+            inputs.len(),
+            inputs
+                .iter()
+                .map(|i| i.file.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        created,
+    };
+    // The centre of mass does not move the lift-off the phases are aligned on (feet only).
+    let (mut set, _) = learn_gait_set(&members, params, provenance, 0.0)
+        .map_err(|e| ToolError::Set(e.to_string()))?;
+    set.set_robot(robot);
+    // Fitted here as the controller will fit it on loading, so a set it cannot use is refused
+    // now and no file is written.
+    let gait = GaitModel::from_set(set.clone(), 0.0).map_err(|e| ToolError::Set(e.to_string()))?;
+    let features = gait.shape().map(|shape| {
+        shape
+            .features()
+            .iter()
+            .map(|f| f.name())
+            .collect::<Vec<_>>()
+            .join(", ")
+    });
     Ok(LearnReport {
-        model,
-        period_source: source,
+        document: ModelDocument::Several(set),
+        demonstrations: learned,
+        features,
     })
+}
+
+/// A learning error about `file`, with sample indices as its lines.
+fn learn_error(file: &Path, e: GaitModelError) -> ToolError {
+    match e {
+        GaitModelError::Demo(d) => ToolError::Learn {
+            file: file.to_path_buf(),
+            message: with_lines(&d),
+        },
+        other => ToolError::Learn {
+            file: file.to_path_buf(),
+            message: other.to_string(),
+        },
+    }
+}
+
+/// The hip height (m) assumed when a model's left foot has no height primitive to measure it
+/// from: the project's base gait.
+const FALLBACK_HIP_HEIGHT: f64 = 0.56;
+
+/// The gait of a model file's content for `robot`: the centre of mass above the hip is the
+/// robot's at the (first) demonstration's hip height, the stance level of its left foot.
+pub fn gait_of_document(
+    document: ModelDocument,
+    robot: &RobotModel,
+) -> Result<GaitModel, GaitModelError> {
+    let first = match &document {
+        ModelDocument::One(m) => m,
+        ModelDocument::Several(set) => &set.demonstrations()[0],
+    };
+    let hip = first
+        .primitive("left_z")
+        .map(|p| -(p.goal - p.amplitude))
+        .unwrap_or(FALLBACK_HIP_HEIGHT);
+    GaitModel::from_document(document, robot.com_height_above_hip(hip))
 }
 
 /// `dmpwalk rollout`: generalises `model` to the overridden task variables and rolls out
@@ -292,7 +560,11 @@ pub fn draw(args: &[&std::ffi::OsStr], out: &Path) -> Result<(), ToolError> {
         .status()
         .map_err(|e| ToolError::Figure {
             out: out.to_path_buf(),
-            message: format!("cannot run {}: {e}", py.display()),
+            message: format!(
+                "cannot run {}: {e} (set DMPWALK_PYTHON to the project's venv Python, made by \
+                 `make venv`)",
+                py.display()
+            ),
         })?;
     if !status.success() {
         return Err(ToolError::Figure {

@@ -15,9 +15,10 @@
 use std::fs::File;
 use std::path::Path;
 
-use dmpwalk_core::dmp::{LearnedModel, ModelFileError};
+use dmpwalk_core::dmp::{LearnedModel, ModelDocument, ModelFileError};
 use dmpwalk_core::gait::demo_csv::{
-    read_demo, write_demo, DemoFileError, DemoRequirements, Demonstration,
+    read_demo, read_demo_filled, write_demo, DemoFileError, DemoRequirements, Demonstration,
+    FillPolicy, FilledGap,
 };
 use dmpwalk_core::robot::{RobotModel, RobotModelError};
 
@@ -54,16 +55,40 @@ impl LoadFile for LearnedModel {
     type Error = ModelFileError;
 
     fn load(path: impl AsRef<Path>) -> Result<Self, ModelFileError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| ModelFileError::Io {
-            path: path.to_owned(),
-            source,
-        })?;
-        Self::from_toml_str(&text)
+        Self::from_toml_str(&read_model_text(path.as_ref())?)
     }
 }
 
 impl SaveFile for LearnedModel {
+    type Error = ModelFileError;
+
+    fn save(&self, path: impl AsRef<Path>) -> Result<(), ModelFileError> {
+        let path = path.as_ref();
+        let text = self.to_toml_string()?;
+        std::fs::write(path, text).map_err(|source| ModelFileError::Io {
+            path: path.to_owned(),
+            source,
+        })
+    }
+}
+
+/// The model file's text, its read error naming the file.
+fn read_model_text(path: &Path) -> Result<String, ModelFileError> {
+    std::fs::read_to_string(path).map_err(|source| ModelFileError::Io {
+        path: path.to_owned(),
+        source,
+    })
+}
+
+impl LoadFile for ModelDocument {
+    type Error = ModelFileError;
+
+    fn load(path: impl AsRef<Path>) -> Result<Self, ModelFileError> {
+        Self::from_toml_str(&read_model_text(path.as_ref())?)
+    }
+}
+
+impl SaveFile for ModelDocument {
     type Error = ModelFileError;
 
     fn save(&self, path: impl AsRef<Path>) -> Result<(), ModelFileError> {
@@ -85,6 +110,24 @@ pub fn write_demo_file(path: impl AsRef<Path>, demo: &Demonstration) -> Result<(
     };
     let file = File::create(path).map_err(io_error)?;
     write_demo(file, demo).map_err(io_error)
+}
+
+/// Reads a demonstration from a CSV file, bridging missing foot values under `fill` (see
+/// [`read_demo_filled`]); returns the runs bridged.
+pub fn read_demo_file_filled(
+    path: impl AsRef<Path>,
+    requirements: &DemoRequirements,
+    fill: Option<FillPolicy>,
+) -> Result<(Demonstration, Vec<FilledGap>), DemoFileError> {
+    let path = path.as_ref();
+    let file = File::open(path).map_err(|error| DemoFileError::Io {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    read_demo_filled(file, requirements, fill).map_err(|error| DemoFileError::Format {
+        path: path.to_path_buf(),
+        error,
+    })
 }
 
 /// Reads a demonstration from a CSV file (see [`read_demo`]).
