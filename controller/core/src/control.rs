@@ -26,7 +26,7 @@ use ipc_schema::{
     JOINT_COUNT, LEG_JOINTS, SCHEMA_VERSION,
 };
 
-use crate::dmp::{DmpParams, LearnedModel, PeriodSpec, Provenance};
+use crate::dmp::{DmpParams, ModelDocument, PeriodSpec, Provenance};
 use crate::feedback::Feedback;
 use crate::gait::model::{learn_gait, GaitModel, GaitModelError};
 use crate::gait::pattern::{GaitParameters, ReferencePattern};
@@ -97,13 +97,17 @@ const DAMPING: f64 = 20.0;
 pub fn gait_model(
     config: &ControllerSettings,
     robot: &RobotModel,
-    learned: Option<LearnedModel>,
+    learned: Option<ModelDocument>,
 ) -> Result<GaitModel, ControllerError> {
     let file = config.origin.clone();
     let hip = config.stance.hip_height;
     let com_above_hip = robot.com_height_above_hip(hip);
     let learned = match learned {
-        Some(model) => model,
+        // One demonstration or several (`gait::multi`): the walker follows either.
+        Some(document) => {
+            return GaitModel::from_document(document, com_above_hip)
+                .map_err(|source| ControllerError::Gait { file, source })
+        }
         None => {
             let g = &config.gait;
             let params = GaitParameters {

@@ -534,7 +534,7 @@ pub fn measure_feet(
             t[i - 1] + a * (t[i] - t[i - 1])
         })
         .ok_or_else(|| "no steady period to measure".to_string())?;
-    let measured = read_measured_feet(&dir.join("feet_measured.csv"))?;
+    let measured = read_feet_log(&dir.join("feet_measured.csv"))?;
     let pattern = original.sample(1000.0, 1).expect("a valid pattern samples");
     m.rmse = Some(period_rmse(
         &pattern,
@@ -547,10 +547,11 @@ pub fn measure_feet(
     Ok(m)
 }
 
-/// The measured feet of a run. On a loaded machine the sim host resends a sample it got no
-/// answer to in time, and the answer to the resend is logged again: the same sensor time and
-/// the same joints, so the same feet. Such repeated rows are dropped (the first is kept).
-fn read_measured_feet(path: &Path) -> Result<Demonstration, String> {
+/// The feet logged by a run (`feet_measured.csv` or `feet_target.csv`). On a loaded machine the
+/// sim host resends a sample it got no answer to in time, and the answer to the resend is
+/// logged again: the same sensor time and the same joints, so the same feet. Such repeated rows
+/// are dropped (the first is kept).
+pub fn read_feet_log(path: &Path) -> Result<Demonstration, String> {
     let names: Vec<&str> = dmpwalk_runtime::telemetry::FEET_HEADER.split(',').collect();
     let cols = dmpwalk_runtime::telemetry::read_csv_columns(path, &names)?;
     let mut time = Vec::with_capacity(cols[0].len());

@@ -2,20 +2,21 @@
 //! controller. `dmpwalk hil`, `dmpwalk run` and `dmpwalk check-config` build it the same way.
 
 use dmpwalk_core::control::{gait_model, Controller, ControllerError};
-use dmpwalk_core::dmp::LearnedModel;
+use dmpwalk_core::dmp::ModelDocument;
 use dmpwalk_core::gait::model::GaitModel;
 use dmpwalk_core::robot::RobotModel;
 
 use crate::config::Config;
 use crate::files::LoadFile;
 
-/// The gait model `config` asks for: its `gait.model` file, read here, or the DMPs learned from
-/// the reference pattern's demonstration.
+/// The gait model `config` asks for: its `gait.model` file (one demonstration's model or a
+/// multi-demonstration one), read here, or the DMPs learned from the reference pattern's
+/// demonstration.
 pub fn load_gait_model(config: &Config, robot: &RobotModel) -> Result<GaitModel, ControllerError> {
     let learned = match &config.gait.model {
         Some(path) => {
             Some(
-                LearnedModel::load(path).map_err(|source| ControllerError::ModelFile {
+                ModelDocument::load(path).map_err(|source| ControllerError::ModelFile {
                     file: config.file.display().to_string(),
                     source,
                 })?,
