@@ -364,3 +364,160 @@ fn an_installed_binary_works_outside_the_checkout() {
     assert_eq!(o.code(), 0, "{}", o.stderr);
     tools_work_in(&root.join("bin/dmpwalk"), &work);
 }
+
+/// `text` (a demonstration CSV) with column `col` (0 = t) emptied on the 1-based `lines`.
+fn blank(text: &str, col: usize, lines: std::ops::RangeInclusive<usize>) -> String {
+    text.lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if lines.contains(&(i + 1)) {
+                let mut f: Vec<&str> = l.split(',').collect();
+                f[col] = "";
+                f.join(",")
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n")
+        + "\n"
+}
+
+#[test]
+fn fill_bridges_short_gaps_and_names_what_it_refuses() {
+    let dir = Scratch::new("fill");
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let o = dmpwalk(&["demo", "--rate", "200", "--out", &p("demo.csv")]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let clean = std::fs::read_to_string(p("demo.csv")).unwrap();
+    let (csv_path, model_path) = (p("gappy.csv"), p("m.toml"));
+    let learn = |csv: &str, extra: &[&str]| {
+        std::fs::write(&csv_path, csv).unwrap();
+        let _ = std::fs::remove_file(&model_path);
+        let mut args = vec!["learn", "--demo", &csv_path, "--out", &model_path];
+        args.extend_from_slice(extra);
+        dmpwalk(&args)
+    };
+    // left_x (column 1) missing on lines 59-61, right_z (column 6) on line 100.
+    let gappy = blank(&blank(&clean, 1, 59..=61), 6, 100..=100);
+    let o = learn(&gappy, &[]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(
+        o.stderr.contains("line 59 left_x empty") && o.stderr.contains("line 100 right_z empty"),
+        "{}",
+        o.stderr
+    );
+    assert!(!dir.path().join("m.toml").exists());
+    let o = learn(&gappy, &["--fill"]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert!(
+        o.stdout
+            .contains("bridged by --fill: left_x on lines 59-61, right_z on line 100"),
+        "{}",
+        o.stdout
+    );
+    // The bridged record learns the clean record's gait (the spline is exact to well under a
+    // millimetre on a smooth 200 Hz walk).
+    assert!(o.stdout.contains("step 0.2000 m"), "{}", o.stdout);
+    // A gap longer than the limit is refused with its lines; a larger limit bridges it.
+    let long = blank(&clean, 2, 200..=214);
+    let o = learn(&long, &["--fill"]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(o.stderr.contains("left_y, lines 200-214"), "{}", o.stderr);
+    assert!(!dir.path().join("m.toml").exists());
+    let o = learn(&long, &["--fill", "15"]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert!(o.stdout.contains("left_y on lines 200-214"), "{}", o.stdout);
+    // Nothing to interpolate from at the record's ends; a time stamp is never filled.
+    let o = learn(&blank(&clean, 3, 2..=3), &["--fill"]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(o.stderr.contains("left_z, lines 2-3"), "{}", o.stderr);
+    let o = learn(&blank(&clean, 0, 50..=50), &["--fill"]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(o.stderr.contains("line 50"), "{}", o.stderr);
+    let o = learn(&gappy, &["--fill", "0"]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(o.stderr.contains("--fill 0"), "{}", o.stderr);
+}
+
+#[test]
+fn several_demonstrations_make_one_version_2_model() {
+    let dir = Scratch::new("several");
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    // The base gait and step periods of 0.5 s and 1.0 s at one step length.
+    for (name, speed) in [("a.csv", "0.2857"), ("b.csv", "0.4"), ("c.csv", "0.2")] {
+        let o = dmpwalk(&["demo", "--speed", speed, "--out", &p(name)]);
+        assert_eq!(o.code(), 0, "{}", o.stderr);
+    }
+    let (a, b, c) = (p("a.csv"), p("b.csv"), p("c.csv"));
+    let o = dmpwalk(&[
+        "learn",
+        "--demo",
+        &a,
+        "--demo",
+        &b,
+        "--demo",
+        &c,
+        "--out",
+        &p("m.toml"),
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert!(
+        o.stdout.contains("each of 3 demonstrations"),
+        "{}",
+        o.stdout
+    );
+    assert!(
+        o.stdout.contains("regressed on: 1, ln(T/T0), ln(T/T0)^2"),
+        "{}",
+        o.stdout
+    );
+    let text = std::fs::read_to_string(p("m.toml")).unwrap();
+    assert!(text.starts_with("format_version = 2\n"), "{text}");
+    assert_eq!(text.matches("[[demonstration]]").count(), 3, "{text}");
+    // The model rolls out at each demonstration's gait.
+    for speed in ["0.2857", "0.4", "0.2"] {
+        let o = dmpwalk(&[
+            "rollout",
+            "--model",
+            &p("m.toml"),
+            "--speed",
+            speed,
+            "--out",
+            &p("r.csv"),
+        ]);
+        assert_eq!(o.code(), 0, "{}", o.stderr);
+        assert!(o.stdout.contains(&format!("speed {speed}")), "{}", o.stdout);
+    }
+    // 1 to 5 demonstrations, periods one per demonstration or none.
+    let many: Vec<&str> = std::iter::repeat_n(["--demo", a.as_str()], 6)
+        .flatten()
+        .collect();
+    let mut args = vec!["learn"];
+    args.extend(many);
+    let out = p("six.toml");
+    args.extend(["--out", &out]);
+    let o = dmpwalk(&args);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(o.stderr.contains("6 demonstrations"), "{}", o.stderr);
+    let o = dmpwalk(&[
+        "learn", "--demo", &a, "--demo", &b, "--period", "1.4", "--out", &out,
+    ]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(o.stderr.contains("1 --period for 2 --demo"), "{}", o.stderr);
+    assert!(!dir.path().join("six.toml").exists());
+    // A bad second demonstration is named, and nothing is written.
+    std::fs::write(p("bad.csv"), "t,left_x\n0,0\n").unwrap();
+    let o = dmpwalk(&[
+        "learn",
+        "--demo",
+        &a,
+        "--demo",
+        &p("bad.csv"),
+        "--out",
+        &out,
+    ]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(o.stderr.contains("bad.csv"), "{}", o.stderr);
+    assert!(!dir.path().join("six.toml").exists());
+}
