@@ -521,3 +521,63 @@ fn several_demonstrations_make_one_version_2_model() {
     assert!(o.stderr.contains("bad.csv"), "{}", o.stderr);
     assert!(!dir.path().join("six.toml").exists());
 }
+
+#[test]
+fn generalize_puts_a_three_demonstration_grid_beside_the_single_one() {
+    // Issue 14.4: the base gait and step periods of 0.270 s and 1.813 s at the base step
+    // length; target: the largest mean error over the grid <= 5 mm, the base point <= 1 mm.
+    let dir = Scratch::new("gen3");
+    let p = |name: &str| dir.path().join(name).to_str().unwrap().to_string();
+    let mut learn = vec!["learn".to_string()];
+    for (name, speed) in [
+        ("a.csv", "0.2857"),
+        ("b.csv", "0.7407"),
+        ("c.csv", "0.1103"),
+    ] {
+        let o = dmpwalk(&["demo", "--speed", speed, "--out", &p(name)]);
+        assert_eq!(o.code(), 0, "{}", o.stderr);
+        learn.extend(["--demo".to_string(), p(name)]);
+    }
+    learn.extend(["--out".to_string(), p("three.toml")]);
+    let learn: Vec<&str> = learn.iter().map(String::as_str).collect();
+    let o = dmpwalk(&learn);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let out = p("out");
+    let o = dmpwalk(&["generalize", "--out", &out, "--model", &p("three.toml")]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let out = dir.path().join("out");
+    // The single demonstration's errors.csv is the default one, byte for byte.
+    let plain = p("plain");
+    let o = dmpwalk(&["generalize", "--out", &plain]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    assert_eq!(
+        std::fs::read(out.join("errors.csv")).unwrap(),
+        std::fs::read(dir.path().join("plain/errors.csv")).unwrap()
+    );
+    let csv = std::fs::read_to_string(out.join("errors_model.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').take(6).map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 25);
+    let worst = rows.iter().map(|r| r[5]).fold(0.0, f64::max);
+    let base = rows
+        .iter()
+        .find(|r| r[0] == 0.2 && r[1] == 0.2857)
+        .expect("base point");
+    assert!(worst <= 5e-3, "largest mean error {worst}");
+    assert!(base[5] <= 1e-3, "base point {}", base[5]);
+    assert!(is_png(&out.join("fig3_model.png")));
+    let summary = std::fs::read_to_string(out.join("summary.md")).unwrap();
+    assert!(
+        summary.contains("## Beside it: three.toml (3 demonstrations)")
+            && summary.contains("| one demonstration (the base gait) |")
+            && summary.contains("**Per cell**"),
+        "{summary}"
+    );
+    println!(
+        "three demonstrations: largest mean error {:.2} mm",
+        1e3 * worst
+    );
+}

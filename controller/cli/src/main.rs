@@ -214,6 +214,11 @@ enum Cmd {
         /// Also walk every grid point in lockstep HIL and measure the simulated feet.
         #[arg(long)]
         sim: bool,
+        /// A learned model (e.g. of several demonstrations, `learn --demo a.csv --demo b.csv
+        /// ...`) whose kinematic grid is written beside the single demonstration's
+        /// (errors_model.csv, fig3_model.png, a section of summary.md).
+        #[arg(long)]
+        model: Option<PathBuf>,
         #[command(flatten)]
         sweep: SweepArgs,
     },
@@ -670,8 +675,9 @@ fn main() -> ExitCode {
             config,
             out,
             sim,
+            model,
             sweep,
-        } => generalize(&config, &out, sim, &sweep),
+        } => generalize(&config, &out, sim, model.as_deref(), &sweep),
         Cmd::Uneven {
             config,
             out,
@@ -1031,6 +1037,7 @@ fn generalize(
     config: &std::path::Path,
     out: &std::path::Path,
     sim: bool,
+    model: Option<&std::path::Path>,
     sweep: &SweepArgs,
 ) -> ExitCode {
     use dmpwalk_lab::generalize::{summary, write_errors, Experiment, GeneralizeConfig};
@@ -1075,6 +1082,14 @@ fn generalize(
             Err(e) => return fail(&e.to_string()),
         }
     }
+    // The other model's grid, checked before anything is written.
+    let beside = match model {
+        None => None,
+        Some(path) => match model_grid(&x, path, &grid) {
+            Ok(b) => Some(b),
+            Err(e) => return usage(&e),
+        },
+    };
     if let Some((ctl, text)) = &controller {
         let mut specs = Vec::with_capacity(grid.len());
         for &(s, v) in &grid {
@@ -1123,23 +1138,44 @@ fn generalize(
     if let Err(e) = write_errors(&errors, &points) {
         return fail(&e.to_string());
     }
-    let text = summary(&cfg, &points, sim);
+    let mut text = summary(&cfg, &points, sim);
+    let mut written = vec![errors.clone(), out.join("fig3.png")];
+    if let Some((label, demos, other)) = &beside {
+        let path = out.join("errors_model.csv");
+        if let Err(e) = write_errors(&path, other) {
+            return fail(&e.to_string());
+        }
+        text.push_str(&dmpwalk_lab::generalize::summary_beside(
+            &cfg, &points, other, label, demos,
+        ));
+        written.extend([path, out.join("fig3_model.png")]);
+    }
     if let Err(e) = std::fs::write(out.join("summary.md"), &text) {
         return fail(&format!("cannot write summary.md: {e}"));
     }
     let mut figures = vec![(
+        errors.clone(),
         "kin_rmse_mean",
         "fig3.png",
-        "Kinematic generalisation error (DMP vs reference pattern)",
+        "Kinematic generalisation error (DMP vs reference pattern)".to_string(),
     )];
-    if sim {
+    if let Some((label, _, _)) = &beside {
         figures.push((
-            "sim_rmse_mean",
-            "fig3_sim.png",
-            "Simulated robot: measured feet vs reference pattern",
+            out.join("errors_model.csv"),
+            "kin_rmse_mean",
+            "fig3_model.png",
+            format!("Kinematic generalisation error, {label}"),
         ));
     }
-    for (column, name, title) in figures {
+    if sim {
+        figures.push((
+            errors.clone(),
+            "sim_rmse_mean",
+            "fig3_sim.png",
+            "Simulated robot: measured feet vs reference pattern".to_string(),
+        ));
+    }
+    for (csv, column, name, title) in &figures {
         let png = out.join(name);
         let scale = cfg.figure_scale.to_string();
         let bs = cfg.base.step_length.to_string();
@@ -1147,7 +1183,7 @@ fn generalize(
         let args: Vec<&std::ffi::OsStr> = vec![
             "fig3".as_ref(),
             "--errors".as_ref(),
-            errors.as_os_str(),
+            csv.as_os_str(),
             "--out".as_ref(),
             png.as_os_str(),
             "--column".as_ref(),
@@ -1165,15 +1201,59 @@ fn generalize(
             return fail(&e.to_string());
         }
     }
+    written.push(out.join("summary.md"));
     println!("{text}");
     println!(
-        "wrote {}, {}, {} in {:.1} s",
-        errors.display(),
-        out.join("fig3.png").display(),
-        out.join("summary.md").display(),
+        "wrote {} in {:.1} s",
+        written
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
         started.elapsed().as_secs_f64()
     );
     ExitCode::SUCCESS
+}
+
+/// A row of `generalize --model`: its label, its demonstrations' (step length, speed), its grid.
+type ModelGrid = (
+    String,
+    Vec<(f64, f64)>,
+    Vec<dmpwalk_lab::generalize::GridPoint>,
+);
+
+/// `generalize --model`: the kinematic grid of the model in `path` (one demonstration or
+/// several), for the experiment's robot.
+fn model_grid(
+    x: &dmpwalk_lab::generalize::Experiment,
+    path: &std::path::Path,
+    grid: &[(f64, f64)],
+) -> Result<ModelGrid, String> {
+    let document = dmpwalk_core::dmp::ModelDocument::load(path).map_err(|e| e.to_string())?;
+    let gait = dmpwalk_lab::tools::gait_of_document(document, &x.robot)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let demos: Vec<(f64, f64)> = match gait.shape() {
+        Some(shape) => shape
+            .bases()
+            .iter()
+            .map(|b| (b.step_length, b.speed))
+            .collect(),
+        None => vec![(gait.base().step_length, gait.base().speed)],
+    };
+    let label = format!(
+        "{} ({} demonstration{})",
+        path.file_name()
+            .unwrap_or(path.as_os_str())
+            .to_string_lossy(),
+        demos.len(),
+        if demos.len() == 1 { "" } else { "s" }
+    );
+    let points = grid
+        .iter()
+        .map(|&(s, v)| x.kinematic_with(&gait, s, v))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok((label, demos, points))
 }
 
 fn uneven(

@@ -297,15 +297,24 @@ impl Experiment {
 
     /// The kinematic comparison at one grid point.
     pub fn kinematic(&self, step_length: f64, speed: f64) -> Result<GridPoint, GeneralizeError> {
+        self.kinematic_with(&self.model, step_length, speed)
+    }
+
+    /// The kinematic comparison at one grid point with `model` (e.g. a multi-demonstration
+    /// model from a file) in place of the base gait's.
+    pub fn kinematic_with(
+        &self,
+        model: &GaitModel,
+        step_length: f64,
+        speed: f64,
+    ) -> Result<GridPoint, GeneralizeError> {
         let original = self.original(step_length, speed)?;
         let period = original.cycle_period();
         let reference = original
             .sample(1000.0, 1)
             .expect("a valid pattern samples at 1 kHz");
         // Two cycles on the limit cycle from phase 0; the second is the steady one.
-        let roll = self
-            .model
-            .rollout(&self.request(step_length, speed), 2, 1e-3)?;
+        let roll = model.rollout(&self.request(step_length, speed), 2, 1e-3)?;
         let e = period_rmse(
             &reference,
             0.0,
@@ -756,6 +765,95 @@ pub fn summary(config: &GeneralizeConfig, points: &[GridPoint], simulated: bool)
             if fell.is_empty() { "" } else { ": " },
             fell.join(", ")
         ));
+    }
+    out
+}
+
+/// The kinematic grid of another model beside the single demonstration's (`generalize
+/// --model`): both rows of the summary table, the base point, and the error of every cell.
+/// `label` names the model; `demonstrations` are its demonstrations' (step length, speed).
+pub fn summary_beside(
+    config: &GeneralizeConfig,
+    one: &[GridPoint],
+    other: &[GridPoint],
+    label: &str,
+    demonstrations: &[(f64, f64)],
+) -> String {
+    let mm = |x: f64| x * 1e3;
+    let b = &config.base;
+    let at_base = |points: &[GridPoint]| {
+        points
+            .iter()
+            .find(|p| p.step_length == b.step_length && p.speed == b.speed)
+            .map(|p| format!("{:.3} mm", mm(p.kin_rmse_mean)))
+            .unwrap_or_else(|| "—".into())
+    };
+    // A demonstration measured within this of a grid point is that point's own pattern.
+    const SAME_POINT: f64 = 1e-3;
+    let on_grid: Vec<String> = demonstrations
+        .iter()
+        .filter(|(s, v)| {
+            one.iter().any(|p| {
+                (p.step_length / s - 1.0).abs() < SAME_POINT
+                    && (p.speed / v - 1.0).abs() < SAME_POINT
+            })
+        })
+        .map(|(s, v)| format!("{s:.2} m, {v:.4} m/s"))
+        .collect();
+    let mut out = format!(
+        "\n## Beside it: {label}\n\nThe same grid and metric (kinematic) with a model of {} \
+         demonstrations (step length, speed, as measured on each one's model: {}); {}.\n\n",
+        demonstrations.len(),
+        demonstrations
+            .iter()
+            .map(|(s, v)| format!("{s:.4} m, {v:.4} m/s (step period {:.3} s)", s / v))
+            .collect::<Vec<_>>()
+            .join("; "),
+        if on_grid.is_empty() {
+            "none of them is at a grid point".to_string()
+        } else {
+            format!("at grid points: {}", on_grid.join("; "))
+        }
+    );
+    out.push_str(
+        "| | smallest mean error | where (step, speed) | largest mean error | where (step, speed) \
+         | base point |\n|---|---|---|---|---|---|\n",
+    );
+    out.push_str("| paper (ASIMO in V-REP), one demonstration | 2.7 mm | — | 26.5 mm | — | — |\n");
+    for (name, points) in [("one demonstration (the base gait)", one), (label, other)] {
+        match extremes(points, |p| p.kin_rmse_mean) {
+            Some(((lo, ls, lv), (hi, hs, hv))) => out.push_str(&format!(
+                "| {name} | {:.2} mm | {ls} m, {lv} m/s | {:.2} mm | {hs} m, {hv} m/s | {} |\n",
+                mm(lo),
+                mm(hi),
+                at_base(points)
+            )),
+            None => out.push_str(&format!("| {name} | — | — | — | — | — |\n")),
+        }
+    }
+    out.push_str(
+        "\n**Per cell** (mean error of both feet, mm: one demonstration / the model):\n\n",
+    );
+    out.push_str("| step length \\ speed |");
+    for v in &config.speeds {
+        out.push_str(&format!(" {v} m/s |"));
+    }
+    out.push_str("\n|---|");
+    out.push_str(&"---|".repeat(config.speeds.len()));
+    out.push('\n');
+    for &s in &config.step_lengths {
+        out.push_str(&format!("| {s} m |"));
+        for &v in &config.speeds {
+            let cell = |points: &[GridPoint]| {
+                points
+                    .iter()
+                    .find(|p| p.step_length == s && p.speed == v)
+                    .map(|p| format!("{:.2}", mm(p.kin_rmse_mean)))
+                    .unwrap_or_else(|| "—".into())
+            };
+            out.push_str(&format!(" {} / {} |", cell(one), cell(other)));
+        }
+        out.push('\n');
     }
     out
 }
