@@ -12,11 +12,11 @@ use std::cell::Cell;
 
 use dmpwalk_core::ik::LegKinematics;
 use dmpwalk_core::robot::RobotModel;
+use dmpwalk_core::state::ControllerState;
+use dmpwalk_runtime::control_loop::{fill_tick_record, guard_command};
 use dmpwalk_runtime::files::LoadFile;
-use dmpwalk_runtime::run::{fill_tick_record, guard_command};
 use dmpwalk_runtime::telemetry::{self, TickRecord};
 use dmpwalk_tests::{config, Scratch};
-use ipc_schema::controller_state;
 
 // The walking controller and its kinematic stand-in robot, shared with the tick benchmark.
 #[path = "../benches/support/walking.rs"]
@@ -115,7 +115,7 @@ fn ten_thousand_walking_ticks_allocate_nothing() {
             guard_command(cmd, c.damping());
             fill_tick_record(&mut record, c, s, cmd);
             sink.push(&record);
-            walking += usize::from(c.state() == controller_state::WALK);
+            walking += usize::from(c.state() == ControllerState::Walk);
         }
         walking
     });
@@ -150,7 +150,7 @@ fn a_walker_of_three_demonstrations_ticks_and_retargets_without_allocating() {
     // The multi-demonstration gait (issue 14.3) recomputes its mapping and weights on every
     // new target: that, and ticking, must allocate nothing either.
     use dmpwalk_core::dmp::{DmpParams, PeriodSpec, Provenance};
-    use dmpwalk_core::gait::model::{learn_gait_set, GaitModel, SetMember};
+    use dmpwalk_core::gait::learned::{learn_gait_set, LearnedGait, SetMember};
     use dmpwalk_core::gait::task::TaskRequest;
     use dmpwalk_core::walk::{WalkTiming, Walker};
     let demos: Vec<_> = [(0.2, 0.7), (0.2, 0.45), (0.2, 1.1)]
@@ -167,7 +167,7 @@ fn a_walker_of_three_demonstrations_ticks_and_retargets_without_allocating() {
         .collect();
     let (set, _) =
         learn_gait_set(&members, &DmpParams::default(), Provenance::default(), 0.0).unwrap();
-    let model = GaitModel::from_set(set, 0.0).unwrap();
+    let model = LearnedGait::from_set(set, 0.0).unwrap();
     assert!(model.shape().is_some());
     let request = |s: f64, v: f64| TaskRequest {
         step_length: s,
@@ -197,7 +197,11 @@ fn a_walker_of_three_demonstrations_ticks_and_retargets_without_allocating() {
                 walker.set_target(targets[(k / 1000) % targets.len()]);
             }
             let f = walker.tick(dt).unwrap();
-            finite &= f.position.iter().flatten().all(|x| x.is_finite()) && walker.walking_fully();
+            finite &= f
+                .position
+                .iter()
+                .all(|(_, p)| p.iter().all(|x| x.is_finite()))
+                && walker.walking_fully();
         }
         finite
     });

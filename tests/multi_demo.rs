@@ -7,7 +7,7 @@ use std::process::Command;
 use std::time::Duration;
 
 use dmpwalk_core::dmp::ModelDocument;
-use dmpwalk_core::gait::model::ROLLOUT_DT;
+use dmpwalk_core::gait::learned::ROLLOUT_DT;
 use dmpwalk_core::gait::task::TaskRequest;
 use dmpwalk_core::robot::RobotModel;
 use dmpwalk_runtime::files::LoadFile;

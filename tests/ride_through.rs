@@ -15,7 +15,7 @@ mod support;
 
 use std::time::{Duration, Instant};
 
-use dmpwalk_runtime::run::tilt_from_quaternion;
+use dmpwalk_core::fall::tilt_from_quaternion;
 use dmpwalk_tests::{config, unique_prefix};
 use ipc_schema::{command_mode, controller_state, safe_stop_reason, sensor_status, SensorSample};
 use support::{

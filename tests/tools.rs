@@ -334,9 +334,12 @@ fn the_tools_work_from_a_directory_outside_the_checkout() {
 }
 
 #[test]
+#[ignore = "cargo install may rebuild the binary in the shared target directory: run by `make test-install`"]
 fn an_installed_binary_works_outside_the_checkout() {
-    // `cargo install` into a temporary root, reusing this build's target directory (the
-    // release binary is already built, so it is a copy, not a rebuild).
+    // `cargo install` into a temporary root, reusing this build's target directory: right after
+    // `cargo build --release --workspace` it is a copy, but after a build with another feature
+    // set it compiles the binary again (about 80 s) and replaces target/release/dmpwalk, which
+    // the other cross-process tests run; so it is kept out of `make test`.
     let dir = Scratch::outside_checkout("installed");
     let root = dir.path().join("root");
     let work = dir.path().join("work");

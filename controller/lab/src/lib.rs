@@ -10,13 +10,18 @@
 //! | [`sweep`] | the trial runner: worker processes, the streamed, resumable results file |
 //! | [`robustness`] | issue 15.3's seeded Monte Carlo over terrain and disturbances, feedback off/on |
 //!
-//! ```no_run
+//! One point of the paper's Fig. 3, kinematically: the DMPs learned from the base gait,
+//! generalised to a longer and faster step, against the reference pattern of that step:
+//!
+//! ```
 //! use dmpwalk_lab::generalize::{Experiment, GeneralizeConfig};
 //!
-//! let config = GeneralizeConfig::load("configs/generalize.toml".as_ref())?;
-//! let experiment = Experiment::new(config)?;
-//! let point = experiment.kinematic(0.25, 0.4)?;
-//! println!("mean RMSE {:.2} mm", point.kin_rmse_mean * 1e3);
+//! let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/generalize.toml");
+//! let experiment = Experiment::new(GeneralizeConfig::load(file.as_ref())?)?;
+//! let base = experiment.config.base;
+//! let point = experiment.kinematic(1.2 * base.step_length, 1.2 * base.speed)?;
+//! // The same step period as the demonstration's: the rescaling is nearly exact.
+//! assert!(point.kin_rmse_mean < 1e-3, "{} m", point.kin_rmse_mean);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 

@@ -11,11 +11,13 @@ use dmpwalk_core::dmp::{DemoError, DmpParams, ModelDocument, PeriodSpec, Provena
 use dmpwalk_core::gait::demo_csv::{
     DemoFileError, DemoRequirements, Demonstration, FillPolicy, FilledGap, PeriodClaim,
 };
-use dmpwalk_core::gait::model::{learn_gait_set, GaitModel, GaitModelError, SetMember};
+use dmpwalk_core::gait::learned::{
+    learn_gait_set, LearnedGait, LearnedGaitError, SetMember, ROLLOUT_DT,
+};
 use dmpwalk_core::gait::pattern::{GaitParameterError, GaitParameters, ReferencePattern};
-use dmpwalk_core::gait::task::TaskRequest;
+use dmpwalk_core::gait::task::{TaskRequest, TaskUpdate};
 use dmpwalk_core::robot::{RobotModel, RobotModelError};
-use dmpwalk_runtime::files::{read_demo_file_filled, write_demo_file, LoadFile};
+use dmpwalk_runtime::files::{read_demo_file, read_demo_file_filled, write_demo_file, LoadFile};
 
 /// Why a tool failed.
 #[derive(Debug, thiserror::Error)]
@@ -47,7 +49,7 @@ pub enum ToolError {
     Set(String),
     /// The model is bad or cannot be rolled out.
     #[error(transparent)]
-    Model(#[from] GaitModelError),
+    Model(#[from] LearnedGaitError),
     /// The model file is bad.
     #[error(transparent)]
     ModelFile(#[from] dmpwalk_core::dmp::ModelFileError),
@@ -205,37 +207,11 @@ pub fn robot_to_record(found: &FoundRobot) -> Option<String> {
     }
 }
 
-/// Task-variable overrides from the command line (absent = the default or base value).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct TaskOverrides {
-    /// Step length (m).
-    pub step_length: Option<f64>,
-    /// Forward speed (m/s).
-    pub speed: Option<f64>,
-    /// Clearance (m).
-    pub clearance: Option<f64>,
-    /// Hip height (m).
-    pub hip_height: Option<f64>,
-}
-
-impl TaskOverrides {
-    /// `base` with the overrides applied.
-    pub fn apply(&self, base: TaskRequest) -> TaskRequest {
-        TaskRequest {
-            step_length: self.step_length.unwrap_or(base.step_length),
-            speed: self.speed.unwrap_or(base.speed),
-            clearance: self.clearance.unwrap_or(base.clearance),
-            hip_height: self.hip_height.unwrap_or(base.hip_height),
-            step_width: base.step_width,
-        }
-    }
-}
-
 /// The reference pattern's parameters for `over` on top of the project's base gait, with the
 /// CoM height of `robot`.
 pub fn pattern_parameters(
     robot: &RobotModel,
-    over: &TaskOverrides,
+    over: &TaskUpdate,
     step_width: f64,
     double_support: f64,
 ) -> Result<GaitParameters, GaitParameterError> {
@@ -421,10 +397,10 @@ pub fn learn_files(
             None => PeriodSpec::Estimate,
         };
         let (model, span) =
-            dmpwalk_core::gait::model::learn_gait_detailed(&demo, params, spec, provenance)
+            dmpwalk_core::gait::learned::learn_gait_detailed(&demo, params, spec, provenance)
                 .map_err(|e| learn_error(input.file, e))?;
         let mut description = describe_span(&span, demo.time());
-        let gait = GaitModel::new(model.clone(), 0.0).map_err(|e| learn_error(input.file, e))?;
+        let gait = LearnedGait::new(model.clone(), 0.0).map_err(|e| learn_error(input.file, e))?;
         let b = gait.base();
         description.push_str(&format!(
             "; gait: step {:.4} m, speed {:.4} m/s, clearance {:.4} m, hip {:.4} m",
@@ -475,7 +451,8 @@ pub fn learn_files(
     set.set_robot(robot);
     // Fitted here as the controller will fit it on loading, so a set it cannot use is refused
     // now and no file is written.
-    let gait = GaitModel::from_set(set.clone(), 0.0).map_err(|e| ToolError::Set(e.to_string()))?;
+    let gait =
+        LearnedGait::from_set(set.clone(), 0.0).map_err(|e| ToolError::Set(e.to_string()))?;
     let features = gait.shape().map(|shape| {
         shape
             .features()
@@ -492,9 +469,9 @@ pub fn learn_files(
 }
 
 /// A learning error about `file`, with sample indices as its lines.
-fn learn_error(file: &Path, e: GaitModelError) -> ToolError {
+fn learn_error(file: &Path, e: LearnedGaitError) -> ToolError {
     match e {
-        GaitModelError::Demo(d) => ToolError::Learn {
+        LearnedGaitError::Demo(d) => ToolError::Learn {
             file: file.to_path_buf(),
             message: with_lines(&d),
         },
@@ -505,39 +482,57 @@ fn learn_error(file: &Path, e: GaitModelError) -> ToolError {
     }
 }
 
-/// The hip height (m) assumed when a model's left foot has no height primitive to measure it
-/// from: the project's base gait.
-const FALLBACK_HIP_HEIGHT: f64 = 0.56;
-
 /// The gait of a model file's content for `robot`: the centre of mass above the hip is the
 /// robot's at the (first) demonstration's hip height, the stance level of its left foot.
 pub fn gait_of_document(
     document: ModelDocument,
     robot: &RobotModel,
-) -> Result<GaitModel, GaitModelError> {
+) -> Result<LearnedGait, LearnedGaitError> {
     let first = match &document {
         ModelDocument::One(m) => m,
         ModelDocument::Several(set) => &set.demonstrations()[0],
     };
     let hip = first
         .primitive("left_z")
-        .map(|p| -(p.goal - p.amplitude))
-        .unwrap_or(FALLBACK_HIP_HEIGHT);
-    GaitModel::from_document(document, robot.com_height_above_hip(hip))
+        .map_or(FALLBACK_HIP_HEIGHT, |p| -(p.goal - p.amplitude));
+    LearnedGait::from_document(document, robot.com_height_above_hip(hip))
 }
 
 /// `dmpwalk rollout`: generalises `model` to the overridden task variables and rolls out
 /// `periods` cycles at 1 kHz.
 pub fn rollout_file(
-    model: &GaitModel,
-    over: &TaskOverrides,
+    model: &LearnedGait,
+    over: &TaskUpdate,
     periods: u32,
     out: &Path,
 ) -> Result<(TaskRequest, Demonstration), ToolError> {
-    let req = over.apply(TaskRequest::of(model.base()));
-    let traj = model.rollout(&req, periods, 1e-3)?;
+    let req = over.applied_to(TaskRequest::of(model.base()));
+    let traj = model.rollout(&req, periods, ROLLOUT_DT)?;
     write_demo_file(out, &traj)?;
     Ok((req, traj))
+}
+
+/// Hip height assumed while a model file is read, before its own is known (m): the project's
+/// base gait's. Only the centre-of-mass height of the pendulum's sway depends on it, and only a
+/// model without a `left_z` primitive (which the gait refuses anyway) uses it.
+const FALLBACK_HIP_HEIGHT: f64 = GaitParameters::PROTOTYPE.hip_height;
+
+/// `dmpwalk plot`: the demonstration against a rollout over one period of the demonstration.
+pub fn plot(demo: &Path, traj: &Path, out: &Path) -> Result<(), ToolError> {
+    let period = read_demo_file(demo, &DemoRequirements::default())?.duration();
+    let p = period.to_string();
+    let args: Vec<&std::ffi::OsStr> = vec![
+        "feet".as_ref(),
+        "--demo".as_ref(),
+        demo.as_os_str(),
+        "--traj".as_ref(),
+        traj.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--period".as_ref(),
+        p.as_ref(),
+    ];
+    draw(&args, out)
 }
 
 /// The project's Python interpreter: `DMPWALK_PYTHON`, else `.venv/bin/python` of the

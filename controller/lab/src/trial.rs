@@ -23,7 +23,12 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::Digest as _;
 
+use dmpwalk_core::fall::fallen;
+use dmpwalk_core::leg::Leg;
+use dmpwalk_core::record::Field;
+use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::{Config, Pacing};
+use dmpwalk_runtime::telemetry::TelemetryCsv;
 
 /// The spec format's version; a spec of another version is refused.
 pub const SPEC_VERSION: u32 = 1;
@@ -591,44 +596,39 @@ pub struct WalkMeasures {
 }
 
 /// The telemetry columns [`analyse_walk`] reads.
-const WALK_COLUMNS: [&str; 15] = [
-    "t",
-    "state",
-    "omega",
-    "pelvis_x",
-    "pelvis_z",
-    "tilt",
-    "force_left",
-    "force_right",
-    "adjust_foot",
-    "adjust_g_old",
-    "adjust_g_new",
-    "adjust_r_old",
-    "adjust_r_new",
-    "ground_left",
-    "ground_right",
+const WALK_COLUMNS: [Field; 15] = [
+    Field::Time,
+    Field::State,
+    Field::Omega,
+    Field::Pelvis(0),
+    Field::Pelvis(2),
+    Field::Tilt,
+    Field::Force(Leg::Left),
+    Field::Force(Leg::Right),
+    Field::AdjustFoot,
+    Field::AdjustG(0),
+    Field::AdjustG(1),
+    Field::AdjustR(0),
+    Field::AdjustR(1),
+    Field::Ground(Leg::Left),
+    Field::Ground(Leg::Right),
 ];
 
 /// Measures a walk from its telemetry (the uneven-ground experiment's criteria).
 pub fn analyse_walk(
     telemetry: &Path,
-    summary: &dmpwalk_runtime::run::RunSummary,
+    summary: &dmpwalk_runtime::control_loop::RunSummary,
     hip_height: f64,
     cross_x: Option<f64>,
 ) -> Result<WalkMeasures, String> {
-    use ipc_schema::controller_state as cs;
-    let cols = dmpwalk_runtime::telemetry::read_csv_columns(telemetry, &WALK_COLUMNS)?;
-    let [t, state, omega, px, pz, tilt, fl, fr, adj, g_old, g_new, r_old, r_new, gl, gr] = [
-        &cols[0], &cols[1], &cols[2], &cols[3], &cols[4], &cols[5], &cols[6], &cols[7], &cols[8],
-        &cols[9], &cols[10], &cols[11], &cols[12], &cols[13], &cols[14],
-    ];
+    let csv = TelemetryCsv::read(telemetry, &WALK_COLUMNS).map_err(|e| e.to_string())?;
+    let [t, state, omega, px, pz, tilt, fl, fr, adj, g_old, g_new, r_old, r_new, gl, gr] =
+        WALK_COLUMNS.map(|f| csv.column(f));
     if t.is_empty() {
         return Err(format!("{}: no records", telemetry.display()));
     }
-    let walking = |i: usize| {
-        let s = state[i] as u32;
-        s == cs::START || s == cs::WALK || s == cs::STOP
-    };
+    let state_at = |i: usize| ControllerState::from_wire(state[i] as u32);
+    let walking = |i: usize| state_at(i).is_some_and(ControllerState::is_walking);
     let started = (0..t.len()).find(|&i| walking(i));
     let mut peak_tilt = 0.0f64;
     let mut max_force = 0.0f64;
@@ -640,13 +640,11 @@ pub fn analyse_walk(
     for i in started.unwrap_or(t.len())..t.len() {
         peak_tilt = peak_tilt.max(tilt[i]);
         max_force = max_force.max(fl[i]).max(fr[i]);
-        if state[i] as u32 == cs::WALK {
+        if state_at(i) == Some(ControllerState::Walk) {
             omega_lo = omega_lo.min(omega[i]);
             omega_hi = omega_hi.max(omega[i]);
         }
-        if fell_at_x.is_none()
-            && (pz[i] < FALL_HEIGHT_FRACTION * hip_height || tilt[i] > FALL_TILT_DEG.to_radians())
-        {
+        if fell_at_x.is_none() && fallen(pz[i], tilt[i], hip_height) {
             fell_at_x = Some(px[i]);
         }
     }
@@ -688,11 +686,6 @@ pub fn analyse_walk(
         ground: [gl[last], gr[last]],
     })
 }
-
-/// The fall rule's height: pelvis below this fraction of the hip height (as the run summary's).
-pub const FALL_HEIGHT_FRACTION: f64 = 0.7;
-/// The fall rule's tilt: torso tilt over this (deg).
-pub const FALL_TILT_DEG: f64 = 30.0;
 
 #[cfg(test)]
 pub(crate) mod tests {

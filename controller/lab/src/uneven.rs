@@ -38,10 +38,12 @@ use serde::Deserialize;
 
 use crate::trial::{Analysis, Status, TelemetryWanted, TrialRecord, TrialSpec};
 use dmpwalk_core::gait::task::TaskRequest;
-use dmpwalk_core::ik::{FootTarget, LegKinematics, Side};
+use dmpwalk_core::ik::{FootTarget, LegKinematics};
+use dmpwalk_core::leg::Leg;
 use dmpwalk_core::robot::RobotModel;
 use dmpwalk_runtime::config::{Config, ConfigError};
 use dmpwalk_runtime::files::LoadFile;
+use dmpwalk_runtime::telemetry::{Field, TelemetryCsv};
 
 /// Why the experiment failed.
 #[derive(Debug, thiserror::Error)]
@@ -452,10 +454,12 @@ impl Track {
 impl Track {
     /// Reads a run's pelvis track from its telemetry.
     pub fn read(telemetry: &Path) -> Result<Self, String> {
-        let mut cols = dmpwalk_runtime::telemetry::read_csv_columns(telemetry, &["t", "pelvis_x"])?;
-        let x = cols.pop().unwrap_or_default();
-        let t = cols.pop().unwrap_or_default();
-        Ok(Track { t, x })
+        let csv = TelemetryCsv::read(telemetry, &[Field::Time, Field::Pelvis(0)])
+            .map_err(|e| e.to_string())?;
+        Ok(Track {
+            t: csv.column(Field::Time).to_vec(),
+            x: csv.column(Field::Pelvis(0)).to_vec(),
+        })
     }
 }
 
@@ -771,7 +775,7 @@ pub fn run(
         });
     }
     let robot = RobotModel::load(&controller.robot)?;
-    let weight = robot.total_mass() * 9.81;
+    let weight = robot.total_mass() * dmpwalk_core::gait::pattern::GRAVITY;
     let robot_path = std::fs::canonicalize(&controller.robot).map_err(io(&controller.robot))?;
     std::fs::create_dir_all(out).map_err(io(out))?;
     let cases = cases(&config);
@@ -848,7 +852,7 @@ fn pose_csv(
     robot: &RobotModel,
     path: &Path,
 ) -> Result<(), UnevenError> {
-    let model = dmpwalk_runtime::stack::load_gait_model(controller, robot)?;
+    let model = dmpwalk_runtime::stack::learned_gait(controller, robot)?;
     let kin = LegKinematics::new(robot);
     let mut s = String::from("t,pelvis_x,pelvis_y,pelvis_z,roll,pitch,yaw");
     for n in ipc_schema::JOINT_NAMES {
@@ -880,13 +884,8 @@ fn pose_csv(
             .unwrap_or(time.len() - 1);
         let feet = roll.feet()[i];
         let mut q = [0.0; ipc_schema::JOINT_COUNT];
-        for side in Side::BOTH {
-            let pos = if side == Side::Left {
-                feet.left
-            } else {
-                feet.right
-            };
-            let sol = kin.ik(side, &FootTarget::flat(pos));
+        for side in Leg::BOTH {
+            let sol = kin.ik(side, &FootTarget::flat(feet[side]));
             if !sol.flags.is_empty() {
                 return Err(err(format!("IK: {:?}", sol.flags)));
             }

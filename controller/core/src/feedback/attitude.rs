@@ -28,6 +28,7 @@ use nalgebra::{Rotation3, Vector3};
 use ipc_schema::LEG_JOINTS;
 
 use super::{bounded, BodyEstimate, RangeError};
+use crate::leg::Leg;
 use crate::robot::leg_joint;
 use crate::walk::FeetTargets;
 
@@ -145,10 +146,10 @@ impl Attitude {
                 // Heading frame → pelvis frame for a share `level` of the tilt.
                 let r =
                     Rotation3::from_euler_angles(level * level_tilt[0], level * level_tilt[1], 0.0);
-                let p = r.inverse() * Vector3::from(feet.position[leg]);
-                let v = r.inverse() * Vector3::from(feet.velocity[leg]);
-                feet.position[leg] = p.into();
-                feet.velocity[leg] = v.into();
+                let p = r.inverse() * Vector3::from(feet.position[Leg::BOTH[leg]]);
+                let v = r.inverse() * Vector3::from(feet.velocity[Leg::BOTH[leg]]);
+                feet.position[Leg::BOTH[leg]] = p.into();
+                feet.velocity[Leg::BOTH[leg]] = v.into();
             }
         }
         dq

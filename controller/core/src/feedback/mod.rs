@@ -154,6 +154,10 @@ pub const TELEMETRY_COLUMNS: [&str; 10] = [
     "fb_omega_offset",
 ];
 
+/// Units of [`TELEMETRY_COLUMNS`], in the same order.
+pub const TELEMETRY_UNITS: [&str; TELEMETRY_COLUMNS.len()] =
+    ["m", "m", "m", "m", "m", "m", "rad", "rad", "rad", "rad/s"];
+
 /// The feedback of one controller: configuration, the robot's constants it needs, and the
 /// terms' state between ticks.
 #[derive(Debug, Clone)]

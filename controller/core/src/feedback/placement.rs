@@ -30,6 +30,7 @@
 use nalgebra::Vector2;
 
 use super::{bounded, BodyEstimate, RangeError};
+use crate::leg::Leg;
 use crate::walk::Walker;
 
 /// `[feedback.placement]`
@@ -138,8 +139,8 @@ impl Placement {
         let d_dot = est.rate.cross(&com) - est.sole_velocity[stance];
         let xi = d.xy() + d_dot.xy() / self.omega0;
         let f = walker.feet();
-        let p = nalgebra::Vector3::from(f.position[stance]);
-        let v = nalgebra::Vector3::from(f.velocity[stance]);
+        let p = nalgebra::Vector3::from(f.position[Leg::BOTH[stance]]);
+        let v = nalgebra::Vector3::from(f.velocity[Leg::BOTH[stance]]);
         let xi_ref = (com_p - p).xy() - v.xy() / self.omega0;
         xi - xi_ref
     }

@@ -8,10 +8,11 @@ use ipc_schema::{SensorSample, LEG_JOINTS};
 
 use super::*;
 use crate::dmp::{DmpParams, PeriodSpec, Provenance};
-use crate::gait::model::{learn_gait, GaitModel};
+use crate::gait::learned::{learn_gait, LearnedGait};
 use crate::gait::pattern::{GaitParameters, ReferencePattern};
 use crate::gait::task::TaskRequest;
-use crate::ik::{FootTarget, FootVelocity, Side};
+use crate::ik::{FootTarget, FootVelocity};
+use crate::leg::Leg;
 use crate::walk::{WalkTiming, Walker};
 
 fn robot() -> RobotModel {
@@ -39,7 +40,7 @@ fn walking(robot: &RobotModel) -> Walker {
         Provenance::default(),
     )
     .unwrap();
-    let model = GaitModel::new(learned, robot.com_height_above_hip(0.56)).unwrap();
+    let model = LearnedGait::new(learned, robot.com_height_above_hip(0.56)).unwrap();
     let timing = WalkTiming {
         start_steps: 1.0,
         stop_steps: 1.0,
@@ -59,12 +60,12 @@ fn walking(robot: &RobotModel) -> Walker {
 fn sample_of(w: &Walker, kin: &LegKinematics, attitude: UnitQuaternion<f64>) -> SensorSample {
     let mut s = SensorSample::zeroed();
     let f = w.feet();
-    for side in Side::BOTH {
+    for side in Leg::BOTH {
         let i = side.index();
-        let target = FootTarget::flat(f.position[i]);
+        let target = FootTarget::flat(f.position[side]);
         let q = kin.ik(side, &target).q;
         let velocity = FootVelocity {
-            linear: f.velocity[i],
+            linear: f.velocity[side],
             yaw_rate: 0.0,
         };
         let (qd, _) = kin.joint_velocities(side, &target, &velocity, 1e-3);
@@ -89,14 +90,14 @@ fn an_upright_pelvis_and_its_soles() {
     assert_eq!((e.roll, e.pitch), (0.0, 0.0));
     let f = w.feet();
     for leg in 0..2 {
-        let p = Vector3::from(f.position[leg]);
+        let p = Vector3::from(f.position[Leg::BOTH[leg]]);
         assert!(
             (e.sole[leg] - p).norm() < 1e-9,
             "{leg}: {:?} vs {p:?}",
             e.sole[leg]
         );
         // The legs' own motion: the DMPs' velocity, to the difference quotient's accuracy.
-        let v = Vector3::from(f.velocity[leg]);
+        let v = Vector3::from(f.velocity[Leg::BOTH[leg]]);
         assert!((e.sole_velocity[leg] - v).norm() < 1e-5, "{leg}");
         assert!((e.foot[leg] * Vector3::z() - Vector3::z()).norm() < 1e-9);
     }
@@ -228,12 +229,12 @@ fn attitude_turns_the_loaded_ankle_and_levels_the_swing_foot() {
     assert!((dq[0][leg_joint::ANKLE_PITCH] - 2.0 * excess).abs() < 1e-12);
     assert!((dq[0][leg_joint::HIP_PITCH] - 0.5 * excess).abs() < 1e-12);
     assert_eq!(dq[0][leg_joint::ANKLE_ROLL], 0.0);
-    assert_eq!(feet.position[0], before.position[0]);
+    assert_eq!(feet.position[Leg::Left], before.position[Leg::Left]);
     // Swing (right): the foot tilted back by the whole tilt, its target turned into the pelvis
     // frame, so that the pelvis' tilt puts it where the pattern meant it.
     assert!((dq[1][leg_joint::ANKLE_PITCH] + pitch).abs() < 1e-12);
-    let back = e.tilt * Vector3::from(feet.position[1]);
-    assert!((back - Vector3::from(before.position[1])).norm() < 1e-12);
+    let back = e.tilt * Vector3::from(feet.position[Leg::Right]);
+    assert!((back - Vector3::from(before.position[Leg::Right])).norm() < 1e-12);
 }
 
 #[test]

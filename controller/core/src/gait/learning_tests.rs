@@ -6,7 +6,7 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal};
 
 use super::demo_csv::Demonstration;
-use super::model::{learn_gait_detailed, learn_gait_set, GaitModel, SetMember, ROLLOUT_DT};
+use super::learned::{learn_gait_detailed, learn_gait_set, LearnedGait, SetMember, ROLLOUT_DT};
 use super::pattern::{Feet, GaitParameters, ReferencePattern};
 use super::task::TaskRequest;
 use crate::dmp::period::tests::{random_records, wilson, RecordSpace, Signal};
@@ -41,7 +41,7 @@ fn rmse_against(pattern: &ReferencePattern, roll: &Demonstration, roll_period: f
 
 /// Learns `demo` with the period found from it and rolls the model out at its own task
 /// variables.
-fn learn_and_replay(demo: &Demonstration) -> (GaitModel, f64, Demonstration, PeriodSource) {
+fn learn_and_replay(demo: &Demonstration) -> (LearnedGait, f64, Demonstration, PeriodSource) {
     let (learned, span) = learn_gait_detailed(
         demo,
         &DmpParams::default(),
@@ -50,7 +50,7 @@ fn learn_and_replay(demo: &Demonstration) -> (GaitModel, f64, Demonstration, Per
     )
     .unwrap();
     let period = learned.period();
-    let model = GaitModel::new(learned, 0.0).unwrap();
+    let model = LearnedGait::new(learned, 0.0).unwrap();
     let roll = model
         .rollout(&TaskRequest::of(model.base()), 1, ROLLOUT_DT)
         .unwrap();
@@ -223,7 +223,7 @@ fn record(s: f64, t: f64, start: f64) -> Demonstration {
 }
 
 /// One demonstration's model of [`record`].
-fn single(s: f64, t: f64) -> GaitModel {
+fn single(s: f64, t: f64) -> LearnedGait {
     let (learned, _) = learn_gait_detailed(
         &record(s, t, 0.0),
         &DmpParams::default(),
@@ -231,11 +231,11 @@ fn single(s: f64, t: f64) -> GaitModel {
         Provenance::default(),
     )
     .unwrap();
-    GaitModel::new(learned, 0.0).unwrap()
+    LearnedGait::new(learned, 0.0).unwrap()
 }
 
 /// A model of the demonstrations at `(s, t)`; each starts at `start` (s) into its cycle.
-fn multi(points: &[(f64, f64)], start: f64) -> GaitModel {
+fn multi(points: &[(f64, f64)], start: f64) -> LearnedGait {
     let demos: Vec<Demonstration> = points.iter().map(|&(s, t)| record(s, t, start)).collect();
     let members: Vec<SetMember<'_>> = demos
         .iter()
@@ -247,10 +247,10 @@ fn multi(points: &[(f64, f64)], start: f64) -> GaitModel {
         .collect();
     let (set, _) =
         learn_gait_set(&members, &DmpParams::default(), Provenance::default(), 0.0).unwrap();
-    GaitModel::from_set(set, 0.0).unwrap()
+    LearnedGait::from_set(set, 0.0).unwrap()
 }
 
-fn error_at(model: &GaitModel, s: f64, t: f64) -> f64 {
+fn error_at(model: &LearnedGait, s: f64, t: f64) -> f64 {
     let pattern = walk(s, t);
     let req = request(s, t);
     let roll = model.rollout(&req, 1, ROLLOUT_DT).unwrap();

@@ -30,9 +30,9 @@
 //! ```
 
 pub mod demo_csv;
+pub mod learned;
 #[cfg(test)]
 mod learning_tests;
-pub mod model;
 pub mod multi;
 pub mod pattern;
 pub mod task;

@@ -43,8 +43,9 @@
 use nalgebra::{DMatrix, SVD};
 
 use crate::dmp::{Axis, DemonstrationSet, LearnedModel, Leg, MAX_BASIS};
+use crate::leg::PerLeg;
 
-use super::model::{GaitModel, GaitModelError, DMP_NAMES};
+use super::learned::{LearnedGait, LearnedGaitError, DMP_NAMES};
 use super::pattern::lipm_sway_amplitude;
 use super::task::{TaskEstimate, TaskMapping, TaskRequest};
 
@@ -124,10 +125,10 @@ pub struct MultiGait {
 impl MultiGait {
     /// Measures each demonstration's task variables and fits the regression.
     /// `com_above_hip`: the robot's centre-of-mass height above the hip (m), for the sway.
-    pub fn new(set: DemonstrationSet, com_above_hip: f64) -> Result<Self, GaitModelError> {
+    pub fn new(set: DemonstrationSet, com_above_hip: f64) -> Result<Self, LearnedGaitError> {
         let demos = set.demonstrations();
         if demos.len() > MAX_DEMONSTRATIONS {
-            return Err(GaitModelError::Regression(format!(
+            return Err(LearnedGaitError::Regression(format!(
                 "{} demonstrations; at most {MAX_DEMONSTRATIONS}",
                 demos.len()
             )));
@@ -136,7 +137,7 @@ impl MultiGait {
         let mut bases = Vec::with_capacity(demos.len());
         let mut rows = Vec::with_capacity(demos.len());
         for d in demos {
-            let single = GaitModel::new(d.clone(), com_above_hip)?;
+            let single = LearnedGait::new(d.clone(), com_above_hip)?;
             let base = *single.base();
             rows.push(normalised(d, &base, com_above_hip)?);
             bases.push(base);
@@ -158,14 +159,14 @@ impl MultiGait {
         let svd = SVD::new(design, true, true);
         let beta = svd
             .solve(&targets, RANK_TOLERANCE)
-            .map_err(|e| GaitModelError::Regression(e.to_string()))?;
+            .map_err(|e| LearnedGaitError::Regression(e.to_string()))?;
         // beta is features × quantities; store quantity-major.
         let coefficients: Vec<f64> = (0..quantities)
             .flat_map(|q| (0..features.len()).map(move |f| (q, f)))
             .map(|(q, f)| beta[(f, q)])
             .collect();
         if let Some(bad) = coefficients.iter().find(|c| !c.is_finite()) {
-            return Err(GaitModelError::Regression(format!(
+            return Err(LearnedGaitError::Regression(format!(
                 "a coefficient is not finite ({bad})"
             )));
         }
@@ -263,8 +264,8 @@ impl MultiGait {
                 double_support_fraction: reference.double_support_fraction,
                 cycle_period: 2.0 * step_period,
             },
-            g0,
-            r0,
+            g0: PerLeg::from_array(g0),
+            r0: PerLeg::from_array(r0),
             com_above_hip: self.com_above_hip,
             x_offset,
         }
@@ -304,7 +305,7 @@ fn normalised(
     model: &LearnedModel,
     base: &TaskEstimate,
     com_above_hip: f64,
-) -> Result<Vec<f64>, GaitModelError> {
+) -> Result<Vec<f64>, LearnedGaitError> {
     let sway = lipm_sway_amplitude(
         base.step_width,
         base.step_period(),
@@ -312,11 +313,11 @@ fn normalised(
         base.hip_height + com_above_hip,
     );
     let mut out = Vec::new();
-    for (leg, names) in DMP_NAMES.iter().enumerate() {
-        let side = if leg == 0 { 1.0 } else { -1.0 };
-        for (axis, name) in names.iter().enumerate() {
+    for leg in Leg::BOTH {
+        let side = if leg == Leg::Left { 1.0 } else { -1.0 };
+        for (axis, name) in DMP_NAMES[leg].iter().enumerate() {
             let p = model.primitive(name).ok_or_else(|| {
-                GaitModelError::Biped(crate::dmp::BipedError::MissingPrimitive {
+                LearnedGaitError::Biped(crate::dmp::BipedError::MissingPrimitive {
                     name: (*name).to_owned(),
                 })
             })?;

@@ -18,16 +18,17 @@ use super::demo_csv::{Demonstration, DemonstrationError};
 use super::multi::MultiGait;
 use super::pattern::Feet;
 use super::task::{DmpParameters, TaskError, TaskEstimate, TaskMapping, TaskRequest};
+use crate::leg::PerLeg;
 
 /// The primitives' names, `[leg][axis]`, as in the model file and the CSV columns.
-pub const DMP_NAMES: [[&str; 3]; 2] = [
-    ["left_x", "left_y", "left_z"],
-    ["right_x", "right_y", "right_z"],
-];
+pub const DMP_NAMES: PerLeg<[&str; 3]> = PerLeg {
+    left: ["left_x", "left_y", "left_z"],
+    right: ["right_x", "right_y", "right_z"],
+};
 
 /// Why a gait could not be learned, built or rolled out.
 #[derive(Debug, thiserror::Error)]
-pub enum GaitModelError {
+pub enum LearnedGaitError {
     /// The demonstration cannot be learned.
     #[error(transparent)]
     Demo(#[from] DemoError),
@@ -66,7 +67,7 @@ pub fn learn_gait(
     params: &DmpParams,
     period: PeriodSpec,
     provenance: Provenance,
-) -> Result<LearnedModel, GaitModelError> {
+) -> Result<LearnedModel, LearnedGaitError> {
     learn_gait_detailed(demo, params, period, provenance).map(|(model, _)| model)
 }
 
@@ -76,7 +77,7 @@ pub fn learn_gait_detailed(
     params: &DmpParams,
     period: PeriodSpec,
     provenance: Provenance,
-) -> Result<(LearnedModel, LearnedSpan), GaitModelError> {
+) -> Result<(LearnedModel, LearnedSpan), LearnedGaitError> {
     learn_gait_shifted(demo, params, period, provenance, 0.0)
 }
 
@@ -88,7 +89,7 @@ fn learn_gait_shifted(
     period: PeriodSpec,
     provenance: Provenance,
     shift: f64,
-) -> Result<(LearnedModel, LearnedSpan), GaitModelError> {
+) -> Result<(LearnedModel, LearnedSpan), LearnedGaitError> {
     let formulation = Formulation::new(*params)?;
     let columns: Vec<Vec<f64>> = (0..6)
         .map(|k| {
@@ -100,8 +101,8 @@ fn learn_gait_shifted(
         .collect();
     let channels: Vec<DemoChannel<'_>> = (0..6)
         .map(|k| {
-            let leg = if k < 3 { Leg::Left } else { Leg::Right };
-            let mut c = DemoChannel::for_leg(DMP_NAMES[k / 3][k % 3], &columns[k], leg);
+            let leg = Leg::BOTH[k / 3];
+            let mut c = DemoChannel::for_leg(DMP_NAMES[leg][k % 3], &columns[k], leg);
             if shift != 0.0 {
                 c.phase_offset += shift;
             }
@@ -145,13 +146,13 @@ pub fn learn_gait_set(
     params: &DmpParams,
     provenance: Provenance,
     com_above_hip: f64,
-) -> Result<(DemonstrationSet, Vec<LearnedSpan>), GaitModelError> {
+) -> Result<(DemonstrationSet, Vec<LearnedSpan>), LearnedGaitError> {
     let mut models = Vec::with_capacity(members.len());
     let mut spans = Vec::with_capacity(members.len());
     let mut reference_phase = 0.0;
     for (k, m) in members.iter().enumerate() {
         let (model, span) = learn_gait_detailed(m.demo, params, m.period, m.provenance.clone())?;
-        let phase = lift_off_phase(&GaitModel::new(model.clone(), com_above_hip)?)?;
+        let phase = lift_off_phase(&LearnedGait::new(model.clone(), com_above_hip)?)?;
         if k == 0 {
             reference_phase = phase;
             models.push(model);
@@ -186,7 +187,7 @@ fn wrap(a: f64) -> f64 {
 
 /// The phase (rad, [0, 2π)) of the left foot's lift-off on `model`'s rollout at its own task
 /// variables: where its height first rises through [`LIFT_OFF_LEVEL`] of its clearance.
-pub fn lift_off_phase(model: &GaitModel) -> Result<f64, GaitModelError> {
+pub fn lift_off_phase(model: &LearnedGait) -> Result<f64, LearnedGaitError> {
     let period = model.learned().period();
     let roll = model.rollout(&TaskRequest::of(model.base()), 1, ROLLOUT_DT)?;
     let z: Vec<f64> = roll.feet().iter().map(|f| f.left[2]).collect();
@@ -205,12 +206,12 @@ pub fn lift_off_phase(model: &GaitModel) -> Result<f64, GaitModelError> {
             let t = (i as f64 + a) * ROLLOUT_DT;
             (core::f64::consts::TAU * t / period).rem_euclid(core::f64::consts::TAU)
         })
-        .ok_or_else(|| GaitModelError::Regression("the left foot never lifts".into()))
+        .ok_or_else(|| LearnedGaitError::Regression("the left foot never lifts".into()))
 }
 
 /// A learned gait and its task-variable mapping.
 #[derive(Debug, Clone)]
-pub struct GaitModel {
+pub struct LearnedGait {
     learned: LearnedModel,
     mapping: TaskMapping,
     /// Several demonstrations: the parameters at each request.
@@ -222,19 +223,19 @@ const AXES: [Axis; 3] = [Axis::X, Axis::Y, Axis::Z];
 /// Time step of kinematic rollouts (s): the control period.
 pub const ROLLOUT_DT: f64 = 1e-3;
 
-impl GaitModel {
+impl LearnedGait {
     /// Wraps a learned model; its base task variables are measured on one period of its own
     /// rollout (so a model learned from any demonstration, computed or captured, maps).
     /// `com_above_hip` is the robot's centre-of-mass height above the hip (m).
-    pub fn new(learned: LearnedModel, com_above_hip: f64) -> Result<Self, GaitModelError> {
-        let mut g0 = [[0.0; 3]; 2];
-        let mut r0 = [[0.0; 3]; 2];
+    pub fn new(learned: LearnedModel, com_above_hip: f64) -> Result<Self, LearnedGaitError> {
+        let mut g0 = Feet::default();
+        let mut r0 = Feet::default();
         let mut prims = BipedPrimitives::from_model(&learned, DMP_NAMES)?;
         for leg in Leg::BOTH {
             for (k, axis) in AXES.iter().enumerate() {
                 let d = prims.dmp(leg, *axis);
-                g0[leg.index()][k] = d.goal();
-                r0[leg.index()][k] = d.amplitude();
+                g0[leg][k] = d.goal();
+                r0[leg][k] = d.amplitude();
             }
         }
         let period = learned.period();
@@ -256,9 +257,9 @@ impl GaitModel {
     }
 
     /// A gait learned from several demonstrations ([`super::multi`]). Its mapping and
-    /// primitives are the first demonstration's; [`GaitModel::mapping_for`] and
-    /// [`GaitModel::primitives_for`] give them at any request.
-    pub fn from_set(set: DemonstrationSet, com_above_hip: f64) -> Result<Self, GaitModelError> {
+    /// primitives are the first demonstration's; [`LearnedGait::mapping_for`] and
+    /// [`LearnedGait::primitives_for`] give them at any request.
+    pub fn from_set(set: DemonstrationSet, com_above_hip: f64) -> Result<Self, LearnedGaitError> {
         let shape = MultiGait::new(set, com_above_hip)?;
         let mut model = Self::new(shape.reference().clone(), com_above_hip)?;
         model.shape = Some(Arc::new(shape));
@@ -269,7 +270,7 @@ impl GaitModel {
     pub fn from_document(
         document: ModelDocument,
         com_above_hip: f64,
-    ) -> Result<Self, GaitModelError> {
+    ) -> Result<Self, LearnedGaitError> {
         match document {
             ModelDocument::One(m) => Self::new(m, com_above_hip),
             ModelDocument::Several(set) => Self::from_set(set, com_above_hip),
@@ -291,7 +292,7 @@ impl GaitModel {
     }
 
     /// Fresh DMPs with the weights for `req` (the learned ones for one demonstration).
-    pub fn primitives_for(&self, req: &TaskRequest) -> Result<BipedPrimitives, GaitModelError> {
+    pub fn primitives_for(&self, req: &TaskRequest) -> Result<BipedPrimitives, LearnedGaitError> {
         let mut prims = self.primitives()?;
         if let Some(shape) = &self.shape {
             shape.apply_weights(req, &mut prims)?;
@@ -315,7 +316,7 @@ impl GaitModel {
     }
 
     /// A fresh set of the six DMPs, at rest, phase 0, the learned ω.
-    pub fn primitives(&self) -> Result<BipedPrimitives, GaitModelError> {
+    pub fn primitives(&self) -> Result<BipedPrimitives, LearnedGaitError> {
         Ok(BipedPrimitives::from_model(&self.learned, DMP_NAMES)?)
     }
 
@@ -326,7 +327,7 @@ impl GaitModel {
         req: &TaskRequest,
         periods: u32,
         dt: f64,
-    ) -> Result<Demonstration, GaitModelError> {
+    ) -> Result<Demonstration, LearnedGaitError> {
         let p = self.mapping_for(req).parameters(req, 1.0);
         let mut prims = self.primitives_for(req)?;
         apply_immediately(&mut prims, &p)?;
@@ -340,7 +341,7 @@ impl GaitModel {
         )
     }
 
-    /// As [`GaitModel::rollout`] from `from`, switching the targets to `to` (through the DMPs'
+    /// As [`LearnedGait::rollout`] from `from`, switching the targets to `to` (through the DMPs'
     /// filters, as a live command would) at time `switch_at`.
     pub fn rollout_with_change(
         &self,
@@ -349,7 +350,7 @@ impl GaitModel {
         switch_at: f64,
         duration: f64,
         dt: f64,
-    ) -> Result<Demonstration, GaitModelError> {
+    ) -> Result<Demonstration, LearnedGaitError> {
         let p = self.mapping_for(from).parameters(from, 1.0);
         let q = self.mapping_for(to).parameters(to, 1.0);
         let mut prims = self.primitives_for(from)?;
@@ -362,13 +363,16 @@ impl GaitModel {
 }
 
 /// Sets ω, g and r at once and puts the DMPs on their limit cycle.
-fn apply_immediately(prims: &mut BipedPrimitives, p: &DmpParameters) -> Result<(), GaitModelError> {
+fn apply_immediately(
+    prims: &mut BipedPrimitives,
+    p: &DmpParameters,
+) -> Result<(), LearnedGaitError> {
     prims.oscillator_mut().set_omega(p.omega)?;
     for leg in Leg::BOTH {
         for (k, axis) in AXES.iter().enumerate() {
             let d = prims.dmp_mut(leg, *axis);
-            d.set_goal_immediately(p.g[leg.index()][k])?;
-            d.set_amplitude_immediately(p.r[leg.index()][k])?;
+            d.set_goal_immediately(p.g[leg][k])?;
+            d.set_amplitude_immediately(p.r[leg][k])?;
         }
     }
     prims.settle_on_limit_cycle(ROLLOUT_DT)?;
@@ -384,8 +388,8 @@ pub fn apply_targets(
     for leg in Leg::BOTH {
         for (k, axis) in AXES.iter().enumerate() {
             let d = prims.dmp_mut(leg, *axis);
-            d.set_goal(p.g[leg.index()][k])?;
-            d.set_amplitude(p.r[leg.index()][k])?;
+            d.set_goal(p.g[leg][k])?;
+            d.set_amplitude(p.r[leg][k])?;
         }
     }
     Ok(())
@@ -400,7 +404,7 @@ fn rollout_primitives(
     dt: f64,
     change: Option<(f64, DmpParameters)>,
     shape: Option<(&MultiGait, TaskRequest)>,
-) -> Result<Demonstration, GaitModelError> {
+) -> Result<Demonstration, LearnedGaitError> {
     let n = ((period * periods as f64) / dt - 1e-9).ceil() as usize;
     let mut time = Vec::with_capacity(n + 1);
     let mut feet = Vec::with_capacity(n + 1);
@@ -435,10 +439,7 @@ fn rollout_primitives(
         }
         let out = prims.tick(dt)?;
         time.push(t);
-        feet.push(Feet {
-            left: [out.feet[0][0].y, out.feet[0][1].y, out.feet[0][2].y],
-            right: [out.feet[1][0].y, out.feet[1][1].y, out.feet[1][2].y],
-        });
+        feet.push(out.feet.map(|axes| axes.map(|o| o.y)));
     }
     Ok(Demonstration::new(time, feet)?)
 }
@@ -448,7 +449,7 @@ mod tests {
     use super::*;
     use crate::gait::pattern::{GaitParameters, ReferencePattern};
 
-    fn base() -> (ReferencePattern, GaitModel) {
+    fn base() -> (ReferencePattern, LearnedGait) {
         let pattern = ReferencePattern::new(GaitParameters::PROTOTYPE).unwrap();
         let demo = pattern.sample(1000.0, 1).unwrap();
         let learned = learn_gait(
@@ -458,7 +459,7 @@ mod tests {
             Provenance::default(),
         )
         .unwrap();
-        (pattern, GaitModel::new(learned, 0.0).unwrap())
+        (pattern, LearnedGait::new(learned, 0.0).unwrap())
     }
 
     fn rmse(a: &Demonstration, b: &Demonstration, leg: usize) -> f64 {
