@@ -104,6 +104,12 @@ test-hil: setup
 test-ride-through: setup
 	$(CARGO) test --release -p dmpwalk-tests --test ride_through -- --ignored --test-threads=1
 
+# `dmpwalk` installed by `cargo install --root TMP` works outside the checkout (issue 14.2). Kept
+# out of make test: the install may rebuild the binary the other cross-process tests run.
+.PHONY: test-install
+test-install: build
+	$(CARGO) test --release -p dmpwalk-tests --test tools -- --ignored an_installed_binary
+
 test: setup lint test-rust test-python test-hil
 
 clean:

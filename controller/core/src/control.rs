@@ -30,7 +30,7 @@ use ipc_schema::{
     GaitRequest, SensorSample, TaskVariables, JOINT_COUNT, LEG_JOINTS, SCHEMA_VERSION,
 };
 
-use crate::dmp::{DmpParams, LearnedModel, PeriodSpec, Provenance};
+use crate::dmp::{DmpParams, ModelDocument, PeriodSpec, Provenance};
 use crate::feedback::Feedback;
 use crate::gait::learned::{learn_gait, LearnedGait, LearnedGaitError};
 use crate::gait::pattern::Feet;
@@ -119,13 +119,17 @@ const DEMO_RATE_HZ: f64 = 1000.0;
 pub fn learned_gait(
     config: &ControllerSettings,
     robot: &RobotModel,
-    learned: Option<LearnedModel>,
+    learned: Option<ModelDocument>,
 ) -> Result<LearnedGait, ControllerError> {
     let file = config.origin.clone();
     let hip = config.stance.hip_height;
     let com_above_hip = robot.com_height_above_hip(hip);
     let learned = match learned {
-        Some(model) => model,
+        // One demonstration or several (`gait::multi`): the walker follows either.
+        Some(document) => {
+            return LearnedGait::from_document(document, com_above_hip)
+                .map_err(|source| ControllerError::Gait { file, source })
+        }
         None => {
             let g = &config.gait;
             let params = GaitParameters {

@@ -14,7 +14,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 
 use dmpwalk_core::control::{learned_gait as core_learned_gait, Controller, ControllerError};
-use dmpwalk_core::dmp::LearnedModel;
+use dmpwalk_core::dmp::ModelDocument;
 use dmpwalk_core::gait::learned::LearnedGait;
 use dmpwalk_core::ik::LegKinematics;
 use dmpwalk_core::robot::{RobotModel, RobotModelError};
@@ -48,13 +48,14 @@ pub enum StackError {
     Telemetry(#[from] TelemetryError),
 }
 
-/// The learned gait `config` asks for: its `gait.model` file, read here, or the DMPs learned from
-/// the reference pattern's demonstration.
+/// The learned gait `config` asks for: its `gait.model` file (one demonstration's model or a
+/// multi-demonstration one), read here, or the DMPs learned from the reference pattern's
+/// demonstration.
 pub fn learned_gait(config: &Config, robot: &RobotModel) -> Result<LearnedGait, ControllerError> {
     let learned = match &config.gait.model {
         Some(path) => {
             Some(
-                LearnedModel::load(path).map_err(|source| ControllerError::ModelFile {
+                ModelDocument::load(path).map_err(|source| ControllerError::ModelFile {
                     file: config.file.display().to_string(),
                     source,
                 })?,

@@ -111,8 +111,8 @@
 //!
 //! # Learning and model files
 //! [`learn`] fits one DMP per channel of a demonstration (any sample rate,
-//! period given, declared or estimated; see [`learn`] for the
-//! procedure) into a [`LearnedModel`], which reads and writes a versioned,
+//! one cycle or several; period given, declared or found by [`estimate_period`]; see
+//! [`learn`] for the procedure) into a [`LearnedModel`], which reads and writes a versioned,
 //! human-readable TOML text ([`LearnedModel::to_toml_string`],
 //! [`LearnedModel::from_toml_str`]; the runtime's `files` module reads and
 //! writes the files).
@@ -159,7 +159,7 @@
 //!     let out = feet.tick(0.001)?;          // every millisecond
 //!     let _left_x = out.get(Leg::Left, Axis::X).y;
 //! }
-//! # assert!(text.contains("format_version = 1"));
+//! # assert!(text.contains("format_version = 2"));
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
@@ -170,6 +170,8 @@ mod error;
 mod learn;
 mod model_file;
 mod params;
+pub(crate) mod period;
+pub(crate) mod spline;
 #[cfg(test)]
 mod tests;
 mod transform;
@@ -178,10 +180,14 @@ pub use basis::{BasisActivation, VonMisesBasis, KERNEL_CUTOFF};
 pub use biped::{Axis, BipedError, BipedOutput, BipedPrimitives};
 pub use canonical::{GaitOscillator, Leg, PhaseStep};
 pub use error::{ModulationError, StepError};
-pub use learn::{estimate_period, learn, DemoChannel, DemoError, LearnOptions, PeriodSpec};
+pub use learn::{
+    learn, learn_detailed, DemoChannel, DemoError, LearnOptions, LearnedSpan, PeriodSource,
+    PeriodSpec,
+};
 pub use model_file::{
-    LearnedModel, LearnedPrimitive, ModelError, ModelFileError, Provenance, TextLocation,
-    FORMAT_VERSION,
+    DemonstrationSet, LearnedModel, LearnedPrimitive, ModelDocument, ModelError, ModelFileError,
+    Provenance, TextLocation, FORMAT_VERSION, READABLE_VERSIONS,
 };
 pub use params::{DmpParams, Formulation, ParamsError, MAX_BASIS};
+pub use period::{estimate_period, PeriodEstimate, PeriodSearch, RecordKind};
 pub use transform::{DmpError, DmpOutput, RhythmicDmp, MAX_SETTLE_STEPS};
