@@ -827,10 +827,12 @@ def render() -> str:
         lines += ["", notes.read_text().strip()]
     lines += ["", *compute, *ipc, *lockstep, *realtime, *soak]
     # The robustness protocol is not a speed benchmark and has its own command (`make
-    # robustness`); its last quoted run is kept beside the benchmarks, by hand.
-    robustness = Path(__file__).with_name("robustness.md")
-    if robustness.exists():
-        lines += ["", robustness.read_text().strip()]
+    # robustness`), and the trial runner's figures need a Ray head started by hand (`make
+    # bench-sweep BENCH_RAY=...`): their last quoted runs are kept beside the benchmarks.
+    for kept in ("robustness.md", "sweep.md"):
+        section = Path(__file__).with_name(kept)
+        if section.exists():
+            lines += ["", section.read_text().strip()]
     return "\n".join(lines).rstrip() + "\n"
 
 
