@@ -583,4 +583,71 @@ fn generalize_puts_a_three_demonstration_grid_beside_the_single_one() {
         "three demonstrations: largest mean error {:.2} mm",
         1e3 * worst
     );
+    // The simulated grid beside the single one (issue 14.4), on one grid point whose step
+    // period (0.467 s) no demonstration has: both walked in lockstep HIL, the model's with the
+    // controller's `[gait] model` set to it (its own trials: other digests).
+    let configs = repo_root().join("configs");
+    let committed = std::fs::read_to_string(configs.join("generalize.toml")).unwrap();
+    let one_point = committed
+        .replace(
+            "robot = \"robot.toml\"",
+            &format!("robot = {:?}", configs.join("robot.toml")),
+        )
+        .replace(
+            "sim_controller = \"walk.toml\"",
+            &format!("sim_controller = {:?}", configs.join("walk.toml")),
+        )
+        .replace(
+            "step_lengths = [0.10, 0.15, 0.20, 0.25, 0.30]",
+            "step_lengths = [0.20]",
+        )
+        .replace(
+            "speeds = [0.1428, 0.2143, 0.2857, 0.3571, 0.4286]",
+            "speeds = [0.4286]",
+        )
+        .replace("sim_walk_seconds = 12.0", "sim_walk_seconds = 4.0");
+    assert!(one_point.contains("speeds = [0.4286]") && one_point.contains("= 4.0"));
+    std::fs::write(p("one_point.toml"), one_point).unwrap();
+    let o = dmpwalk(&[
+        "generalize",
+        "--config",
+        &p("one_point.toml"),
+        "--out",
+        &p("sim"),
+        "--sim",
+        "--model",
+        &p("three.toml"),
+        "--jobs",
+        "1",
+    ]);
+    assert_eq!(o.code(), 0, "{}", o.stderr);
+    let sim = dir.path().join("sim");
+    let digest = |file: &str| {
+        let text = std::fs::read_to_string(sim.join(file)).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = header.iter().position(|h| *h == "digest").unwrap();
+        let row: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+        assert!(lines.next().is_none(), "{file}: one grid point, one row");
+        row[col].clone()
+    };
+    let (one, three) = (digest("results.csv"), digest("results_model.csv"));
+    assert!(
+        !one.is_empty() && !three.is_empty() && one != three,
+        "{one} {three}"
+    );
+    for file in ["errors.csv", "errors_model.csv"] {
+        let text = std::fs::read_to_string(sim.join(file)).unwrap();
+        let row: Vec<&str> = text.lines().nth(1).unwrap().split(',').collect();
+        // sim_rmse_mean, sim_fell: walked, and tracked to within a few centimetres.
+        let rmse: f64 = row[8].parse().unwrap();
+        assert_eq!(row[9], "false", "{file}: {text}");
+        assert!(rmse.is_finite() && rmse < 0.05, "{file}: {text}");
+    }
+    let summary = std::fs::read_to_string(sim.join("summary.md")).unwrap();
+    assert!(
+        summary.contains("**Simulated robot with three.toml (3 demonstrations)**")
+            && summary.contains("1 of 1 grid points walked"),
+        "{summary}"
+    );
 }

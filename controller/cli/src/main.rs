@@ -224,7 +224,8 @@ enum Cmd {
         sim: bool,
         /// A learned model (e.g. of several demonstrations, `learn --demo a.csv --demo b.csv
         /// ...`) whose kinematic grid is written beside the single demonstration's
-        /// (errors_model.csv, fig3_model.png, a section of summary.md).
+        /// (errors_model.csv, fig3_model.png, a section of summary.md); with --sim its grid is
+        /// walked too, the controller's `[gait] model` set to it (results_model.csv).
         #[arg(long)]
         model: Option<PathBuf>,
         #[command(flatten)]
@@ -1057,48 +1058,16 @@ fn generalize(
             Err(e) => return usage(&e),
         },
     };
+    let mut beside = beside;
     if let Some((ctl, text)) = &controller {
-        let mut specs = Vec::with_capacity(grid.len());
-        for &(s, v) in &grid {
-            match x.trial(ctl, text, s, v) {
-                Ok(spec) => specs.push(spec),
-                Err(e) => return fail(&e.to_string()),
+        if let Err(code) = simulate_grid(&x, ctl, text, None, &grid, &mut points, out, sweep) {
+            return code;
+        }
+        // The other model's grid walked the same way, the controller's `[gait] model` set to it.
+        if let (Some((_, _, other)), Some(path)) = (&mut beside, model) {
+            if let Err(code) = simulate_grid(&x, ctl, text, Some(path), &grid, other, out, sweep) {
+                return code;
             }
-        }
-        let opts = match sweep.options(
-            out.join("results.csv"),
-            out.join("sim"),
-            format!("gen-{}", std::process::id()),
-            "generalize --sim",
-        ) {
-            Ok(o) => o,
-            Err(code) => return code,
-        };
-        let report = match dmpwalk_lab::sweep::run_sweep(&specs, &opts) {
-            Ok(r) => r,
-            Err(e) => return sweep_failed(&e),
-        };
-        for (p, r) in points.iter_mut().zip(&report.records) {
-            p.set_simulated(r);
-        }
-        let errors: Vec<String> = report
-            .errors()
-            .map(|r| {
-                format!(
-                    "{}: {} (log {})",
-                    r.core.name,
-                    r.core.error,
-                    r.core.log.display()
-                )
-            })
-            .collect();
-        if !errors.is_empty() {
-            eprintln!(
-                "dmpwalk generalize: {} of {} simulated points failed (their columns are empty):\n  {}",
-                errors.len(),
-                grid.len(),
-                errors.join("\n  ")
-            );
         }
     }
     let errors = out.join("errors.csv");
@@ -1115,6 +1084,9 @@ fn generalize(
         text.push_str(&dmpwalk_lab::generalize::summary_beside(
             &cfg, &points, other, label, demos,
         ));
+        if sim {
+            text.push_str(&dmpwalk_lab::generalize::simulated_line(other, label));
+        }
         written.extend([path, out.join("fig3_model.png")]);
     }
     if let Err(e) = std::fs::write(out.join("summary.md"), &text) {
@@ -1180,6 +1152,73 @@ fn generalize(
         started.elapsed().as_secs_f64()
     );
     ExitCode::SUCCESS
+}
+
+/// Walks every grid point in lockstep HIL through the trial runner and fills `points`'
+/// simulated columns: with the controller config as it is (`model` None; results in
+/// `results.csv`, trials under `sim/`), or with its `[gait] model` set to `model` (results in
+/// `results_model.csv`, trials under `sim_model/`). Points whose trial failed keep empty columns
+/// and are listed.
+#[allow(clippy::too_many_arguments)]
+fn simulate_grid(
+    x: &dmpwalk_lab::generalize::Experiment,
+    ctl: &Config,
+    text: &str,
+    model: Option<&std::path::Path>,
+    grid: &[(f64, f64)],
+    points: &mut [dmpwalk_lab::generalize::GridPoint],
+    out: &std::path::Path,
+    sweep: &SweepArgs,
+) -> Result<(), ExitCode> {
+    let model = match model {
+        None => None,
+        Some(path) => Some(
+            std::fs::canonicalize(path)
+                .map_err(|e| usage(&format!("model {}: {e}", path.display())))?,
+        ),
+    };
+    let mut specs = Vec::with_capacity(grid.len());
+    for &(s, v) in grid {
+        let mut spec = x.trial(ctl, text, s, v).map_err(|e| fail(&e.to_string()))?;
+        if let Some(path) = &model {
+            dmpwalk_lab::generalize::walk_model(&mut spec, path);
+        }
+        specs.push(spec);
+    }
+    let (results, dir, what) = match model {
+        None => ("results.csv", "sim", "generalize --sim"),
+        Some(_) => ("results_model.csv", "sim_model", "generalize --sim --model"),
+    };
+    let opts = sweep.options(
+        out.join(results),
+        out.join(dir),
+        format!("gen-{dir}-{}", std::process::id()),
+        what,
+    )?;
+    let report = dmpwalk_lab::sweep::run_sweep(&specs, &opts).map_err(|e| sweep_failed(&e))?;
+    for (p, r) in points.iter_mut().zip(&report.records) {
+        p.set_simulated(r);
+    }
+    let errors: Vec<String> = report
+        .errors()
+        .map(|r| {
+            format!(
+                "{}: {} (log {})",
+                r.core.name,
+                r.core.error,
+                r.core.log.display()
+            )
+        })
+        .collect();
+    if !errors.is_empty() {
+        eprintln!(
+            "dmpwalk {what}: {} of {} simulated points failed (their columns are empty):\n  {}",
+            errors.len(),
+            grid.len(),
+            errors.join("\n  ")
+        );
+    }
+    Ok(())
 }
 
 /// A row of `generalize --model`: its label, its demonstrations' (step length, speed), its grid.

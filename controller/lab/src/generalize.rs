@@ -906,6 +906,46 @@ pub fn sim_overrides(
     }
 }
 
+/// Makes a grid point's trial walk the learned model in `model` (an absolute path): the
+/// controller's `[gait] model`, everything else as the trial had it.
+pub fn walk_model(spec: &mut crate::trial::TrialSpec, model: &Path) {
+    let gait = spec
+        .controller
+        .overrides
+        .entry("gait")
+        .or_insert_with(|| serde_json::Value::Object(Default::default()));
+    if let serde_json::Value::Object(g) = gait {
+        g.insert(
+            "model".to_string(),
+            serde_json::Value::String(model.to_string_lossy().into_owned()),
+        );
+    }
+}
+
+/// The summary's line for a model's simulated grid (`generalize --sim --model`).
+pub fn simulated_line(points: &[GridPoint], label: &str) -> String {
+    let fell: Vec<String> = points
+        .iter()
+        .filter(|p| p.sim_fell == Some(true))
+        .map(|p| format!("({} m, {} m/s)", p.step_length, p.speed))
+        .collect();
+    let walked = points.iter().filter(|p| p.sim_fell == Some(false)).count();
+    let worst = points
+        .iter()
+        .filter(|p| p.sim_fell == Some(false))
+        .map(|p| p.sim_rmse_mean)
+        .fold(f64::NAN, f64::max);
+    format!(
+        "\n**Simulated robot with {label}** (lockstep HIL, the same controller with `[gait] model` \
+         set to it; `errors_model.csv`'s sim columns): {walked} of {} grid points walked{}{}; \
+         largest mean tracking error of those walked {}.\n",
+        points.len(),
+        if fell.is_empty() { "" } else { ", fell: " },
+        fell.join(", "),
+        if worst.is_finite() { format!("{:.2} mm", worst * 1e3) } else { "—".to_string() }
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
