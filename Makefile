@@ -97,9 +97,10 @@ test-python: venv
 test-hil: setup
 	$(CARGO) test --release -p dmpwalk-tests -- --test-threads=1
 
-# The long-gap ride-through tests (issue 16): a 300 ms stop of either process ends in a safe stop;
-# the stand-up from mid-step afterwards still falls in about half of the runs, so they are kept
-# out of `make test` until that recovery is fixed. Realtime: run them on an idle machine.
+# The ride-through tests (issue 16), realtime, kept out of `make test`: a 30 ms stop of either
+# process is ridden through, but a stall of the machine itself past the 50 ms bound (seen on the
+# idle 2-core VM) makes it a safe stop; a 300 ms stop ends in a safe stop, and the stand-up from
+# mid-step afterwards still falls in about half of the runs. Run them on an idle machine.
 .PHONY: test-ride-through
 test-ride-through: setup
 	$(CARGO) test --release -p dmpwalk-tests --test ride_through -- --ignored --test-threads=1

@@ -305,11 +305,13 @@ fn long_stop_is_a_safe_stop_then_start_walks_again(name: &str, stop_sim: bool) {
 }
 
 #[test]
+#[ignore = "realtime: a stall of the machine past the 50 ms bound (one of 377 ms was seen on the idle 2-core VM) turns the gap into a safe stop; `make test-ride-through` runs it"]
 fn sim_host_stopped_30_ms_mid_walk_is_ridden_through() {
     short_stop_is_ridden_through("ride-sim", true);
 }
 
 #[test]
+#[ignore = "realtime: a stall of the machine past the 50 ms bound (one of 377 ms was seen on the idle 2-core VM) turns the gap into a safe stop; `make test-ride-through` runs it"]
 fn controller_stopped_30_ms_mid_walk_is_ridden_through() {
     short_stop_is_ridden_through("ride-ctl", false);
 }
