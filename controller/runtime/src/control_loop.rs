@@ -12,6 +12,15 @@
 //! rest; `dmpwalk hil` gives lockstep runs a bound of a second or more, so a loaded machine does
 //! not change a deterministic run.
 //!
+//! The loop is written once over a [`FrameSource`] (one per pacing mode, [`crate::frames`]), a
+//! [`LoopPort`] and a [`Clock`]: [`run_loop`] runs it on the iceoryx2 ports and the monotonic
+//! clock, [`run_frames`] on anything else (the tests' scripted ports and fake clocks).
+//!
+//! IPC at the floor: the next command sample is loaned before the wait and the controller fills
+//! it in place; the sensor sample is read in place in shared memory (checked, ticked on,
+//! recorded) and goes back to the publisher at the end of the tick. Only a realtime loop keeps a
+//! copy of the last good sample, after the command is out, to ride a gap through on it.
+//!
 //! Inside a tick there is no allocation, lock, logging or syscall other than the iceoryx2 calls
 //! and the deadline sleep. Waiting for a sample in lockstep is a bounded spin followed by short
 //! sleeps, never an unbounded busy loop (the sim host and the controller share two cores).
@@ -23,20 +32,13 @@ use dmpwalk_core::state::{ControllerState, SafeStopReason};
 use ipc_schema::{command_mode, CommandSample, ControllerStatus, SensorSample};
 
 use crate::config::Pacing;
-use crate::ipc::ControllerPorts;
-use crate::rt::{now_ns, LoopStats, Pacer, Percentiles};
+use crate::frames::{Frame, FrameSource, LockstepFrames, RealtimeFrames};
+use crate::ipc::{ControllerPorts, LoopPort};
+use crate::rt::{Clock, LoopStats, MonotonicClock, Percentiles};
 use crate::sample_check::{SampleChecker, SampleVerdict};
 use crate::telemetry::{TelemetrySink, TickRecord};
 use dmpwalk_core::control::Controller;
 
-/// How long a lockstep wait busy-polls before it starts yielding the CPU (ns): the sim host
-/// usually answers within a physics step (~20 µs).
-const SPIN_NS: u64 = 30_000;
-/// How long it polls between `sched_yield`s after that, before it starts sleeping (ns): on a
-/// loaded machine yielding lets the peer run instead of competing with it.
-const YIELD_NS: u64 = 300_000;
-/// The longest single sleep of a lockstep wait (ns).
-const MAX_NAP_NS: u64 = 1_000_000;
 /// Status is published every this many ticks (50 Hz at 1 kHz).
 const STATUS_EVERY: u64 = 20;
 /// How often the monitor looks at the loop's shared state.
@@ -61,24 +63,40 @@ enum GapEvent {
     Stopped,
 }
 
-/// The gaps in the sensor stream, on the wall clock (ns): counted, ridden through up to the
-/// bound, past it a safe stop. Plain counters, allocation-free.
+/// No fresh sample at some instant: what it means.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Silence {
+    /// For the walk.
+    event: GapEvent,
+    /// The link has just been declared lost (no fresh sample for the link timeout).
+    link_lost: bool,
+}
+
+/// The gaps in the sensor stream and the link they make, on the loop's clock (ns): counted,
+/// ridden through up to the bound, past it a safe stop; past the link timeout the link is
+/// lost. The one place both pacing modes keep this. Plain counters, allocation-free.
 #[derive(Debug, Clone)]
 struct GapWatch {
     /// A gap starts after this long without a fresh sample.
     gap_ns: u64,
     /// Gaps up to this long are ridden through.
     ride_through_ns: u64,
+    /// The link is lost after this long without a fresh sample.
+    link_timeout_ns: u64,
     /// When the last fresh sample came (None before the first).
     last_fresh_ns: Option<u64>,
     /// Inside a gap now.
     in_gap: bool,
     /// The current gap went past the bound.
     stopped: bool,
+    /// Fresh samples arrive.
+    linked: bool,
     /// Gaps so far.
     gaps: u64,
-    /// Ticks run on the last good sample inside gaps (counted by the loop).
+    /// Ticks run on the last good sample inside gaps.
     ridden: u64,
+    /// Times the link was lost.
+    link_losses: u64,
 }
 
 /// What a fresh sample ends.
@@ -89,50 +107,74 @@ struct GapEnd {
     safe_stop: bool,
     /// Samples are back after a safe stop: stand up from where the robot is.
     returned: bool,
+    /// The link is up again (or for the first time).
+    link_up: bool,
 }
 
 impl GapWatch {
-    fn new(gap_ns: u64, ride_through_ns: u64) -> Self {
+    fn new(gap_ns: u64, ride_through_ns: u64, link_timeout_ns: u64) -> Self {
         Self {
             gap_ns,
             ride_through_ns,
+            link_timeout_ns,
             last_fresh_ns: None,
             in_gap: false,
             stopped: false,
+            linked: false,
             gaps: 0,
             ridden: 0,
+            link_losses: 0,
         }
     }
 
-    /// No fresh sample at `now`.
+    /// No fresh sample at `now`; `ticking`: the loop ticks on the last good sample now (a
+    /// realtime tick), which counts as ridden through inside a gap within the bound.
     #[inline]
-    fn without_sample(&mut self, now: u64) -> GapEvent {
+    fn without_sample(&mut self, now: u64, ticking: bool) -> Silence {
         let Some(last) = self.last_fresh_ns else {
-            return GapEvent::None;
+            return Silence {
+                event: GapEvent::None,
+                link_lost: false,
+            };
         };
         let since = now.saturating_sub(last);
-        if since <= self.gap_ns {
-            return GapEvent::None;
+        let link_lost = self.linked && since > self.link_timeout_ns;
+        if link_lost {
+            self.linked = false;
+            self.link_losses += 1;
         }
-        if !self.in_gap {
-            self.in_gap = true;
-            self.gaps += 1;
-        }
-        if self.stopped {
-            GapEvent::Stopped
-        } else if since > self.ride_through_ns {
-            self.stopped = true;
-            GapEvent::SafeStop
+        let event = if since <= self.gap_ns {
+            GapEvent::None
         } else {
-            GapEvent::RideThrough
-        }
+            if !self.in_gap {
+                self.in_gap = true;
+                self.gaps += 1;
+            }
+            if self.stopped {
+                GapEvent::Stopped
+            } else if since > self.ride_through_ns {
+                self.stopped = true;
+                GapEvent::SafeStop
+            } else {
+                if ticking {
+                    self.ridden += 1;
+                }
+                GapEvent::RideThrough
+            }
+        };
+        Silence { event, link_lost }
     }
 
     /// A fresh sample at `now`: the end of any gap.
     #[inline]
     fn fresh(&mut self, now: u64) -> GapEnd {
+        let link_up = !self.linked;
+        self.linked = true;
         let Some(last) = self.last_fresh_ns.replace(now) else {
-            return GapEnd::default();
+            return GapEnd {
+                link_up,
+                ..GapEnd::default()
+            };
         };
         let since = now.saturating_sub(last);
         if !self.in_gap && since > self.gap_ns {
@@ -143,6 +185,7 @@ impl GapWatch {
         let end = GapEnd {
             safe_stop,
             returned: self.stopped || safe_stop,
+            link_up,
         };
         self.in_gap = false;
         self.stopped = false;
@@ -463,6 +506,8 @@ struct Tracker {
     first_time: Option<f64>,
     last_time: f64,
     tilt_max: f64,
+    /// Torso tilt of the last fresh sample (rad).
+    tilt_last: f64,
     hmin: f64,
     hmax: f64,
     first_xy: Option<[f64; 2]>,
@@ -484,6 +529,7 @@ impl Tracker {
             first_time: None,
             last_time: 0.0,
             tilt_max: 0.0,
+            tilt_last: 0.0,
             hmin: f64::INFINITY,
             hmax: f64::NEG_INFINITY,
             first_xy: None,
@@ -522,6 +568,7 @@ impl Tracker {
         self.hmax = self.hmax.max(h);
         let tilt = tilt_from_quaternion(&s.pelvis_orientation);
         self.tilt_max = self.tilt_max.max(tilt);
+        self.tilt_last = tilt;
         self.summary.pelvis.height_final = h;
         self.summary.pelvis.tilt_final_deg = tilt.to_degrees();
         self.summary.pelvis.position_final = s.pelvis_position;
@@ -561,9 +608,85 @@ pub fn fill_tick_record(
     controller.fill_record(record);
 }
 
-/// Runs the loop until `stop` is set, `duration` is reached, or the link cannot be made.
+/// Runs the loop on the controller's iceoryx2 ports and the monotonic clock, with the frame
+/// source of `opts.pacing`, until `stop` is set, `duration` is reached, or the link cannot be
+/// made.
 pub fn run_loop(
     ports: &ControllerPorts,
+    controller: &mut Controller,
+    opts: &LoopOptions,
+    links: LoopLinks<'_>,
+) -> Result<RunSummary, LoopError> {
+    tracing::info!(
+        "waiting for sensor samples ({:?} pacing, connect timeout {} s)",
+        opts.pacing,
+        opts.connect_timeout
+    );
+    let mut clock = MonotonicClock;
+    match opts.pacing {
+        Pacing::Lockstep => {
+            let frames = LockstepFrames::new(opts.period);
+            run_frames(ports, &mut clock, frames, controller, opts, links)
+        }
+        Pacing::Realtime => {
+            if !crate::rt::tighten_timer_slack() {
+                tracing::warn!("cannot set the control thread's timer slack; wake-ups may be late");
+            }
+            let frames = RealtimeFrames::new(opts.period, clock.now_ns());
+            run_frames(ports, &mut clock, frames, controller, opts, links)
+        }
+    }
+}
+
+/// No fresh sample at `now` (a lockstep wait, or a realtime tick when `ticking`): the link and
+/// gap handling of both pacing modes. Returns whether the tick rides a gap through.
+#[inline]
+fn on_silence(
+    gaps: &mut GapWatch,
+    checker: &mut SampleChecker,
+    controller: &mut Controller,
+    shared: &LoopShared,
+    now: u64,
+    ticking: bool,
+) -> bool {
+    let silence = gaps.without_sample(now, ticking);
+    if silence.link_lost {
+        // A restarted peer counts from 0 again.
+        checker.reset_sequence();
+        shared.link_losses.fetch_add(1, Ordering::Relaxed);
+        shared.linked.store(0, Ordering::Relaxed);
+    }
+    if silence.event == GapEvent::SafeStop {
+        controller.safe_stop();
+        // Seen by the monitor and the watchdog at once, tick or no tick.
+        publish_gaps(shared, gaps, controller);
+    }
+    silence.event == GapEvent::RideThrough && ticking
+}
+
+/// The controller's state and the gap counters, into the shared state.
+#[inline]
+fn publish_gaps(shared: &LoopShared, gaps: &GapWatch, controller: &Controller) {
+    shared
+        .state
+        .store(controller.state().wire(), Ordering::Relaxed);
+    shared.link_gaps.store(gaps.gaps, Ordering::Relaxed);
+    shared.ridden_through.store(gaps.ridden, Ordering::Relaxed);
+    shared.safe_stop_reason.store(
+        SafeStopReason::wire_of(controller.safe_stop_reason),
+        Ordering::Relaxed,
+    );
+    shared
+        .safe_stops
+        .store(controller.safe_stops, Ordering::Relaxed);
+}
+
+/// [`run_loop`]'s loop over any frame source, port and clock: what the tests drive with a
+/// scripted port on a fake clock.
+pub fn run_frames<P: LoopPort, C: Clock, F: FrameSource>(
+    port: &P,
+    clock: &mut C,
+    mut frames: F,
     controller: &mut Controller,
     opts: &LoopOptions,
     links: LoopLinks<'_>,
@@ -575,228 +698,155 @@ pub fn run_loop(
         shared,
         mut local_requests,
     } = links;
+    let pacing = if F::CLOCKED {
+        Pacing::Realtime
+    } else {
+        Pacing::Lockstep
+    };
     let mut record = TickRecord::zeroed();
     let mut last_compute = 0u64;
     let mut stats = LoopStats::new();
-    let mut checker = SampleChecker::new(match opts.pacing {
-        Pacing::Lockstep => 1,
-        Pacing::Realtime => 0,
-    });
-    let mut tracker = Tracker::new(opts.pacing);
-    let mut latest = SensorSample::zeroed();
-    let mut cmd = CommandSample::zeroed();
+    // In lockstep the sequence advances by exactly one; a realtime tick may skip samples.
+    let mut checker = SampleChecker::new(if F::CLOCKED { 0 } else { 1 });
+    let mut tracker = Tracker::new(pacing);
     let mut status = ControllerStatus::zeroed();
+    // Realtime: the last good sample, to tick on through a gap; copied when the command is out.
+    let mut last_good = SensorSample::zeroed();
+    // The last command sent: what a lockstep duplicate is answered with, and what is recorded.
+    let mut last_cmd = CommandSample::zeroed();
+    let mut next_cmd: Option<P::Command> = None;
     let link_timeout_ns = (opts.link_timeout * 1e9) as u64;
     let connect_timeout_ns = (opts.connect_timeout * 1e9) as u64;
-    let mut gaps = GapWatch::new(
-        match opts.pacing {
-            Pacing::Lockstep => link_timeout_ns,
-            Pacing::Realtime => (GAP_AFTER_PERIODS * opts.period * 1e9) as u64,
-        },
-        (opts.ride_through * 1e9) as u64,
-    );
+    let gap_ns = if F::CLOCKED {
+        (GAP_AFTER_PERIODS * opts.period * 1e9) as u64
+    } else {
+        link_timeout_ns
+    };
+    let mut gaps = GapWatch::new(gap_ns, (opts.ride_through * 1e9) as u64, link_timeout_ns);
     shared
         .ride_through_us
         .store((opts.ride_through * 1e6) as u64, Ordering::Relaxed);
-    let started = now_ns();
-    let mut last_fresh_ns = started;
-    let mut linked = false;
+    let started = clock.now_ns();
     let mut said_waiting = false;
-    let mut last_fresh_time = 0.0;
     let mut have_command = false;
     let mut first_wall_ns: Option<u64> = None;
-
-    tracing::info!(
-        "waiting for sensor samples ({:?} pacing, connect timeout {} s)",
-        opts.pacing,
-        opts.connect_timeout
-    );
-
-    let mut pacer = Pacer::new((opts.period * 1e9) as u64);
-    if opts.pacing == Pacing::Realtime && !crate::rt::tighten_timer_slack() {
-        tracing::warn!("cannot set the control thread's timer slack; wake-ups may be late");
-    }
-    let mut last_wake_ns = 0u64;
-    let mut deadlines: Option<(u64, u64)> = None;
 
     loop {
         if stop.load(Ordering::Relaxed) {
             break;
         }
-        // 1. Get the newest sample: lockstep waits for one; realtime sleeps to its deadline.
-        let (arrived, tick_start, lateness, missed) = match opts.pacing {
-            Pacing::Lockstep => {
-                let wait_start = now_ns();
-                let mut nap = 10_000u64;
-                let mut n = ports.receive_latest(&mut latest);
-                while n == 0 {
-                    let now = now_ns();
-                    if now - wait_start > SPIN_NS + YIELD_NS {
-                        if stop.load(Ordering::Relaxed) {
-                            break;
-                        }
-                        if let Some(w) = watched.as_deref_mut() {
-                            if let Some(how) = w.exited() {
-                                return Err(LoopError::PeerExited(how));
-                            }
-                        }
-                        if !linked && !said_waiting && now - started > 1_000_000_000 {
-                            // Before the first sample: not yet a realtime tick.
-                            tracing::info!("still waiting for the first sensor sample...");
-                            said_waiting = true;
-                        }
-                        if !linked
-                            && tracker.first_time.is_none()
-                            && now - started > connect_timeout_ns
-                        {
-                            return Err(LoopError::NoPeer(opts.connect_timeout));
-                        }
-                        if linked && now - last_fresh_ns > link_timeout_ns {
-                            linked = false;
-                            tracker.summary.link_losses += 1;
-                            // A restarted peer counts from 0 again.
-                            checker.reset_sequence();
-                            shared.link_losses.fetch_add(1, Ordering::Relaxed);
-                            shared.linked.store(0, Ordering::Relaxed);
-                        }
-                        // No tick without a sample in lockstep: nothing is ridden through,
-                        // but a wait past the bound is a safe stop all the same.
-                        if gaps.without_sample(now) == GapEvent::SafeStop {
-                            controller.safe_stop();
-                            shared
-                                .state
-                                .store(controller.state().wire(), Ordering::Relaxed);
-                            shared.link_gaps.store(gaps.gaps, Ordering::Relaxed);
-                            shared.safe_stop_reason.store(
-                                SafeStopReason::wire_of(controller.safe_stop_reason),
-                                Ordering::Relaxed,
-                            );
-                            shared
-                                .safe_stops
-                                .store(controller.safe_stops, Ordering::Relaxed);
-                        }
-                        crate::rt::sleep_until_ns(now + nap);
-                        nap = (nap * 2).min(MAX_NAP_NS);
-                    } else if now - wait_start > SPIN_NS {
-                        std::thread::yield_now();
-                    } else {
-                        core::hint::spin_loop();
+        // The next command's sample, loaned before the wait: off the path from sample to
+        // command.
+        if next_cmd.is_none() {
+            next_cmd = port.loan_command();
+        }
+        // 1. The next frame: lockstep waits for a sample; realtime sleeps to its deadline.
+        let (sample, tick_start, lateness, missed) =
+            match frames.next_frame(port, clock, gaps.linked) {
+                Frame::Tick {
+                    sample,
+                    start_ns,
+                    lateness_ns,
+                    missed,
+                } => (sample, start_ns, lateness_ns, missed),
+                Frame::Waiting { now_ns: now } => {
+                    if stop.load(Ordering::Relaxed) {
+                        continue;
                     }
-                    n = ports.receive_latest(&mut latest);
-                }
-                if n == 0 {
+                    if let Some(w) = watched.as_deref_mut() {
+                        if let Some(how) = w.exited() {
+                            return Err(LoopError::PeerExited(how));
+                        }
+                    }
+                    let waited = now.saturating_sub(started);
+                    if !gaps.linked && !said_waiting && waited > 1_000_000_000 {
+                        // Before the first sample: not yet a realtime tick.
+                        tracing::info!("still waiting for the first sensor sample...");
+                        said_waiting = true;
+                    }
+                    if !gaps.linked && tracker.first_time.is_none() && waited > connect_timeout_ns {
+                        return Err(LoopError::NoPeer(opts.connect_timeout));
+                    }
+                    // No tick without a sample in lockstep: nothing is ridden through, but a wait
+                    // past the bound is a safe stop all the same.
+                    on_silence(&mut gaps, &mut checker, controller, shared, now, false);
                     continue;
                 }
-                (n, now_ns(), 0, 0)
-            }
-            Pacing::Realtime => {
-                let wake = pacer.wait();
-                let first = deadlines.map_or(wake.deadline_ns, |d| d.0);
-                deadlines = Some((first, wake.deadline_ns));
-                let n = ports.receive_latest(&mut latest);
-                (n, wake.woke_ns, wake.lateness_ns(), wake.missed)
-            }
-        };
+            };
 
-        // 2. Validate and tick.
-        let mut fresh = false;
-        if arrived > 0 {
-            match checker.check(&latest) {
-                SampleVerdict::Fresh => fresh = true,
-                SampleVerdict::Duplicate => {}
-                SampleVerdict::Rejected(_) => {}
-            }
-        }
+        // 2. Validate, in place.
+        let fresh_sample = sample
+            .as_deref()
+            .filter(|s| checker.check(s) == SampleVerdict::Fresh);
         let mut ridden_through = false;
-        if fresh {
+        if let Some(s) = fresh_sample {
             let end = gaps.fresh(tick_start);
             if end.safe_stop {
                 controller.safe_stop();
             }
             if end.returned {
-                controller.samples_returned(&latest);
+                controller.samples_returned(s);
             }
-            if !linked {
-                linked = true;
+            if end.link_up {
                 shared.linked.store(1, Ordering::Relaxed);
             }
-            shared
-                .time_bits
-                .store(latest.time.to_bits(), Ordering::Relaxed);
-            last_fresh_ns = tick_start;
             first_wall_ns.get_or_insert(tick_start);
-            tracker.observe(&latest);
-        } else if opts.pacing == Pacing::Realtime {
+        } else if F::CLOCKED {
             tracker.summary.stale_ticks += 1;
-            match gaps.without_sample(tick_start) {
-                GapEvent::RideThrough => {
-                    gaps.ridden += 1;
-                    ridden_through = true;
+            ridden_through = on_silence(
+                &mut gaps,
+                &mut checker,
+                controller,
+                shared,
+                tick_start,
+                true,
+            );
+        }
+
+        // 3. Tick into the loaned command and send it. A fresh sample is ticked on; realtime
+        // without one keeps integrating on its clock with the last good sample (riding a gap
+        // through, or holding the stance of a safe stop); a lockstep duplicate (the peer resends
+        // while it waits) is answered again, unchanged.
+        let tick_on = match fresh_sample {
+            Some(s) => Some((s, frames.fresh_dt(s.time))),
+            None if have_command && F::CLOCKED => Some((&last_good, frames.stale_dt())),
+            None => None,
+        };
+        let resend = tick_on.is_none() && gaps.linked && have_command;
+        if tick_on.is_some() || resend {
+            let mut loan = next_cmd.take().or_else(|| port.loan_command());
+            let replaced = match loan.as_deref_mut() {
+                Some(cmd) => {
+                    match tick_on {
+                        Some((s, dt)) => controller.tick(s, dt, cmd),
+                        None => *cmd = last_cmd,
+                    }
+                    let replaced = guard_command(cmd, controller.damping());
+                    last_cmd = *cmd;
+                    replaced
                 }
-                GapEvent::SafeStop => controller.safe_stop(),
-                GapEvent::None | GapEvent::Stopped => {}
+                None => {
+                    if let Some((s, dt)) = tick_on {
+                        controller.tick(s, dt, &mut last_cmd);
+                    }
+                    guard_command(&mut last_cmd, controller.damping())
+                }
+            };
+            if let Some(cmd) = loan {
+                if port.send_command(cmd) {
+                    tracker.summary.commands_sent += 1;
+                }
             }
-            if linked && tick_start - last_fresh_ns > link_timeout_ns {
-                linked = false;
-                tracker.summary.link_losses += 1;
-                checker.reset_sequence();
-                shared.link_losses.fetch_add(1, Ordering::Relaxed);
-                shared.linked.store(0, Ordering::Relaxed);
+            if replaced {
+                tracker.summary.nonfinite_commands_replaced += 1;
             }
         }
 
-        // Whether a command goes out, and whether the controller ticked for it.
-        let (send, ticked) = if fresh {
-            let dt = match opts.pacing {
-                Pacing::Lockstep => {
-                    if have_command {
-                        latest.time - last_fresh_time
-                    } else {
-                        opts.period
-                    }
-                }
-                Pacing::Realtime => {
-                    if last_wake_ns == 0 {
-                        opts.period
-                    } else {
-                        (tick_start - last_wake_ns) as f64 * 1e-9
-                    }
-                }
-            };
-            last_fresh_time = latest.time;
-            controller.tick(&latest, dt, &mut cmd);
-            tracker.observe_walk(
-                &latest,
-                dt,
-                controller.state() == ControllerState::Walk,
-                controller.walker().target().speed,
-            );
-            have_command = true;
-            (true, true)
-        } else if have_command && opts.pacing == Pacing::Realtime {
-            // Realtime without a new sample: keep integrating on our clock with the last good
-            // sample (riding a gap through), or holding the stance of a safe stop.
-            let dt = (tick_start - last_wake_ns) as f64 * 1e-9;
-            controller.tick(&latest, dt, &mut cmd);
-            (true, true)
-        } else if linked && have_command {
-            // Lockstep duplicate (the peer resends while it waits): answer it again, unchanged.
-            (true, false)
-        } else {
-            (false, false)
-        };
-        last_wake_ns = tick_start;
-
-        if send {
-            if guard_command(&mut cmd, controller.damping()) {
-                tracker.summary.nonfinite_commands_replaced += 1;
-            }
-            if ports.send_command(&cmd) {
-                tracker.summary.commands_sent += 1;
-            }
+        // 4. Bookkeeping, after the command is out.
+        if let Some((s, dt)) = tick_on {
             // One record per tick of the controller: a resent answer is not a new tick.
-            if let Some(sink) = telemetry.as_deref_mut().filter(|_| ticked) {
-                fill_tick_record(&mut record, controller, &latest, &cmd);
+            if let Some(sink) = telemetry.as_deref_mut() {
+                fill_tick_record(&mut record, controller, s, &last_cmd);
                 record.lateness_ns = lateness;
                 record.compute_ns = last_compute;
                 record.ridden_through = ridden_through as u32;
@@ -804,18 +854,33 @@ pub fn run_loop(
                 record.safe_stops = controller.safe_stops;
                 sink.push(&record);
             }
+            if fresh_sample.is_some() {
+                shared.time_bits.store(s.time.to_bits(), Ordering::Relaxed);
+                tracker.observe(s);
+                tracker.observe_walk(
+                    s,
+                    dt,
+                    controller.state() == ControllerState::Walk,
+                    controller.walker().target().speed,
+                );
+                have_command = true;
+            }
+        }
+        if let Some(s) = fresh_sample.filter(|_| F::CLOCKED) {
+            last_good = *s;
         }
 
-        let compute = now_ns() - tick_start;
+        let compute = clock.now_ns().saturating_sub(tick_start);
         last_compute = compute;
-        match opts.pacing {
-            Pacing::Lockstep => stats.record_compute(compute),
-            Pacing::Realtime => stats.record(lateness, compute, missed),
+        if F::CLOCKED {
+            stats.record(lateness, compute, missed);
+        } else {
+            stats.record_compute(compute);
         }
 
-        // 3. Operator requests and status, at a lower rate.
+        // 5. Operator requests and status, at a lower rate.
         if stats.ticks.is_multiple_of(REQUESTS_EVERY) {
-            ports.serve_gait_requests(|req| controller.handle_request(req));
+            port.serve_gait_requests(&mut |req| controller.handle_request(req));
             if let Some(q) = local_requests.as_deref_mut() {
                 while let Ok(req) = q.pop() {
                     controller.handle_request(&req);
@@ -823,44 +888,28 @@ pub fn run_loop(
             }
         }
         shared.ticks.store(stats.ticks, Ordering::Relaxed);
-        shared
-            .state
-            .store(controller.state().wire(), Ordering::Relaxed);
         shared.rejected.store(checker.rejected, Ordering::Relaxed);
-        shared.link_gaps.store(gaps.gaps, Ordering::Relaxed);
-        shared.ridden_through.store(gaps.ridden, Ordering::Relaxed);
-        shared.safe_stop_reason.store(
-            SafeStopReason::wire_of(controller.safe_stop_reason),
-            Ordering::Relaxed,
-        );
-        shared
-            .safe_stops
-            .store(controller.safe_stops, Ordering::Relaxed);
+        publish_gaps(shared, &gaps, controller);
         if stats.ticks.is_multiple_of(STATUS_EVERY) {
             controller.fill_status(&mut status);
             status.ticks = stats.ticks;
             status.missed_ticks = stats.missed;
             status.rejected_samples = checker.rejected;
-            status.time = latest.time;
-            status.sim_link = linked as u32;
+            status.time = tracker.last_time;
+            status.sim_link = gaps.linked as u32;
             status.link_gaps = gaps.gaps;
             status.ridden_through_ticks = gaps.ridden;
             status.lateness_ns = stats.lateness().as_array();
             status.compute_ns = stats.compute().as_array();
-            status.pelvis_height = latest.pelvis_position[2];
-            status.tilt = tilt_from_quaternion(&latest.pelvis_orientation);
-            ports.publish_status(&status);
+            status.pelvis_height = tracker.summary.pelvis.height_final;
+            status.tilt = tracker.tilt_last;
+            port.publish_status(&status);
         }
 
-        // 4. Duration.
+        // 6. Duration.
         if let Some(d) = opts.duration {
-            let done = match opts.pacing {
-                Pacing::Lockstep => tracker.elapsed_sensor_time() >= d - 0.5 * opts.period,
-                Pacing::Realtime => {
-                    first_wall_ns.is_some_and(|t0| (tick_start - t0) as f64 * 1e-9 >= d)
-                }
-            };
-            if done {
+            let wall = first_wall_ns.map(|t0| tick_start.saturating_sub(t0) as f64 * 1e-9);
+            if frames.done(d, tracker.elapsed_sensor_time(), wall) {
                 break;
             }
         }
@@ -868,14 +917,18 @@ pub fn run_loop(
 
     // Wall time from the first sample on: waiting for the peer to appear is not loop time.
     shared.finished.store(true, Ordering::Relaxed);
-    let wall = (now_ns() - first_wall_ns.unwrap_or(started)) as f64 * 1e-9;
+    let wall = clock
+        .now_ns()
+        .saturating_sub(first_wall_ns.unwrap_or(started)) as f64
+        * 1e-9;
     let mut s = tracker.summary;
     s.ticks = stats.ticks;
     s.missed_ticks = stats.missed;
-    if let Some((first, last)) = deadlines {
-        s.slots = (last - first) / pacer.period_ns() + 1;
-        s.slots_span = (last - first) as f64 * 1e-9;
+    if let Some((slots, span)) = frames.slots() {
+        s.slots = slots;
+        s.slots_span = span;
     }
+    s.link_losses = gaps.link_losses;
     s.sim_time = tracker.first_time.map_or(0.0, |t0| tracker.last_time - t0);
     s.wall_time = wall;
     s.real_time_factor = if wall > 0.0 { s.sim_time / wall } else { 0.0 };

@@ -218,6 +218,55 @@ const OPERATOR_POLL: std::time::Duration = std::time::Duration::from_millis(1);
 
 type GaitServer = Server<ipc::Service, GaitRequest, (), GaitReply, ()>;
 
+/// A received sensor sample, in the publisher's shared memory.
+pub type SensorFrame = iceoryx2::sample::Sample<ipc::Service, SensorSample, ()>;
+/// A command sample loaned from the command publisher's shared memory.
+pub type CommandLoan = iceoryx2::sample_mut::SampleMut<ipc::Service, CommandSample, ()>;
+
+/// What the control loop needs of its ports: sensor samples read in place, command samples
+/// loaned and filled in place, the operator's requests and the status. [`ControllerPorts`] is
+/// the iceoryx2 one; a test can script its own (samples with gaps, on a fake clock). Every call
+/// is made inside the tick, so an implementation must not allocate, lock or block.
+pub trait LoopPort {
+    /// A received sensor sample, borrowed until dropped.
+    type Sensor: core::ops::Deref<Target = SensorSample>;
+    /// A loaned command sample, sent by [`LoopPort::send_command`].
+    type Command: core::ops::DerefMut<Target = CommandSample>;
+    /// The next sensor sample, if one is there (oldest first).
+    fn receive_sensor(&self) -> Option<Self::Sensor>;
+    /// The next command sample to fill, zeroed; `None` if none can be had now.
+    fn loan_command(&self) -> Option<Self::Command>;
+    /// Sends a filled command; false if it was refused.
+    fn send_command(&self, cmd: Self::Command) -> bool;
+    /// Answers every pending gait request with `handle`; returns how many.
+    fn serve_gait_requests(&self, handle: &mut dyn FnMut(&GaitRequest) -> GaitReply) -> usize;
+    /// Publishes the status; false if it was refused.
+    fn publish_status(&self, status: &ControllerStatus) -> bool;
+}
+
+impl LoopPort for ControllerPorts {
+    type Sensor = SensorFrame;
+    type Command = CommandLoan;
+    #[inline]
+    fn receive_sensor(&self) -> Option<SensorFrame> {
+        ControllerPorts::receive_sensor(self)
+    }
+    #[inline]
+    fn loan_command(&self) -> Option<CommandLoan> {
+        ControllerPorts::loan_command(self)
+    }
+    #[inline]
+    fn send_command(&self, cmd: CommandLoan) -> bool {
+        ControllerPorts::send_command(self, cmd)
+    }
+    fn serve_gait_requests(&self, handle: &mut dyn FnMut(&GaitRequest) -> GaitReply) -> usize {
+        ControllerPorts::serve_gait_requests(self, handle)
+    }
+    fn publish_status(&self, status: &ControllerStatus) -> bool {
+        ControllerPorts::publish_status(self, status)
+    }
+}
+
 /// The controller's ports.
 pub struct ControllerPorts {
     sensor: Subscriber<ipc::Service, SensorSample, ()>,
@@ -289,22 +338,27 @@ impl ControllerPorts {
         })
     }
 
-    /// Drains the sensor subscriber, copying the newest sample into `latest`. Returns how many
-    /// samples arrived (0: nothing new; `latest` is untouched). Allocation-free.
+    /// The next sensor sample, read in place in shared memory (it goes back to the publisher
+    /// when dropped); `None` when nothing new is there (or iceoryx2 refused). Allocation-free.
     #[inline]
-    pub fn receive_latest(&self, latest: &mut SensorSample) -> usize {
-        let mut n = 0;
-        while let Ok(Some(s)) = self.sensor.receive() {
-            *latest = *s;
-            n += 1;
-        }
-        n
+    pub fn receive_sensor(&self) -> Option<SensorFrame> {
+        self.sensor.receive().ok().flatten()
     }
 
-    /// Publishes a command (copied into shared memory). Returns false if iceoryx2 refused.
+    /// Loans the next command sample from shared memory, zeroed, to be filled in place; `None`
+    /// if iceoryx2 has no free sample. Allocation-free.
     #[inline]
-    pub fn send_command(&self, cmd: &CommandSample) -> bool {
-        self.command.send_copy(*cmd).is_ok()
+    pub fn loan_command(&self) -> Option<CommandLoan> {
+        self.command
+            .loan_uninit()
+            .ok()
+            .map(|s| s.write_payload(CommandSample::zeroed()))
+    }
+
+    /// Publishes a loaned command (no copy). Returns false if iceoryx2 refused.
+    #[inline]
+    pub fn send_command(&self, cmd: CommandLoan) -> bool {
+        cmd.send().is_ok()
     }
 
     /// Publishes the status.

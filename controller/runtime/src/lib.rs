@@ -5,7 +5,8 @@
 //! | [`config`] | the controller's config file, parsed strictly and validated once |
 //! | [`files`] | the robot model, learned models and demonstrations read from and written to files |
 //! | [`control_loop`] | the 1 kHz loop: receive the newest sensor sample, tick, send the command |
-//! | [`rt`] | clocks, the deadline pacer, loop statistics, the realtime set-up (SCHED_FIFO, mlockall, pinning) |
+//! | [`frames`] | the loop's ticks: one frame source per pacing mode (lockstep, realtime) |
+//! | [`rt`] | the injectable clock, the deadline pacer, loop statistics, the realtime set-up (SCHED_FIFO, mlockall, pinning) |
 //! | [`sample_check`] | the validation of every sensor sample before the controller sees it |
 //! | [`ipc`] | the iceoryx2 ports of the controller and the operator |
 //! | [`telemetry`] | the per-tick record out of the loop through a lock-free ring, into CSV and MCAP |
@@ -42,6 +43,7 @@ pub mod config;
 pub mod control_loop;
 pub mod daemon;
 pub mod files;
+pub mod frames;
 pub mod hil;
 pub mod ipc;
 pub mod notify;

@@ -1,5 +1,5 @@
-//! The realtime parts of the loop: the monotonic clock, absolute-deadline sleeping, the
-//! skip-don't-catch-up overrun policy, loop statistics in preallocated histograms, and the
+//! The realtime parts of the loop: the monotonic clock behind the injectable [`Clock`],
+//! absolute-deadline sleeping, the skip-don't-catch-up overrun policy, loop statistics in preallocated histograms, and the
 //! operating-system set-up (SCHED_FIFO, mlockall, CPU affinity).
 //!
 //! Nothing here allocates after construction: [`LoopStats::record`] and [`Pacer::wait`] are
@@ -43,6 +43,31 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     }
 }
 
+/// The loop's clock: monotonic nanoseconds and sleeps to an absolute deadline on the same
+/// scale. The loop reads time only through it, so a test can drive the loop on a fake clock
+/// (one that jumps to each deadline) and script what happens when, without wall time.
+pub trait Clock {
+    /// Now (ns, monotonic; any fixed origin).
+    fn now_ns(&mut self) -> u64;
+    /// Returns at (or after) `deadline_ns`, on the scale of [`Clock::now_ns`].
+    fn sleep_until_ns(&mut self, deadline_ns: u64);
+}
+
+/// The real clock: `CLOCK_MONOTONIC` and `clock_nanosleep(TIMER_ABSTIME)`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MonotonicClock;
+
+impl Clock for MonotonicClock {
+    #[inline]
+    fn now_ns(&mut self) -> u64 {
+        now_ns()
+    }
+    #[inline]
+    fn sleep_until_ns(&mut self, deadline_ns: u64) {
+        sleep_until_ns(deadline_ns)
+    }
+}
+
 /// One wake-up of the [`Pacer`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Wake {
@@ -71,12 +96,12 @@ pub struct Pacer {
 }
 
 impl Pacer {
-    /// A pacer whose first deadline is one period from now.
-    pub fn new(period_ns: u64) -> Self {
+    /// A pacer whose first deadline is one period after `now_ns`.
+    pub fn starting_at(period_ns: u64, now_ns: u64) -> Self {
         let period_ns = period_ns.max(1);
         Self {
             period_ns,
-            next_ns: now_ns() + period_ns,
+            next_ns: now_ns + period_ns,
         }
     }
 
@@ -85,14 +110,9 @@ impl Pacer {
         self.period_ns
     }
 
-    /// Sleeps until the next deadline and returns the wake-up; call once per tick.
-    pub fn wait(&mut self) -> Wake {
-        self.wait_with(now_ns, sleep_until_ns)
-    }
-
-    /// [`Pacer::wait`] with an injected clock and sleep, so the policy is testable without time.
-    pub fn wait_with(&mut self, mut now: impl FnMut() -> u64, sleep: impl FnOnce(u64)) -> Wake {
-        let before = now();
+    /// Sleeps on `clock` until the next deadline and returns the wake-up; call once per tick.
+    pub fn wait(&mut self, clock: &mut impl Clock) -> Wake {
+        let before = clock.now_ns();
         let mut missed = 0;
         if before > self.next_ns {
             // The previous tick overran this slot (and maybe more): skip to the first slot
@@ -103,8 +123,8 @@ impl Pacer {
             self.next_ns += skip * self.period_ns;
         }
         let deadline = self.next_ns;
-        sleep(deadline);
-        let woke = now();
+        clock.sleep_until_ns(deadline);
+        let woke = clock.now_ns();
         self.next_ns += self.period_ns;
         Wake {
             deadline_ns: deadline,
@@ -316,41 +336,49 @@ pub fn apply_realtime_setup(fifo_priority: i32, lock_memory: bool, cpu: i32) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::cell::Cell;
+
+    /// A clock that only moves when told: a sleep lands `late` ns after its deadline.
+    struct Stepped {
+        t: u64,
+        late: u64,
+    }
+
+    impl Clock for Stepped {
+        fn now_ns(&mut self) -> u64 {
+            self.t
+        }
+        fn sleep_until_ns(&mut self, deadline_ns: u64) {
+            self.t = self.t.max(deadline_ns + self.late);
+        }
+    }
 
     #[test]
     fn pacer_sleeps_to_absolute_deadlines() {
-        let t = Cell::new(0u64);
-        let mut p = Pacer {
-            period_ns: 1000,
-            next_ns: 1000,
-        };
+        let mut c = Stepped { t: 0, late: 7 };
+        let mut p = Pacer::starting_at(1000, 0);
         // On time: wakes at each grid point, nothing missed.
         for k in 1..=5u64 {
-            let w = p.wait_with(|| t.get(), |d| t.set(d + 7));
+            let w = p.wait(&mut c);
             assert_eq!(w.deadline_ns, k * 1000);
             assert_eq!(w.lateness_ns(), 7);
             assert_eq!(w.missed, 0);
-            t.set(t.get() + 100); // compute
+            c.t += 100; // compute
         }
     }
 
     #[test]
     fn overrun_skips_to_next_slot_without_catch_up() {
-        let t = Cell::new(0u64);
-        let mut p = Pacer {
-            period_ns: 1000,
-            next_ns: 1000,
-        };
-        let w = p.wait_with(|| t.get(), |d| t.set(d));
+        let mut c = Stepped { t: 0, late: 0 };
+        let mut p = Pacer::starting_at(1000, 0);
+        let w = p.wait(&mut c);
         assert_eq!(w.deadline_ns, 1000);
         // The tick takes 3.5 periods: slots 2000, 3000, 4000 are lost; next is 5000.
-        t.set(t.get() + 3500);
-        let w = p.wait_with(|| t.get(), |d| t.set(d));
+        c.t += 3500;
+        let w = p.wait(&mut c);
         assert_eq!(w.missed, 3);
         assert_eq!(w.deadline_ns, 5000);
         // And the one after is the regular next slot: no burst.
-        let w = p.wait_with(|| t.get(), |d| t.set(d));
+        let w = p.wait(&mut c);
         assert_eq!((w.deadline_ns, w.missed), (6000, 0));
     }
 
