@@ -1,7 +1,14 @@
 //! Round trips of the loop's payload (a `CommandSample` out, a `SensorSample` back) between two
 //! processes, in one run, over:
 //! - iceoryx2, Rust ↔ Rust: this process opens the controller's own ports
-//!   (`ipc::ControllerPorts`), the echo peer is this executable started again as a second process;
+//!   (`ipc::ControllerPorts`) and uses them as the loop does (the next command loaned before the
+//!   wait and filled, the reply read in place), the echo peer is this executable started again
+//!   as a second process; once against an echo that copies (`send_copy`), once against one that
+//!   loans its next reply before it waits;
+//! - the floor under the controller's ports: a minimal iceoryx2 ping-pong of the same payloads
+//!   (`CommandSample` out, `SensorSample` back, services opened with the same settings), as
+//!   iceoryx2's own benchmark is written: both sides `send_copy` and read in place, and both
+//!   sides loaning their next sample before they wait;
 //! - iceoryx2, Rust ↔ Python: the peer is the sim host's echo mode (`python -m sim_host --echo`),
 //!   the same Python receive/send path as in simulation, with no physics;
 //! - a Unix domain socket (datagrams) and UDP on loopback: the baseline a user would write by
@@ -35,6 +42,7 @@ use std::time::{Duration, Instant};
 
 use criterion::Criterion;
 use dmpwalk_runtime::ipc::{create_node, open_stream, ControllerPorts};
+use iceoryx2::prelude::ZeroCopySend;
 use ipc_schema::services::ServiceNames;
 use ipc_schema::{CommandSample, SensorSample, SCHEMA_VERSION};
 
@@ -262,21 +270,132 @@ impl Drop for Peer {
 
 trait Transport {
     fn send(&mut self, cmd: &CommandSample);
-    /// The next reply, if one is waiting.
-    fn try_recv(&mut self, reply: &mut SensorSample) -> bool;
+    /// The sequence number of the next reply, if one is waiting: read in place where the
+    /// transport can, else copied into `scratch`.
+    fn try_recv(&mut self, scratch: &mut SensorSample) -> Option<u64>;
 }
 
-/// iceoryx2 through the controller's own ports.
-struct Iceoryx2(ControllerPorts);
+/// iceoryx2 through the controller's own ports, used as the loop uses them.
+struct Iceoryx2 {
+    ports: ControllerPorts,
+    /// The next command's sample, loaned before the wait.
+    next: Option<dmpwalk_runtime::ipc::CommandLoan>,
+}
+
+impl Iceoryx2 {
+    fn new(ports: ControllerPorts) -> Self {
+        let next = ports.loan_command();
+        Self { ports, next }
+    }
+}
 
 impl Transport for Iceoryx2 {
     #[inline]
     fn send(&mut self, cmd: &CommandSample) {
-        assert!(self.0.send_command(cmd), "iceoryx2 refused a command");
+        let mut loan = self
+            .next
+            .take()
+            .or_else(|| self.ports.loan_command())
+            .expect("iceoryx2 loans a command sample");
+        *loan = *cmd;
+        assert!(self.ports.send_command(loan), "iceoryx2 refused a command");
+        self.next = self.ports.loan_command();
     }
     #[inline]
-    fn try_recv(&mut self, reply: &mut SensorSample) -> bool {
-        self.0.receive_latest(reply) > 0
+    fn try_recv(&mut self, _scratch: &mut SensorSample) -> Option<u64> {
+        self.ports.receive_sensor().map(|s| s.seq)
+    }
+}
+
+type IoxPublisher<T> = iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, T, ()>;
+type IoxSubscriber<T> =
+    iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, T, ()>;
+type IoxLoan<T> = iceoryx2::sample_mut::SampleMut<iceoryx2::service::ipc::Service, T, ()>;
+
+/// A publisher that either copies each sample in (`send_copy`) or loans its next sample right
+/// after each send, so that the loan is made while the other side answers.
+struct Sender<T: core::fmt::Debug + ZeroCopySend + Wire + 'static> {
+    publisher: IoxPublisher<T>,
+    next: Option<IoxLoan<T>>,
+    loan_ahead: bool,
+}
+
+impl<T: core::fmt::Debug + ZeroCopySend + Wire + 'static> Sender<T> {
+    fn new(publisher: IoxPublisher<T>, loan_ahead: bool) -> Self {
+        let mut s = Self {
+            publisher,
+            next: None,
+            loan_ahead,
+        };
+        s.loan_next();
+        s
+    }
+    #[inline]
+    fn loan_next(&mut self) {
+        if self.loan_ahead {
+            self.next = self
+                .publisher
+                .loan_uninit()
+                .ok()
+                .map(|l| l.write_payload(zeroed_wire()));
+        }
+    }
+    #[inline]
+    fn send(&mut self, v: &T) -> bool {
+        if !self.loan_ahead {
+            return self.publisher.send_copy(*v).is_ok();
+        }
+        let Some(mut loan) = self.next.take() else {
+            return false;
+        };
+        *loan = *v;
+        let ok = loan.send().is_ok();
+        self.loan_next();
+        ok
+    }
+}
+
+/// The all-zero value of a wire struct (see `Wire`).
+fn zeroed_wire<T: Wire>() -> T {
+    // SAFETY: all-zero is a valid value of every `Wire` struct (integers and floats only).
+    unsafe { std::mem::zeroed() }
+}
+
+/// The floor: a minimal iceoryx2 ping-pong of the loop's payloads, replies read in place.
+struct IceoryxFloor {
+    sender: Sender<CommandSample>,
+    sub: IoxSubscriber<SensorSample>,
+    // Keep the node alive as long as the ports.
+    _node: iceoryx2::node::Node<iceoryx2::service::ipc::Service>,
+}
+
+impl IceoryxFloor {
+    fn open(prefix: &str, loan_ahead: bool) -> Self {
+        let names = ServiceNames::new(prefix).expect("a valid prefix");
+        let (node, _) = create_node("dmpwalk-bench-floor").expect("node");
+        let command =
+            open_stream::<CommandSample>(&node, &names.command(), CommandSample::TYPE_NAME)
+                .expect("command service");
+        let sensor = open_stream::<SensorSample>(&node, &names.sensor(), SensorSample::TYPE_NAME)
+            .expect("sensor service");
+        let publisher = command.publisher_builder().create().expect("publisher");
+        let sub = sensor.subscriber_builder().create().expect("subscriber");
+        Self {
+            sender: Sender::new(publisher, loan_ahead),
+            sub,
+            _node: node,
+        }
+    }
+}
+
+impl Transport for IceoryxFloor {
+    #[inline]
+    fn send(&mut self, cmd: &CommandSample) {
+        assert!(self.sender.send(cmd), "iceoryx2 refused a command");
+    }
+    #[inline]
+    fn try_recv(&mut self, _scratch: &mut SensorSample) -> Option<u64> {
+        self.sub.receive().ok().flatten().map(|s| s.seq)
     }
 }
 
@@ -339,8 +458,8 @@ impl<S: DatagramSocket> Transport for Datagram<S> {
         self.send_from(cmd);
     }
     #[inline]
-    fn try_recv(&mut self, reply: &mut SensorSample) -> bool {
-        self.recv_into(reply)
+    fn try_recv(&mut self, scratch: &mut SensorSample) -> Option<u64> {
+        self.recv_into(scratch).then_some(scratch.seq)
     }
 }
 
@@ -352,7 +471,7 @@ fn round_trip(t: &mut impl Transport, cmd: &mut CommandSample, reply: &mut Senso
     let mut spins = 0u32;
     let mut since: Option<Instant> = None;
     loop {
-        if t.try_recv(reply) && reply.seq == cmd.seq {
+        if t.try_recv(reply) == Some(cmd.seq) {
             return;
         }
         spins = spins.wrapping_add(1);
@@ -385,14 +504,14 @@ fn connect(t: &mut impl Transport, peer: &mut Peer, cmd: &mut CommandSample) {
         t.send(cmd);
         let sent = Instant::now();
         while sent.elapsed() < Duration::from_millis(2) {
-            if t.try_recv(&mut reply) && reply.seq == cmd.seq {
+            if t.try_recv(&mut reply) == Some(cmd.seq) {
                 break 'outer;
             }
             std::thread::sleep(Duration::from_micros(50));
         }
     }
     std::thread::sleep(Duration::from_millis(20));
-    while t.try_recv(&mut reply) {}
+    while t.try_recv(&mut reply).is_some() {}
 }
 
 /// Round-trip times of `n` individually timed ping-pongs (ns; fewer if they take longer than
@@ -480,14 +599,38 @@ fn quit(t: &mut impl Transport) {
     t.send(&cmd);
 }
 
-fn bench_iceoryx2_rust(c: &mut Criterion) -> serde_json::Value {
+/// The controller's ports against the echo `peer_kind` (`iceoryx2`: `send_copy`;
+/// `iceoryx2_loan`: loans before it waits).
+fn bench_iceoryx2_rust(c: &mut Criterion, name: &str, peer_kind: &str) -> serde_json::Value {
     let prefix = unique("iox");
-    let mut t = Iceoryx2(ControllerPorts::open(&prefix).expect("the controller's ports open"));
-    let mut peer = Peer::rust("iceoryx2", &prefix);
+    let mut t = Iceoryx2::new(ControllerPorts::open(&prefix).expect("the controller's ports open"));
+    iceoryx2_ping_pong(c, name, peer_kind, &prefix, &mut t)
+}
+
+/// The minimal ping-pong of the same payloads, both sides `send_copy` or both loaning ahead.
+fn bench_iceoryx2_floor(c: &mut Criterion, name: &str, loan_ahead: bool) -> serde_json::Value {
+    let prefix = unique("floor");
+    let mut t = IceoryxFloor::open(&prefix, loan_ahead);
+    let kind = if loan_ahead {
+        "iceoryx2_loan"
+    } else {
+        "iceoryx2"
+    };
+    iceoryx2_ping_pong(c, name, kind, &prefix, &mut t)
+}
+
+fn iceoryx2_ping_pong(
+    c: &mut Criterion,
+    name: &str,
+    peer_kind: &str,
+    prefix: &str,
+    t: &mut impl Transport,
+) -> serde_json::Value {
+    let mut peer = Peer::rust(peer_kind, prefix);
     let mut cmd = command();
-    connect(&mut t, &mut peer, &mut cmd);
-    let p = measure(c, "iceoryx2_rust_rust", &mut t, &mut cmd);
-    quit(&mut t);
+    connect(t, &mut peer, &mut cmd);
+    let p = measure(c, name, t, &mut cmd);
+    quit(t);
     peer.stop(false, Duration::from_secs(2));
     p
 }
@@ -503,7 +646,7 @@ fn bench_iceoryx2_python(c: &mut Criterion) -> Option<serde_json::Value> {
         return None;
     }
     let prefix = unique("py");
-    let mut t = Iceoryx2(ControllerPorts::open(&prefix).expect("the controller's ports open"));
+    let mut t = Iceoryx2::new(ControllerPorts::open(&prefix).expect("the controller's ports open"));
     let dir = results_dir();
     std::fs::create_dir_all(&dir).expect("bench-results directory");
     let log_path = dir.join("python_echo.log");
@@ -686,8 +829,21 @@ fn bench(c: &mut Criterion) {
         .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
         .and_then(|v| v.get("round_trip").and_then(|r| r.as_object().cloned()))
         .unwrap_or_default();
-    if selected("iceoryx2_rust_rust") {
-        results.insert("iceoryx2_rust_rust".into(), bench_iceoryx2_rust(c));
+    for (name, peer) in [
+        ("iceoryx2_rust_rust", "iceoryx2"),
+        ("iceoryx2_rust_rust_loan_echo", "iceoryx2_loan"),
+    ] {
+        if selected(name) {
+            results.insert(name.into(), bench_iceoryx2_rust(c, name, peer));
+        }
+    }
+    for (name, loan_ahead) in [
+        ("iceoryx2_floor_send_copy", false),
+        ("iceoryx2_floor_loan", true),
+    ] {
+        if selected(name) {
+            results.insert(name.into(), bench_iceoryx2_floor(c, name, loan_ahead));
+        }
     }
     if selected("iceoryx2_rust_python") {
         if let Some(p) = bench_iceoryx2_python(c) {
@@ -722,37 +878,34 @@ fn bench(c: &mut Criterion) {
 // The echo peers (this executable, started with PEER_ENV set).
 
 trait Echo {
-    fn try_recv(&mut self, cmd: &mut CommandSample) -> bool;
+    /// The sequence number of the next command, if one is waiting (read in place where the
+    /// transport can, else copied into `scratch`).
+    fn try_recv(&mut self, scratch: &mut CommandSample) -> Option<u64>;
     fn send(&mut self, reply: &SensorSample);
 }
 
+/// The iceoryx2 echo: commands read in place; replies copied in (`send_copy`) or loaned
+/// before the wait.
 struct IceoryxEcho {
-    sub: iceoryx2::port::subscriber::Subscriber<iceoryx2::service::ipc::Service, CommandSample, ()>,
-    publisher:
-        iceoryx2::port::publisher::Publisher<iceoryx2::service::ipc::Service, SensorSample, ()>,
+    sub: IoxSubscriber<CommandSample>,
+    sender: Sender<SensorSample>,
 }
 
 impl Echo for IceoryxEcho {
     #[inline]
-    fn try_recv(&mut self, cmd: &mut CommandSample) -> bool {
-        match self.sub.receive() {
-            Ok(Some(s)) => {
-                *cmd = *s;
-                true
-            }
-            _ => false,
-        }
+    fn try_recv(&mut self, _scratch: &mut CommandSample) -> Option<u64> {
+        self.sub.receive().ok().flatten().map(|s| s.seq)
     }
     #[inline]
     fn send(&mut self, reply: &SensorSample) {
-        let _ = self.publisher.send_copy(*reply);
+        let _ = self.sender.send(reply);
     }
 }
 
 impl<S: DatagramSocket> Echo for Datagram<S> {
     #[inline]
-    fn try_recv(&mut self, cmd: &mut CommandSample) -> bool {
-        self.recv_into(cmd)
+    fn try_recv(&mut self, scratch: &mut CommandSample) -> Option<u64> {
+        self.recv_into(scratch).then_some(scratch.seq)
     }
     #[inline]
     fn send(&mut self, reply: &SensorSample) {
@@ -771,12 +924,12 @@ fn echo(e: &mut impl Echo) {
     let mut spins = 0u32;
     let mut last_activity = Instant::now();
     loop {
-        if e.try_recv(&mut cmd) {
-            if cmd.seq == QUIT {
+        if let Some(seq) = e.try_recv(&mut cmd) {
+            if seq == QUIT {
                 return;
             }
-            reply.seq = cmd.seq;
-            reply.applied_cmd_seq = cmd.seq;
+            reply.seq = seq;
+            reply.applied_cmd_seq = seq;
             e.send(&reply);
             answered += 1;
             continue;
@@ -803,7 +956,7 @@ fn echo(e: &mut impl Echo) {
 
 fn peer_main(kind: &str, arg: &str) {
     match kind {
-        "iceoryx2" => {
+        "iceoryx2" | "iceoryx2_loan" => {
             let names = ServiceNames::new(arg).expect("a valid prefix");
             let (node, _) = create_node("dmpwalk-bench-echo").expect("node");
             let command =
@@ -814,7 +967,10 @@ fn peer_main(kind: &str, arg: &str) {
                     .expect("sensor service");
             let mut e = IceoryxEcho {
                 sub: command.subscriber_builder().create().expect("subscriber"),
-                publisher: sensor.publisher_builder().create().expect("publisher"),
+                sender: Sender::new(
+                    sensor.publisher_builder().create().expect("publisher"),
+                    kind == "iceoryx2_loan",
+                ),
             };
             echo(&mut e);
         }

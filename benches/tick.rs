@@ -61,7 +61,7 @@ fn bench(c: &mut Criterion) {
                 w.tick();
                 let damping = w.controller.damping();
                 black_box(guard_command(&mut w.cmd, damping));
-                fill_tick_record(&mut record, &w.controller, &w.sample, &w.cmd);
+                fill_tick_record(&mut record, &w.controller, &w.robot.sample, &w.cmd);
                 black_box(&record);
             })
         })
@@ -82,7 +82,7 @@ fn bench(c: &mut Criterion) {
                 w.tick();
                 let damping = w.controller.damping();
                 black_box(guard_command(&mut w.cmd, damping));
-                fill_tick_record(&mut record, &w.controller, &w.sample, &w.cmd);
+                fill_tick_record(&mut record, &w.controller, &w.robot.sample, &w.cmd);
                 black_box(&record);
             })
         })
@@ -94,7 +94,7 @@ fn bench(c: &mut Criterion) {
     g.bench_function("clock_pair", |b| {
         b.iter_custom(|iters| {
             timed(&mut w, iters, |w| {
-                black_box(w.dt);
+                black_box(w.robot.dt);
             })
         })
     });

@@ -121,7 +121,7 @@ fn walking_ticks_allocate_nothing(mut w: Walking, scratch: &str) {
         for _ in 0..TICKS {
             w.world();
             w.tick();
-            let (c, s, cmd) = (&w.controller, &w.sample, &mut w.cmd);
+            let (c, s, cmd) = (&w.controller, &w.robot.sample, &mut w.cmd);
             guard_command(cmd, c.damping());
             fill_tick_record(&mut record, c, s, cmd);
             sink.push(&record);

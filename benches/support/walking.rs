@@ -1,8 +1,10 @@
 //! The walking controller of `configs/walk.toml` after start-up, and a kinematic stand-in for the
 //! robot on flat ground that feeds it plausible sensor samples without a simulator.
 //!
-//! Shared by the tick benchmark (`benches/tick.rs`) and the allocation test
-//! (`tests/alloc_free.rs`, which includes this file by path) so that both measure the same ticks.
+//! Shared by the tick benchmark (`benches/tick.rs`), the allocation test
+//! (`tests/alloc_free.rs`) and the runtime's loop tests (`controller/runtime/tests/gaps.rs`, which
+//! drive the whole loop with the stand-in behind a scripted port), each including this file by
+//! path, so that all of them see the same ticks.
 //!
 //! The stand-in is a perfect servo on level ground: each sample's joints are the previous
 //! command's setpoints, the pelvis is upright at a fixed height, and a foot is in contact while
@@ -27,23 +29,38 @@ use ipc_schema::{
 /// A sole within this of the ground level is in contact (m).
 const CONTACT_BAND: f64 = 1e-3;
 
-/// The walking controller with its stand-in robot.
-pub struct Walking {
-    /// The controller, in the WALK state after [`Walking::new`].
-    pub controller: Controller,
+/// `rel` in the repository, from whichever of its crates includes this file.
+fn repo_file(rel: &str) -> std::path::PathBuf {
+    let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+    here.ancestors()
+        .map(|d| d.join(rel))
+        .find(|f| f.exists())
+        .unwrap_or_else(|| panic!("{rel} not found above {}", here.display()))
+}
+
+/// The kinematic stand-in robot: a perfect servo on level ground.
+pub struct StandIn {
     /// The sample the controller answers next (or answered last).
     pub sample: SensorSample,
-    /// The controller's last command.
-    pub cmd: CommandSample,
     /// The control period (s).
     pub dt: f64,
     kin: LegKinematics,
     /// Sole height of each foot on the ground, in the pelvis frame (m).
     ground: Option<PerLeg<f64>>,
-    /// Ticks from the first one to the WALK state.
-    pub ticks_to_walk: u64,
     /// The robot's weight (N).
     weight: f64,
+}
+
+/// The walking controller with its stand-in robot.
+pub struct Walking {
+    /// The controller, in the WALK state after [`Walking::new`].
+    pub controller: Controller,
+    /// The robot, whose `sample` the controller answers next (or answered last).
+    pub robot: StandIn,
+    /// The controller's last command.
+    pub cmd: CommandSample,
+    /// Ticks from the first one to the WALK state.
+    pub ticks_to_walk: u64,
 }
 
 impl Walking {
@@ -51,14 +68,14 @@ impl Walking {
     /// script starts at 2 s; a START request is sent as well) and ticks one more second into
     /// the walk. Panics if it is not walking within 60 s of ticks.
     pub fn new() -> Self {
-        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/walk.toml");
+        let file = repo_file("configs/walk.toml");
         Self::with_config(Config::load(&file).expect("configs/walk.toml loads"))
     }
 
     /// As [`Walking::new`] with `configs/walk_feedback.toml` and every one of its feedback terms
     /// switched on (the same walk; the costliest tick).
     pub fn with_all_feedback() -> Self {
-        let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/walk_feedback.toml");
+        let file = repo_file("configs/walk_feedback.toml");
         let text = std::fs::read_to_string(&file).expect("configs/walk_feedback.toml reads");
         let at = text
             .find("[feedback.")
@@ -86,13 +103,15 @@ impl Walking {
         sample.foot_contact = [1, 1];
         let mut w = Self {
             controller,
-            sample,
+            robot: StandIn {
+                sample,
+                dt: config.period(),
+                kin: LegKinematics::new(&robot),
+                ground: None,
+                weight: robot.total_mass() * 9.81,
+            },
             cmd: CommandSample::zeroed(),
-            dt: config.period(),
-            kin: LegKinematics::new(&robot),
-            ground: None,
             ticks_to_walk: 0,
-            weight: robot.total_mass() * 9.81,
         };
         w.start_walking();
         w
@@ -131,13 +150,32 @@ impl Walking {
     /// The next sample: the previous command reached, contacts on level ground.
     #[inline]
     pub fn world(&mut self) {
+        let walking = self.controller.state().is_walking();
+        self.robot.step(&self.cmd, walking);
+    }
+
+    /// One controller tick on the current sample.
+    #[inline]
+    pub fn tick(&mut self) {
+        self.controller.tick(
+            std::hint::black_box(&self.robot.sample),
+            self.robot.dt,
+            &mut self.cmd,
+        );
+    }
+}
+
+impl StandIn {
+    /// The next sample, one period on: `cmd` reached, contacts on level ground (found where the
+    /// feet stand while the controller is not `walking`).
+    #[inline]
+    pub fn step(&mut self, cmd: &CommandSample, walking: bool) {
         let s = &mut self.sample;
         s.seq += 1;
         s.time += self.dt;
-        s.q = self.cmd.q_des;
-        s.qd = self.cmd.qd_des;
-        s.applied_cmd_seq = self.cmd.seq;
-        let walking = self.controller.state().is_walking();
+        s.q = cmd.q_des;
+        s.qd = cmd.qd_des;
+        s.applied_cmd_seq = cmd.seq;
         let sole = PerLeg::from_fn(|leg| {
             let o = leg.joint_offset();
             let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
@@ -173,12 +211,5 @@ impl Walking {
             s.foot_force[leg] = f;
             s.foot_corner_force[4 * leg..4 * leg + 4].fill(0.25 * f);
         }
-    }
-
-    /// One controller tick on the current sample.
-    #[inline]
-    pub fn tick(&mut self) {
-        self.controller
-            .tick(std::hint::black_box(&self.sample), self.dt, &mut self.cmd);
     }
 }
