@@ -4,7 +4,10 @@ Inputs (whatever of them exists; a missing one leaves its section saying how to 
 
 - criterion's estimates, ``target/criterion/**/new/{benchmark,estimates}.json`` (``make bench``);
 - the IPC tail figures, ``target/bench-results/ipc_round_trip.json`` (the ``ipc`` bench);
-- the HIL figures, ``target/bench-results/hil.json`` (``make bench-hil``, ``benches/hil.py``).
+- the HIL figures, ``target/bench-results/hil.json`` (``make bench-hil``, ``benches/hil.py``);
+- the loop's IPC before and after loaning ahead and reading in place (issue 13.4),
+  ``benches/ipc_floor.json`` (committed: the "before" is another commit's code; written by
+  ``benches/ipc_floor.py``).
 
 Medians throughout; ratios beside absolute times, since absolute times move from machine to
 machine. Each target is checked and, where it is missed, the report says so and what the
@@ -245,11 +248,105 @@ def compute_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[s
 
 IPC_ROWS = [
     ("iceoryx2_rust_rust", "iceoryx2, Rust ↔ Rust (controller's ports ↔ Rust echo)"),
+    (
+        "iceoryx2_rust_rust_loan_echo",
+        "iceoryx2, Rust ↔ Rust (controller's ports ↔ Rust echo loaning ahead)",
+    ),
+    ("iceoryx2_floor_send_copy", "floor: minimal iceoryx2 ping-pong, `send_copy` both sides"),
+    ("iceoryx2_floor_loan", "floor: minimal iceoryx2 ping-pong, both loaning before the wait"),
     ("iceoryx2_rust_python", "iceoryx2, Rust ↔ Python (`sim_host --echo`)"),
     ("uds_rust_rust", "Unix domain socket (datagram), Rust ↔ Rust"),
     ("udp_rust_rust", "UDP on loopback, Rust ↔ Rust"),
     ("core_to_core_atomic", "floor: one cache line between the two cores (threads)"),
 ]
+
+
+#: The controller's ports beside the minimal ping-pong with the same kind of peer.
+PORTS_VS_FLOOR = [
+    ("iceoryx2_rust_rust", "iceoryx2_floor_send_copy", "an echo that copies (`send_copy`)"),
+    ("iceoryx2_rust_rust_loan_echo", "iceoryx2_floor_loan", "an echo that loans ahead"),
+]
+
+
+def ports_vs_floor(rtt: dict[str, float]) -> list[str]:
+    """One sentence per pair of the controller's ports and the floor of the same peer."""
+    parts = [
+        f"against {peer} the controller's ports take {fmt_ns(rtt[ours])}, "
+        f"{rtt[ours] / rtt[floor]:.2f}× the minimal ping-pong's {fmt_ns(rtt[floor])}"
+        for ours, floor, peer in PORTS_VS_FLOOR
+        if ours in rtt and floor in rtt
+    ]
+    if not parts:
+        return []
+    return [
+        "The controller's ports at the floor (the same payloads and service settings, the "
+        "ports used as the loop uses them: the next command loaned before the wait, the reply "
+        "read in place): " + "; ".join(parts) + ".",
+        "",
+    ]
+
+
+def median(values: list[float]) -> float:
+    v = sorted(values)
+    n = len(v)
+    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
+
+
+def ipc_floor_section(doc: dict[str, Any] | None) -> list[str]:
+    """The loop's IPC before and after issue 13.4, from ``benches/ipc_floor.json``."""
+    if not doc:
+        return []
+    before, after = doc["before"], doc["after"]
+    lines = [
+        "### 2a. The loop's IPC at the floor, before and after (issue 13.4)",
+        "",
+        f"Command: {doc['command']}; measured {doc['measured']}. Before: {before['code']}. "
+        f"After: {after['code']}. {doc['method']}",
+        "",
+    ]
+    med = {
+        side: {k: median(v) for k, v in d["p50_ns"].items()}
+        for side, d in doc.items()
+        if side in ("before", "after")
+    }
+    rows = []
+    for key, what in IPC_ROWS:
+        if key not in med["before"] and key not in med["after"]:
+            continue
+        b, a = med["before"].get(key), med["after"].get(key)
+        rows.append(
+            [
+                what,
+                fmt_ns(b),
+                fmt_ns(a),
+                fmt_x(a / b) if a and b else "n/a",
+                ", ".join(fmt_ns(x) for x in before["p50_ns"].get(key, [])),
+                ", ".join(fmt_ns(x) for x in after["p50_ns"].get(key, [])),
+            ]
+        )
+    lines += table(
+        ["round trip", "before", "after", "after / before", "before, each run", "after, each run"],
+        rows,
+    )
+    lines += ["", "Ratio to the floor (medians of the runs):", ""]
+    rows = []
+    for ours, floor, peer in PORTS_VS_FLOOR:
+        row = [f"controller's ports ÷ floor, against {peer}"]
+        for side in ("before", "after"):
+            m = med[side]
+            row.append(fmt_x(m[ours] / m[floor]) if ours in m and floor in m else "n/a")
+        rows.append(row)
+    lines += table(["", "before", "after"], rows)
+    lines += [
+        "",
+        "Against the echo that copies, the ports now come in under that floor: they loan their "
+        "next command while they wait and the `send_copy` floor does not; the like-for-like "
+        "floor is the one whose both sides loan ahead, as iceoryx2's own benchmark does.",
+        "",
+        doc["machine"],
+        "",
+    ]
+    return lines
 
 
 def ipc_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[str]:
@@ -335,6 +432,7 @@ def ipc_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[str]:
             "shows up in the tail and in criterion's batch means, much less in the median.",
         ]
     lines.append("")
+    lines += ports_vs_floor(rtt)
 
     floor = rtt.get("core_to_core_atomic")
     if base is not None:
@@ -825,7 +923,8 @@ def render() -> str:
     notes = Path(__file__).with_name("NOTES.md")
     if notes.exists():
         lines += ["", notes.read_text().strip()]
-    lines += ["", *compute, *ipc, *lockstep, *realtime, *soak]
+    ipc_floor = ipc_floor_section(read_json(Path(__file__).with_name("ipc_floor.json")))
+    lines += ["", *compute, *ipc, *ipc_floor, *lockstep, *realtime, *soak]
     # The robustness protocol is not a speed benchmark and has its own command (`make
     # robustness`), and the trial runner's figures need a Ray head started by hand (`make
     # bench-sweep BENCH_RAY=...`): their last quoted runs are kept beside the benchmarks.
