@@ -425,3 +425,189 @@ fn a_gap_past_the_bound_is_a_safe_stop_then_the_robot_stands_and_walks_again() {
         .iter()
         .all(|c| c.cmd.q_des.iter().all(|q| q.is_finite())));
 }
+
+/// A clock for a lockstep loop, whose waits read the clock as they spin: every reading moves it
+/// on by a microsecond, every sleep lands on its deadline.
+struct TickingClock<'a>(&'a Cell<u64>);
+
+impl Clock for TickingClock<'_> {
+    fn now_ns(&mut self) -> u64 {
+        self.0.set(self.0.get() + 1_000);
+        self.0.get()
+    }
+    fn sleep_until_ns(&mut self, deadline_ns: u64) {
+        self.0.set(self.0.get().max(deadline_ns));
+    }
+}
+
+/// A lockstep peer: answers each command with the next sample (the stand-in stepped on it),
+/// except that after `stall_after` samples it stops for `stall_for` ns of the clock (a stopped
+/// sim host).
+struct LockstepPort<'a> {
+    now: &'a Cell<u64>,
+    shared: &'a LoopShared,
+    stall_after: u64,
+    stall_for: u64,
+    /// When the stall began and ends (ns).
+    stall: Cell<Option<(u64, u64)>>,
+    published: Cell<u64>,
+    robot: RefCell<Robot>,
+    /// A command answered the pending sample and the next one is owed.
+    owed: Cell<bool>,
+    /// The first time a stalled sample was asked for (ns), and the shared safe-stop count then.
+    seen_in_stall: RefCell<Vec<(u64, u64)>>,
+}
+
+impl LoopPort for LockstepPort<'_> {
+    type Sensor = Received;
+    type Command = Loaned;
+
+    fn receive_sensor(&self) -> Option<Received> {
+        let now = self.now.get();
+        if self.owed.get() && self.published.get() == self.stall_after && self.stall.get().is_none()
+        {
+            self.stall.set(Some((now, now + self.stall_for)));
+        }
+        if self.stall.get().is_some_and(|(a, b)| (a..b).contains(&now)) {
+            let stops = self.shared.safe_stops.load(Ordering::Relaxed);
+            self.seen_in_stall.borrow_mut().push((now, stops));
+            return None;
+        }
+        let mut r = self.robot.borrow_mut();
+        if self.owed.replace(false) {
+            self.published.set(self.published.get() + 1);
+            let walking = self.shared.state().is_walking();
+            let cmd = r.last_cmd;
+            r.stand_in.step(&cmd, walking);
+            r.pending = Some(r.stand_in.sample);
+        }
+        r.pending.take().map(Received)
+    }
+
+    fn loan_command(&self) -> Option<Loaned> {
+        Some(Loaned(CommandSample::zeroed()))
+    }
+
+    fn send_command(&self, cmd: Loaned) -> bool {
+        let mut r = self.robot.borrow_mut();
+        r.last_cmd = cmd.0;
+        let state = self.shared.state();
+        r.sent.push(Sent {
+            at: self.now.get(),
+            cmd: cmd.0,
+            state,
+        });
+        self.owed.set(true);
+        true
+    }
+
+    fn serve_gait_requests(&self, _handle: &mut dyn FnMut(&GaitRequest) -> GaitReply) -> usize {
+        0
+    }
+
+    fn publish_status(&self, _status: &ControllerStatus) -> bool {
+        true
+    }
+}
+
+#[test]
+fn a_lockstep_wait_past_the_bound_is_a_safe_stop_made_while_waiting() {
+    use dmpwalk_runtime::frames::LockstepFrames;
+    let config = walk_config();
+    let Walking {
+        mut controller,
+        robot,
+        cmd,
+        ..
+    } = Walking::new();
+    let now = Cell::new(0u64);
+    let shared = LoopShared::default();
+    shared
+        .state
+        .store(controller.state().wire(), Ordering::Relaxed);
+    // The peer stops answering after 0.5 s of samples, for 0.3 s of the clock: past the bound.
+    let stall_for = 300_000_000u64;
+    let port = LockstepPort {
+        now: &now,
+        shared: &shared,
+        stall_after: 500,
+        stall_for,
+        stall: Cell::new(None),
+        published: Cell::new(0),
+        robot: RefCell::new(Robot {
+            stand_in: robot,
+            next_slot: 0,
+            pending: None,
+            last_cmd: cmd,
+            sent: Vec::new(),
+            requests: Vec::new(),
+            replies: Vec::new(),
+        }),
+        owed: Cell::new(true),
+        seen_in_stall: RefCell::new(Vec::new()),
+    };
+    let opts = LoopOptions {
+        pacing: Pacing::Lockstep,
+        period: config.period(),
+        duration: Some(3.0),
+        link_timeout: config.loop_.link_timeout_ms * 1e-3,
+        ride_through: config.loop_.ride_through_ms * 1e-3,
+        connect_timeout: config.loop_.connect_timeout_s,
+    };
+    let stop = AtomicBool::new(false);
+    let links = LoopLinks {
+        stop: &stop,
+        watched: None,
+        telemetry: None,
+        shared: &shared,
+        local_requests: None,
+    };
+    let mut clock = TickingClock(&now);
+    let frames = LockstepFrames::new(opts.period);
+    let s = run_frames(&port, &mut clock, frames, &mut controller, &opts, links)
+        .expect("the lockstep loop runs");
+
+    // One tick per sample, none while the peer was stopped: 3 s of sensor time.
+    assert_eq!(s.ticks, s.samples_fresh);
+    assert_eq!(s.stale_ticks, 0);
+    assert_eq!(s.ridden_through_ticks, 0, "lockstep rides nothing through");
+    assert_eq!((s.link_gaps, s.safe_stops, s.link_losses), (1, 1, 1));
+    assert_eq!(s.safe_stop_reason, "link-gap");
+    // The safe stop was made during the wait, once the bound had passed, before samples came
+    // back: the shared state (status, watchdog) had it then.
+    let (stall_from, stall_to) = port.stall.get().expect("the peer stalled");
+    let seen = port.seen_in_stall.borrow();
+    let bound_ns = (config.loop_.ride_through_ms * 1e6) as u64;
+    let last_sent = port
+        .robot
+        .borrow()
+        .sent
+        .iter()
+        .rfind(|c| c.at <= stall_from)
+        .map(|c| c.at)
+        .expect("commands before the stall");
+    assert!(
+        seen.iter()
+            .filter(|(t, _)| *t <= last_sent + bound_ns)
+            .all(|(_, stops)| *stops == 0),
+        "no safe stop within the bound"
+    );
+    assert!(
+        seen.iter().any(|(_, stops)| *stops == 1),
+        "made in the wait"
+    );
+    // Samples back: the first tick stands up from where the robot is.
+    let r = port.robot.borrow();
+    let back = r
+        .sent
+        .iter()
+        .position(|c| c.at >= stall_to)
+        .expect("commands after the stall");
+    assert_eq!(r.sent[back].state, ControllerState::SafeStop);
+    assert_eq!(r.sent[back + 1].state, ControllerState::StandUp);
+    assert_eq!(
+        controller.state(),
+        ControllerState::Stand,
+        "stood up by the end"
+    );
+}
