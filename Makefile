@@ -187,13 +187,13 @@ FUZZ_CASES ?= 200000
 fuzz: build
 	FUZZ_CASES=$(FUZZ_CASES) $(CARGO) test --release -p dmpwalk-tests --test fuzz -- --nocapture
 
-# Issue 15.3 / 17: the robustness protocol through the trial runner (JOBS worker processes,
-# default: the number of cores). RESUME=1 finishes an interrupted run.
+# Issue 15.3 / 17: the robustness protocol through the trial runner (JOBS worker processes;
+# default, the runner's: one per two cores). RESUME=1 finishes an interrupted run.
 .PHONY: robustness bench-sweep
-JOBS ?= $(shell nproc)
+JOBS ?=
 robustness: setup
-	$(BIN) robustness --config configs/robustness.toml --out $(OUT)/robustness --jobs $(JOBS) \
-		$(if $(RESUME),--resume,)
+	$(BIN) robustness --config configs/robustness.toml --out $(OUT)/robustness \
+		$(if $(JOBS),--jobs $(JOBS),) $(if $(RESUME),--resume,)
 
 # Trials per minute of the runner with --jobs 1 and --jobs 2 for the same BENCH_TRIALS trials
 # (the tiny protocol's level and friction draws), and the overhead per trial (the trial's wall

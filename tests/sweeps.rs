@@ -488,11 +488,16 @@ fn ray_records_equal_the_local_pool_s_and_resume_skips_them() {
     // The sim host refuses this one (friction beyond 5): an error record on both executors.
     let bad = "robot = \"robot.toml\"\n[physics]\nfriction = 99.0\n";
     let specs = scratch.path().join("specs.jsonl");
+    // Eight trials: open loop and with feedback, flat and rough, standing and walking, one bad.
     let lines: Vec<String> = [
         spec_of("stand5", "stand.toml", 5.0, &flat),
         spec_of("walk4", "walk.toml", 4.0, &flat),
         spec_of("rough4", "walk.toml", 4.0, &rough),
         spec_of("bad", "walk.toml", 4.0, bad),
+        spec_of("stand3rough", "stand.toml", 3.0, &rough),
+        spec_of("walk3", "walk.toml", 3.0, &flat),
+        spec_of("fb4", "walk_feedback.toml", 4.0, &flat),
+        spec_of("fb3rough", "walk_feedback.toml", 3.0, &rough),
     ]
     .iter()
     .map(|s| s.to_string())
@@ -520,7 +525,7 @@ fn ray_records_equal_the_local_pool_s_and_resume_skips_them() {
     assert_eq!(o.code(), 1, "one error row:\n{}\n{}", o.stdout, o.stderr);
     assert!(
         o.stdout
-            .contains("4 trials run, 0 already recorded, 1 errors"),
+            .contains("8 trials run, 0 already recorded, 1 errors"),
         "{}",
         o.stdout
     );
@@ -535,7 +540,7 @@ fn ray_records_equal_the_local_pool_s_and_resume_skips_them() {
         RUN_TIMEOUT,
     );
     assert!(
-        o.stdout.contains("0 trials run, 4 already recorded"),
+        o.stdout.contains("0 trials run, 8 already recorded"),
         "{}\n{}",
         o.stdout,
         o.stderr
@@ -550,7 +555,7 @@ fn ray_records_equal_the_local_pool_s_and_resume_skips_them() {
 
     let (_, local_rows) = dmpwalk_lab::sweep::read_results(&local.join("results.csv")).unwrap();
     let (_, ray_rows) = dmpwalk_lab::sweep::read_results(&on_ray.join("results.csv")).unwrap();
-    assert_eq!(ray_rows.len(), 4);
+    assert_eq!(ray_rows.len(), 8);
     let by_name = |rows: &[dmpwalk_lab::trial::TrialRecord], name: &str| {
         rows.iter()
             .find(|r| r.core.name == name)
@@ -558,7 +563,16 @@ fn ray_records_equal_the_local_pool_s_and_resume_skips_them() {
             .clone()
     };
     use dmpwalk_lab::trial::Status;
-    for name in ["stand5", "walk4", "rough4", "bad"] {
+    for name in [
+        "stand5",
+        "walk4",
+        "rough4",
+        "bad",
+        "stand3rough",
+        "walk3",
+        "fb4",
+        "fb3rough",
+    ] {
         let l = by_name(&local_rows, name);
         let r = by_name(&ray_rows, name);
         // Same spec, same run: every figure and the digest, bit for bit.
@@ -583,7 +597,7 @@ fn ray_records_equal_the_local_pool_s_and_resume_skips_them() {
     assert_eq!(by_name(&ray_rows, "stand5").core.digest, "f87db6bca97f5c53");
     // Handed over once each, in the first run only.
     let journal = std::fs::read_to_string(on_ray.join("results.journal")).unwrap();
-    assert_eq!(journal.lines().count(), 4, "{journal}");
+    assert_eq!(journal.lines().count(), 8, "{journal}");
 }
 
 #[test]

@@ -650,4 +650,9 @@ fn generalize_puts_a_three_demonstration_grid_beside_the_single_one() {
             && summary.contains("1 of 1 grid points walked"),
         "{summary}"
     );
+    // walk.toml has no [feedback]: the simulated walk is labelled as what it was.
+    assert!(
+        summary.contains("**Simulated robot** (open loop, no balance feedback): 0 of 1"),
+        "{summary}"
+    );
 }

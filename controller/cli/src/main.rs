@@ -31,7 +31,8 @@ struct Cli {
 /// How a sweep's trials run.
 #[derive(clap::Args, Clone, Debug)]
 struct SweepArgs {
-    /// Worker processes running trials at once (default: the number of cores).
+    /// Worker processes running trials at once (default: one per two cores, at least one: a
+    /// lockstep trial's two processes keep two cores busy).
     #[arg(long, value_parser = dmpwalk_lab::sweep::parse_jobs, allow_hyphen_values = true)]
     jobs: Option<std::num::NonZeroUsize>,
     /// Run each trial as a Ray task on the cluster whose head is at ADDRESS (HOST:PORT, or
@@ -1074,7 +1075,8 @@ fn generalize(
     if let Err(e) = write_errors(&errors, &points) {
         return fail(&e.to_string());
     }
-    let mut text = summary(&cfg, &points, sim);
+    let described = controller.as_ref().map(|(c, _)| c.feedback.describe());
+    let mut text = summary(&cfg, &points, described.as_deref());
     let mut written = vec![errors.clone(), out.join("fig3.png")];
     if let Some((label, demos, other)) = &beside {
         let path = out.join("errors_model.csv");
@@ -1199,17 +1201,7 @@ fn simulate_grid(
     for (p, r) in points.iter_mut().zip(&report.records) {
         p.set_simulated(r);
     }
-    let errors: Vec<String> = report
-        .errors()
-        .map(|r| {
-            format!(
-                "{}: {} (log {})",
-                r.core.name,
-                r.core.error,
-                r.core.log.display()
-            )
-        })
-        .collect();
+    let errors = report.error_lines();
     if !errors.is_empty() {
         eprintln!(
             "dmpwalk {what}: {} of {} simulated points failed (their columns are empty):\n  {}",
@@ -1409,17 +1401,7 @@ fn sweep_specs(
     };
     match dmpwalk_lab::sweep::run_sweep(&specs, &opts) {
         Ok(report) => {
-            let errors: Vec<String> = report
-                .errors()
-                .map(|r| {
-                    format!(
-                        "{}: {} (log {})",
-                        r.core.name,
-                        r.core.error,
-                        r.core.log.display()
-                    )
-                })
-                .collect();
+            let errors = report.error_lines();
             println!(
                 "{} trials run, {} already recorded, {} errors; {} in {:.1} s",
                 report.ran,

@@ -696,8 +696,21 @@ fn trend(points: &[GridPoint], get: impl Fn(&GridPoint) -> f64) -> (f64, f64) {
     (spread(&by_s), spread(&by_v))
 }
 
-/// The experiment's summary (markdown), with the paper's figures beside ours.
-pub fn summary(config: &GeneralizeConfig, points: &[GridPoint], simulated: bool) -> String {
+/// The grid points whose simulated walk fell, as "(s m, v m/s)".
+fn fell_points(points: &[GridPoint]) -> Vec<String> {
+    points
+        .iter()
+        .filter(|p| p.sim_fell == Some(true))
+        .map(|p| format!("({} m, {} m/s)", p.step_length, p.speed))
+        .collect()
+}
+
+/// The experiment's summary (markdown), with the paper's figures beside ours. `simulated` is
+/// the simulated controller's description (e.g. [`FeedbackConfig::describe`]) when the grid
+/// was walked (`--sim`), `None` for the kinematic grid alone.
+///
+/// [`FeedbackConfig::describe`]: dmpwalk_core::feedback::FeedbackConfig::describe
+pub fn summary(config: &GeneralizeConfig, points: &[GridPoint], simulated: Option<&str>) -> String {
     let mm = |x: f64| x * 1e3;
     let mut out =
         String::from("# Generalisation from a single demonstration (the paper's Fig. 3)\n\n");
@@ -724,7 +737,7 @@ pub fn summary(config: &GeneralizeConfig, points: &[GridPoint], simulated: bool)
         "this project, kinematic",
         extremes(points, |p| p.kin_rmse_mean),
     )];
-    if simulated {
+    if simulated.is_some() {
         rows.push((
             "this project, simulated robot",
             extremes(points, |p| p.sim_rmse_mean),
@@ -774,14 +787,10 @@ pub fn summary(config: &GeneralizeConfig, points: &[GridPoint], simulated: bool)
     } else {
         out.push('\n');
     }
-    if simulated {
-        let fell: Vec<String> = points
-            .iter()
-            .filter(|p| p.sim_fell == Some(true))
-            .map(|p| format!("({} m, {} m/s)", p.step_length, p.speed))
-            .collect();
+    if let Some(controller) = simulated {
+        let fell = fell_points(points);
         out.push_str(&format!(
-            "\n**Simulated robot** (open loop, no balance feedback): {} of {} grid points fell{}{}.\n",
+            "\n**Simulated robot** ({controller}): {} of {} grid points fell{}{}.\n",
             fell.len(),
             points.len(),
             if fell.is_empty() { "" } else { ": " },
@@ -924,11 +933,7 @@ pub fn walk_model(spec: &mut crate::trial::TrialSpec, model: &Path) {
 
 /// The summary's line for a model's simulated grid (`generalize --sim --model`).
 pub fn simulated_line(points: &[GridPoint], label: &str) -> String {
-    let fell: Vec<String> = points
-        .iter()
-        .filter(|p| p.sim_fell == Some(true))
-        .map(|p| format!("({} m, {} m/s)", p.step_length, p.speed))
-        .collect();
+    let fell = fell_points(points);
     let walked = points.iter().filter(|p| p.sim_fell == Some(false)).count();
     let worst = points
         .iter()

@@ -114,9 +114,16 @@ pub fn parse_jobs(text: &str) -> Result<NonZeroUsize, String> {
         .ok_or_else(|| format!("{n} worker processes (allowed: 1 or more)"))
 }
 
-/// The default `--jobs`: the number of cores.
+/// Cores one lockstep trial keeps busy: its controller and its sim host each poll for the
+/// other's sample, so both processes hold a core while the trial runs. Measured on 2 cores
+/// (BENCHMARKS.md §7): one trial at a time 0.76 s per trial, two at once 2.89 s each (1.45 s
+/// per trial), so a worker per two cores is the faster pool.
+pub const CORES_PER_TRIAL: usize = 2;
+
+/// The default `--jobs`: one worker per [`CORES_PER_TRIAL`] cores, at least one.
 pub fn default_jobs() -> NonZeroUsize {
-    std::thread::available_parallelism().unwrap_or(NonZeroUsize::MIN)
+    let cores = std::thread::available_parallelism().map_or(1, NonZeroUsize::get);
+    NonZeroUsize::new(cores / CORES_PER_TRIAL).unwrap_or(NonZeroUsize::MIN)
 }
 
 /// The columns after the fixed ones: every param, tag and measure name of the sweep's specs,
@@ -378,6 +385,20 @@ impl SweepReport {
         self.records
             .iter()
             .filter(|r| r.core.status == Status::Error)
+    }
+
+    /// One line per error record for the operator: the trial's name, its error and its log.
+    pub fn error_lines(&self) -> Vec<String> {
+        self.errors()
+            .map(|r| {
+                format!(
+                    "{}: {} (log {})",
+                    r.core.name,
+                    r.core.error,
+                    r.core.log.display()
+                )
+            })
+            .collect()
     }
 }
 

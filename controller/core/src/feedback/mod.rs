@@ -131,6 +131,30 @@ impl FeedbackConfig {
         self.placement.enabled || self.attitude.enabled || self.phase.enabled || self.ground.enabled
     }
 
+    /// The terms that are on, by their `[feedback]` sub-section names (empty: open loop).
+    pub fn enabled_terms(&self) -> Vec<&'static str> {
+        [
+            ("placement", self.placement.enabled),
+            ("attitude", self.attitude.enabled),
+            ("phase", self.phase.enabled),
+            ("ground", self.ground.enabled),
+        ]
+        .into_iter()
+        .filter_map(|(name, on)| on.then_some(name))
+        .collect()
+    }
+
+    /// One phrase for reports: "open loop, no balance feedback" or "balance feedback on:
+    /// attitude, ground".
+    pub fn describe(&self) -> String {
+        let on = self.enabled_terms();
+        if on.is_empty() {
+            "open loop, no balance feedback".to_string()
+        } else {
+            format!("balance feedback on: {}", on.join(", "))
+        }
+    }
+
     /// Every value within its range (the first one that is not).
     pub fn check(&self) -> Result<(), RangeError> {
         self.placement.check()?;

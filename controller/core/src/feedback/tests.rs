@@ -336,3 +336,16 @@ fn the_defaults_of_off_are_within_range_and_a_bad_gain_is_named() {
     c.attitude.swing_level = f64::NAN;
     assert_eq!(c.check().unwrap_err().field, "attitude.swing_level");
 }
+
+#[test]
+fn a_config_describes_the_terms_it_switches_on() {
+    assert_eq!(
+        FeedbackConfig::OFF.describe(),
+        "open loop, no balance feedback"
+    );
+    let mut cfg = FeedbackConfig::OFF;
+    cfg.ground.enabled = true;
+    cfg.attitude.enabled = true;
+    assert_eq!(cfg.enabled_terms(), ["attitude", "ground"]);
+    assert_eq!(cfg.describe(), "balance feedback on: attitude, ground");
+}
