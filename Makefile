@@ -22,10 +22,10 @@ setup: venv build systemd-analyze
 # The sim host's Python environment, pinned (sim_host/requirements.txt), with the trial
 # runner's optional Ray executor (sim_host/requirements-ray.txt: `--ray ADDRESS`), and its one
 # compiled kernel (the sole load cells' per-step arithmetic, called through ctypes).
-SOLE_KERNEL := sim_host/src/sim_host/_sole.so
+SOLE_KERNEL := sim_host/src/sim_host/simulation/_sole.so
 venv: $(VENV)/.installed $(SOLE_KERNEL)
 
-$(SOLE_KERNEL): sim_host/src/sim_host/sole.c
+$(SOLE_KERNEL): sim_host/src/sim_host/simulation/sole.c
 	$(CC) -O2 -shared -fPIC -Wall -Wextra -Werror -o $@ $<
 
 $(VENV)/.installed: sim_host/requirements.txt sim_host/requirements-ray.txt sim_host/pyproject.toml
@@ -43,7 +43,7 @@ build:
 wire:
 	$(CARGO) run --release -q -p dmpwalk --bin dmpwalk -- schema --python > sim_host/src/sim_host/wire.py
 	$(CARGO) run --release -q -p dmpwalk --bin dmpwalk -- schema --robot-limits \
-		> sim_host/src/sim_host/robot_limits.py
+		> sim_host/src/sim_host/simulation/robot_limits.py
 
 # The main job: stand, start, walk, change speed and step length once, stop, stand (lockstep,
 # headless); then the feet's tracking plot and an animated GIF rendered offscreen.
@@ -53,7 +53,7 @@ demo: setup
 	$(BIN) hil --config configs/walk.toml --script configs/scripts/demo.toml --duration 34 --out $(DEMO)
 	$(PY) -m sim_host.figures tracking --target $(DEMO)/feet_target.csv \
 		--measured $(DEMO)/feet_measured.csv --out $(DEMO)/feet_tracking.png --start 10 --length 4
-	MUJOCO_GL=egl $(PY) -m sim_host.render --width 400 --height 300 video \
+	MUJOCO_GL=egl $(PY) -m sim_host.figures.render --width 400 --height 300 video \
 		--telemetry $(DEMO)/telemetry.csv --sim-config configs/sim/flat.toml \
 		--out $(DEMO)/walk.gif --fps 10 --speedup 2
 	@echo "demo output in $(DEMO)/: summary.json (distance, speed, falls, loop statistics),"

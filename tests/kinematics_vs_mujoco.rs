@@ -1,7 +1,7 @@
 //! The controller's leg kinematics against MuJoCo's, on the model the sim host builds from the
 //! same `configs/robot.toml`: the two copies of the geometry (Rust closed form, MJCF) must agree.
 //!
-//! Runs `.venv/bin/python -m sim_host.kinematics --robot configs/robot.toml`, which reads JSON
+//! Runs `.venv/bin/python -m sim_host.simulation.kinematics --robot configs/robot.toml`, which reads JSON
 //! arrays of 12 joint angles (wire order) on stdin, one per line, and prints one JSON line per
 //! input, `{"left_sole": [x,y,z], "right_sole": [...], "left_ankle": [...], "right_ankle": [...]}`
 //! in the pelvis frame. Floats cross the pipe in shortest round-trip form, so the comparison sees
@@ -88,7 +88,7 @@ fn mujoco_fk(configs: &[[f64; JOINT_COUNT]]) -> Vec<MujocoFeet> {
         python.display()
     );
     let child = Command::new(&python)
-        .args(["-m", "sim_host.kinematics", "--robot"])
+        .args(["-m", "sim_host.simulation.kinematics", "--robot"])
         .arg(&robot)
         .current_dir(&root)
         .stdin(Stdio::piped())
@@ -138,10 +138,10 @@ fn mujoco_fk(configs: &[[f64; JOINT_COUNT]]) -> Vec<MujocoFeet> {
                 parse_line(&line)
                     .unwrap_or_else(|e| panic!("input {}: bad output line: {e}", out.len())),
             ),
-            Ok(Err(e)) => panic!("reading sim_host.kinematics' stdout: {e}"),
+            Ok(Err(e)) => panic!("reading sim_host.simulation.kinematics' stdout: {e}"),
             Err(mpsc::RecvTimeoutError::Timeout) => {
                 panic!(
-                    "sim_host.kinematics gave {} of {} lines in {TIMEOUT:?}",
+                    "sim_host.simulation.kinematics gave {} of {} lines in {TIMEOUT:?}",
                     out.len(),
                     configs.len()
                 )
@@ -150,7 +150,7 @@ fn mujoco_fk(configs: &[[f64; JOINT_COUNT]]) -> Vec<MujocoFeet> {
                 drop(child);
                 let stderr = err_reader.join().unwrap_or_default();
                 panic!(
-                    "sim_host.kinematics ended after {} of {} lines; its stderr:\n{stderr}",
+                    "sim_host.simulation.kinematics ended after {} of {} lines; its stderr:\n{stderr}",
                     out.len(),
                     configs.len()
                 );
@@ -160,9 +160,15 @@ fn mujoco_fk(configs: &[[f64; JOINT_COUNT]]) -> Vec<MujocoFeet> {
     writer
         .join()
         .expect("writer thread")
-        .expect("writing joint angles to sim_host.kinematics");
-    let status = child.0.wait().expect("waiting for sim_host.kinematics");
-    assert!(status.success(), "sim_host.kinematics exited with {status}");
+        .expect("writing joint angles to sim_host.simulation.kinematics");
+    let status = child
+        .0
+        .wait()
+        .expect("waiting for sim_host.simulation.kinematics");
+    assert!(
+        status.success(),
+        "sim_host.simulation.kinematics exited with {status}"
+    );
     out
 }
 

@@ -9,9 +9,9 @@ import pytest
 from helpers import PYTHON, ROBOT, SIM_CONFIGS
 
 from sim_host.__main__ import main
-from sim_host.config import load_config
-from sim_host.robot import load_robot
-from sim_host.strict_toml import ConfigError
+from sim_host.simulation.config import load_config
+from sim_host.simulation.robot import load_robot
+from sim_host.simulation.strict_toml import ConfigError
 
 RAMP = "[[terrain.ramps]]\n"
 STAIRS = "[[terrain.stairs]]\n"

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from helpers import SIM_CONFIGS
 
-from sim_host.config import Initial, load_config
-from sim_host.contact import LIFTOFF, NEVER, TOUCHDOWN, TouchdownDetector
-from sim_host.sim import Simulation
+from sim_host.simulation.config import Initial, load_config
+from sim_host.simulation.contact import LIFTOFF, NEVER, TOUCHDOWN, TouchdownDetector
+from sim_host.simulation.plant import Simulation
 
 
 def feed(td: TouchdownDetector, forces, foot=0, seq0=0):

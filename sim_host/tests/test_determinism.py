@@ -9,8 +9,8 @@ import numpy as np
 from helpers import SIM_CONFIGS
 
 from sim_host import wire
-from sim_host.config import load_config
-from sim_host.sim import Simulation
+from sim_host.simulation.config import load_config
+from sim_host.simulation.plant import Simulation
 
 
 def run(steps: int = 600) -> list[bytes]:

@@ -13,11 +13,13 @@ import pytest
 from helpers import SIM_CONFIGS
 
 from sim_host import wire
-from sim_host.config import load_config, with_mode
-from sim_host.contact import NEVER
-from sim_host.ipc import sim_link
-from sim_host.sim import SimHost, Simulation, run_echo
-from sim_host.standin import StandIn
+from sim_host.bench.modes import run_echo
+from sim_host.bench.standin import StandIn
+from sim_host.host.ipc import sim_link
+from sim_host.host.loop import SimHost
+from sim_host.simulation.config import load_config, with_mode
+from sim_host.simulation.contact import NEVER
+from sim_host.simulation.plant import Simulation
 
 HOLD = wire.SensorStatus.DAMPING_HOLD
 REALTIME = wire.SensorStatus.REALTIME

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from helpers import PYTHON, ROBOT, SIM_CONFIGS
 
-from sim_host import model as mdl
 from sim_host import wire
-from sim_host.config import load_config
-from sim_host.kinematics import Kinematics, serve
-from sim_host.robot import load_robot
+from sim_host.simulation import model as mdl
+from sim_host.simulation.config import load_config
+from sim_host.simulation.kinematics import Kinematics, serve
+from sim_host.simulation.robot import load_robot
 
 
 @pytest.fixture(scope="module")
@@ -226,7 +226,7 @@ def test_kinematics_tool(robot):
 def test_kinematics_cli_answers_line_by_line(env):
     """The protocol the controller's FK test uses: one JSON line out per JSON line in."""
     p = subprocess.Popen(
-        [PYTHON, "-m", "sim_host.kinematics", "--robot", str(ROBOT)],
+        [PYTHON, "-m", "sim_host.simulation.kinematics", "--robot", str(ROBOT)],
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -253,7 +253,7 @@ def test_kinematics_cli_answers_line_by_line(env):
 
 
 def test_payload_is_welded_to_the_torso_at_its_offset(write_config):
-    from sim_host.sim import Simulation
+    from sim_host.simulation.plant import Simulation
 
     setup = load_config(write_config("[payload]\nmass = 5.0\noffset = [-0.05, 0.02, 0.35]\n"))
     sim = Simulation(setup)

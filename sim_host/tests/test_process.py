@@ -14,8 +14,9 @@ import iceoryx2 as iox2
 import pytest
 from helpers import PYTHON, SIM_CONFIGS
 
-from sim_host import ipc, wire
-from sim_host.standin import StandIn
+from sim_host import wire
+from sim_host.bench.standin import StandIn
+from sim_host.host import ipc
 
 FLAT = str(SIM_CONFIGS / "flat.toml")
 
@@ -145,7 +146,7 @@ def test_lockstep_run_with_a_standin_process(prefix, env):
     """Two processes, as in the product: the sim host and a stand-in controller."""
     sim = Proc(["--config", FLAT, "--service-prefix", prefix, "--duration", "1.0"], env)
     ctl = subprocess.Popen(
-        [PYTHON, "-m", "sim_host.standin", "--service-prefix", prefix, "--duration", "1.0"],
+        [PYTHON, "-m", "sim_host.bench.standin", "--service-prefix", prefix, "--duration", "1.0"],
         env=env,
         stderr=subprocess.PIPE,
         text=True,

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from helpers import SIM_CONFIGS
 
-from sim_host.config import Initial, Push, PushPhase, load_config
-from sim_host.disturbance import Pushes
-from sim_host.sim import Simulation
+from sim_host.simulation.config import Initial, Push, PushPhase, load_config
+from sim_host.simulation.disturbance import Pushes
+from sim_host.simulation.plant import Simulation
 
 KP, KD = 3000.0, 60.0
 

@@ -11,7 +11,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from sim_host import ray_sweep
+from sim_host.lab import ray_sweep
 
 
 def job(tmp_path: Path, exe: Path, **over: object) -> dict:
@@ -92,7 +92,7 @@ def test_the_driver_reports_an_unreachable_address_on_its_protocol_and_exits_3(t
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     p = subprocess.run(
-        [sys.executable, "-m", "sim_host.ray_sweep", "--address", f"127.0.0.1:{port}"],
+        [sys.executable, "-m", "sim_host.lab.ray_sweep", "--address", f"127.0.0.1:{port}"],
         capture_output=True,
         text=True,
         timeout=60,

@@ -1,6 +1,6 @@
 """The sim host applies the controller's rules to robot.toml: every numeric range comes from
-``sim_host.robot_limits``, generated from the Rust robot model (the Rust tests fail if it is
-stale), so the two sides accept and refuse the same files."""
+``sim_host.simulation.robot_limits``, generated from the Rust robot model (the Rust tests fail if
+it is stale), so the two sides accept and refuse the same files."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import math
 import pytest
 from helpers import ROBOT
 
-from sim_host import robot, robot_limits
-from sim_host.robot import load_robot
-from sim_host.strict_toml import ConfigError
+from sim_host.simulation import robot, robot_limits
+from sim_host.simulation.robot import load_robot
+from sim_host.simulation.strict_toml import ConfigError
 
 SECTIONS = {
     "geometry": robot.Geometry,

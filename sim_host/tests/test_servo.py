@@ -9,9 +9,9 @@ import pytest
 from helpers import SIM_CONFIGS
 
 from sim_host import wire
-from sim_host.config import load_config
-from sim_host.contact import NEVER
-from sim_host.sim import Simulation
+from sim_host.simulation.config import load_config
+from sim_host.simulation.contact import NEVER
+from sim_host.simulation.plant import Simulation
 
 
 @pytest.fixture

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from helpers import SIM_CONFIGS
 
-from sim_host import model as mdl
-from sim_host.config import Initial, load_config
-from sim_host.sim import Simulation
-from sim_host.sole import CONTACT_SLOTS
+from sim_host.simulation import model as mdl
+from sim_host.simulation.config import Initial, load_config
+from sim_host.simulation.plant import Simulation
+from sim_host.simulation.sole import CONTACT_SLOTS
 
 #: Stand-in PD hold of the joints (the gains the prototype walked with).
 KP, KD = 3000.0, 60.0

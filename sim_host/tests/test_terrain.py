@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from helpers import SIM_CONFIGS
 
-from sim_host import model as mdl
-from sim_host import terrain as ground
-from sim_host.config import load_config
-from sim_host.sim import Simulation
+from sim_host.simulation import model as mdl
+from sim_host.simulation import terrain as ground
+from sim_host.simulation.config import load_config
+from sim_host.simulation.plant import Simulation
 
 #: Ray casts must find the configured height to this (m): the geoms are placed from the same
 #: floats, so only rounding in MuJoCo's ray-box test remains.

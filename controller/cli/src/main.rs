@@ -327,7 +327,7 @@ enum Cmd {
         /// Print the JSON layout summary.
         #[arg(long, conflicts_with = "robot_limits")]
         json: bool,
-        /// Print robot.toml's numeric rules as Python (sim_host/src/sim_host/robot_limits.py).
+        /// Print robot.toml's numeric rules as Python (sim_host/src/sim_host/simulation/robot_limits.py).
         #[arg(long)]
         robot_limits: bool,
     },

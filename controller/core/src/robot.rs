@@ -308,7 +308,7 @@ impl Bounds {
 
 /// The numeric fields of `robot.toml` and the intervals they must lie in: the one rule set of
 /// the robot's values. The validator below applies it; `make wire` writes it for the sim host
-/// (`sim_host/src/sim_host/robot_limits.py`, [`robot_limits_python`]), which applies the same.
+/// (`sim_host/src/sim_host/simulation/robot_limits.py`, [`robot_limits_python`]), which applies the same.
 pub const FIELD_BOUNDS: [(&str, Bounds); 20] = [
     ("geometry.hip_offset_y", Bounds::positive(MAX_LENGTH, "m")),
     ("geometry.thigh_length", Bounds::positive(MAX_LENGTH, "m")),
@@ -569,7 +569,7 @@ pub fn joint_range_bounds(k: usize) -> (Bounds, &'static str) {
     }
 }
 
-/// The Python module `sim_host/src/sim_host/robot_limits.py`: [`FIELD_BOUNDS`], the joint range
+/// The Python module `sim_host/src/sim_host/simulation/robot_limits.py`: [`FIELD_BOUNDS`], the joint range
 /// bounds per wire joint and [`FORMAT_VERSION`], for the sim host's own check of `robot.toml`
 /// (`make wire` writes it; a test fails when the committed file is stale).
 pub fn robot_limits_python() -> String {
@@ -900,11 +900,11 @@ mod tests {
 
     #[test]
     fn generated_robot_limits_are_committed() {
-        let committed = include_str!("../../../sim_host/src/sim_host/robot_limits.py");
+        let committed = include_str!("../../../sim_host/src/sim_host/simulation/robot_limits.py");
         assert!(
             committed == robot_limits_python(),
-            "sim_host/src/sim_host/robot_limits.py is stale: regenerate it with `make wire` \
-             (dmpwalk schema --robot-limits > sim_host/src/sim_host/robot_limits.py)"
+            "sim_host/src/sim_host/simulation/robot_limits.py is stale: regenerate it with `make wire` \
+             (dmpwalk schema --robot-limits > sim_host/src/sim_host/simulation/robot_limits.py)"
         );
     }
 }

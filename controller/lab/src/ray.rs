@@ -1,7 +1,7 @@
 //! The Ray executor of the trial runner (`--ray ADDRESS`): each trial runs as a Ray task on one
 //! of the cluster's nodes.
 //!
-//! The runner starts the sim host's Python driver (`python -m sim_host.ray_sweep`, the
+//! The runner starts the sim host's Python driver (`python -m sim_host.lab.ray_sweep`, the
 //! interpreter of the specs' sim host environment) and talks to it in JSON lines: the driver
 //! connects to the cluster (bounded by [`CONNECT_TIMEOUT`]), takes one job per trial left to run
 //! and submits one task per job; each task runs `dmpwalk trial` on its node (so the controller
@@ -32,7 +32,7 @@ pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(30);
 const START_MARGIN: Duration = Duration::from_secs(30);
 
 /// The driver's module.
-const DRIVER_MODULE: &str = "sim_host.ray_sweep";
+const DRIVER_MODULE: &str = "sim_host.lab.ray_sweep";
 
 /// The driver's exit code after SIGINT (`EXIT_INTERRUPTED` in the module).
 const DRIVER_INTERRUPTED: i32 = 130;

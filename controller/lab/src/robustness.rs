@@ -1081,14 +1081,14 @@ pub fn run(
     })
 }
 
-/// `robustness.png` through `python -m sim_host.robustness_figure`.
+/// `robustness.png` through `python -m sim_host.figures.robustness`.
 fn draw(python: &Path, table: &Path, png: &Path) -> Result<(), RobustnessError> {
     let err = |message: String| RobustnessError::Figure {
         out: png.to_path_buf(),
         message,
     };
     let status = std::process::Command::new(python)
-        .args(["-m", "sim_host.robustness_figure", "--table"])
+        .args(["-m", "sim_host.figures.robustness", "--table"])
         .arg(table)
         .arg("--out")
         .arg(png)

@@ -24,7 +24,7 @@
 //!   final ground estimates).
 //! - `summary.md`: the table, with and without adaptation side by side.
 //! - `fig4.png`: a picture strip like the paper's Fig. 4, rendered offscreen
-//!   (`python -m sim_host.render strip`, `MUJOCO_GL=egl`): the top row the robot's configuration
+//!   (`python -m sim_host.figures.render strip`, `MUJOCO_GL=egl`): the top row the robot's configuration
 //!   for several locomotion parameters (kinematic: DMP rollout at the left foot's mid-swing and
 //!   leg IK, pelvis upright with the stance sole on the ground), below it the robot walking over
 //!   the figure's step, with adaptation and (when swept) without.
@@ -840,7 +840,7 @@ pub fn run(
 }
 
 /// The figure's top row: a telemetry-like CSV of the robot's configuration at each pose (the
-/// left foot in mid-swing), for `sim_host.render`.
+/// left foot in mid-swing), for `sim_host.figures.render`.
 fn pose_csv(
     figure: &FigureConfig,
     controller: &Config,
@@ -898,7 +898,7 @@ fn pose_csv(
     std::fs::write(path, s).map_err(io(path))
 }
 
-/// Draws `fig4.png` through `python -m sim_host.render strip`.
+/// Draws `fig4.png` through `python -m sim_host.figures.render strip`.
 fn figure(
     f: &FigureConfig,
     config: &UnevenConfig,
@@ -972,7 +972,7 @@ fn figure(
     }
     let mut cmd = Command::new(&controller.sim.python);
     cmd.arg("-m")
-        .arg("sim_host.render")
+        .arg("sim_host.figures.render")
         .arg("--width")
         .arg(f.width.to_string())
         .arg("--height")

@@ -13,8 +13,8 @@ import json
 import logging
 import sys
 
-from .config import TIMESTEP, load_config, with_command_timeout, with_mode
-from .strict_toml import ConfigError
+from .simulation.config import TIMESTEP, load_config, with_command_timeout, with_mode
+from .simulation.strict_toml import ConfigError
 
 EXIT_OK = 0
 EXIT_RUNTIME = 1
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--command-timeout {args.command_timeout:g}: allowed [0.001, 10] s")
         setup = with_command_timeout(setup, args.command_timeout)
 
-    from . import ipc
+    from .host import ipc
 
     try:
         prefix = ipc.check_prefix(args.service_prefix)
@@ -99,16 +99,18 @@ def main(argv: list[str] | None = None) -> int:
         log.error("--service-prefix: %s", e)
         return EXIT_CONFIG
 
-    from . import sim as simulation
+    from .host import loop
 
-    stop = simulation.install_stop_handlers()
+    stop = loop.install_stop_handlers()
     realtime = setup.config.pacing.mode == "realtime"
 
     if args.echo:
         return _echo(prefix, setup, args.duration, stop)
 
     try:
-        sim = simulation.Simulation(setup)
+        from .simulation.plant import Simulation
+
+        sim = Simulation(setup)
     except Exception as e:  # noqa: BLE001 - a model that does not compile is a runtime failure
         log.error("cannot build the model from %s: %s", setup.robot_path, e)
         return EXIT_RUNTIME
@@ -127,7 +129,9 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     if args.sim_alone:
-        out = simulation.run_sim_alone(sim, args.duration)
+        from .bench.modes import run_sim_alone
+
+        out = run_sim_alone(sim, args.duration)
         steps, sim_time = out["steps"], out["steps"] * TIMESTEP
         for key, what in (("physics_wall", "physics only"), ("host_wall", "with sample fill")):
             log.info(
@@ -162,14 +166,14 @@ def main(argv: list[str] | None = None) -> int:
     except ipc.IpcError as e:
         log.error("%s", e)
         return EXIT_RUNTIME
-    viewer = simulation.open_viewer(sim) if args.viewer else None
-    host = simulation.SimHost(
+    viewer = loop.open_viewer(sim) if args.viewer else None
+    host = loop.SimHost(
         sim, link, realtime=realtime, duration=args.duration, stop=stop, viewer=viewer
     )
     code = EXIT_OK
     try:
         host.run()
-    except simulation.NoControllerError as e:
+    except loop.NoControllerError as e:
         log.error("%s", e)
         code = EXIT_NO_CONTROLLER
     finally:
@@ -202,8 +206,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _echo(prefix: str, setup, duration: float | None, stop) -> int:
-    from . import ipc
-    from . import sim as simulation
+    from .bench.modes import run_echo
+    from .host import ipc
+    from .host.loop import NoControllerError
 
     try:
         link = ipc.sim_link(prefix)
@@ -215,13 +220,13 @@ def _echo(prefix: str, setup, duration: float | None, stop) -> int:
     code = EXIT_OK
     echoes, wall = 0, 0.0
     try:
-        echoes, wall = simulation.run_echo(
+        echoes, wall = run_echo(
             link,
             max_echoes=max_echoes,
             connect_timeout=setup.config.pacing.connect_timeout,
             stop=stop,
         )
-    except simulation.NoControllerError as e:
+    except NoControllerError as e:
         log.error("%s", e)
         code = EXIT_NO_CONTROLLER
     finally:

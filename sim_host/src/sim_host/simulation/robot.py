@@ -1,9 +1,9 @@
 """The robot description, ``configs/robot.toml``, as typed and validated dataclasses.
 
 robot.toml is the single source of truth for the biped (its header comment gives the frames and
-sign conventions); the MJCF is built from it (:mod:`sim_host.model`) and the controller's leg
+sign conventions); the MJCF is built from it (:mod:`.model`) and the controller's leg
 kinematics read the same file. Its rules are the controller's: every numeric range comes from
-:mod:`sim_host.robot_limits`, generated from the Rust robot model (``make wire``), so a file the
+:mod:`.robot_limits`, generated from the Rust robot model (``make wire``), so a file the
 controller accepts loads here and one it refuses is refused here too.
 """
 
@@ -13,7 +13,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from . import robot_limits, wire
+from .. import wire
+from . import robot_limits
 from .strict_toml import bounded, load_toml
 
 FORMAT_VERSION = robot_limits.FORMAT_VERSION

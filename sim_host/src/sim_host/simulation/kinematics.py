@@ -1,7 +1,7 @@
 """Forward kinematics of the built model, for checking the controller's own FK against MuJoCo.
 
-``python -m sim_host.kinematics --robot configs/robot.toml`` reads lines from stdin, each a JSON
-array of the 12 joint angles in wire order (rad), and for each writes one JSON line::
+``python -m sim_host.simulation.kinematics --robot configs/robot.toml`` reads lines from stdin,
+each a JSON array of the 12 joint angles in wire order (rad), and for each writes one JSON line::
 
     {"left_sole": [x, y, z], "right_sole": [...], "left_ankle": [...], "right_ankle": [...]}
 
@@ -23,8 +23,8 @@ from typing import TextIO
 
 import mujoco
 
+from .. import wire
 from . import model as mdl
-from . import wire
 from .robot import load_robot
 from .strict_toml import ConfigError
 
@@ -80,7 +80,7 @@ def serve(kin: Kinematics, lines: Iterable[str], out: TextIO) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
-        prog="python -m sim_host.kinematics",
+        prog="python -m sim_host.simulation.kinematics",
         description="Sole and ankle positions in the pelvis frame for joint angles on stdin.",
     )
     p.add_argument("--robot", required=True, help="robot.toml")
@@ -88,12 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         kin = Kinematics(args.robot)
     except ConfigError as e:
-        print(f"sim_host.kinematics: {e}", file=sys.stderr)
+        print(f"sim_host.simulation.kinematics: {e}", file=sys.stderr)
         return 2
     try:
         serve(kin, sys.stdin, sys.stdout)
     except ValueError as e:
-        print(f"sim_host.kinematics: {e}", file=sys.stderr)
+        print(f"sim_host.simulation.kinematics: {e}", file=sys.stderr)
         return 1
     return 0
 

@@ -8,14 +8,14 @@ samples ``start + 1 .. start + n`` of a window that opens at step ``start`` (the
 ``start`` to ``start + 1``), in the sensor stream's own time base.
 
 A timed push opens at the first step that starts at or after its ``time``. A phased push waits
-for its touchdown (see :class:`~sim_host.config.PushPhase`): at the sample where the debounced
+for its touchdown (see :class:`.config.PushPhase`): at the sample where the debounced
 detector reports the ``k``-th touchdown of its foot at or after ``after``, with T the steps since
 that foot's previous touchdown, the window opens at that sample's step plus round(fraction · T).
 If that foot has no earlier touchdown (no period measured yet), a push with fraction 0 opens at
 once and any other waits for the foot's next touchdown.
 
 Everything is decided in steps (integers), at the few steps where something starts or ends; the
-per-step cost is one comparison in :meth:`sim_host.sim.Simulation.advance`.
+per-step cost is one comparison in :meth:`sim_host.simulation.plant.Simulation.advance`.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from . import wire
+from .. import wire
 from .robot import Robot, load_robot
 from .strict_toml import ConfigError, bounded, load_toml
 
@@ -271,7 +271,7 @@ class Terrain:
     Level changes add up: the ground height at x is the sum of the heights of the steps (the
     platform, the stairs' steps) that cover x, plus what the ramps before x have climbed. The
     lowest level is the floor plane; higher ground is static boxes (rotated boxes for ramps,
-    blocks for rough ground). :mod:`sim_host.terrain` builds the geometry.
+    blocks for rough ground). :mod:`sim_host.simulation.terrain` builds the geometry.
     """
 
     #: Extent of the raised ground across the walking direction, centred on y = 0 (m).

@@ -20,7 +20,7 @@ from typing import Any
 
 import iceoryx2 as iox2
 
-from . import wire
+from .. import wire
 
 log = logging.getLogger("sim_host")
 

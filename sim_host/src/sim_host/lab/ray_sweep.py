@@ -1,4 +1,4 @@
-"""The Ray executor of the trial runner: ``python -m sim_host.ray_sweep --address ADDRESS``.
+"""The Ray executor of the trial runner: ``python -m sim_host.lab.ray_sweep --address ADDRESS``.
 
 ``dmpwalk <sweep command> --ray ADDRESS`` starts this driver and talks to it in JSON lines. The
 runner keeps everything else (which trials are left, the journal, the one results file, the
@@ -169,7 +169,7 @@ def connect(address: str, timeout: float) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m sim_host.ray_sweep", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m sim_host.lab.ray_sweep", description=__doc__)
     p.add_argument("--address", required=True, help="the Ray head (HOST:PORT) or auto")
     p.add_argument(
         "--connect-timeout",

@@ -1,6 +1,6 @@
 """``robustness.png`` for ``dmpwalk robustness``: success against the size of the disturbance.
 
-``python -m sim_host.robustness_figure --table figure.csv --out robustness.png``
+``python -m sim_host.figures.robustness --table figure.csv --out robustness.png``
 
 The table (written by ``dmpwalk robustness`` from its results file) has one row per category,
 setting (feedback ``off`` / ``on``) and bin of the disturbance's size: ``category, axis, setting,

@@ -2,7 +2,7 @@
 
 For tests and benchmarks of the sim host without the Rust controller. It speaks the same
 lockstep protocol: for every new sensor sample (by seq) it publishes one CommandSample with
-that seq. ``python -m sim_host.standin --service-prefix P [--duration S]`` runs it until the
+that seq. ``python -m sim_host.bench.standin --service-prefix P [--duration S]`` runs it until the
 given simulated time has been answered.
 """
 
@@ -14,7 +14,8 @@ import sys
 import time
 from collections.abc import Sequence
 
-from . import ipc, wire
+from .. import wire
+from ..host import ipc
 
 NEVER = 2**64 - 1
 
@@ -70,7 +71,7 @@ class StandIn:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m sim_host.standin", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m sim_host.bench.standin", description=__doc__)
     p.add_argument("--service-prefix", default="dmpwalk")
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds to answer")
     p.add_argument("--kp", type=float, default=3000.0)

@@ -1,4 +1,4 @@
-"""Offscreen rendering of a recorded run: ``python -m sim_host.render ...``.
+"""Offscreen rendering of a recorded run: ``python -m sim_host.figures.render ...``.
 
 A run's ``telemetry.csv`` holds, per tick, the pelvis position and orientation (roll, pitch,
 yaw) and the measured joint angles, which is the whole configuration of the robot. This module
@@ -29,9 +29,9 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 from PIL import Image, ImageDraw  # noqa: E402
 
-from . import wire  # noqa: E402
-from .config import load_config  # noqa: E402
-from .model import CAMERA, compile_model  # noqa: E402
+from .. import wire  # noqa: E402
+from ..simulation.config import load_config  # noqa: E402
+from ..simulation.model import CAMERA, compile_model  # noqa: E402
 
 
 def read_poses(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -160,7 +160,7 @@ def strip(args: argparse.Namespace) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m sim_host.render")
+    p = argparse.ArgumentParser(prog="python -m sim_host.figures.render")
     p.add_argument("--robot", help="robot.toml (default: the sim config's)")
     p.add_argument("--width", type=int, default=480)
     p.add_argument("--height", type=int, default=360)

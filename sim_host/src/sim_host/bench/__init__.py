@@ -1,0 +1,1 @@
+"""Benchmark modes of the sim host and a stand-in controller in Python."""
