@@ -320,11 +320,28 @@ fn tools_work_in(bin: &Path, dir: &Path) {
         o.stderr
     );
 
+    // Outside the checkout there is no configs/walk.toml: the Python environment is named by a
+    // controller config's `[sim] python`, and its absence is an error naming the config.
     let o = run(&[
         "plot", "--demo", "demo.csv", "--traj", "traj.csv", "--out", "fig.png",
     ]);
+    assert_eq!(o.code(), 2, "{}", o.stderr);
+    assert!(o.stderr.contains("configs/walk.toml"), "{}", o.stderr);
+    assert!(!dir.join("fig.png").exists());
+    let o = run(&[
+        "plot",
+        "--demo",
+        "demo.csv",
+        "--traj",
+        "traj.csv",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        "fig.png",
+    ]);
     assert_eq!(o.code(), 0, "{}", o.stderr);
     assert!(is_png(&dir.join("fig.png")));
+    assert!(dir.join("fig.spec.json").exists());
 }
 
 #[test]

@@ -207,6 +207,9 @@ enum Cmd {
         /// Rollout CSV.
         #[arg(long)]
         traj: PathBuf,
+        /// Controller config whose `[sim] python` (the sim host's environment) draws the figure.
+        #[arg(long, default_value = "configs/walk.toml")]
+        config: PathBuf,
         /// Output PNG.
         #[arg(long)]
         out: PathBuf,
@@ -648,14 +651,12 @@ fn main() -> ExitCode {
             robot,
             out,
         } => rollout(&model, &task, periods, &robot, &out),
-        Cmd::Plot { demo, traj, out } => match dmpwalk_lab::tools::plot(&demo, &traj, &out) {
-            Ok(()) => {
-                println!("figure written to {}", out.display());
-                ExitCode::SUCCESS
-            }
-            Err(e @ dmpwalk_lab::tools::ToolError::DemoFile(_)) => usage(&e.to_string()),
-            Err(e) => fail(&e.to_string()),
-        },
+        Cmd::Plot {
+            demo,
+            traj,
+            config,
+            out,
+        } => plot(&demo, &traj, &config, &out),
         Cmd::Generalize {
             config,
             out,
@@ -1001,6 +1002,27 @@ fn status(ipc: &IpcArgs) -> ExitCode {
     }
 }
 
+/// `dmpwalk plot`: the figure drawn by the Python environment of the controller config.
+fn plot(
+    demo: &std::path::Path,
+    traj: &std::path::Path,
+    config: &std::path::Path,
+    out: &std::path::Path,
+) -> ExitCode {
+    let controller = match load_config(config) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    match dmpwalk_lab::tools::plot(&controller.sim.python, demo, traj, out) {
+        Ok(()) => {
+            println!("figure written to {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e @ dmpwalk_lab::tools::ToolError::DemoFile(_)) => usage(&e.to_string()),
+        Err(e) => fail(&e.to_string()),
+    }
+}
+
 fn generalize(
     config: &std::path::Path,
     out: &std::path::Path,
@@ -1014,23 +1036,22 @@ fn generalize(
         Ok(c) => c,
         Err(e) => return usage(&e.to_string()),
     };
-    let controller = if sim {
-        let text = match std::fs::read_to_string(&cfg.sim_controller) {
-            Ok(t) => t,
-            Err(e) => {
-                return usage(&format!(
-                    "cannot read {}: {e}",
-                    cfg.sim_controller.display()
-                ))
-            }
-        };
-        match Config::from_toml_str(&text, &cfg.sim_controller) {
-            Ok(c) => Some((c, text)),
-            Err(e) => return usage(&e.to_string()),
+    // The controller config walks the grid with --sim, and its `[sim] python` draws the figures.
+    let text = match std::fs::read_to_string(&cfg.sim_controller) {
+        Ok(t) => t,
+        Err(e) => {
+            return usage(&format!(
+                "cannot read {}: {e}",
+                cfg.sim_controller.display()
+            ))
         }
-    } else {
-        None
     };
+    let sim_controller = match Config::from_toml_str(&text, &cfg.sim_controller) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let python = sim_controller.sim.python.clone();
+    let controller = sim.then_some((sim_controller, text));
     if let Err(e) = std::fs::create_dir_all(out) {
         return fail(&format!("cannot create {}: {e}", out.display()));
     }
@@ -1114,30 +1135,18 @@ fn generalize(
             "Simulated robot: measured feet vs reference pattern".to_string(),
         ));
     }
-    for (csv, column, name, title) in &figures {
+    for (csv, column, name, title) in figures {
         let png = out.join(name);
-        let scale = cfg.figure_scale.to_string();
-        let bs = cfg.base.step_length.to_string();
-        let bv = cfg.base.speed.to_string();
-        let args: Vec<&std::ffi::OsStr> = vec![
-            "fig3".as_ref(),
-            "--errors".as_ref(),
-            csv.as_os_str(),
-            "--out".as_ref(),
-            png.as_os_str(),
-            "--column".as_ref(),
-            column.as_ref(),
-            "--scale".as_ref(),
-            scale.as_ref(),
-            "--base-step".as_ref(),
-            bs.as_ref(),
-            "--base-speed".as_ref(),
-            bv.as_ref(),
-            "--title".as_ref(),
-            title.as_ref(),
-        ];
-        if let Err(e) = dmpwalk_lab::tools::draw(&args, &png) {
-            return fail(&e.to_string());
+        let figure = dmpwalk_lab::figure::Figure::Fig3 {
+            errors: csv,
+            column: column.to_string(),
+            scale: cfg.figure_scale,
+            base_step: cfg.base.step_length,
+            base_speed: cfg.base.speed,
+            title,
+        };
+        if let Err(e) = dmpwalk_lab::figure::draw(&python, &figure, &png) {
+            return fail(&format!("drawing {}: {e}", png.display()));
         }
     }
     written.push(out.join("summary.md"));

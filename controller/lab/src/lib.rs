@@ -4,6 +4,7 @@
 //! | module | what |
 //! |---|---|
 //! | [`tools`] | `dmpwalk demo`, `learn`, `rollout`, `plot`: demonstrations, learning, generalisation, figures |
+//! | [`figure`] | the figure scripts' interface: a JSON spec file per figure, drawn by the sim host's Python |
 //! | [`generalize`] | the paper's Fig. 3: generalisation over step length × speed, kinematic and simulated |
 //! | [`uneven`] | the paper's Fig. 4: a step up or down with and without the ground adaptation |
 //! | [`trial`] | one trial: a lockstep HIL run from a JSON spec to a result record |
@@ -26,6 +27,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod figure;
 pub mod generalize;
 pub mod ray;
 pub mod robustness;

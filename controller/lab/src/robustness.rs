@@ -1081,27 +1081,15 @@ pub fn run(
     })
 }
 
-/// `robustness.png` through `python -m sim_host.figures.robustness`.
+/// `robustness.png` from `figure.csv` ([`crate::figure`], kind `robustness`).
 fn draw(python: &Path, table: &Path, png: &Path) -> Result<(), RobustnessError> {
-    let err = |message: String| RobustnessError::Figure {
+    let figure = crate::figure::Figure::Robustness {
+        table: table.to_path_buf(),
+    };
+    crate::figure::draw(python, &figure, png).map_err(|message| RobustnessError::Figure {
         out: png.to_path_buf(),
         message,
-    };
-    let status = std::process::Command::new(python)
-        .args(["-m", "sim_host.figures.robustness", "--table"])
-        .arg(table)
-        .arg("--out")
-        .arg(png)
-        .status()
-        .map_err(|e| err(format!("cannot run {}: {e}", python.display())))?;
-    if !status.success() {
-        return Err(err(format!("the plotting script failed ({status})")));
-    }
-    let bytes = std::fs::read(png).map_err(|e| err(e.to_string()))?;
-    if !bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-        return Err(err("the output is not a PNG".into()));
-    }
-    Ok(())
+    })
 }
 
 /// The controller config's sim host interpreter (the `off` controller's `sim.python`).

@@ -2,11 +2,11 @@
 //! six DMPs from one, generalise by changing task variables, and draw the paper's figures.
 //!
 //! Figures are drawn by the project's Python environment (matplotlib, pinned in
-//! `sim_host/requirements.txt`) through `python -m sim_host.figures`; everything else is Rust.
+//! `sim_host/requirements.txt`) from a spec file ([`crate::figure`]); everything else is Rust.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
+use crate::figure::Figure;
 use dmpwalk_core::dmp::{DemoError, DmpParams, ModelDocument, PeriodSpec, Provenance};
 use dmpwalk_core::gait::demo_csv::{
     DemoFileError, DemoRequirements, Demonstration, FillPolicy, FilledGap, PeriodClaim,
@@ -517,65 +517,17 @@ pub fn rollout_file(
 /// model without a `left_z` primitive (which the gait refuses anyway) uses it.
 const FALLBACK_HIP_HEIGHT: f64 = GaitParameters::PROTOTYPE.hip_height;
 
-/// `dmpwalk plot`: the demonstration against a rollout over one period of the demonstration.
-pub fn plot(demo: &Path, traj: &Path, out: &Path) -> Result<(), ToolError> {
+/// `dmpwalk plot`: the demonstration against a rollout over one period of the demonstration,
+/// drawn by `python` (a controller config's `[sim] python`).
+pub fn plot(python: &Path, demo: &Path, traj: &Path, out: &Path) -> Result<(), ToolError> {
     let period = read_demo_file(demo, &DemoRequirements::default())?.duration();
-    let p = period.to_string();
-    let args: Vec<&std::ffi::OsStr> = vec![
-        "feet".as_ref(),
-        "--demo".as_ref(),
-        demo.as_os_str(),
-        "--traj".as_ref(),
-        traj.as_os_str(),
-        "--out".as_ref(),
-        out.as_os_str(),
-        "--period".as_ref(),
-        p.as_ref(),
-    ];
-    draw(&args, out)
-}
-
-/// The project's Python interpreter: `DMPWALK_PYTHON`, else `.venv/bin/python` of the
-/// repository the binary was built in.
-pub fn python() -> PathBuf {
-    if let Some(p) = std::env::var_os("DMPWALK_PYTHON") {
-        return PathBuf::from(p);
-    }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../.venv/bin/python")
-}
-
-/// Runs `python -m sim_host.figures <args>` and checks that `out` is a PNG afterwards.
-pub fn draw(args: &[&std::ffi::OsStr], out: &Path) -> Result<(), ToolError> {
-    let py = python();
-    let status = Command::new(&py)
-        .arg("-m")
-        .arg("sim_host.figures")
-        .args(args)
-        .env("MPLBACKEND", "Agg")
-        .status()
-        .map_err(|e| ToolError::Figure {
-            out: out.to_path_buf(),
-            message: format!(
-                "cannot run {}: {e} (set DMPWALK_PYTHON to the project's venv Python, made by \
-                 `make venv`)",
-                py.display()
-            ),
-        })?;
-    if !status.success() {
-        return Err(ToolError::Figure {
-            out: out.to_path_buf(),
-            message: format!("the figure script failed ({status})"),
-        });
-    }
-    let bytes = std::fs::read(out).map_err(|source| ToolError::Io {
-        path: out.to_path_buf(),
-        source,
-    })?;
-    if !bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-        return Err(ToolError::Figure {
-            out: out.to_path_buf(),
-            message: "the output is not a PNG".into(),
-        });
-    }
-    Ok(())
+    let figure = Figure::Feet {
+        demo: demo.to_path_buf(),
+        traj: traj.to_path_buf(),
+        period: Some(period),
+    };
+    crate::figure::draw(python, &figure, out).map_err(|message| ToolError::Figure {
+        out: out.to_path_buf(),
+        message,
+    })
 }

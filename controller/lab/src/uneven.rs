@@ -24,7 +24,7 @@
 //!   final ground estimates).
 //! - `summary.md`: the table, with and without adaptation side by side.
 //! - `fig4.png`: a picture strip like the paper's Fig. 4, rendered offscreen
-//!   (`python -m sim_host.figures.render strip`, `MUJOCO_GL=egl`): the top row the robot's configuration
+//!   (from `figure/fig4.spec.json`, [`crate::figure`], `MUJOCO_GL=egl`): the top row the robot's configuration
 //!   for several locomotion parameters (kinematic: DMP rollout at the left foot's mid-swing and
 //!   leg IK, pelvis upright with the stance sole on the ground), below it the robot walking over
 //!   the figure's step, with adaptation and (when swept) without.
@@ -32,10 +32,10 @@
 //!   figure's runs, or every run with `keep_telemetry`).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use serde::Deserialize;
 
+use crate::figure::{Figure, Snapshot, StripRow};
 use crate::trial::{Analysis, Status, TelemetryWanted, TrialRecord, TrialSpec};
 use dmpwalk_core::gait::task::TaskRequest;
 use dmpwalk_core::ik::{FootTarget, LegKinematics};
@@ -898,7 +898,7 @@ fn pose_csv(
     std::fs::write(path, s).map_err(io(path))
 }
 
-/// Draws `fig4.png` through `python -m sim_host.figures.render strip`.
+/// Draws `fig4.png` ([`crate::figure`], kind `strip`): the poses' row, then one row per run.
 fn figure(
     f: &FigureConfig,
     config: &UnevenConfig,
@@ -914,7 +914,7 @@ fn figure(
         out: png.to_path_buf(),
         message,
     };
-    let mut runs: Vec<String> = Vec::new();
+    let mut rows: Vec<StripRow> = Vec::new();
     if !f.poses.is_empty() {
         let poses = dir.join("poses.csv");
         pose_csv(f, controller, robot, &poses)?;
@@ -925,15 +925,22 @@ fn figure(
             sim_config_text(&robot_path, Ground::Step { height: 0.0 }, 0.0),
         )
         .map_err(io(&flat))?;
-        let times: Vec<String> = (0..f.poses.len()).map(|k| k.to_string()).collect();
-        let captions: Vec<String> = f.poses.iter().map(|p| p.label.clone()).collect();
-        runs.push(format!(
-            "poses:{}:{}:{}:{}",
-            poses.display(),
-            flat.display(),
-            times.join(","),
-            captions.join("|")
-        ));
+        // pose_csv writes pose k at t = k.
+        let snapshots = f
+            .poses
+            .iter()
+            .enumerate()
+            .map(|(k, p)| Snapshot {
+                time: k as f64,
+                caption: p.label.clone(),
+            })
+            .collect();
+        rows.push(StripRow {
+            label: "poses".into(),
+            telemetry: poses,
+            sim_config: flat,
+            snapshots,
+        });
     }
     // Adaptation on first, then off.
     let mut ordered: Vec<&(Case, Track, PathBuf, PathBuf)> = tracks.iter().collect();
@@ -941,67 +948,36 @@ fn figure(
     for (case, track, telemetry, sim) in ordered {
         let edge = config.edge_x(case.ground);
         let xs: Vec<f64> = f.snapshot_x.iter().map(|dx| edge + dx).collect();
-        let times = track.snapshot_times(&xs);
-        let captions: Vec<String> = times
-            .iter()
-            .map(|t| {
-                format!(
+        let snapshots = track
+            .snapshot_times(&xs)
+            .into_iter()
+            .map(|t| Snapshot {
+                // To the millisecond (the telemetry's tick), as the renderer always took it.
+                time: format!("{t:.3}").parse().unwrap_or(f64::NAN),
+                caption: format!(
                     "step {}, adaptation {}, t = {t:.1} s",
                     cm(case.ground.height()),
                     case.mode.name()
-                )
+                ),
             })
             .collect();
-        let ts: Vec<String> = times.iter().map(|t| format!("{t:.3}")).collect();
-        runs.push(format!(
-            "{}:{}:{}:{}:{}",
-            case.mode.name(),
-            telemetry.display(),
-            sim.display(),
-            ts.join(","),
-            captions.join("|")
-        ));
+        rows.push(StripRow {
+            label: case.mode.name().to_string(),
+            telemetry: telemetry.clone(),
+            sim_config: sim.clone(),
+            snapshots,
+        });
     }
-    if runs.is_empty() {
+    if rows.is_empty() {
         return Err(fig_err("nothing to draw (no poses, no runs)".into()));
     }
-    if let Some(bad) = runs.iter().find(|r| r.matches(':').count() != 4) {
-        return Err(fig_err(format!(
-            "a path holds ':', which the renderer's run spec cannot take: {bad}"
-        )));
-    }
-    let mut cmd = Command::new(&controller.sim.python);
-    cmd.arg("-m")
-        .arg("sim_host.figures.render")
-        .arg("--width")
-        .arg(f.width.to_string())
-        .arg("--height")
-        .arg(f.height.to_string())
-        .arg("strip")
-        .arg("--camera")
-        .arg("above")
-        .arg("--out")
-        .arg(png);
-    for r in &runs {
-        cmd.arg("--run").arg(r);
-    }
-    if std::env::var_os("MUJOCO_GL").is_none() {
-        cmd.env("MUJOCO_GL", "egl");
-    }
-    let status = cmd.status().map_err(|e| {
-        fig_err(format!(
-            "cannot run {}: {e}",
-            controller.sim.python.display()
-        ))
-    })?;
-    if !status.success() {
-        return Err(fig_err(format!("the renderer failed ({status})")));
-    }
-    let bytes = std::fs::read(png).map_err(io(png))?;
-    if !bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-        return Err(fig_err("the output is not a PNG".into()));
-    }
-    Ok(())
+    let figure = Figure::Strip {
+        width: f.width,
+        height: f.height,
+        camera: "above".into(),
+        rows,
+    };
+    crate::figure::draw(&controller.sim.python, &figure, png).map_err(fig_err)
 }
 
 #[cfg(test)]

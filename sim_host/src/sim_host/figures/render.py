@@ -9,8 +9,8 @@ realtime loop never pays for rendering.
 Kinds:
 
 - ``video``: an animated GIF of the run (default 25 frames per second of sensor time).
-- ``strip``: a picture strip of snapshots at given times of one or more runs (the paper's
-  Fig. 4).
+- :func:`strip`: a picture strip of snapshots at given times of one or more runs (the paper's
+  Fig. 4), drawn from a spec file (``python -m sim_host.figures --spec FILE``, kind ``strip``).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ from PIL import Image, ImageDraw  # noqa: E402
 from .. import wire  # noqa: E402
 from ..simulation.config import load_config  # noqa: E402
 from ..simulation.model import CAMERA, compile_model  # noqa: E402
+from .spec import Strip  # noqa: E402
 
 
 def read_poses(path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -120,43 +121,28 @@ def video(args: argparse.Namespace) -> None:
     )
 
 
-def strip(args: argparse.Namespace) -> None:
-    """Snapshots: each --run is `label:telemetry.csv:sim_config.toml:t1,t2,...[:c1|c2|...]`.
-
-    One row per run; each snapshot is captioned with the label and its time, or with its own
-    caption from the optional fifth field (one per time, `|`-separated).
-    """
+def strip(spec: Strip) -> None:
+    """Snapshots (the spec's rows, one per run): each snapshot captioned with its own caption,
+    or with the row's label and its time."""
     rows = []
-    for spec in args.run:
-        parts = spec.split(":")
-        if len(parts) not in (4, 5):
-            raise SystemExit(
-                f"--run {spec!r}: expected label:telemetry:sim_config:times[:captions]"
-            )
-        label, telemetry, sim_config, ts = parts[:4]
-        times_wanted = [float(x) for x in ts.split(",")]
-        captions = parts[4].split("|") if len(parts) == 5 else None
-        if captions is not None and len(captions) != len(times_wanted):
-            raise SystemExit(
-                f"--run {label!r}: {len(captions)} captions for {len(times_wanted)} times"
-            )
-        times, poses = read_poses(Path(telemetry))
-        scene = Scene(sim_config, args.robot, args.width, args.height)
+    w, h = spec.width, spec.height
+    for row in spec.rows:
+        times, poses = read_poses(Path(row.telemetry))
+        scene = Scene(row.sim_config, spec.robot, w, h)
         imgs = []
-        for k, t in enumerate(times_wanted):
-            i = min(int(np.searchsorted(times, t)), len(times) - 1)
-            img = Image.fromarray(scene.frame(poses[i], args.camera))
-            text = f"{label}  t = {times[i]:.1f} s" if captions is None else captions[k]
+        for snap in row.snapshots:
+            i = min(int(np.searchsorted(times, snap.time)), len(times) - 1)
+            img = Image.fromarray(scene.frame(poses[i], spec.camera))
+            text = snap.caption or f"{row.label}  t = {times[i]:.1f} s"
             ImageDraw.Draw(img).text((8, 8), text, fill=(255, 255, 255))
             imgs.append(img)
         rows.append(imgs)
     cols = max(len(r) for r in rows)
-    w, h = args.width, args.height
     sheet = Image.new("RGB", (cols * w, len(rows) * h), (255, 255, 255))
     for r, imgs in enumerate(rows):
         for c, img in enumerate(imgs):
             sheet.paste(img, (c * w, r * h))
-    sheet.save(args.out)
+    sheet.save(spec.out)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -173,20 +159,9 @@ def main(argv: list[str] | None = None) -> int:
     v.add_argument("--speedup", type=float, default=1.0, help="sensor seconds per video second")
     v.add_argument("--start", type=float, default=0.0)
     v.add_argument("--length", type=float)
-    s = sub.add_parser("strip", help="snapshots of runs side by side")
-    s.add_argument("--run", action="append", required=True)
-    s.add_argument("--out", required=True)
-    s.add_argument(
-        "--camera",
-        default=CAMERA,
-        help=f'a camera of the model (default {CAMERA!r}) or "above": side view from above',
-    )
     a = p.parse_args(argv)
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-    if a.kind == "video":
-        video(a)
-    else:
-        strip(a)
+    video(a)
     return 0
 
 
