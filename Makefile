@@ -3,6 +3,7 @@
 #   make demo    build everything, create the Python environment, run the main job headless
 #   make test    the same set-up, then lint and every Rust and Python test (what CI runs)
 #   make bench   criterion benchmarks          make bench-hil   HIL loop figures
+#   make figures docs/ images and the README's measured tables, from their commands
 #   make wire    regenerate the sim host's generated modules (wire types, robot rules)
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -93,6 +94,13 @@ test-rust: build
 test-python: venv
 	cd sim_host && ../$(VENV)/bin/python -m pytest -q
 
+# The README's measured tables against the committed generated files they came from (a table
+# edited by hand, or a generated file not embedded, fails naming the table and the row).
+.PHONY: check-readme
+check-readme: venv
+	$(PY) tools/figures.py check
+	$(PY) -m pytest -q -p no:cacheprovider tools/tests
+
 # Cross-process tests: one at a time, each with its own service prefix.
 test-hil: setup
 	$(CARGO) test --release -p dmpwalk-tests -- --test-threads=1
@@ -111,7 +119,7 @@ test-ride-through: setup
 test-install: build
 	$(CARGO) test --release -p dmpwalk-tests --test tools -- --ignored an_installed_binary
 
-test: setup lint test-rust test-python test-hil
+test: setup lint test-rust test-python check-readme test-hil
 
 clean:
 	$(CARGO) clean
@@ -151,6 +159,18 @@ rt-tests:
 # BENCHMARKS.md again from the last results (target/criterion, target/bench-results).
 bench-report: venv
 	$(PY) benches/report.py
+
+# Issue 13.5: every image in docs/ and every measured table of the README from the commands
+# that produce them (tools/figures.py says which): the walk, Fig. 3 kinematic and simulated
+# (one and three demonstrations), Fig. 4, and BENCHMARKS.md's targets (re-rendered from the
+# last bench results when target/ has any). Tables go to docs/generated/*.md and into the README
+# between their markers; intermediate runs to $(OUT)/figures. A few minutes of lockstep runs;
+# FIGURES_JOBS trial workers (default 1: the machine is shared). The robustness table and
+# docs/robustness.png come from `make robustness`.
+FIGURES_JOBS ?= 1
+.PHONY: figures
+figures: setup
+	$(PY) tools/figures.py run --bin $(BIN) --out $(OUT)/figures --jobs $(FIGURES_JOBS)
 
 # Issue 8: the controller as a service.
 .PHONY: soak fuzz systemd-analyze

@@ -1,0 +1,97 @@
+"""tools/figures.py: the README's generated tables are found, compared and rewritten."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import figures
+
+TABLE = ["| a | b |", "|---|---|", "| 1 | 2 |", "| 3 | 4 |"]
+
+
+def repo(
+    tmp_path: Path, readme_rows: list[str], generated: list[str] | None = None
+) -> str:
+    gen = tmp_path / "docs" / "generated"
+    gen.mkdir(parents=True)
+    header = figures.HEADER.format(command="dmpwalk x")
+    (gen / "t.md").write_text("\n".join([header, *(generated or TABLE)]) + "\n")
+    return "\n".join(
+        [
+            "# Title",
+            "",
+            "<!-- generated: docs/generated/t.md (make figures) -->",
+            *readme_rows,
+            "<!-- end generated -->",
+            "",
+            "after",
+        ]
+    )
+
+
+def test_a_matching_block_passes(tmp_path):
+    assert figures.check(repo(tmp_path, TABLE), tmp_path) == []
+
+
+def test_a_differing_row_is_named_with_its_table(tmp_path):
+    edited = [*TABLE[:3], "| 3 | 5 |"]
+    problems = figures.check(repo(tmp_path, edited), tmp_path)
+    assert len(problems) == 1
+    p = problems[0]
+    assert "table docs/generated/t.md, row 4 differs" in p
+    assert "README:    | 3 | 5 |" in p and "generated: | 3 | 4 |" in p
+    assert p.startswith("README.md line 3:")
+
+
+def test_a_missing_or_extra_row_is_named(tmp_path):
+    problems = figures.check(repo(tmp_path, TABLE[:3]), tmp_path)
+    assert "row 4 differs" in problems[0] and "README:    (missing)" in problems[0]
+
+
+def test_a_generated_file_not_embedded_and_a_missing_source_are_errors(tmp_path):
+    readme = repo(tmp_path, TABLE)
+    (tmp_path / "docs" / "generated" / "other.md").write_text("| x |\n|---|\n")
+    problems = figures.check(readme, tmp_path)
+    assert problems == [
+        "docs/generated/other.md is not embedded in README.md (add its markers)"
+    ]
+    gone = readme.replace("generated/t.md", "generated/gone.md")
+    problems = figures.check(gone, tmp_path)
+    assert any("docs/generated/gone.md does not exist" in p for p in problems), problems
+
+
+def test_unbalanced_markers_name_their_line(tmp_path):
+    readme = repo(tmp_path, TABLE).replace(figures.END, "")
+    with pytest.raises(
+        figures.CheckError, match="line 3: docs/generated/t.md's block has no end"
+    ):
+        figures.check(readme, tmp_path)
+    with pytest.raises(figures.CheckError, match="line 2: .* without a block"):
+        figures.blocks("text\n" + figures.END + "\n")
+
+
+def test_embed_rewrites_the_block_and_then_it_agrees(tmp_path):
+    readme = repo(tmp_path, ["| old |", "|---|"])
+    new = figures.embed(readme, tmp_path)
+    assert figures.check(new, tmp_path) == []
+    assert new.splitlines()[3:7] == TABLE
+    assert new.splitlines()[-1] == "after"
+
+
+def test_tables_are_found_in_markdown():
+    text = "intro\n\n| h |\n|---|\n| r |\n\nnot | a table\n| x | y |\n| --- | ---: |\n"
+    assert figures.md_tables(text) == [
+        ["| h |", "|---|", "| r |"],
+        ["| x | y |", "| --- | ---: |"],
+    ]
+
+
+def test_the_committed_readme_agrees_with_docs_generated():
+    """What `make test` checks: the README's tables are the committed generated ones."""
+    readme = figures.README.read_text(encoding="utf-8")
+    assert figures.blocks(readme), "README.md has no generated tables"
+    assert figures.check(readme, figures.ROOT) == []
