@@ -16,7 +16,7 @@ README's blocks from the committed files without running anything.
 |---|---|
 | ``walk.md`` | ``dmpwalk hil --config configs/walk.toml --duration 90`` (its ``summary.json``) |
 | ``docs/feet_tracking.png`` | the demo walk (``make demo``'s run), its feet against the targets |
-| ``docs/feet_demo_vs_dmp.png`` | ``dmpwalk demo``, ``learn``, ``rollout``, ``plot`` |
+| ``docs/feet_demo_vs_dmp.png`` | ``dmpwalk demo``, ``learn``, ``rollout --periods 2`` (the base gait), ``plot`` |
 | ``fig3.md``, ``fig3_three.md``, ``fig3_three_sim.md``, ``docs/fig3_*.png`` | ``dmpwalk generalize --sim --model three.toml`` (three demonstrations: the base gait, a fast and a slow one) |
 | ``fig4.md``, ``docs/fig4.png`` | ``dmpwalk uneven`` |
 | ``benchmarks.md`` | the targets table of ``BENCHMARKS.md``, after ``benches/report.py`` re-renders it from the last bench results (``target/criterion``, ``target/bench-results``) when there are any |
@@ -267,16 +267,26 @@ def spec(path: Path, figure: dict) -> Path:
 ATTEMPTS = 4
 
 
-def disturbed(summary: dict) -> str | None:
+def disturbed(summary: dict, log: Path | None = None) -> str | None:
     """Why a lockstep run's figures are not the deterministic ones, or None.
 
-    Lockstep waits for the other process only up to the ride-through bound of wall time: a
-    machine that stalls either process longer (a loaded, shared one does) makes a link gap or a
-    safe stop, and the walk differs from the one the same command gives on a quiet machine.
+    Lockstep waits for the other process only up to a bound of wall time (the controller's
+    ride-through, the sim host's command timeout): a machine that stalls either process longer
+    (a loaded, shared one does) makes a link gap or a damping hold, and the walk differs from
+    the one the same command gives on a quiet machine. ``log`` (a trial's ``trial.log``) holds
+    the sim host's exit line with its holds.
     """
-    gaps, stops = summary.get("link_gaps", 0), summary.get("safe_stops", 0)
-    if gaps or stops:
-        return f"{gaps} link gaps, {stops} safe stops: the machine stalled a process"
+    keys = ("link_gaps", "link_losses", "ridden_through_ticks")
+    counts = {k: summary.get(k, 0) for k in keys}
+    if log is not None and log.exists():
+        text = log.read_text(errors="replace")
+        counts["sim host holds"] = sum(
+            int(h) for h in re.findall(r'"holds": (\d+)', text)
+        )
+    bad = {k: v for k, v in counts.items() if v}
+    if bad:
+        what = ", ".join(f"{k} {v}" for k, v in bad.items())
+        return f"{what}: the machine stalled a process"
     return None
 
 
@@ -308,9 +318,10 @@ def sweep(cmd: list, results: list[Path], env: dict, resume: bool) -> None:
                 fields, rows = list(reader.fieldnames or []), list(reader)
             keep = []
             for row in rows:
-                summary = Path(row["dir"]) / "summary.json"
+                trial = Path(row["dir"])
+                summary = trial / "summary.json"
                 why = (
-                    disturbed(json.loads(summary.read_text()))
+                    disturbed(json.loads(summary.read_text()), trial / "trial.log")
                     if summary.exists()
                     else None
                 )
@@ -358,15 +369,14 @@ def regenerate(bin_: Path, out: Path, jobs: int, python: Path, resume: bool) -> 
     run([python, "-m", "sim_host.figures", "--spec", tracking], env=env)
     copy(demo / "feet_tracking.png", "feet_tracking.png")
 
-    # One demonstration and a DMP rollout at another step (Fig. 1 and 2 for this robot).
+    # One demonstration and the DMPs' rollout of it (the paper's Fig. 1 and 2 for this robot).
     feet = out / "feet"
     feet.mkdir(exist_ok=True)
     run([d, "demo", "--out", feet / "demo.csv"], stdout=subprocess.DEVNULL)
     run([d, "learn", "--demo", feet / "demo.csv", "--out", feet / "model.toml"],
         stdout=subprocess.DEVNULL)  # fmt: skip
-    run([d, "rollout", "--model", feet / "model.toml", "--step-length", "0.25", "--speed",
-         "0.33", "--periods", "2", "--out", feet / "traj.csv"],
-        stdout=subprocess.DEVNULL)  # fmt: skip
+    run([d, "rollout", "--model", feet / "model.toml", "--periods", "2", "--out",
+         feet / "traj.csv"], stdout=subprocess.DEVNULL)  # fmt: skip
     run([d, "plot", "--demo", feet / "demo.csv", "--traj", feet / "traj.csv", "--out",
          feet / "fig.png"], stdout=subprocess.DEVNULL)  # fmt: skip
     copy(feet / "fig.png", "feet_demo_vs_dmp.png")

@@ -95,3 +95,24 @@ def test_the_committed_readme_agrees_with_docs_generated():
     readme = figures.README.read_text(encoding="utf-8")
     assert figures.blocks(readme), "README.md has no generated tables"
     assert figures.check(readme, figures.ROOT) == []
+
+
+def test_a_run_the_machine_stalled_is_named_disturbed(tmp_path):
+    quiet = {
+        "link_gaps": 0,
+        "link_losses": 0,
+        "ridden_through_ticks": 0,
+        "safe_stops": 1,
+    }
+    log = tmp_path / "trial.log"
+    log.write_text('sim_host: ...\n{"mode": "lockstep", "holds": 0, "steps": 10}\n')
+    # A safe stop of the controller's own (the ground adaptation's) is part of the walk.
+    assert figures.disturbed(quiet, log) is None
+    assert "link_gaps 1" in figures.disturbed(
+        {**quiet, "link_gaps": 1, "link_losses": 1}
+    )
+    log.write_text('{"mode": "lockstep", "holds": 2}\n')
+    assert (
+        figures.disturbed(quiet, log)
+        == "sim host holds 2: the machine stalled a process"
+    )
