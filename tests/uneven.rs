@@ -347,4 +347,17 @@ fn uneven_writes_the_documented_csv_summary_and_figure() {
     let w = u32::from_be_bytes(png[16..20].try_into().unwrap());
     let h = u32::from_be_bytes(png[20..24].try_into().unwrap());
     assert_eq!((w, h), (2 * 160, 3 * 120));
+    // The renderer was handed the strip as a typed spec: poses first, then off and on.
+    let spec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.path().join("fig4.spec.json")).unwrap())
+            .unwrap();
+    assert_eq!(spec["kind"], "strip");
+    let labels: Vec<&str> = spec["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["label"].as_str().unwrap())
+        .collect();
+    assert_eq!(labels, ["poses", "on", "off"]);
+    assert_eq!(spec["rows"][0]["snapshots"][0]["caption"], "base");
 }
