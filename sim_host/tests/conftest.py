@@ -33,13 +33,12 @@ def prefix(request: pytest.FixtureRequest):
     left = []
     for svc in ("sensor", "command"):
         name = iox2.ServiceName.new(f"{p}/{svc}")
-        if iox2.Service.does_exist(
-            name,
-            iox2.config.global_config(),
-            iox2.MessagingPattern.PublishSubscribe,
-            iox2.ServiceType.Ipc,
-        ):
-            left.append(f"{p}/{svc}")
+        # The sample streams and their lockstep wake-ups (event services of the same names).
+        for pattern in (iox2.MessagingPattern.PublishSubscribe, iox2.MessagingPattern.Event):
+            if iox2.Service.does_exist(
+                name, iox2.config.global_config(), pattern, iox2.ServiceType.Ipc
+            ):
+                left.append(f"{p}/{svc} ({pattern})")
     assert not left, f"iceoryx2 services left behind: {left}"
 
 

@@ -3,6 +3,7 @@ controller in the test, each with its own node, on a service prefix of the test'
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import math
 import sys
@@ -15,7 +16,7 @@ from helpers import SIM_CONFIGS
 from sim_host import wire
 from sim_host.config import load_config, with_mode
 from sim_host.contact import NEVER
-from sim_host.ipc import sim_link
+from sim_host.ipc import controller_link, sim_link
 from sim_host.sim import SimHost, Simulation, run_echo
 from sim_host.standin import StandIn
 
@@ -229,3 +230,34 @@ def test_echo_answers_each_command_with_its_seq(prefix):
         ctl.close()
         t.join(10)
     assert result["r"][0] == 100
+
+
+def test_lockstep_wake_ups_block_until_the_peer_publishes(prefix):
+    """With ``wake``, a wait blocks until the peer's publish and returns at once after it; a
+    wait with nothing published times out; a peer without wake-ups is seen as such."""
+    with sim_link(prefix, wake=True) as host, controller_link(prefix, "wake_test"):
+        # The stand-in sends no wake-ups: the host must poll for it.
+        assert not host.peer_notifies()
+    with (
+        sim_link(prefix, wake=True) as host,
+        controller_link(prefix, "wake_test", wake=True) as ctl,
+    ):
+        assert host.peer_notifies() and ctl.peer_notifies()
+        assert not ctl.wait(0.002), "woken with nothing published"
+        sample, got = wire.SensorSample(), wire.SensorSample()
+        sample.seq = 7
+        published = threading.Event()
+
+        def publish_later():
+            time.sleep(0.05)
+            published.set()
+            host.publish(ctypes.addressof(sample))
+
+        threading.Thread(target=publish_later, daemon=True).start()
+        woken = ctl.wait(5.0)
+        assert woken and published.is_set(), "the wait returned before the publish"
+        assert ctl.receive_into(ctypes.addressof(got)) and got.seq == 7
+        # And the other way: the command's wake-up reaches the host.
+        cmd = wire.CommandSample()
+        ctl.publish(ctypes.addressof(cmd))
+        assert host.wait(5.0)

@@ -31,8 +31,8 @@ struct Cli {
 /// How a sweep's trials run.
 #[derive(clap::Args, Clone, Debug)]
 struct SweepArgs {
-    /// Worker processes running trials at once (default: one per two cores, at least one: a
-    /// lockstep trial's two processes keep two cores busy).
+    /// Worker processes running trials at once (default: the number of cores; a lockstep
+    /// trial's two processes take turns on one).
     #[arg(long, value_parser = dmpwalk_lab::sweep::parse_jobs, allow_hyphen_values = true)]
     jobs: Option<std::num::NonZeroUsize>,
     /// Run each trial as a Ray task on the cluster whose head is at ADDRESS (HOST:PORT, or

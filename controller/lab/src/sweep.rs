@@ -114,16 +114,10 @@ pub fn parse_jobs(text: &str) -> Result<NonZeroUsize, String> {
         .ok_or_else(|| format!("{n} worker processes (allowed: 1 or more)"))
 }
 
-/// Cores one lockstep trial keeps busy: its controller and its sim host each poll for the
-/// other's sample, so both processes hold a core while the trial runs. Measured on 2 cores
-/// (BENCHMARKS.md §7): one trial at a time 0.76 s per trial, two at once 2.89 s each (1.45 s
-/// per trial), so a worker per two cores is the faster pool.
-pub const CORES_PER_TRIAL: usize = 2;
-
-/// The default `--jobs`: one worker per [`CORES_PER_TRIAL`] cores, at least one.
+/// The default `--jobs`: the number of cores. A lockstep trial's two processes take turns on
+/// one core (each blocks on the other's wake-up, `LockstepWake`), so a worker per core.
 pub fn default_jobs() -> NonZeroUsize {
-    let cores = std::thread::available_parallelism().map_or(1, NonZeroUsize::get);
-    NonZeroUsize::new(cores / CORES_PER_TRIAL).unwrap_or(NonZeroUsize::MIN)
+    std::thread::available_parallelism().unwrap_or(NonZeroUsize::MIN)
 }
 
 /// The columns after the fixed ones: every param, tag and measure name of the sweep's specs,

@@ -13,8 +13,10 @@
 //! not change a deterministic run.
 //!
 //! Inside a tick there is no allocation, lock, logging or syscall other than the iceoryx2 calls
-//! and the deadline sleep. Waiting for a sample in lockstep is a bounded spin followed by short
-//! sleeps, never an unbounded busy loop (the sim host and the controller share two cores).
+//! and the deadline sleep. Waiting for a sample in lockstep blocks on the sim host's wake-up
+//! ([`crate::ipc::LockstepWake`]; the command's wake-up goes back the same way), so the two
+//! processes of a lockstep run take turns on one core; a peer that sends no wake-ups is polled
+//! for with a bounded spin followed by short sleeps, never an unbounded busy loop.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -29,8 +31,12 @@ use crate::sample_check::{SampleChecker, SampleVerdict};
 use crate::telemetry::{TelemetrySink, TickRecord};
 use dmpwalk_core::control::Controller;
 
-/// How long a lockstep wait busy-polls before it starts yielding the CPU (ns): the sim host
-/// usually answers within a physics step (~20 µs).
+/// How long one blocking lockstep wait lasts at most before the loop looks at its stop flag,
+/// the sim host's process and the link again (the kernel may round it up to a few ms).
+const WAKE_TIMEOUT: std::time::Duration = std::time::Duration::from_millis(1);
+/// How long a lockstep wait busy-polls before it starts yielding the CPU (ns), for a peer that
+/// sends no wake-ups (a stand-in without a notifier): the sim host usually answers within a
+/// physics step (~20 µs).
 const SPIN_NS: u64 = 30_000;
 /// How long it polls between `sched_yield`s after that, before it starts sleeping (ns): on a
 /// loaded machine yielding lets the peer run instead of competing with it.
@@ -301,6 +307,9 @@ pub enum LoopError {
     /// A watched child process (the sim host) exited.
     #[error("the sim host exited ({0}) before the run ended")]
     PeerExited(String),
+    /// The lockstep wake-up ports could not be opened.
+    #[error(transparent)]
+    Ipc(#[from] crate::ipc::IpcError),
 }
 
 /// Extremes of the pelvis over a run.
@@ -618,6 +627,11 @@ pub fn run_loop(
     }
     let mut last_wake_ns = 0u64;
     let mut deadlines: Option<(u64, u64)> = None;
+    // Lockstep: block on the sim host's wake-ups instead of polling (when it sends them).
+    let wake = match opts.pacing {
+        Pacing::Lockstep => Some(ports.lockstep_wake()?),
+        Pacing::Realtime => None,
+    };
 
     loop {
         if stop.load(Ordering::Relaxed) {
@@ -631,7 +645,8 @@ pub fn run_loop(
                 let mut n = ports.receive_latest(&mut latest);
                 while n == 0 {
                     let now = now_ns();
-                    if now - wait_start > SPIN_NS + YIELD_NS {
+                    let blocking = wake.as_ref().filter(|w| w.peer_notifies());
+                    if blocking.is_some() || now - wait_start > SPIN_NS + YIELD_NS {
                         if stop.load(Ordering::Relaxed) {
                             break;
                         }
@@ -675,8 +690,12 @@ pub fn run_loop(
                                 .safe_stops
                                 .store(controller.safe_stops, Ordering::Relaxed);
                         }
-                        crate::rt::sleep_until_ns(now + nap);
-                        nap = (nap * 2).min(MAX_NAP_NS);
+                        if let Some(w) = blocking {
+                            w.wait(WAKE_TIMEOUT);
+                        } else {
+                            crate::rt::sleep_until_ns(now + nap);
+                            nap = (nap * 2).min(MAX_NAP_NS);
+                        }
                     } else if now - wait_start > SPIN_NS {
                         std::thread::yield_now();
                     } else {
@@ -793,6 +812,9 @@ pub fn run_loop(
             }
             if ports.send_command(&cmd) {
                 tracker.summary.commands_sent += 1;
+                if let Some(w) = &wake {
+                    w.notify();
+                }
             }
             // One record per tick of the controller: a resent answer is not a new tick.
             if let Some(sink) = telemetry.as_deref_mut().filter(|_| ticked) {

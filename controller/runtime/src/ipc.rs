@@ -8,6 +8,8 @@
 //! Ports of `ipc::Service` are single-threaded: create them on the thread that uses them.
 
 use iceoryx2::config::Config as IoxConfig;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::server::Server;
 use iceoryx2::port::subscriber::Subscriber;
@@ -231,6 +233,7 @@ pub struct ControllerPorts {
         PubSub<ControllerStatus>,
     ),
     node: Node<ipc::Service>,
+    names: ServiceNames,
     /// Dead nodes cleaned at start.
     pub cleaned_dead_nodes: usize,
 }
@@ -285,8 +288,14 @@ impl ControllerPorts {
             gait,
             _services: (sensor_svc, command_svc, status_svc),
             node,
+            names,
             cleaned_dead_nodes: cleaned,
         })
+    }
+
+    /// The lockstep wake-ups beside the sample streams (see [`LockstepWake`]).
+    pub fn lockstep_wake(&self) -> Result<LockstepWake, IpcError> {
+        LockstepWake::open(&self.node, &self.names.sensor(), &self.names.command())
     }
 
     /// Drains the sensor subscriber, copying the newest sample into `latest`. Returns how many
@@ -326,6 +335,89 @@ impl ControllerPorts {
     /// The node, e.g. to list or clean peers.
     pub fn node(&self) -> &Node<ipc::Service> {
         &self.node
+    }
+}
+
+/// Lockstep wake-ups: an iceoryx2 event service beside each sample stream, under the stream's
+/// own name. The side that publishes a sample notifies; the side waiting for it blocks in the
+/// kernel on its listener instead of polling, so a lockstep trial's two processes take turns
+/// on one core rather than each holding one (the trial runner's pool then runs a trial per
+/// core). Realtime pacing does not use them: it polls on its own clock.
+///
+/// A notification sent before the waiter blocks stays queued, so none is lost; a queued one
+/// whose sample was already taken wakes the next wait early, which then looks again and waits
+/// on. Allocation-free after [`LockstepWake::open`].
+pub struct LockstepWake {
+    listener: Listener<ipc::Service>,
+    notifier: Notifier<ipc::Service>,
+    /// The incoming stream's event service: who notifies on it.
+    incoming: EventService,
+    // Keep the outgoing event service alive as long as its notifier.
+    _outgoing: EventService,
+}
+
+type EventService = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
+
+impl LockstepWake {
+    /// Listens on `incoming`'s event service and notifies on `outgoing`'s (each opened or
+    /// created under the stream's name).
+    pub fn open(
+        node: &Node<ipc::Service>,
+        incoming: &str,
+        outgoing: &str,
+    ) -> Result<Self, IpcError> {
+        let open = |name: &str| {
+            node.service_builder(&service_name(name)?)
+                .event()
+                .open_or_create()
+                .map_err(|e| IpcError::Service {
+                    service: format!("{name} (event)"),
+                    reason: format!("{e:?}"),
+                })
+        };
+        let (in_svc, out_svc) = (open(incoming)?, open(outgoing)?);
+        let listener = in_svc
+            .listener_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                service: format!("{incoming} (event)"),
+                reason: format!("{e:?}"),
+            })?;
+        let notifier = out_svc
+            .notifier_builder()
+            .create()
+            .map_err(|e| IpcError::Port {
+                service: format!("{outgoing} (event)"),
+                reason: format!("{e:?}"),
+            })?;
+        Ok(Self {
+            listener,
+            notifier,
+            incoming: in_svc,
+            _outgoing: out_svc,
+        })
+    }
+
+    /// Whether the peer has a notifier on the incoming stream (one that sends no wake-ups, e.g.
+    /// a test's stand-in, is polled for instead). A read of shared memory.
+    #[inline]
+    pub fn peer_notifies(&self) -> bool {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        self.incoming.dynamic_config().number_of_notifiers() > 0
+    }
+
+    /// Blocks until the peer notifies (or one of its notifications is already queued) or
+    /// `timeout` passes; true if woken by a notification. The kernel's timer granularity may
+    /// lengthen the timeout (to a few milliseconds), never a wake-up.
+    #[inline]
+    pub fn wait(&self, timeout: std::time::Duration) -> bool {
+        matches!(self.listener.timed_wait(|_| {}, timeout), Ok(n) if n > 0)
+    }
+
+    /// Tells the peer a sample is out. False if iceoryx2 refused.
+    #[inline]
+    pub fn notify(&self) -> bool {
+        self.notifier.notify().is_ok()
     }
 }
 

@@ -158,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
 
     try:
-        link = ipc.sim_link(prefix)
+        link = ipc.sim_link(prefix, wake=not realtime)
     except ipc.IpcError as e:
         log.error("%s", e)
         return EXIT_RUNTIME

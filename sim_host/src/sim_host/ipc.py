@@ -141,11 +141,24 @@ def open_service(node: Any, name: str, payload: type[ctypes.Structure]) -> Any:
         raise IpcError(f"cannot open service {name!r} for {ours}: {e}") from e
 
 
+def open_event(node: Any, name: str) -> Any:
+    """Open or create the event service beside the sample stream ``name`` (the same name)."""
+    try:
+        return node.service_builder(iox2.ServiceName.new(name)).event().open_or_create()
+    except Exception as e:  # noqa: BLE001
+        raise IpcError(f"cannot open event service {name!r}: {e!r}") from e
+
+
 class Link:
     """One node with a publisher of ``out_type`` and a subscriber of ``in_type``.
 
     The sim host publishes sensor samples and subscribes to commands; a stand-in controller
     does the reverse.
+
+    With ``wake`` (lockstep), each stream also has an event service under its own name (the
+    controller's ``LockstepWake``): :meth:`publish` notifies the peer, and :meth:`wait` blocks
+    in the kernel until the peer's notification instead of polling, so the two processes of a
+    lockstep run take turns on one core.
     """
 
     def __init__(
@@ -156,6 +169,7 @@ class Link:
         out_type: type[ctypes.Structure],
         in_service: str,
         in_type: type[ctypes.Structure],
+        wake: bool = False,
     ) -> None:
         check_prefix(prefix)
         self.out_name = f"{prefix}/{out_service}"
@@ -177,12 +191,37 @@ class Link:
         self._loan = getattr(self.publisher, "__loan_uninit", self.publisher.loan_uninit)
         self._receive = self.subscriber.receive
         self._memmove = ctypes.memmove
+        self._notify: Any = None
+        self._listener: Any = None
+        self._in_event: Any = None
+        self._out_event: Any = None
+        if wake:
+            self._out_event = open_event(self.node, self.out_name)
+            self._in_event = open_event(self.node, self.in_name)
+            try:
+                self._notifier = self._out_event.notifier_builder().create()
+                self._listener = self._in_event.listener_builder().create()
+            except Exception as e:  # noqa: BLE001
+                raise IpcError(f"cannot create the wake-up ports on {prefix}/*: {e!r}") from e
+            self._notify = self._notifier.notify
 
     def publish(self, addr: int) -> None:
         """Send the struct at ``addr`` (``ctypes.addressof`` of an out_type instance)."""
         s = self._loan()
         self._memmove(s.payload_ptr, addr, self._out_size)
         s.assume_init().send()
+        if self._notify is not None:
+            self._notify()
+
+    def peer_notifies(self) -> bool:
+        """Whether the peer sends wake-ups on the incoming stream (a notifier is attached)."""
+        return self._in_event is not None and self._in_event.dynamic_config.number_of_notifiers > 0
+
+    def wait(self, timeout: float) -> bool:
+        """Block until the peer's wake-up (or one already queued) or ``timeout`` seconds (the
+        kernel may round it up to a few ms); True if woken. Only with ``wake``."""
+        us = max(1, round(timeout * 1e6))
+        return bool(self._listener.timed_wait(iox2.Duration.from_micros(us)))
 
     def receive_into(self, addr: int) -> bool:
         """Copy the next received sample into the struct at ``addr``; False if none is waiting."""
@@ -195,12 +234,12 @@ class Link:
 
     def close(self) -> None:
         """Release the ports and the node (their shared-memory resources go with them)."""
-        for attr in ("subscriber", "publisher"):
+        for attr in ("_listener", "_notifier", "subscriber", "publisher"):
             port = self.__dict__.pop(attr, None)
             if port is not None:
                 port.delete()
-        self._loan = self._receive = None  # type: ignore[assignment]
-        self._out_svc = self._in_svc = None
+        self._loan = self._receive = self._notify = None  # type: ignore[assignment]
+        self._out_svc = self._in_svc = self._in_event = self._out_event = None
         self.node = None
 
     def __enter__(self) -> Link:
@@ -210,15 +249,28 @@ class Link:
         self.close()
 
 
-def sim_link(prefix: str) -> Link:
-    """The sim host's side: publishes SensorSample, receives CommandSample."""
+def sim_link(prefix: str, wake: bool = False) -> Link:
+    """The sim host's side: publishes SensorSample, receives CommandSample (``wake``: with the
+    lockstep wake-ups, see :class:`Link`)."""
     return Link(
-        prefix, "sim_host", SENSOR_SERVICE, wire.SensorSample, COMMAND_SERVICE, wire.CommandSample
+        prefix,
+        "sim_host",
+        SENSOR_SERVICE,
+        wire.SensorSample,
+        COMMAND_SERVICE,
+        wire.CommandSample,
+        wake=wake,
     )
 
 
-def controller_link(prefix: str, node_name: str = "standin_controller") -> Link:
+def controller_link(prefix: str, node_name: str = "standin_controller", wake: bool = False) -> Link:
     """A controller's side (for stand-ins and tests): publishes commands, receives samples."""
     return Link(
-        prefix, node_name, COMMAND_SERVICE, wire.CommandSample, SENSOR_SERVICE, wire.SensorSample
+        prefix,
+        node_name,
+        COMMAND_SERVICE,
+        wire.CommandSample,
+        SENSOR_SERVICE,
+        wire.SensorSample,
+        wake=wake,
     )

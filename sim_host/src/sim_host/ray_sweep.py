@@ -42,10 +42,10 @@ EXIT_INTERRUPTED = 130
 CONNECT_TIMEOUT_S = 30.0
 #: Bound on the TCP probe of a ``host:port`` address (s), within the connect timeout.
 PROBE_TIMEOUT_S = 5.0
-#: CPUs a trial holds on its node: the controller and the sim host each poll for the other's
-#: sample in lockstep, so a trial keeps two cores busy (the Rust runner's CORES_PER_TRIAL; the
-#: local pool's default is one worker per two cores for the same reason).
-TRIAL_CPUS = 2
+#: CPUs a trial holds on its node: the controller and the sim host take turns in lockstep (each
+#: blocks on the other's wake-up), so a trial keeps about one core busy, as one worker of the
+#: local pool does.
+TRIAL_CPUS = 1
 #: How long the driver waits for its cancelled tasks to end (s): Ray kills their workers at
 #: once; a few seconds on a loaded node.
 CANCEL_WAIT_S = 10.0

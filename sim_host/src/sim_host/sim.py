@@ -51,6 +51,10 @@ REPUBLISH_INTERVAL = 0.010
 SPIN = 100e-6
 #: Sleep this long between polls once the spin is over (s); the kernel adds its timer slack.
 POLL_SLEEP = 50e-6
+#: With the controller's wake-ups (lockstep), block this long at most per wait before looking
+#: at the deadline, the stop flag and the republish timer again (s; the kernel may round it up
+#: to a few ms).
+WAKE_WAIT = 1e-3
 #: In realtime pacing, sleep until this long before the deadline, then spin to it (s).
 SPIN_MARGIN = 100e-6
 #: Gains of the stand-in PD hold of ``--sim-alone`` (those of the prototype that walked).
@@ -460,8 +464,9 @@ class SimHost:
         receive = self.link.receive_into
         addr = self.sim.command_addr
         clock = self.clock
+        wakes = self.link.peer_notifies()
         now = clock()
-        spin_end = now + spin
+        spin_end = now + (0.0 if wakes else spin)
         next_republish = now + REPUBLISH_INTERVAL
         while True:
             while receive(addr):
@@ -475,7 +480,9 @@ class SimHost:
                 self._publish()
                 self.n.republished += 1
                 next_republish = now + REPUBLISH_INTERVAL
-            if now >= spin_end:
+            if wakes:
+                self.link.wait(min(WAKE_WAIT, max(deadline - now, 0.0)))
+            elif now >= spin_end:
                 self.sleep(POLL_SLEEP)
 
     def _drain(self) -> bool:
@@ -617,6 +624,9 @@ class SimHost:
         sample_addr, cmd_addr, cmd = sim.sample_addr, sim.command_addr, sim.command
         viewer = self.viewer
         ok = Accepted.OK
+        # A controller that sends wake-ups (the Rust one's LockstepWake) is waited for in the
+        # kernel, not spun for: the two processes then take turns on one core.
+        spin = 0.0 if self.link.peer_notifies() else SPIN
         left = -1 if self.max_steps is None else self.max_steps - n.steps
         steps = stale = 0
         t_physics = t_wait = 0.0
@@ -637,7 +647,7 @@ class SimHost:
                 if viewer is not None:
                     self._view(t1)
                 t_physics += (t1 - t0) + (t3 - t2)
-                spin_end = t3 + SPIN
+                spin_end = t3 + spin
                 while True:
                     if receive(cmd_addr):
                         if cmd.seq == seq:
