@@ -31,7 +31,8 @@ struct Cli {
 /// How a sweep's trials run.
 #[derive(clap::Args, Clone, Debug)]
 struct SweepArgs {
-    /// Worker processes running trials at once (default: the number of cores).
+    /// Worker processes running trials at once (default: the number of cores; a lockstep
+    /// trial's two processes take turns on one).
     #[arg(long, value_parser = dmpwalk_lab::sweep::parse_jobs, allow_hyphen_values = true)]
     jobs: Option<std::num::NonZeroUsize>,
     /// Run each trial as a Ray task on the cluster whose head is at ADDRESS (HOST:PORT, or
@@ -207,6 +208,9 @@ enum Cmd {
         /// Rollout CSV.
         #[arg(long)]
         traj: PathBuf,
+        /// Controller config whose `[sim] python` (the sim host's environment) draws the figure.
+        #[arg(long, default_value = "configs/walk.toml")]
+        config: PathBuf,
         /// Output PNG.
         #[arg(long)]
         out: PathBuf,
@@ -327,7 +331,7 @@ enum Cmd {
         /// Print the JSON layout summary.
         #[arg(long, conflicts_with = "robot_limits")]
         json: bool,
-        /// Print robot.toml's numeric rules as Python (sim_host/src/sim_host/robot_limits.py).
+        /// Print robot.toml's numeric rules as Python (sim_host/src/sim_host/simulation/robot_limits.py).
         #[arg(long)]
         robot_limits: bool,
     },
@@ -648,14 +652,12 @@ fn main() -> ExitCode {
             robot,
             out,
         } => rollout(&model, &task, periods, &robot, &out),
-        Cmd::Plot { demo, traj, out } => match dmpwalk_lab::tools::plot(&demo, &traj, &out) {
-            Ok(()) => {
-                println!("figure written to {}", out.display());
-                ExitCode::SUCCESS
-            }
-            Err(e @ dmpwalk_lab::tools::ToolError::DemoFile(_)) => usage(&e.to_string()),
-            Err(e) => fail(&e.to_string()),
-        },
+        Cmd::Plot {
+            demo,
+            traj,
+            config,
+            out,
+        } => plot(&demo, &traj, &config, &out),
         Cmd::Generalize {
             config,
             out,
@@ -1001,6 +1003,27 @@ fn status(ipc: &IpcArgs) -> ExitCode {
     }
 }
 
+/// `dmpwalk plot`: the figure drawn by the Python environment of the controller config.
+fn plot(
+    demo: &std::path::Path,
+    traj: &std::path::Path,
+    config: &std::path::Path,
+    out: &std::path::Path,
+) -> ExitCode {
+    let controller = match load_config(config) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    match dmpwalk_lab::tools::plot(&controller.sim.python, demo, traj, out) {
+        Ok(()) => {
+            println!("figure written to {}", out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e @ dmpwalk_lab::tools::ToolError::DemoFile(_)) => usage(&e.to_string()),
+        Err(e) => fail(&e.to_string()),
+    }
+}
+
 fn generalize(
     config: &std::path::Path,
     out: &std::path::Path,
@@ -1014,23 +1037,22 @@ fn generalize(
         Ok(c) => c,
         Err(e) => return usage(&e.to_string()),
     };
-    let controller = if sim {
-        let text = match std::fs::read_to_string(&cfg.sim_controller) {
-            Ok(t) => t,
-            Err(e) => {
-                return usage(&format!(
-                    "cannot read {}: {e}",
-                    cfg.sim_controller.display()
-                ))
-            }
-        };
-        match Config::from_toml_str(&text, &cfg.sim_controller) {
-            Ok(c) => Some((c, text)),
-            Err(e) => return usage(&e.to_string()),
+    // The controller config walks the grid with --sim, and its `[sim] python` draws the figures.
+    let text = match std::fs::read_to_string(&cfg.sim_controller) {
+        Ok(t) => t,
+        Err(e) => {
+            return usage(&format!(
+                "cannot read {}: {e}",
+                cfg.sim_controller.display()
+            ))
         }
-    } else {
-        None
     };
+    let sim_controller = match Config::from_toml_str(&text, &cfg.sim_controller) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let python = sim_controller.sim.python.clone();
+    let controller = sim.then_some((sim_controller, text));
     if let Err(e) = std::fs::create_dir_all(out) {
         return fail(&format!("cannot create {}: {e}", out.display()));
     }
@@ -1074,7 +1096,8 @@ fn generalize(
     if let Err(e) = write_errors(&errors, &points) {
         return fail(&e.to_string());
     }
-    let mut text = summary(&cfg, &points, sim);
+    let described = controller.as_ref().map(|(c, _)| c.feedback.describe());
+    let mut text = summary(&cfg, &points, described.as_deref());
     let mut written = vec![errors.clone(), out.join("fig3.png")];
     if let Some((label, demos, other)) = &beside {
         let path = out.join("errors_model.csv");
@@ -1114,30 +1137,18 @@ fn generalize(
             "Simulated robot: measured feet vs reference pattern".to_string(),
         ));
     }
-    for (csv, column, name, title) in &figures {
+    for (csv, column, name, title) in figures {
         let png = out.join(name);
-        let scale = cfg.figure_scale.to_string();
-        let bs = cfg.base.step_length.to_string();
-        let bv = cfg.base.speed.to_string();
-        let args: Vec<&std::ffi::OsStr> = vec![
-            "fig3".as_ref(),
-            "--errors".as_ref(),
-            csv.as_os_str(),
-            "--out".as_ref(),
-            png.as_os_str(),
-            "--column".as_ref(),
-            column.as_ref(),
-            "--scale".as_ref(),
-            scale.as_ref(),
-            "--base-step".as_ref(),
-            bs.as_ref(),
-            "--base-speed".as_ref(),
-            bv.as_ref(),
-            "--title".as_ref(),
-            title.as_ref(),
-        ];
-        if let Err(e) = dmpwalk_lab::tools::draw(&args, &png) {
-            return fail(&e.to_string());
+        let figure = dmpwalk_lab::figure::Figure::Fig3 {
+            errors: csv,
+            column: column.to_string(),
+            scale: cfg.figure_scale,
+            base_step: cfg.base.step_length,
+            base_speed: cfg.base.speed,
+            title,
+        };
+        if let Err(e) = dmpwalk_lab::figure::draw(&python, &figure, &png) {
+            return fail(&format!("drawing {}: {e}", png.display()));
         }
     }
     written.push(out.join("summary.md"));
@@ -1199,17 +1210,7 @@ fn simulate_grid(
     for (p, r) in points.iter_mut().zip(&report.records) {
         p.set_simulated(r);
     }
-    let errors: Vec<String> = report
-        .errors()
-        .map(|r| {
-            format!(
-                "{}: {} (log {})",
-                r.core.name,
-                r.core.error,
-                r.core.log.display()
-            )
-        })
-        .collect();
+    let errors = report.error_lines();
     if !errors.is_empty() {
         eprintln!(
             "dmpwalk {what}: {} of {} simulated points failed (their columns are empty):\n  {}",
@@ -1409,17 +1410,7 @@ fn sweep_specs(
     };
     match dmpwalk_lab::sweep::run_sweep(&specs, &opts) {
         Ok(report) => {
-            let errors: Vec<String> = report
-                .errors()
-                .map(|r| {
-                    format!(
-                        "{}: {} (log {})",
-                        r.core.name,
-                        r.core.error,
-                        r.core.log.display()
-                    )
-                })
-                .collect();
+            let errors = report.error_lines();
             println!(
                 "{} trials run, {} already recorded, {} errors; {} in {:.1} s",
                 report.ran,

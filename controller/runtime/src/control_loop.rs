@@ -22,8 +22,10 @@
 //! copy of the last good sample, after the command is out, to ride a gap through on it.
 //!
 //! Inside a tick there is no allocation, lock, logging or syscall other than the iceoryx2 calls
-//! and the deadline sleep. Waiting for a sample in lockstep is a bounded spin followed by short
-//! sleeps, never an unbounded busy loop (the sim host and the controller share two cores).
+//! and the deadline sleep. Waiting for a sample in lockstep blocks on the sim host's wake-up
+//! ([`crate::ipc::LockstepWake`]; the command's wake-up goes back the same way), so the two
+//! processes of a lockstep run take turns on one core; a peer that sends no wake-ups is polled
+//! for with a bounded spin followed by short sleeps, never an unbounded busy loop.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -33,7 +35,7 @@ use ipc_schema::{command_mode, CommandSample, ControllerStatus, SensorSample};
 
 use crate::config::Pacing;
 use crate::frames::{Frame, FrameSource, LockstepFrames, RealtimeFrames};
-use crate::ipc::{ControllerPorts, LoopPort};
+use crate::ipc::{ControllerPorts, LockstepPorts, LoopPort};
 use crate::rt::{Clock, LoopStats, MonotonicClock, Percentiles};
 use crate::sample_check::{SampleChecker, SampleVerdict};
 use crate::telemetry::{TelemetrySink, TickRecord};
@@ -344,6 +346,9 @@ pub enum LoopError {
     /// A watched child process (the sim host) exited.
     #[error("the sim host exited ({0}) before the run ended")]
     PeerExited(String),
+    /// The lockstep wake-up ports could not be opened.
+    #[error(transparent)]
+    Ipc(#[from] crate::ipc::IpcError),
 }
 
 /// Extremes of the pelvis over a run.
@@ -625,8 +630,13 @@ pub fn run_loop(
     let mut clock = MonotonicClock;
     match opts.pacing {
         Pacing::Lockstep => {
+            // Block on the sim host's wake-ups instead of polling (when it sends them).
+            let ports = LockstepPorts {
+                ports,
+                wake: ports.lockstep_wake()?,
+            };
             let frames = LockstepFrames::new(opts.period);
-            run_frames(ports, &mut clock, frames, controller, opts, links)
+            run_frames(&ports, &mut clock, frames, controller, opts, links)
         }
         Pacing::Realtime => {
             if !crate::rt::tighten_timer_slack() {
@@ -835,6 +845,7 @@ pub fn run_frames<P: LoopPort, C: Clock, F: FrameSource>(
             if let Some(cmd) = loan {
                 if port.send_command(cmd) {
                     tracker.summary.commands_sent += 1;
+                    port.notify_peer();
                 }
             }
             if replaced {

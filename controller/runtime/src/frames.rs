@@ -7,7 +7,10 @@
 //!   lost) the peer may have published several (sample 0 republished while it waited for a
 //!   controller, or its damping hold's samples): then the newest is the one answered. Waiting is a bounded spin, then `sched_yield`s, then sleeps that double up to a
 //!   millisecond; past the spin it hands the loop [`Frame::Waiting`] between naps, so the loop's
-//!   stop flag, peer watch, timeouts and gap handling run while nothing comes.
+//!   stop flag, peer watch, timeouts and gap handling run while nothing comes. A peer that
+//!   sends wake-ups ([`crate::ipc::LockstepWake`]) is not polled: each wait blocks on its
+//!   wake-up (up to [`WAKE_TIMEOUT`]), with a `Waiting` report between, so the two processes of
+//!   a lockstep run take turns on one core.
 //! - [`RealtimeFrames`]: a tick on each absolute 1 kHz deadline ([`Pacer`]), answering the
 //!   newest sample that came since the last one (older ones are skipped), or none.
 //!
@@ -23,6 +26,9 @@ const SPIN_NS: u64 = 30_000;
 /// How long it polls between `sched_yield`s after that, before it starts sleeping (ns): on a
 /// loaded machine yielding lets the peer run instead of competing with it.
 const YIELD_NS: u64 = 300_000;
+/// How long one blocking lockstep wait lasts at most before the loop looks at its stop flag,
+/// the sim host's process and the link again (the kernel may round it up to a few ms).
+pub const WAKE_TIMEOUT: std::time::Duration = std::time::Duration::from_millis(1);
 /// The first sleep of a lockstep wait past its spin (ns); each next one is twice as long ...
 const FIRST_NAP_NS: u64 = 10_000;
 /// ... up to this (ns).
@@ -77,14 +83,23 @@ pub trait FrameSource {
     fn period(&self) -> f64;
 }
 
+/// How a lockstep wait pauses between polls once past its spin.
+#[derive(Debug, Clone, Copy)]
+enum Pause {
+    /// Sleep until then (ns): a peer that sends no wake-ups.
+    Until(u64),
+    /// Block on the peer's wake-up.
+    Wake,
+}
+
 /// Lockstep: a tick for each sensor sample.
 #[derive(Debug, Clone)]
 pub struct LockstepFrames {
     period: f64,
     /// When the current wait began.
     wait_start: Option<u64>,
-    /// The sleep to take before polling again (after a `Waiting` report).
-    pending_nap_until: Option<u64>,
+    /// What to do before polling again, after a `Waiting` report.
+    pending: Option<Pause>,
     nap_ns: u64,
     /// Sensor time of the last fresh sample.
     last_fresh_time: Option<f64>,
@@ -96,7 +111,7 @@ impl LockstepFrames {
         Self {
             period,
             wait_start: None,
-            pending_nap_until: None,
+            pending: None,
             nap_ns: FIRST_NAP_NS,
             last_fresh_time: None,
         }
@@ -113,8 +128,12 @@ impl FrameSource for LockstepFrames {
         clock: &mut C,
         linked: bool,
     ) -> Frame<P::Sensor> {
-        if let Some(until) = self.pending_nap_until.take() {
-            clock.sleep_until_ns(until);
+        match self.pending.take() {
+            Some(Pause::Until(t)) => clock.sleep_until_ns(t),
+            Some(Pause::Wake) => {
+                port.wait_for_peer(WAKE_TIMEOUT);
+            }
+            None => {}
         }
         let wait_start = *self.wait_start.get_or_insert_with(|| clock.now_ns());
         loop {
@@ -135,8 +154,12 @@ impl FrameSource for LockstepFrames {
             }
             let now = clock.now_ns();
             let waited = now.saturating_sub(wait_start);
+            if port.peer_notifies() {
+                self.pending = Some(Pause::Wake);
+                return Frame::Waiting { now_ns: now };
+            }
             if waited > SPIN_NS + YIELD_NS {
-                self.pending_nap_until = Some(now + self.nap_ns);
+                self.pending = Some(Pause::Until(now + self.nap_ns));
                 self.nap_ns = (self.nap_ns * 2).min(MAX_NAP_NS);
                 return Frame::Waiting { now_ns: now };
             } else if waited > SPIN_NS {

@@ -1,4 +1,4 @@
-"""The Ray executor of the trial runner: ``python -m sim_host.ray_sweep --address ADDRESS``.
+"""The Ray executor of the trial runner: ``python -m sim_host.lab.ray_sweep --address ADDRESS``.
 
 ``dmpwalk <sweep command> --ray ADDRESS`` starts this driver and talks to it in JSON lines. The
 runner keeps everything else (which trials are left, the journal, the one results file, the
@@ -42,8 +42,9 @@ EXIT_INTERRUPTED = 130
 CONNECT_TIMEOUT_S = 30.0
 #: Bound on the TCP probe of a ``host:port`` address (s), within the connect timeout.
 PROBE_TIMEOUT_S = 5.0
-#: CPUs a trial holds on its node: the controller and the sim host alternate in lockstep, so a
-#: trial keeps about one core busy (as one worker of the local pool does).
+#: CPUs a trial holds on its node: the controller and the sim host take turns in lockstep (each
+#: blocks on the other's wake-up), so a trial keeps about one core busy, as one worker of the
+#: local pool does.
 TRIAL_CPUS = 1
 #: How long the driver waits for its cancelled tasks to end (s): Ray kills their workers at
 #: once; a few seconds on a loaded node.
@@ -169,7 +170,7 @@ def connect(address: str, timeout: float) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m sim_host.ray_sweep", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m sim_host.lab.ray_sweep", description=__doc__)
     p.add_argument("--address", required=True, help="the Ray head (HOST:PORT) or auto")
     p.add_argument(
         "--connect-timeout",
