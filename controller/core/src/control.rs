@@ -105,6 +105,16 @@ const DAMPING: f64 = 20.0;
 /// turn into a jump of the targets.
 const MAX_TICK: f64 = 0.1;
 
+/// How long a foot above the other is given to come down at its current x/y (s): a gap's safe
+/// stop lands the swing foot of its last targets, and the stand-up after it first lands a
+/// measured foot that is off the ground. Well under the single-support fall time (the linear
+/// pendulum's 1/ω₀ ≈ 0.25 s at the hip height), so double support comes before the body has
+/// fallen far toward the unsupported side.
+const LAND_TIME: f64 = 0.25;
+
+/// A foot this much higher than the other (m, hip frame) is landed first.
+const LAND_FROM: f64 = 0.005;
+
 /// A scripted event this close before the controller's clock is due now (s): the sensor time
 /// accumulates rounding over many ticks.
 const SCRIPT_TIME_SLACK: f64 = 1e-9;
@@ -179,6 +189,15 @@ pub struct Controller {
     t_state: f64,
     t_run: f64,
     from: Feet,
+    /// The stand-up's intermediate pose: the feet with a raised one landed (= `from` when
+    /// none is landed first).
+    via: Feet,
+    /// How long the stand-up takes to reach `via` (s): [`LAND_TIME`] or 0.
+    land_time: f64,
+    /// A stand-up after a gap starts from the measured joints: the measured angles less the
+    /// IK's for the measured feet held flat in the hip frame, `[left, right]`, added to the
+    /// setpoints and faded out over the stand-up (None: a stand-up from the IK's pose).
+    measured_offsets: Option<[[f64; LEG_JOINTS]; 2]>,
     last_q_des: [f64; JOINT_COUNT],
     last_feet: Feet,
     walker: Walker,
@@ -213,8 +232,9 @@ enum StopMotion {
     Ramp,
     /// The stance held (after the ramp, or where the feet were).
     Hold,
-    /// A minimum-jerk blend from the last targets into the standing pose, held, until samples
-    /// return (the robot is not seen: a gap in the samples).
+    /// The swing foot of the last targets brought down at its x/y (a minimum-jerk blend over
+    /// [`LAND_TIME`]), then that double support held, until samples return (the robot is not
+    /// seen: a gap in the samples).
     Blend,
 }
 
@@ -275,6 +295,9 @@ impl Controller {
             t_state: 0.0,
             t_run: 0.0,
             from: stance,
+            via: stance,
+            land_time: 0.0,
+            measured_offsets: None,
             last_q_des: [0.0; JOINT_COUNT],
             last_feet: stance,
             walker,
@@ -315,24 +338,62 @@ impl Controller {
     }
 
     /// A gap in the sensor samples past the ride-through bound: the walk ends at once (no stop
-    /// ramp: the robot is not being seen) and the feet blend from their last targets into the
-    /// standing pose, held. Before the first sample there is nothing to stop. Allocation-free.
+    /// ramp: the robot is not being seen); a swing foot of the last targets comes down where it
+    /// is over [`LAND_TIME`] and the double support is held: a posture the robot can stand in
+    /// (the standing pose mid-step would drag the stance foot and leave the body on one leg).
+    /// Before the first sample there is nothing to stop. Allocation-free.
     pub fn safe_stop(&mut self) {
         if self.state == ControllerState::Waiting {
             return;
         }
         self.enter_safe_stop(SafeStopReason::LinkGap, StopMotion::Blend);
         self.walker.abort();
-        self.stance = self.walker.standing_feet();
         self.from = self.last_feet;
+        self.land_time = LAND_TIME;
+        self.via = Self::landed(self.last_feet);
+        self.stance = self.via;
         self.t_state = 0.0;
     }
 
+    /// `feet` with the higher one (by more than [`LAND_FROM`], in the hip frame) brought down
+    /// to the other's height at its own x/y.
+    fn landed(feet: Feet) -> Feet {
+        let mut out = feet;
+        let (l, r) = (feet[Leg::Left][2], feet[Leg::Right][2]);
+        if l > r + LAND_FROM {
+            out[Leg::Left][2] = r;
+        } else if r > l + LAND_FROM {
+            out[Leg::Right][2] = l;
+        }
+        out
+    }
+
     /// Fresh samples after a gap's safe stop: stand up from where the measured joints are (the
-    /// robot may have moved, or sagged in its own damping hold, while it was not seen).
+    /// robot may have moved, or sagged in its own damping hold, while it was not seen), a
+    /// measured foot off the ground landed first where it is (over [`LAND_TIME`]).
     pub fn samples_returned(&mut self, s: &SensorSample) {
         if self.state == ControllerState::SafeStop && self.safe_stop_motion == StopMotion::Blend {
+            self.stance = self.walker.standing_feet();
             self.begin_stand_up(s);
+            let via = Self::landed(self.from);
+            if via != self.from {
+                self.via = via;
+                self.land_time = LAND_TIME;
+            }
+            // The feet are where the robot put them, not flat in the hip frame: a sagged or
+            // tilted robot's ankles would otherwise be servoed flat at once, and with both
+            // feet on the ground that throws the body. Start from the measured angles instead
+            // and fade the difference out: the pelvis levels over the feet during the stand-up.
+            let mut offsets = [[0.0; LEG_JOINTS]; 2];
+            for leg in Leg::BOTH {
+                let q = Self::leg_joints(s, leg);
+                let ik = self.kin.ik(leg, &FootTarget::flat(self.from[leg])).q;
+                for j in 0..LEG_JOINTS {
+                    let d = q[j] - ik[j];
+                    offsets[leg.index()][j] = if d.is_finite() { d } else { 0.0 };
+                }
+            }
+            self.measured_offsets = Some(offsets);
         }
     }
 
@@ -367,8 +428,16 @@ impl Controller {
         for leg in Leg::BOTH {
             self.from[leg] = self.kin.fk(leg, &Self::leg_joints(s, leg)).sole;
         }
+        self.stand_up_from_here();
         self.state = ControllerState::StandUp;
         self.t_state = 0.0;
+    }
+
+    /// The stand-up goes from `from` into `stance` directly, no foot landed first.
+    fn stand_up_from_here(&mut self) {
+        self.via = self.from;
+        self.land_time = 0.0;
+        self.measured_offsets = None;
     }
 
     /// Each measured sole's height relative to the hip, gravity-aligned: forward kinematics of
@@ -387,14 +456,26 @@ impl Controller {
         })
     }
 
+    /// The stand-up's (or a gap's safe stop's) feet now: from `from` to `via` over
+    /// `land_time`, then to `stance` over the stand-up time.
     fn stand_up_feet(&self) -> FeetTargets {
-        let (s, ds) = min_jerk(self.t_state / self.stand_up_time);
-        let rate = ds / self.stand_up_time;
+        let (a, b, t, span) = if self.t_state < self.land_time {
+            (&self.from, &self.via, self.t_state, self.land_time)
+        } else {
+            (
+                &self.via,
+                &self.stance,
+                self.t_state - self.land_time,
+                self.stand_up_time,
+            )
+        };
+        let (s, ds) = min_jerk(t / span);
+        let rate = ds / span;
         let mut f = FeetTargets::default();
         for leg in Leg::BOTH {
             for k in 0..3 {
-                let d = self.stance[leg][k] - self.from[leg][k];
-                f.position[leg][k] = self.from[leg][k] + d * s;
+                let d = b[leg][k] - a[leg][k];
+                f.position[leg][k] = a[leg][k] + d * s;
                 f.velocity[leg][k] = d * rate;
             }
         }
@@ -519,9 +600,15 @@ impl Controller {
             }
             ControllerState::StandUp => {
                 self.t_state += dt;
-                if self.t_state >= self.stand_up_time {
+                let total = self.land_time + self.stand_up_time;
+                if let Some(o) = &self.measured_offsets {
+                    let keep = 1.0 - min_jerk(self.t_state / total).0;
+                    joint_offsets = Some(o.map(|leg| leg.map(|d| d * keep)));
+                }
+                if self.t_state >= total {
                     self.state = ControllerState::Stand;
                     self.t_state = 0.0;
+                    self.measured_offsets = None;
                 }
                 self.stand_up_feet()
             }
@@ -604,6 +691,7 @@ impl Controller {
                         if self.holding() && self.safe_stop_motion != StopMotion::Blend {
                             self.stance = self.walker.standing_feet();
                             self.from = self.last_feet;
+                            self.stand_up_from_here();
                             self.state = S::StandUp;
                             self.t_state = 0.0;
                         }

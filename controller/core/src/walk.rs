@@ -663,6 +663,9 @@ impl Walker {
         // A new walk: no step in progress (the ground estimates stay: the robot is still there).
         self.adapt.safe_stop = false;
         self.adapt.foot = PerLeg::default();
+        // Touchdowns counted while the walk was not observing contacts (a stand-up after a
+        // safe stop lands a swing foot) are not this walk's: its first tick sees no touchdown.
+        self.adapt.last_touchdowns = None;
         Ok(())
     }
 

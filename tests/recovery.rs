@@ -1,0 +1,374 @@
+//! Issue 16's safe stop and recovery in lockstep, deterministically: the walk controller of
+//! configs/walk.toml in this process, the MuJoCo sim host answered sample by sample, and a gap
+//! of the link made by this harness exactly as the realtime loop and the realtime sim host
+//! would live it, at a seeded random moment of the walk:
+//!
+//! - **sim host stopped** for `GAP` (the robot frozen with it): the controller ticks on its own
+//!   clock on the last sample, riding through up to the bound, then makes the safe stop and
+//!   ticks on (as `control_loop` does in realtime); the sim host, continued, steps with the
+//!   newest command; the next sample is the return of the samples;
+//! - **controller stopped** for `GAP`: the sim host keeps the last command for its
+//!   `command_timeout` (the bound), then damps the joints (its damping hold, `kd` of
+//!   configs/sim/flat.toml) until the controller runs again; the first sample it sees is past
+//!   the bound: the safe stop, the samples' return and a tick of the longest `dt` at once.
+//!
+//! Afterwards the robot must stand (STAND) without having fallen, and `start` must walk again.
+//! Each draw is its own sim host; the figure is the fall rate over the draws with its Wilson
+//! interval.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use dmpwalk_core::control::Controller;
+use dmpwalk_core::fall::{fallen, tilt_from_quaternion};
+use dmpwalk_core::robot::RobotModel;
+use dmpwalk_core::state::ControllerState;
+use dmpwalk_runtime::config::Config;
+use dmpwalk_runtime::control_loop::fill_tick_record;
+use dmpwalk_runtime::telemetry::TickRecord;
+use dmpwalk_runtime::files::LoadFile;
+use dmpwalk_runtime::ipc::ControllerPorts;
+use dmpwalk_runtime::stack::build_controller;
+use dmpwalk_tests::{config, python, unique_prefix};
+use ipc_schema::{command_mode, gait_request_kind, CommandSample, GaitRequest, SensorSample};
+
+#[path = "service_support.rs"]
+#[allow(dead_code)]
+mod support;
+
+/// The ride-through bound of configs/walk.toml (`[loop] ride_through_ms`) and the sim host's
+/// `command_timeout` of configs/sim/flat.toml (s).
+const BOUND: f64 = 0.050;
+/// The sim host's damping hold (configs/sim/flat.toml `[damping_hold] kd`, N·m·s/rad).
+const HOLD_KD: f64 = 20.0;
+/// The control period (s).
+const DT: f64 = 0.001;
+/// The longest tick the controller integrates (control.rs MAX_TICK), the `dt` a stalled
+/// realtime loop hands it.
+const LONG_DT: f64 = 0.1;
+/// The gap's moment is drawn uniformly over two steps (one of each leg: every phase of the
+/// walk) after the start ramp is done (the script starts at 2 s; three steps of 0.7 s).
+const GAP_FROM: f64 = 4.5;
+const GAP_SPAN: f64 = 1.4;
+/// Stand within this after the samples return (s of sim time).
+const STAND_WITHIN: f64 = 6.0;
+/// Walk this long after the new `start` (s of sim time), the start ramp and a step.
+const WALK_AGAIN: f64 = 3.0;
+
+/// Who is stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Side {
+    Sim,
+    Controller,
+}
+
+/// SplitMix64, uniform in [0, 1).
+struct Rng(u64);
+
+impl Rng {
+    fn uniform(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// What one draw did.
+#[derive(Debug)]
+struct Outcome {
+    /// Sensor time of the gap's start (s) and the walk's phase then.
+    at: f64,
+    phase: f64,
+    /// Sensor time of the first fall (s), if any.
+    fell: Option<f64>,
+    /// Sensor time the robot stood again (s).
+    stood: Option<f64>,
+    /// Walked again after `start` (state WALK reached).
+    walked_again: bool,
+    /// Lowest pelvis and largest tilt after the gap (m, deg).
+    min_z: f64,
+    max_tilt: f64,
+}
+
+/// The lockstep link to the sim host: the newest sample not yet answered.
+struct Link {
+    ports: ControllerPorts,
+    sample: SensorSample,
+    answered: Option<u64>,
+}
+
+impl Link {
+    fn next(&mut self) -> SensorSample {
+        let t0 = Instant::now();
+        loop {
+            if self.ports.receive_latest(&mut self.sample) > 0
+                && self.answered.is_none_or(|a| self.sample.seq > a)
+            {
+                return self.sample;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(30),
+                "no sensor sample for 30 s (last answered {:?})",
+                self.answered
+            );
+            std::thread::sleep(Duration::from_micros(20));
+        }
+    }
+
+    fn answer(&mut self, s: &SensorSample, cmd: &mut CommandSample) {
+        cmd.seq = s.seq;
+        self.answered = Some(s.seq);
+        assert!(self.ports.send_command(cmd), "command not sent");
+    }
+}
+
+fn start_request() -> GaitRequest {
+    let mut r = GaitRequest::zeroed();
+    r.kind = gait_request_kind::START;
+    r
+}
+
+/// One draw: walk, a gap of `gap` s of `side` at sensor time `at`, recover, start again.
+fn draw(ctl_config: &Config, robot: &RobotModel, side: Side, at: f64, gap: f64) -> Outcome {
+    let prefix = unique_prefix("recovery");
+    let mut cmd = Command::new(python());
+    cmd.args(["-m", "sim_host", "--config"])
+        .arg(config("sim/flat.toml"))
+        .args(["--service-prefix", &prefix])
+        // Lockstep: this harness never keeps it waiting on purpose; a loaded machine must not
+        // put it into its damping hold either.
+        .args(["--command-timeout", "10"]);
+    let mut sim = support::Proc::spawn("sim host", cmd);
+    let mut link = Link {
+        ports: ControllerPorts::open(&prefix).unwrap(),
+        sample: SensorSample::zeroed(),
+        answered: None,
+    };
+    let mut c: Controller = build_controller(ctl_config, robot).unwrap();
+    let hip = ctl_config.stance.hip_height;
+    let mut out = CommandSample::zeroed();
+    let mut last_time: Option<f64> = None;
+    let mut o = Outcome {
+        at,
+        phase: f64::NAN,
+        fell: None,
+        stood: None,
+        walked_again: false,
+        min_z: f64::INFINITY,
+        max_tilt: 0.0,
+    };
+    let mut trace = trace_file(side, at);
+    let mut rec = TickRecord::zeroed();
+    let kin = dmpwalk_core::ik::LegKinematics::new(robot);
+    let mut gap_done = false;
+    let mut started_again: Option<f64> = None;
+    let mut returned_at = f64::NAN;
+    loop {
+        let s = link.next();
+        let tilt = tilt_from_quaternion(&s.pelvis_orientation);
+        if gap_done {
+            o.min_z = o.min_z.min(s.pelvis_position[2]);
+            o.max_tilt = o.max_tilt.max(tilt.to_degrees());
+        }
+        if o.fell.is_none() && fallen(s.pelvis_position[2], tilt, hip) {
+            o.fell = Some(s.time);
+            break;
+        }
+        let dt = last_time.map_or(DT, |t| s.time - t);
+        last_time = Some(s.time);
+        c.tick(&s, dt, &mut out);
+        if let Some(f) = trace.as_mut() {
+            trace_row(f, &c, &s, &out, &mut rec, &kin);
+        }
+        if !gap_done && s.time >= at {
+            assert_eq!(c.state(), ControllerState::Walk, "not walking at {at} s");
+            o.phase = c.walker().phase_and_omega().0;
+            gap_done = true;
+            let ticks = (gap / DT).round() as usize;
+            match side {
+                Side::Sim => {
+                    // The robot frozen at `s`; the controller ticks on with it.
+                    for i in 1..=ticks {
+                        if i as f64 * DT > BOUND && c.state() != ControllerState::SafeStop {
+                            c.safe_stop();
+                        }
+                        c.tick(&s, DT, &mut out);
+                    }
+                    link.answer(&s, &mut out);
+                    let s = link.next();
+                    c.samples_returned(&s);
+                    c.tick(&s, DT, &mut out);
+                    last_time = Some(s.time);
+                    returned_at = s.time;
+                    link.answer(&s, &mut out);
+                }
+                Side::Controller => {
+                    // The sim host on the last command, then in its damping hold.
+                    link.answer(&s, &mut out);
+                    let held = out;
+                    let mut damp = CommandSample::zeroed();
+                    damp.schema_version = held.schema_version;
+                    damp.mode = command_mode::DAMP;
+                    damp.kd = [HOLD_KD; ipc_schema::JOINT_COUNT];
+                    for i in 1..ticks {
+                        let s = link.next();
+                        let mut cmd = if i as f64 * DT <= BOUND { held } else { damp };
+                        link.answer(&s, &mut cmd);
+                    }
+                    let s = link.next();
+                    c.safe_stop();
+                    c.samples_returned(&s);
+                    c.tick(&s, LONG_DT, &mut out);
+                    last_time = Some(s.time);
+                    returned_at = s.time;
+                    link.answer(&s, &mut out);
+                }
+            }
+            continue;
+        }
+        if gap_done && o.stood.is_none() && c.state() == ControllerState::Stand {
+            o.stood = Some(s.time);
+            let reply = c.handle_request(&start_request());
+            assert_eq!(reply.accepted, 1, "start refused standing: {reply:?}");
+            started_again = Some(s.time);
+        }
+        if started_again.is_some() && c.state() == ControllerState::Walk {
+            o.walked_again = true;
+        }
+        link.answer(&s, &mut out);
+        if gap_done && o.stood.is_none() && s.time > returned_at + STAND_WITHIN {
+            break;
+        }
+        if started_again.is_some_and(|t| s.time > t + WALK_AGAIN) {
+            break;
+        }
+    }
+    sim.kill();
+    o
+}
+
+/// With RECOVERY_TRACE=DIR: one CSV of every tick of each draw (what the controller did and
+/// what the robot did), for finding out why a draw fell.
+fn trace_file(side: Side, at: f64) -> Option<std::io::BufWriter<std::fs::File>> {
+    use std::io::Write;
+    let dir = std::env::var("RECOVERY_TRACE").ok()?;
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = Path::new(&dir).join(format!("{side:?}-{at:.4}.csv"));
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    writeln!(
+        f,
+        "t,state,phase,mode,contact_l,contact_r,force_l,force_r,px,py,pz,vx,vy,vz,roll,pitch,\
+         yaw,tgt_lx,tgt_ly,tgt_lz,tgt_rx,tgt_ry,tgt_rz,meas_lx,meas_ly,meas_lz,meas_rx,meas_ry,\
+         meas_rz,ground_l,ground_r,body,g_lz,g_rz,adjust"
+    )
+    .unwrap();
+    Some(f)
+}
+
+fn trace_row(
+    f: &mut impl std::io::Write,
+    c: &Controller,
+    s: &SensorSample,
+    out: &CommandSample,
+    r: &mut TickRecord,
+    kin: &dmpwalk_core::ik::LegKinematics,
+) {
+    fill_tick_record(r, c, s, out);
+    let d = dmpwalk_runtime::telemetry::Derived::of(r, kin);
+    let mut row = format!(
+        "{:.3},{},{:.3},{},{},{},{:.1},{:.1}",
+        s.time,
+        c.state().wire(),
+        r.phase,
+        out.mode,
+        s.foot_contact[0],
+        s.foot_contact[1],
+        s.foot_force[0],
+        s.foot_force[1]
+    );
+    for v in s.pelvis_position.iter().chain(&s.pelvis_velocity).chain(&d.rpy) {
+        row += &format!(",{v:.4}");
+    }
+    for feet in [&r.foot_target, &d.feet_measured] {
+        for leg in dmpwalk_core::leg::Leg::BOTH {
+            for v in feet[leg] {
+                row += &format!(",{v:.4}");
+            }
+        }
+    }
+    row += &format!(
+        ",{:.4},{:.4},{:.4},{:.4},{:.4},{}",
+        r.ground[dmpwalk_core::leg::Leg::Left],
+        r.ground[dmpwalk_core::leg::Leg::Right],
+        r.body,
+        r.dmp_g[dmpwalk_core::leg::Leg::Left][2],
+        r.dmp_g[dmpwalk_core::leg::Leg::Right][2],
+        r.adjust_foot.map_or(-1, |l| l.index() as i64)
+    );
+    writeln!(f, "{row}").unwrap();
+}
+
+/// Runs `n` seeded draws of `side`, prints each and the fall rate; returns the outcomes.
+fn draws(side: Side, seed: u64, n: usize, gap: f64) -> Vec<Outcome> {
+    let file = config("walk.toml");
+    let ctl_config = Config::load(Path::new(&file)).unwrap();
+    let robot = RobotModel::load(&ctl_config.robot).unwrap();
+    let mut rng = Rng(seed);
+    let mut v = Vec::new();
+    for k in 0..n {
+        let at = GAP_FROM + GAP_SPAN * rng.uniform();
+        let o = draw(&ctl_config, &robot, side, at, gap);
+        println!(
+            "{side:?} stopped {:.0} ms, draw {k}: at {:.4} s (phase {:.2} rad): fell {:?}, stood \
+             {:?}, walked again {}; after the gap pelvis min {:.3} m, tilt max {:.1} deg",
+            gap * 1e3,
+            o.at,
+            o.phase,
+            o.fell,
+            o.stood,
+            o.walked_again,
+            o.min_z,
+            o.max_tilt
+        );
+        v.push(o);
+    }
+    let falls = v.iter().filter(|o| o.fell.is_some()).count();
+    let (lo, hi) = dmpwalk_lab::robustness::wilson(falls, n);
+    println!(
+        "{side:?} stopped {:.0} ms: {falls}/{n} draws fell (seed {seed}; rate 95 % Wilson \
+         interval [{lo:.2}, {hi:.2}])",
+        gap * 1e3
+    );
+    v
+}
+
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .map(|v| {
+            v.parse()
+                .unwrap_or_else(|_| panic!("{name}={v}: not a number"))
+        })
+        .unwrap_or(default)
+}
+
+/// The fall rate over many draws (RECOVERY_DRAWS per side, RECOVERY_SEED, RECOVERY_GAP_MS):
+/// `make test-recovery`.
+#[test]
+#[ignore = "minutes: RECOVERY_DRAWS draws of each side; `make test-recovery` runs it"]
+fn fall_rate_after_a_long_gap() {
+    let n = env_or("RECOVERY_DRAWS", 20usize);
+    let seed = env_or("RECOVERY_SEED", 1u64);
+    let gap = env_or("RECOVERY_GAP_MS", 300.0f64) * 1e-3;
+    let mut bad = 0;
+    for side in [Side::Sim, Side::Controller] {
+        for o in draws(side, seed, n, gap) {
+            bad += (o.fell.is_some() || o.stood.is_none() || !o.walked_again) as usize;
+        }
+    }
+    assert_eq!(bad, 0, "draws that fell, did not stand or did not walk again");
+}
