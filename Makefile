@@ -105,6 +105,16 @@ test-hil: setup
 test-ride-through: setup
 	$(CARGO) test --release -p dmpwalk-tests --test ride_through -- --ignored --test-threads=1
 
+# The fall rate of the recovery after a long gap (issue 16) over many seeded stop phases, in
+# lockstep (tests/recovery.rs): RECOVERY_DRAWS per side, RECOVERY_SEED, RECOVERY_GAP_MS;
+# RECOVERY_TRACE=DIR writes every draw's ticks as CSV. About 3 s a draw.
+RECOVERY_DRAWS ?= 30
+RECOVERY_SEED ?= 7
+.PHONY: test-recovery
+test-recovery: setup
+	RECOVERY_DRAWS=$(RECOVERY_DRAWS) RECOVERY_SEED=$(RECOVERY_SEED) $(CARGO) test --release \
+		-p dmpwalk-tests --test recovery -- --ignored --nocapture fall_rate_after_a_long_gap
+
 # `dmpwalk` installed by `cargo install --root TMP` works outside the checkout (issue 14.2). Kept
 # out of make test: the install may rebuild the binary the other cross-process tests run.
 .PHONY: test-install

@@ -143,6 +143,8 @@ fn draw(ctl_config: &Config, robot: &RobotModel, side: Side, at: f64, gap: f64) 
         // put it into its damping hold either.
         .args(["--command-timeout", "10"]);
     let mut sim = support::Proc::spawn("sim host", cmd);
+    // Python and MuJoCo take a while to load on a loaded machine.
+    sim.wait_for("waiting for the controller", Duration::from_secs(90));
     let mut link = Link {
         ports: ControllerPorts::open(&prefix).unwrap(),
         sample: SensorSample::zeroed(),
@@ -371,4 +373,33 @@ fn fall_rate_after_a_long_gap() {
         }
     }
     assert_eq!(bad, 0, "draws that fell, did not stand or did not walk again");
+}
+
+/// `make test`'s share, sim host side: six seeded draws (seed 1), every one stands and walks
+/// again (measured: 0 of 40 draws of seeds 1 and 7 fall; before the fix 12 of 40).
+#[test]
+fn a_long_stop_of_the_sim_host_mid_walk_ends_standing_and_walks_again() {
+    let v = draws(Side::Sim, 1, 6, 0.300);
+    let bad: Vec<_> = v
+        .iter()
+        .filter(|o| o.fell.is_some() || o.stood.is_none() || !o.walked_again)
+        .collect();
+    assert!(bad.is_empty(), "{bad:#?}");
+}
+
+/// `make test`'s share, controller side: eight seeded draws (seed 1). The robot spends 250 ms of
+/// the 300 ms in the sim host's damping hold (its spec: no position servo), sags 4-8 cm and
+/// tilts; from some of those poses the stand-up still falls (measured about 1 in 5 over seeded
+/// draws, before the fix about 3 in 5, `make test-recovery`). So: at most two of the eight fall,
+/// and every draw that does not fall stands and walks again.
+#[test]
+fn a_long_stop_of_the_controller_mid_walk_mostly_ends_standing_and_walks_again() {
+    let v = draws(Side::Controller, 1, 8, 0.300);
+    let falls = v.iter().filter(|o| o.fell.is_some()).count();
+    assert!(falls <= 2, "{falls} of 8 fell: {v:#?}");
+    let bad: Vec<_> = v
+        .iter()
+        .filter(|o| o.fell.is_none() && (o.stood.is_none() || !o.walked_again))
+        .collect();
+    assert!(bad.is_empty(), "{bad:#?}");
 }

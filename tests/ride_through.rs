@@ -6,9 +6,16 @@
 //! - a 300 ms stop: the safe stop (SAFE_STOP, reason LINK_GAP, logged), no fall, the robot
 //!   stands up when samples return, and `start` walks again.
 //!
-//! The machine is shared with other engineers' work: each test measures how long its stop
-//! really lasted and fails (saying so) if the test process itself overslept past the bound;
-//! every wait is bounded.
+//! The machine is shared with other engineers' work, and the VM itself stalls now and then
+//! (377 ms was seen idle): a stall past the bound turns any gap into a safe stop, so a short
+//! stop's trial that overlapped one cannot show a ride-through. Each short-stop trial is watched
+//! by a probe thread of this test (1 ms sleeps on its own clock, independent of both processes)
+//! and by the length of the stop as the test measured it; a trial in which the probe overslept by
+//! [`STALL_MS`] or more, or the stop lasted past [`SHORT_LIMIT_MS`], is invalid whatever its
+//! outcome: it is logged with the stall measured and run again, at most [`TRIALS`] times in all;
+//! if every trial is invalid the test fails saying so (never a silent pass). A valid trial's
+//! assertions all apply. The long stops need no such guard: a stall only lengthens their gap.
+//! Every wait is bounded.
 
 #[path = "service_support.rs"]
 mod support;
@@ -31,6 +38,11 @@ const SHORT: Duration = Duration::from_millis(30);
 /// A short stop that lasted longer than this (the test process overslept) cannot show a ride
 /// through: 5 ms under the bound, for the peer's first tick after the stop.
 const SHORT_LIMIT_MS: f64 = RIDE_THROUGH_MS - 5.0;
+/// A probe oversleep at least this long (ms) invalidates a short-stop trial: the 30 ms stop and
+/// a stall of this length together reach the 50 ms bound.
+const STALL_MS: f64 = RIDE_THROUGH_MS - 30.0;
+/// Short-stop trials at most (the first and two more after measured stalls).
+const TRIALS: usize = 3;
 /// The long stop: six times the bound.
 const LONG: Duration = Duration::from_millis(300);
 /// The configs' hip height (m) and the fall rule of the run summary: pelvis below 70 % of it
@@ -65,6 +77,48 @@ fn fall(samples: &[(Instant, SensorSample)]) -> Option<SensorSample> {
         s.pelvis_position[2] < 0.7 * HIP
             || tilt_from_quaternion(&s.pelvis_orientation).to_degrees() > FALL_TILT_DEG
     })
+}
+
+/// The test's own stall probe: a thread sleeping 1 ms at a time, noting every wake-up that came
+/// [`STALL_MS`] or more late (when, and by how much).
+struct StallProbe {
+    stalls: std::sync::Arc<std::sync::Mutex<Vec<(Instant, f64)>>>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl StallProbe {
+    fn start() -> Self {
+        let stalls = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (s, q) = (stalls.clone(), stop.clone());
+        std::thread::spawn(move || {
+            let nap = Duration::from_millis(1);
+            while !q.load(std::sync::atomic::Ordering::Relaxed) {
+                let t = Instant::now();
+                std::thread::sleep(nap);
+                let late = ms(t.elapsed()) - 1.0;
+                if late >= STALL_MS {
+                    s.lock().unwrap().push((t, late));
+                }
+            }
+        });
+        Self { stalls, stop }
+    }
+
+    /// The longest stall that began after `from`, if any (ms).
+    fn worst_since(&self, from: Instant) -> Option<f64> {
+        let v = self.stalls.lock().unwrap();
+        v.iter()
+            .filter(|(t, _)| *t >= from)
+            .map(|(_, late)| *late)
+            .reduce(f64::max)
+    }
+}
+
+impl Drop for StallProbe {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    }
 }
 
 /// Sim host and controller, both realtime, walking steadily (the start ramp done).
@@ -143,8 +197,30 @@ fn wait_for_sim_time(samples: &support::Recorder<SensorSample>, since: Option<In
     }
 }
 
-/// A short stop of either side: ridden through; the walk goes on, its speed recovers.
+/// A short stop of either side: ridden through; the walk goes on, its speed recovers. Trials
+/// invalidated by a measured stall of the machine are run again (module doc), at most
+/// [`TRIALS`].
 fn short_stop_is_ridden_through(name: &str, stop_sim: bool) {
+    let mut invalid = Vec::new();
+    for trial in 1..=TRIALS {
+        match short_stop_trial(&format!("{name}-{trial}"), stop_sim) {
+            Ok(()) => return,
+            Err(why) => {
+                println!("trial {trial} of {TRIALS} invalid, run again: {why}");
+                invalid.push(why);
+            }
+        }
+    }
+    panic!(
+        "every one of {TRIALS} trials was invalidated by a measured stall of the machine (it \
+         cannot show a ride-through now): {invalid:?}"
+    );
+}
+
+/// One trial of [`short_stop_is_ridden_through`]: Err(why) if a stall of the machine was
+/// measured during it (invalid, whatever happened); otherwise its assertions.
+fn short_stop_trial(name: &str, stop_sim: bool) -> Result<(), String> {
+    let probe = StallProbe::start();
     let mut w = walking(name);
     let samples = sensor_recorder(&w.prefix);
     let commands = command_recorder(&w.prefix);
@@ -152,13 +228,9 @@ fn short_stop_is_ridden_through(name: &str, stop_sim: bool) {
     // host's clock falls behind the wall's).
     wait_for_sim_time(&samples, None, WINDOW_S + 0.1);
     let before = w.status.latest().unwrap();
+    let window = Instant::now();
     let mark = w.ctl.log.len();
     let (stopped, lasted) = stop_for(if stop_sim { &w.sim } else { &w.ctl }, SHORT);
-    assert!(
-        lasted < SHORT_LIMIT_MS,
-        "the test's own {SHORT:?} stop lasted {lasted:.1} ms (machine overloaded): it cannot \
-         show a ride-through under the {RIDE_THROUGH_MS} ms bound"
-    );
     // One step to settle, three to measure.
     wait_for_sim_time(&samples, Some(stopped), 0.7 + WINDOW_S + 0.1);
     let after = w
@@ -166,6 +238,19 @@ fn short_stop_is_ridden_through(name: &str, stop_sim: bool) {
         .wait("a status after the stop", Duration::from_secs(5), |s| {
             s.ticks > before.ticks + 2000
         });
+    if lasted >= SHORT_LIMIT_MS {
+        return Err(format!(
+            "the test's own {SHORT:?} stop lasted {lasted:.1} ms (the test overslept), past \
+             {SHORT_LIMIT_MS} ms"
+        ));
+    }
+    if let Some(late) = probe.worst_since(window) {
+        return Err(format!(
+            "the stall probe overslept by {late:.1} ms (>= {STALL_MS} ms) during the trial; \
+             status after: {} link gaps, {} safe stops",
+            after.link_gaps, after.safe_stops
+        ));
+    }
     let v = samples.snapshot();
     let (v_before, v_after) = speeds_around(&v, stopped, 0.7);
     let who = if stop_sim { "sim host" } else { "controller" };
@@ -215,6 +300,7 @@ fn short_stop_is_ridden_through(name: &str, stop_sim: bool) {
     );
     w.ctl.signal(libc::SIGTERM);
     assert!(w.ctl.wait_exit(Duration::from_secs(5)).success());
+    Ok(())
 }
 
 /// A long stop of either side: the safe stop, no fall, stand, then `start` walks again.
