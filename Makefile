@@ -99,8 +99,11 @@ test-hil: setup
 
 # The ride-through tests (issue 16), realtime, kept out of `make test`: a 30 ms stop of either
 # process is ridden through, but a stall of the machine itself past the 50 ms bound (seen on the
-# idle 2-core VM) makes it a safe stop; a 300 ms stop ends in a safe stop, and the stand-up from
-# mid-step afterwards still falls in about half of the runs. Run them on an idle machine.
+# idle 2-core VM) makes it a safe stop (a short-stop trial in which the test's stall probe saw
+# one is invalid and run again, at most three trials); a 300 ms stop ends in a safe stop and
+# the robot stands up (the stand-up from mid-step is tested deterministically in lockstep by
+# tests/recovery.rs, in make test), but stalls make further safe stops. Run them on an idle
+# machine.
 .PHONY: test-ride-through
 test-ride-through: setup
 	$(CARGO) test --release -p dmpwalk-tests --test ride_through -- --ignored --test-threads=1

@@ -34,7 +34,6 @@ use dmpwalk_tests::{config, python, unique_prefix};
 use ipc_schema::{command_mode, gait_request_kind, CommandSample, GaitRequest, SensorSample};
 
 #[path = "service_support.rs"]
-#[allow(dead_code)]
 mod support;
 
 /// The ride-through bound of configs/walk.toml (`[loop] ride_through_ms`) and the sim host's

@@ -403,13 +403,13 @@ fn controller_stopped_30_ms_mid_walk_is_ridden_through() {
 }
 
 #[test]
-#[ignore = "known failing: the stand-up from mid-step after a 300 ms safe stop falls in about half of the runs; `make test-ride-through` runs it"]
+#[ignore = "realtime: on the loaded 2-core VM its stalls past the 50 ms bound make further safe stops, so the walk after `start` may not last (the stand-up from mid-step no longer falls: tests/recovery.rs); `make test-ride-through` runs it"]
 fn sim_host_stopped_300_ms_is_a_safe_stop_then_start_walks_again() {
     long_stop_is_a_safe_stop_then_start_walks_again("safestop-sim", true);
 }
 
 #[test]
-#[ignore = "known failing: the stand-up from mid-step after a 300 ms safe stop falls in about half of the runs; `make test-ride-through` runs it"]
+#[ignore = "realtime: on the loaded 2-core VM its stalls past the 50 ms bound make further safe stops, so the walk after `start` may not last (the stand-up from mid-step no longer falls: tests/recovery.rs); `make test-ride-through` runs it"]
 fn controller_stopped_300_ms_is_a_safe_stop_then_start_walks_again() {
     long_stop_is_a_safe_stop_then_start_walks_again("safestop-ctl", false);
 }
