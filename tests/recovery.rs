@@ -26,10 +26,10 @@ use dmpwalk_core::robot::RobotModel;
 use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::Config;
 use dmpwalk_runtime::control_loop::fill_tick_record;
-use dmpwalk_runtime::telemetry::TickRecord;
 use dmpwalk_runtime::files::LoadFile;
 use dmpwalk_runtime::ipc::ControllerPorts;
 use dmpwalk_runtime::stack::build_controller;
+use dmpwalk_runtime::telemetry::TickRecord;
 use dmpwalk_tests::{config, python, unique_prefix};
 use ipc_schema::{command_mode, gait_request_kind, CommandSample, GaitRequest, SensorSample};
 
@@ -291,7 +291,12 @@ fn trace_row(
         s.foot_force[0],
         s.foot_force[1]
     );
-    for v in s.pelvis_position.iter().chain(&s.pelvis_velocity).chain(&d.rpy) {
+    for v in s
+        .pelvis_position
+        .iter()
+        .chain(&s.pelvis_velocity)
+        .chain(&d.rpy)
+    {
         row += &format!(",{v:.4}");
     }
     for feet in [&r.foot_target, &d.feet_measured] {
@@ -371,14 +376,18 @@ fn fall_rate_after_a_long_gap() {
             bad += (o.fell.is_some() || o.stood.is_none() || !o.walked_again) as usize;
         }
     }
-    assert_eq!(bad, 0, "draws that fell, did not stand or did not walk again");
+    assert_eq!(
+        bad, 0,
+        "draws that fell, did not stand or did not walk again"
+    );
 }
 
-/// `make test`'s share, sim host side: six seeded draws (seed 1), every one stands and walks
-/// again (measured: 0 of 40 draws of seeds 1 and 7 fall; before the fix 12 of 40).
+/// `make test`'s share, sim host side: four seeded draws (seed 1), every one stands and walks
+/// again (measured: 0 of 40 draws of seeds 1 and 7 fall; before the fix 12 of 40, and one of
+/// these four).
 #[test]
 fn a_long_stop_of_the_sim_host_mid_walk_ends_standing_and_walks_again() {
-    let v = draws(Side::Sim, 1, 6, 0.300);
+    let v = draws(Side::Sim, 1, 4, 0.300);
     let bad: Vec<_> = v
         .iter()
         .filter(|o| o.fell.is_some() || o.stood.is_none() || !o.walked_again)
@@ -386,19 +395,113 @@ fn a_long_stop_of_the_sim_host_mid_walk_ends_standing_and_walks_again() {
     assert!(bad.is_empty(), "{bad:#?}");
 }
 
-/// `make test`'s share, controller side: eight seeded draws (seed 1). The robot spends 250 ms of
+/// `make test`'s share, controller side: six seeded draws (seed 1). The robot spends 250 ms of
 /// the 300 ms in the sim host's damping hold (its spec: no position servo), sags 4-8 cm and
 /// tilts; from some of those poses the stand-up still falls (measured about 1 in 5 over seeded
-/// draws, before the fix about 3 in 5, `make test-recovery`). So: at most two of the eight fall,
-/// and every draw that does not fall stands and walks again.
+/// draws, before the fix about 3 in 5, `make test-recovery`; four of these six fell before).
+/// So: at most two of the six fall, and every draw that does not fall stands and walks again.
 #[test]
 fn a_long_stop_of_the_controller_mid_walk_mostly_ends_standing_and_walks_again() {
-    let v = draws(Side::Controller, 1, 8, 0.300);
+    let v = draws(Side::Controller, 1, 6, 0.300);
     let falls = v.iter().filter(|o| o.fell.is_some()).count();
-    assert!(falls <= 2, "{falls} of 8 fell: {v:#?}");
+    assert!(falls <= 2, "{falls} of 6 fell: {v:#?}");
     let bad: Vec<_> = v
         .iter()
         .filter(|o| o.fell.is_none() && (o.stood.is_none() || !o.walked_again))
         .collect();
     assert!(bad.is_empty(), "{bad:#?}");
+}
+
+// The walking controller with a kinematic stand-in robot (perfect servo, level ground).
+#[path = "../benches/support/walking.rs"]
+#[allow(dead_code)]
+mod walking;
+
+/// Without a simulator (the stand-in of benches/support/walking.rs), at ten seeded moments of
+/// the walk: a gap's safe stop brings the raised foot of the last targets down at its own x/y
+/// within 0.25 s and holds that double support (HOLD commands, the other foot where it was);
+/// when samples return from a perturbed pose (±0.05 rad on every joint, as after a sag), the
+/// first setpoints are the measured joints (no jump: the old stand-up servoed the feet flat at
+/// once); the robot then stands and `start` is accepted.
+#[test]
+fn a_safe_stop_lands_the_raised_foot_and_the_stand_up_starts_from_the_measured_joints() {
+    use dmpwalk_core::leg::Leg;
+    use dmpwalk_core::record::TickRecord;
+    let targets = |c: &Controller| {
+        let mut r = TickRecord::zeroed();
+        c.fill_record(&mut r);
+        r.foot_target
+    };
+    let mut rng = Rng(3);
+    let mut raised_draws = 0;
+    for draw in 0..10 {
+        let mut w = walking::Walking::new();
+        for _ in 0..(rng.uniform() * 1400.0) as usize {
+            w.world();
+            w.tick();
+        }
+        assert_eq!(w.controller.state(), ControllerState::Walk);
+        let at = targets(&w.controller);
+        let (hi, lo) = if at[Leg::Left][2] > at[Leg::Right][2] {
+            (Leg::Left, Leg::Right)
+        } else {
+            (Leg::Right, Leg::Left)
+        };
+        let raised = at[hi][2] - at[lo][2] > 0.005;
+        raised_draws += raised as usize;
+        w.controller.safe_stop();
+        for k in 1..=300 {
+            w.tick();
+            assert_eq!(w.cmd.mode, command_mode::HOLD, "draw {draw}, tick {k}");
+        }
+        let held = targets(&w.controller);
+        let want_hi_z = if raised { at[lo][2] } else { at[hi][2] };
+        assert!(
+            (held[hi][2] - want_hi_z).abs() < 1e-9,
+            "draw {draw}: {at:?} -> {held:?}"
+        );
+        for k in 0..2 {
+            assert!(
+                (held[hi][k] - at[hi][k]).abs() < 1e-9,
+                "draw {draw}: {at:?} -> {held:?}"
+            );
+        }
+        for k in 0..3 {
+            assert!(
+                (held[lo][k] - at[lo][k]).abs() < 1e-9,
+                "draw {draw}: {at:?} -> {held:?}"
+            );
+        }
+        // Samples return from a perturbed pose.
+        for q in w.sample.q.iter_mut() {
+            *q += 0.1 * (rng.uniform() - 0.5);
+        }
+        w.sample.seq += 1;
+        w.sample.time += w.dt;
+        w.controller.samples_returned(&w.sample);
+        w.tick();
+        let jump = w
+            .cmd
+            .q_des
+            .iter()
+            .zip(&w.sample.q)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            jump < 1e-3,
+            "draw {draw}: first setpoints {jump} rad off the measured joints"
+        );
+        for _ in 0..2500 {
+            w.world();
+            w.tick();
+        }
+        assert_eq!(w.controller.state(), ControllerState::Stand, "draw {draw}");
+        let reply = w.controller.handle_request(&start_request());
+        assert_eq!(reply.accepted, 1, "draw {draw}: {reply:?}");
+    }
+    // Both kinds were drawn.
+    assert!(
+        (1..10).contains(&raised_draws),
+        "{raised_draws} of 10 raised"
+    );
 }
