@@ -9,10 +9,12 @@
 //! The machine is shared with other engineers' work, and the VM itself stalls now and then
 //! (377 ms was seen idle): a stall past the bound turns any gap into a safe stop, so a short
 //! stop's trial that overlapped one cannot show a ride-through. Each short-stop trial is watched
-//! by a probe thread of this test (1 ms sleeps on its own clock, independent of both processes)
-//! and by the length of the stop as the test measured it; a trial in which the probe overslept by
-//! [`STALL_MS`] or more, or the stop lasted past [`SHORT_LIMIT_MS`], is invalid whatever its
-//! outcome: it is logged with the stall measured and run again, at most [`TRIALS`] times in all;
+//! by a probe thread of this test (1 ms sleeps on its own clock, independent of both processes),
+//! by the length of the stop as the test measured it, and by the controller's own count of
+//! ticks ridden through (a peer starved by the load shows up there, not in the probe); a trial
+//! in which the probe overslept by [`STALL_MS`] or more, the stop lasted past
+//! [`SHORT_LIMIT_MS`], or the controller rode through [`STALL_MS`] ticks or more of gaps
+//! besides the stop's own, is invalid whatever its outcome: it is logged with the stall measured and run again, at most [`TRIALS`] times in all;
 //! if every trial is invalid the test fails saying so (never a silent pass). A valid trial's
 //! assertions all apply. The long stops need no such guard: a stall only lengthens their gap.
 //! Every wait is bounded.
@@ -242,6 +244,17 @@ fn short_stop_trial(name: &str, stop_sim: bool) -> Result<(), String> {
         return Err(format!(
             "the test's own {SHORT:?} stop lasted {lasted:.1} ms (the test overslept), past \
              {SHORT_LIMIT_MS} ms"
+        ));
+    }
+    // The stop's own gap: as long as it lasted when the sim host was stopped; none when the
+    // controller was (it does not tick while stopped).
+    let own = if stop_sim { lasted.ceil() as u64 } else { 0 };
+    let extra = (after.ridden_through_ticks - before.ridden_through_ticks).saturating_sub(own);
+    if extra as f64 >= STALL_MS {
+        return Err(format!(
+            "the controller rode through {extra} ticks of gaps besides the stop's own {own} \
+             ({} gaps in the trial): the machine starved a peer",
+            after.link_gaps - before.link_gaps
         ));
     }
     if let Some(late) = probe.worst_since(window) {
