@@ -390,10 +390,18 @@ fn long_stop_is_a_safe_stop_then_start_walks_again(name: &str, stop_sim: bool) {
     r.kind = ipc_schema::gait_request_kind::START;
     let reply = client.request(r, Duration::from_secs(5)).unwrap();
     assert_eq!(reply.accepted, 1, "{reply:?}");
-    w.status
-        .wait("walking again", Duration::from_secs(10), |s| {
-            s.state == controller_state::WALK
-        });
+    // WALK follows the start ramp. A stall of the loaded machine past the bound before then is
+    // a further safe stop (counted; the robot stands up again): `start` is asked again only
+    // when it stands, within the same bounded wait.
+    let stops = w.status.latest().unwrap().safe_stops;
+    support::start_walking(&w.prefix, &mut w.status, START);
+    let s = w.status.latest().unwrap();
+    if s.safe_stops > stops {
+        println!(
+            "{} further safe stop(s) of machine stalls before walking again",
+            s.safe_stops - stops
+        );
+    }
     // Two more seconds of walk (or of whatever a stall of the loaded machine makes of it: a
     // further safe stop is counted and stands the robot up, which is no fall either).
     std::thread::sleep(Duration::from_secs(2));
