@@ -10,10 +10,14 @@
 //!   keeps ticking on the last good sample, so the phase runs on;
 //! - SafeStop ([`SafeStopReason`] says why):
 //!   - after a longer gap ([`Controller::safe_stop`]): the walk ends at once (the robot is not
-//!     being seen) and the feet move from their last targets into the standing pose (a
-//!     minimum-jerk blend, HOLD commands); when samples return the robot stands up from where
-//!     the measured joints are ([`Controller::samples_returned`]) and `start` works again once
-//!     it stands;
+//!     being seen); a swing foot of the last targets comes down at its own x/y and that double
+//!     support is held (HOLD commands): mid-step the standing pose would drag the stance foot
+//!     and leave the body on one leg. When samples return the robot stands up from where the
+//!     measured joints are ([`Controller::samples_returned`]): a measured foot off the ground
+//!     lands first, quickly, where it is, and the setpoints start at the measured angles (the
+//!     difference to the IK's flat-footed pose fades out over the stand-up, so a sagged or
+//!     tilted robot is not thrown by its ankles being servoed flat at once); `start` works
+//!     again once it stands, and the new walk counts no touchdown made before it;
 //!   - the ground adaptation found no ground: the stop ramp (the robot is still seen), then the
 //!     stance held; the DMPs refused a step: the stance held where it is; an operator's start
 //!     walks again;
