@@ -107,11 +107,24 @@ test-hil: setup
 
 # The ride-through tests (issue 16), realtime, kept out of `make test`: a 30 ms stop of either
 # process is ridden through, but a stall of the machine itself past the 50 ms bound (seen on the
-# idle 2-core VM) makes it a safe stop; a 300 ms stop ends in a safe stop, and the stand-up from
-# mid-step afterwards still falls in about half of the runs. Run them on an idle machine.
+# idle 2-core VM) makes it a safe stop (a short-stop trial in which the test's stall probe saw
+# one is invalid and run again, at most three trials); a 300 ms stop ends in a safe stop and
+# the robot stands up (the stand-up from mid-step is tested deterministically in lockstep by
+# tests/recovery.rs, in make test), but stalls make further safe stops. Run them on an idle
+# machine.
 .PHONY: test-ride-through
 test-ride-through: setup
 	$(CARGO) test --release -p dmpwalk-tests --test ride_through -- --ignored --test-threads=1
+
+# The fall rate of the recovery after a long gap (issue 16) over many seeded stop phases, in
+# lockstep (tests/recovery.rs): RECOVERY_DRAWS per side, RECOVERY_SEED, RECOVERY_GAP_MS;
+# RECOVERY_TRACE=DIR writes every draw's ticks as CSV. About 3 s a draw.
+RECOVERY_DRAWS ?= 30
+RECOVERY_SEED ?= 7
+.PHONY: test-recovery
+test-recovery: setup
+	RECOVERY_DRAWS=$(RECOVERY_DRAWS) RECOVERY_SEED=$(RECOVERY_SEED) $(CARGO) test --release \
+		-p dmpwalk-tests --test recovery -- --ignored --nocapture fall_rate_after_a_long_gap
 
 # `dmpwalk` installed by `cargo install --root TMP` works outside the checkout (issue 14.2). Kept
 # out of make test: the install may rebuild the binary the other cross-process tests run.
