@@ -104,8 +104,12 @@ impl Link {
     fn next(&mut self) -> SensorSample {
         let t0 = Instant::now();
         loop {
-            if self.ports.receive_latest(&mut self.sample) > 0
-                && self.answered.is_none_or(|a| self.sample.seq > a)
+            let mut arrived = false;
+            while let Some(frame) = self.ports.receive_sensor() {
+                self.sample = *frame;
+                arrived = true;
+            }
+            if arrived && self.answered.is_none_or(|a| self.sample.seq > a)
             {
                 return self.sample;
             }
@@ -121,7 +125,9 @@ impl Link {
     fn answer(&mut self, s: &SensorSample, cmd: &mut CommandSample) {
         cmd.seq = s.seq;
         self.answered = Some(s.seq);
-        assert!(self.ports.send_command(cmd), "command not sent");
+        let mut loan = self.ports.loan_command().expect("a command sample to loan");
+        *loan.payload_mut() = *cmd;
+        assert!(self.ports.send_command(loan), "command not sent");
     }
 }
 
@@ -473,18 +479,18 @@ fn a_safe_stop_lands_the_raised_foot_and_the_stand_up_starts_from_the_measured_j
             );
         }
         // Samples return from a perturbed pose.
-        for q in w.sample.q.iter_mut() {
+        for q in w.robot.sample.q.iter_mut() {
             *q += 0.1 * (rng.uniform() - 0.5);
         }
-        w.sample.seq += 1;
-        w.sample.time += w.dt;
-        w.controller.samples_returned(&w.sample);
+        w.robot.sample.seq += 1;
+        w.robot.sample.time += w.robot.dt;
+        w.controller.samples_returned(&w.robot.sample);
         w.tick();
         let jump = w
             .cmd
             .q_des
             .iter()
-            .zip(&w.sample.q)
+            .zip(&w.robot.sample.q)
             .map(|(a, b)| (a - b).abs())
             .fold(0.0, f64::max);
         assert!(
