@@ -356,16 +356,6 @@ impl Walker {
         self.adapt_config = config.filter(|c| c.enabled);
     }
 
-    /// Sets the adaptation's estimate of the ground under `leg` (m, relative to the start
-    /// level, within its limit of the other foot's): the ground feedback's prediction for a
-    /// foot that is about to swing onto a slope. Ignored without the adaptation.
-    pub fn expect_ground(&mut self, leg: Leg, height: f64) {
-        if self.adapt_config.is_some() && height.is_finite() {
-            let change = height - self.adapt.ground[leg];
-            self.adapt.adopt(leg, change);
-        }
-    }
-
     /// Turns the feedback's coupling terms on (goal shifts and ω offset, initially zero) or off.
     pub fn set_coupling(&mut self, on: bool) {
         self.coupling = on.then(Coupling::default);

@@ -53,16 +53,20 @@ pub struct GroundConfig {
     /// pressure runs from 0 to about +5 cm in single support, so a sole whose part on the
     /// higher ground starts ahead of that run cannot carry the body there.
     pub toe_edge: f64,
-    /// Share of the ground's measured slope that the swing foot is sent out for (0 to 1): at
-    /// the start of a swing, its ground is expected `share · tan(slope) · step length` above
-    /// the stance foot's, and its sole is pitched to the slope, so that on a ramp it lands on
-    /// time and flat. The slope is the stance sole's pitch while it lies still and loaded with
-    /// its centre of pressure inside it (not on an end: not across an edge), low-pass filtered.
+    /// Share of the ground's measured slope that the walk follows (0 to 1): the feet's height
+    /// targets are sheared along the slope (a foot x ahead of the hip is held
+    /// `share · tan(slope) · x` higher, so the stance foot going back under the body lifts the
+    /// body with the ground under it), the soles' heights the adaptation measures are levelled
+    /// by the same shear (on an even slope its estimates stay where they are), and the swing
+    /// sole is pitched to the slope so that it lands flat. The slope is the stance sole's pitch
+    /// while it lies still and loaded with its centre of pressure inside it (not on an end: not
+    /// across an edge), low-pass filtered.
     pub slope: f64,
     /// Time constant of the slope's filter (s).
     pub slope_time_constant: f64,
     /// Slopes within this of level are taken as level (rad): the level walk's soles stay
-    /// within about ±1° of flat.
+    /// within about ±1° of flat. From there the followed slope grows to the whole measured one
+    /// at twice the band (continuous, and without the dead band's offset on a real slope).
     pub slope_dead_band: f64,
     /// How much higher than such an impact the foot is held until its planned touchdown (m):
     /// above the rim, so that it is set down beyond it (on the higher ground, or across the rim
@@ -165,8 +169,6 @@ pub struct Ground {
     conform: [[f64; 2]; 2],
     /// The ground's slope along the heading (rad, > 0 descending), as measured.
     slope: f64,
-    /// Each leg was swinging at the last tick.
-    swinging: [bool; 2],
     /// The sole's extent: heel and toe x, half its width (m).
     heel: f64,
     toe: f64,
@@ -200,7 +202,6 @@ impl Ground {
             ],
             conform: [[0.0; 2]; 2],
             slope: 0.0,
-            swinging: [false; 2],
             heel: rear,
             toe: front,
             half_width: half,
@@ -238,28 +239,37 @@ impl Ground {
     pub fn reset(&mut self) {
         self.conform = [[0.0; 2]; 2];
         self.slope = 0.0;
-        self.swinging = [false; 2];
     }
 
-    /// The slope the swing feet are sent out for (rad, > 0 descending): the measured one beyond
-    /// the dead band, times the share.
+    /// The slope the walk follows (rad, > 0 descending): 0 within the dead band b of level,
+    /// the whole measured slope s beyond 2b, and s·(|s| − b)/b between.
     pub fn expected_slope(&self, cfg: &GroundConfig) -> f64 {
         let s = self.slope;
-        cfg.slope * (s - s.clamp(-cfg.slope_dead_band, cfg.slope_dead_band))
+        let b = cfg.slope_dead_band;
+        let weight = if b > 0.0 {
+            ((s.abs() - b) / b).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        cfg.slope * weight * s
     }
 
-    /// Before the walker's tick: measures the slope under the stance sole and, when a swing
-    /// begins, sends that foot out for the ground the slope predicts.
+    /// The ground's rise per metre forward that the walk follows (m/m): −tan of
+    /// [`Ground::expected_slope`].
+    pub fn rise(&self, cfg: &GroundConfig) -> f64 {
+        -self.expected_slope(cfg).tan()
+    }
+
+    /// Before the walker's tick: measures the slope under the stance sole (still, loaded, its
+    /// centre of pressure inside it).
     pub fn slope_tick(
         &mut self,
         cfg: &GroundConfig,
         est: &BodyEstimate,
         load: [f64; 2],
         contacts: &[SoleContact; 2],
-        walker: &mut crate::walk::Walker,
         dt: f64,
     ) {
-        let swing = walker.swing_span();
         for leg in 0..2 {
             let c = &contacts[leg];
             let inside = c.force >= cfg.min_corner_force
@@ -271,18 +281,19 @@ impl Ground {
                 self.slope += a * (sole_tilt(est, leg)[1] - self.slope);
             }
         }
-        for leg in 0..2 {
-            let swinging = walker.leg_phase(leg) < swing;
-            if swinging && !self.swinging[leg] && walker.walking_fully() {
-                let slope = self.expected_slope(cfg);
-                if slope != 0.0 {
-                    let (ground, _) = walker.ground_estimate();
-                    let step = walker.target().step_length;
-                    let leg = Leg::BOTH[leg];
-                    walker.expect_ground(leg, ground[leg.other()] - slope.tan() * step);
-                }
-            }
-            self.swinging[leg] = swinging;
+    }
+
+    /// The feet's targets (heading frame, relative to the pelvis origin) sheared along the
+    /// followed slope: z += rise · x, and the same for the velocities. On level ground (and
+    /// within the dead band) nothing moves.
+    pub fn shear(&self, cfg: &GroundConfig, feet: &mut crate::walk::FeetTargets) {
+        let rise = self.rise(cfg);
+        if rise == 0.0 {
+            return;
+        }
+        for leg in Leg::BOTH {
+            feet.position[leg][2] += rise * feet.position[leg][0];
+            feet.velocity[leg][2] += rise * feet.velocity[leg][0];
         }
     }
 
@@ -352,7 +363,8 @@ impl Ground {
         self.conform
     }
 
-    /// Each sole's contact height relative to the pelvis origin, gravity-aligned (m).
+    /// Each sole's contact height relative to the pelvis origin, gravity-aligned (m), less the
+    /// followed slope's rise at its x (the frame the sheared targets are meant in).
     pub fn contact_heights(
         &self,
         cfg: &GroundConfig,
@@ -362,7 +374,12 @@ impl Ground {
         core::array::from_fn(|leg| {
             let forces = &s.foot_corner_force[4 * leg..4 * leg + 4];
             let total: f64 = forces.iter().map(|f| f.max(0.0)).sum();
-            let point = |c: &Vector3<f64>| (est.sole[leg] + est.foot[leg] * c).z;
+            // Levelled by the followed slope's shear, as the targets are sheared.
+            let rise = self.rise(cfg);
+            let point = |c: &Vector3<f64>| {
+                let p = est.sole[leg] + est.foot[leg] * c;
+                p.z - rise * p.x
+            };
             if total >= cfg.min_corner_force && total > 0.0 {
                 let cop = self
                     .corners

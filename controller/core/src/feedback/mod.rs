@@ -255,14 +255,15 @@ impl Feedback {
             let load = load_share(s, walker);
             let contacts = self.ground.sole_contacts(s);
             self.ground
-                .slope_tick(&self.config.ground, est, load, &contacts, walker, dt);
+                .slope_tick(&self.config.ground, est, load, &contacts, dt);
         }
         if self.config.placement.enabled {
             self.placement.tick(&self.config.placement, est, walker);
         }
     }
 
-    /// After the walker's tick: the attitude term and the ground term's conforming ankles.
+    /// After the walker's tick: the ground term's shear along the slope, the attitude term and
+    /// the ground term's conforming ankles.
     /// `feet` (the DMPs' targets, meant in the heading frame) may be turned into the pelvis
     /// frame for the swing leg; the returned offsets are added to the IK's joint setpoints,
     /// `[left, right]` in leg joint order.
@@ -277,6 +278,9 @@ impl Feedback {
         let load = load_share(s, walker);
         self.contacts = self.ground.sole_contacts(s);
         self.foot_pitch = core::array::from_fn(|leg| ground::sole_tilt(est, leg)[1]);
+        if self.config.ground.enabled {
+            self.ground.shear(&self.config.ground, feet);
+        }
         let mut dq = if self.config.attitude.enabled {
             self.attitude
                 .tick(&self.config.attitude, est, load, feet, dt)
