@@ -45,7 +45,8 @@ pub struct GroundConfig {
     pub still_rate: f64,
     /// A loaded end turning its other end down faster than this means no ground there (rad/s).
     pub fall_rate: f64,
-    /// The centre of pressure this close to an end of the sole loads that end only (m).
+    /// A centre of pressure this close to an end of the sole may sit on an edge (m): the sole's
+    /// tilt is then not taken for the ground's slope.
     pub edge_band: f64,
     /// An early impact whose centre of pressure lies this far ahead of the foot reference
     /// point or more came at the toe (m, sole frame): the toe met a riser on its way down or
@@ -68,6 +69,11 @@ pub struct GroundConfig {
     /// within about ±1° of flat. From there the followed slope grows to the whole measured one
     /// at twice the band (continuous, and without the dead band's offset on a real slope).
     pub slope_dead_band: f64,
+    /// Share of the gravity lean on the followed slope (0 to 1): the feet's targets move
+    /// `share · z_c · tan(slope)` forward of the hip (z_c the centre of mass' height), so that
+    /// the body's weight sits that far behind its support going down (and ahead going up) and
+    /// gravity along the slope does not speed the walk up (or slow it down) against its timing.
+    pub slope_lean: f64,
     /// How much higher than such an impact the foot is held until its planned touchdown (m):
     /// above the rim, so that it is set down beyond it (on the higher ground, or across the rim
     /// with the heel on the level it came from) rather than hanging at the riser.
@@ -93,6 +99,7 @@ impl GroundConfig {
         slope: 0.0,
         slope_time_constant: 0.3,
         slope_dead_band: 0.03,
+        slope_lean: 0.0,
         rim_lift: 0.0,
     };
 
@@ -138,6 +145,13 @@ impl GroundConfig {
             0.3,
             "rad",
         )?;
+        bounded(
+            "ground.slope_lean",
+            self.slope_lean,
+            0.0,
+            1.0,
+            "share of the lean",
+        )?;
         bounded("ground.rim_lift", self.rim_lift, 0.0, 0.1, "m")
     }
 }
@@ -167,29 +181,25 @@ pub struct Ground {
     corners: [Vector3<f64>; 4],
     /// The ankle corrections in effect, `[leg][roll, pitch]` (rad).
     conform: [[f64; 2]; 2],
+    /// Each sole's unloaded half is falling (followed), `[leg][roll, pitch]`.
+    falling: [[bool; 2]; 2],
     /// The ground's slope along the heading (rad, > 0 descending), as measured.
     slope: f64,
     /// The sole's extent: heel and toe x, half its width (m).
     heel: f64,
     toe: f64,
     half_width: f64,
+    /// The centre of mass' height above the soles (m), for the lean.
+    com_height: f64,
 }
 
-/// Which end of `[lo, hi]` a centre of pressure `x` is within `band` of: -1 the low end, +1 the
-/// high end, 0 neither.
-fn ends(x: f64, lo: f64, hi: f64, band: f64) -> i32 {
-    if x <= lo + band {
-        -1
-    } else if x >= hi - band {
-        1
-    } else {
-        0
-    }
-}
+/// A centre of pressure this far off a sole's middle line loads that half (m): the sole's
+/// corner cells place it to well within this.
+const SIDE_MARGIN: f64 = 0.005;
 
 impl Ground {
-    /// For the robot's sole geometry.
-    pub fn new(g: &Geometry) -> Self {
+    /// For the robot's sole geometry, its centre of mass `com_height` (m) above the soles.
+    pub fn new(g: &Geometry, com_height: f64) -> Self {
         let front = g.foot_centre_x + 0.5 * g.foot_length;
         let rear = g.foot_centre_x - 0.5 * g.foot_length;
         let half = 0.5 * g.foot_width;
@@ -201,10 +211,12 @@ impl Ground {
                 Vector3::new(rear, -half, 0.0),
             ],
             conform: [[0.0; 2]; 2],
+            falling: [[false; 2]; 2],
             slope: 0.0,
             heel: rear,
             toe: front,
             half_width: half,
+            com_height,
         }
     }
 
@@ -238,6 +250,7 @@ impl Ground {
     /// No correction.
     pub fn reset(&mut self) {
         self.conform = [[0.0; 2]; 2];
+        self.falling = [[false; 2]; 2];
         self.slope = 0.0;
     }
 
@@ -283,15 +296,17 @@ impl Ground {
         }
     }
 
-    /// The feet's targets (heading frame, relative to the pelvis origin) sheared along the
-    /// followed slope: z += rise · x, and the same for the velocities. On level ground (and
-    /// within the dead band) nothing moves.
+    /// The feet's targets (heading frame, relative to the pelvis origin) on the followed
+    /// slope: moved forward by the lean, then sheared along it (z += rise · x, and the same
+    /// for the velocities). On level ground (and within the dead band) nothing moves.
     pub fn shear(&self, cfg: &GroundConfig, feet: &mut crate::walk::FeetTargets) {
         let rise = self.rise(cfg);
         if rise == 0.0 {
             return;
         }
+        let lean = -cfg.slope_lean * self.com_height * rise;
         for leg in Leg::BOTH {
+            feet.position[leg][0] += lean;
             feet.position[leg][2] += rise * feet.position[leg][0];
             feet.velocity[leg][2] += rise * feet.velocity[leg][0];
         }
@@ -300,11 +315,12 @@ impl Ground {
     /// One tick of the conforming ankles: the ankle follows the ground under a loaded sole, so
     /// the pelvis stays upright over a sole lying tilted (on an edge, a slope, rough ground).
     ///
-    /// - **An end falls**: the centre of pressure sits at one end of the sole (within
-    ///   `edge_band` of its toe, heel or a side) and the sole turns that end *up*-loaded,
-    ///   other end *down* (faster than `fall_rate`): there is no ground under the other end (the
-    ///   sole lies across an edge). The ankle turns with the sole at its measured rate, so the
-    ///   sole settles onto whatever is below and the body does not turn with it.
+    /// - **A half falls**: the centre of pressure sits in one half of the sole (toe or heel,
+    ///   left or right of its middle line) and the sole turns the *other* half down, faster
+    ///   than `fall_rate`: there is no ground under that half (the sole lies across an edge or
+    ///   a stair's nosing, its load on the edge). The ankle turns with the sole at its measured
+    ///   rate, as long as it keeps turning that way, so the sole settles onto whatever is below
+    ///   and the body does not turn with it.
     /// - **Lying still** (slower than `still_rate`): the sole has the ground's attitude; the
     ///   correction moves to a share `conform` of its tilt with the time constant.
     /// - Otherwise the correction is held. In particular a sole turning about its loaded rim
@@ -335,24 +351,37 @@ impl Ground {
                 for k in 0..2 {
                     self.conform[leg][k] += a * (want[k] - self.conform[leg][k]);
                 }
+                self.falling[leg] = [false; 2];
                 continue;
             }
             let c = &contacts[leg];
             let bearing = c.force >= cfg.min_corner_force;
-            // Which end carries the load, per axis: +1 the toe (pitch) or the left side (roll),
-            // -1 the heel or the right side, 0 neither.
-            let end = [
-                ends(c.cop[1], -self.half_width, self.half_width, cfg.edge_band),
-                ends(c.cop[0], self.heel, self.toe, cfg.edge_band),
-            ];
+            // Which half carries the load, per axis: +1 the toe's (pitch) or the left side's
+            // (roll), -1 the heel's or the right side's, 0 the centre of pressure on the
+            // middle line.
+            let middle = [0.0, 0.5 * (self.heel + self.toe)];
+            let half = [c.cop[1], c.cop[0]];
+            let end: [f64; 2] = core::array::from_fn(|k| {
+                let d = half[k] - middle[k];
+                if d > SIDE_MARGIN {
+                    1.0
+                } else if d < -SIDE_MARGIN {
+                    -1.0
+                } else {
+                    0.0
+                }
+            });
             let still = est.foot_rate[leg].norm() < cfg.still_rate;
             for k in 0..2 {
                 let corr = &mut self.conform[leg][k];
-                // Roll > 0 lowers the right side, pitch > 0 the toe: the unloaded end falls when
-                // the turn is away from the loaded end.
-                let away = if k == 0 { rate[k] } else { -rate[k] };
-                let falling = bearing && end[k] != 0 && away * end[k] as f64 > cfg.fall_rate;
-                if falling {
+                // Roll > 0 lowers the right side, pitch > 0 the toe: the unloaded half falls
+                // when the turn is away from the loaded one (about a rim or an edge under the
+                // sole: no ground under that half). Once faster than `fall_rate`, the sole is
+                // followed until it stops turning that way.
+                let away = if k == 0 { rate[k] } else { -rate[k] } * end[k];
+                let falling = &mut self.falling[leg][k];
+                *falling = bearing && end[k] != 0.0 && away > if *falling { 0.0 } else { cfg.fall_rate };
+                if *falling {
                     *corr = (*corr + rate[k] * dt).clamp(-m, m);
                 } else if still {
                     let want = (cfg.conform * tilt[k]).clamp(-m, m);

@@ -190,7 +190,7 @@ impl Feedback {
             placement: placement::Placement::new(com_above_hip, (GRAVITY / z_c).sqrt()),
             attitude: attitude::Attitude::default(),
             phase: phase::Phase::default(),
-            ground: ground::Ground::new(&robot.geometry),
+            ground: ground::Ground::new(&robot.geometry, z_c),
             last_dq: [[0.0; LEG_JOINTS]; 2],
             contacts: [ground::SoleContact::default(); 2],
             foot_pitch: [0.0; 2],

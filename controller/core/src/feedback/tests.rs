@@ -283,7 +283,7 @@ fn the_contact_is_where_the_sole_meets_the_ground() {
     let robot = robot();
     let kin = LegKinematics::new(&robot);
     let w = walking(&robot);
-    let g = ground::Ground::new(&robot.geometry);
+    let g = ground::Ground::new(&robot.geometry, 0.6);
     let cfg = GroundConfig {
         enabled: true,
         min_corner_force: 50.0,
@@ -297,6 +297,7 @@ fn the_contact_is_where_the_sole_meets_the_ground() {
         slope: 0.0,
         slope_time_constant: 0.3,
         slope_dead_band: 0.03,
+        slope_lean: 0.0,
         rim_lift: 0.02,
     };
     let flat = sample_of(&w, &kin, UnitQuaternion::identity());
