@@ -185,10 +185,9 @@ pub struct Ground {
     falling: [[bool; 2]; 2],
     /// The ground's slope along the heading (rad, > 0 descending), as measured.
     slope: f64,
-    /// The sole's extent: heel and toe x, half its width (m).
+    /// The sole's extent: heel and toe x (m).
     heel: f64,
     toe: f64,
-    half_width: f64,
     /// The centre of mass' height above the soles (m), for the lean.
     com_height: f64,
 }
@@ -215,7 +214,6 @@ impl Ground {
             slope: 0.0,
             heel: rear,
             toe: front,
-            half_width: half,
             com_height,
         }
     }
@@ -380,7 +378,8 @@ impl Ground {
                 // followed until it stops turning that way.
                 let away = if k == 0 { rate[k] } else { -rate[k] } * end[k];
                 let falling = &mut self.falling[leg][k];
-                *falling = bearing && end[k] != 0.0 && away > if *falling { 0.0 } else { cfg.fall_rate };
+                *falling =
+                    bearing && end[k] != 0.0 && away > if *falling { 0.0 } else { cfg.fall_rate };
                 if *falling {
                     *corr = (*corr + rate[k] * dt).clamp(-m, m);
                 } else if still {

@@ -337,3 +337,146 @@ fn the_defaults_of_off_are_within_range_and_a_bad_gain_is_named() {
     c.attitude.swing_level = f64::NAN;
     assert_eq!(c.check().unwrap_err().field, "attitude.swing_level");
 }
+
+/// The ground term's values as `configs/walk_feedback.toml` has them.
+fn ground_config() -> GroundConfig {
+    GroundConfig {
+        enabled: true,
+        min_corner_force: 50.0,
+        conform: 1.0,
+        conform_time_constant: 0.05,
+        max_conform: 0.3,
+        still_rate: 0.2,
+        fall_rate: 0.3,
+        edge_band: 0.03,
+        toe_edge: 0.11,
+        slope: 1.0,
+        slope_time_constant: 0.3,
+        slope_dead_band: 0.03,
+        slope_lean: 0.0,
+        rim_lift: 0.025,
+    }
+}
+
+/// Both feet flat in the pelvis frame at `x` (m, `[left, right]`) and the same height, loaded
+/// with `force` (N) each spread evenly over the sole's corners, the pelvis pitched by `pitch`.
+fn standing_sample(kin: &LegKinematics, x: [f64; 2], force: [f64; 2], pitch: f64) -> SensorSample {
+    let mut s = SensorSample::zeroed();
+    for side in Leg::BOTH {
+        let i = side.index();
+        let y = if i == 0 { 0.09 } else { -0.09 };
+        let q = kin.ik(side, &FootTarget::flat([x[i], y, -0.53])).q;
+        let o = side.joint_offset();
+        s.q[o..o + LEG_JOINTS].copy_from_slice(&q);
+        s.foot_force[i] = force[i];
+        s.foot_corner_force[4 * i..4 * i + 4].copy_from_slice(&[0.25 * force[i]; 4]);
+    }
+    let q = UnitQuaternion::from_euler_angles(0.0, pitch, 0.0);
+    let q = q.quaternion();
+    s.pelvis_orientation = [q.w, q.i, q.j, q.k];
+    s
+}
+
+#[test]
+fn a_measured_slope_is_followed_by_shearing_the_targets_and_levelling_the_heights() {
+    let robot = robot();
+    let kin = LegKinematics::new(&robot);
+    let cfg = ground_config();
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    // 0.08 rad down the heading (beyond twice the dead band: followed whole). The soles lie on
+    // it (the pelvis pitched with them); the left one still and carrying the body.
+    let theta = 0.08;
+    let single = standing_sample(&kin, [0.0, -0.1], [480.0, 0.0], theta);
+    let e = BodyEstimate::of(&single, &kin);
+    let contacts = g.sole_contacts(&single);
+    for _ in 0..3000 {
+        g.slope_tick(&cfg, &e, [1.0, 0.0], &contacts, 1e-3);
+    }
+    assert!((g.expected_slope(&cfg) - theta).abs() < 1e-3);
+    let rise = g.rise(&cfg);
+    assert!((rise + theta.tan()).abs() < 1e-3);
+    // A foot 0.1 m ahead of the hip is held lower by the rise there, one behind higher.
+    let mut feet = FeetTargets::default();
+    feet.position[Leg::Left] = [0.1, 0.09, -0.5];
+    feet.position[Leg::Right] = [-0.1, -0.09, -0.5];
+    feet.velocity[Leg::Right] = [-0.3, 0.0, 0.0];
+    g.shear(&cfg, &mut feet);
+    assert!((feet.position[Leg::Left][2] - (-0.5 + 0.1 * rise)).abs() < 1e-12);
+    assert!((feet.position[Leg::Right][2] - (-0.5 - 0.1 * rise)).abs() < 1e-12);
+    assert!((feet.velocity[Leg::Right][2] - (-0.3 * rise)).abs() < 1e-12);
+    // Both soles on the slope 0.2 m apart: their gravity-aligned heights differ by the slope's
+    // drop, the levelled ones the adaptation gets agree (the slope is no step for it).
+    let double = standing_sample(&kin, [0.1, -0.1], [240.0, 240.0], theta);
+    let e = BodyEstimate::of(&double, &kin);
+    let level = g.contact_heights(&cfg, &e, &double);
+    assert!((level[0] - level[1]).abs() < 1e-5, "{level:?}");
+    let plain = ground::Ground::new(&robot.geometry, 0.6).contact_heights(&cfg, &e, &double);
+    assert!(
+        ((plain[1] - plain[0]) - 0.2 * theta.sin()).abs() < 2e-3,
+        "{plain:?}"
+    );
+    // Within the dead band: level, nothing moves.
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    let gentle = standing_sample(&kin, [0.0, -0.1], [480.0, 0.0], 0.02);
+    let e = BodyEstimate::of(&gentle, &kin);
+    let contacts = g.sole_contacts(&gentle);
+    for _ in 0..3000 {
+        g.slope_tick(&cfg, &e, [1.0, 0.0], &contacts, 1e-3);
+    }
+    assert_eq!(g.rise(&cfg), 0.0);
+    let before = feet;
+    g.shear(&cfg, &mut feet);
+    assert_eq!(feet, before);
+}
+
+#[test]
+fn a_sole_whose_unloaded_half_falls_is_followed_and_a_tipping_body_is_not() {
+    let robot = robot();
+    let cfg = ground_config();
+    let estimate = |pitch_rate: f64| BodyEstimate {
+        tilt: nalgebra::Rotation3::identity(),
+        roll: 0.0,
+        pitch: 0.0,
+        yaw: 0.0,
+        rate: Vector3::zeros(),
+        sole: [
+            Vector3::new(0.0, 0.09, -0.53),
+            Vector3::new(0.0, -0.09, -0.53),
+        ],
+        sole_velocity: [Vector3::zeros(); 2],
+        foot: [nalgebra::Rotation3::identity(); 2],
+        foot_rate: [Vector3::new(0.0, pitch_rate, 0.0), Vector3::zeros()],
+    };
+    let contact = |cop_x: f64| {
+        [
+            ground::SoleContact {
+                force: 480.0,
+                cop: [cop_x, 0.0],
+            },
+            ground::SoleContact::default(),
+        ]
+    };
+    // The load on a nosing ahead of the sole's middle (+2 cm), the heel turning down at
+    // 0.5 rad/s: no ground under the heel; the ankle turns with the sole.
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    let e = estimate(-0.5);
+    let mut c = [[0.0; 2]; 2];
+    for _ in 0..100 {
+        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.04), 1e-3);
+    }
+    assert!((c[0][1] - (-0.05)).abs() < 1e-9, "{c:?}");
+    // The same turn with the load on the heel (the body tipping back over it, the toe
+    // rising): held.
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    for _ in 0..100 {
+        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(-0.07), 1e-3);
+    }
+    assert_eq!(c[0][1], 0.0);
+    // Slower than fall_rate from the start: not taken for a fall.
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    let e = estimate(-0.25);
+    for _ in 0..100 {
+        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.04), 1e-3);
+    }
+    assert_eq!(c[0][1], 0.0);
+}
