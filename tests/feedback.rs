@@ -7,11 +7,12 @@
 //! - Cases where the feedback helps: draws of the robustness protocol's own sampler
 //!   (`dmpwalk_lab::robustness::specs` on `configs/robustness.toml`), each walked by the
 //!   protocol's two controllers (open loop and `walk_feedback.toml`) with the protocol's success
-//!   criterion (the very trials of the protocol). The draws are ones of the `make robustness` run quoted in README ("Robustness") that fall open
-//!   loop and are crossed with feedback, not placed by hand; each test checks both halves.
-//!   Categories where the feedback does not help yet have no such test: stairs (1 of 20 draws
-//!   with feedback, 0 open loop), ramps (fewer with feedback than without), friction and payload
-//!   (every draw walked open loop already); README ("Robustness") has the rates.
+//!   criterion (the very trials of the protocol). The draws are, per category, the first two
+//!   (lowest index) of the evaluation run quoted in README ("Robustness") that fall open loop
+//!   and are crossed with feedback, not placed by hand; each test checks both halves.
+//!   Categories where the feedback does not help yet have no such test: stairs (no draw crossed
+//!   either way), friction and payload (every draw walked open loop already); README
+//!   ("Robustness") has the rates.
 //! - The gains: `walk_feedback.toml`'s `[feedback]` is the candidate the documented procedure
 //!   chose (docs/feedback_gains.md), and the training protocol it used has the evaluation
 //!   protocol's distributions with another seed.
@@ -101,6 +102,17 @@ fn level_change_draw_3() {
     falls_open_loop_and_crossed_with_feedback("level", 3);
 }
 
+// Ramps: the protocol's draws 2 (+4.7° from 1.45 m) and 5 (+4.7° from 1.42 m).
+#[test]
+fn ramp_draw_2() {
+    falls_open_loop_and_crossed_with_feedback("ramp", 2);
+}
+
+#[test]
+fn ramp_draw_5() {
+    falls_open_loop_and_crossed_with_feedback("ramp", 5);
+}
+
 // Pushes: the protocol's draws 11 (11.9 N·s towards −54°) and 17 (13.1 N·s towards 107°).
 #[test]
 fn push_draw_11() {
@@ -112,15 +124,15 @@ fn push_draw_17() {
     falls_open_loop_and_crossed_with_feedback("push", 17);
 }
 
-// Rough ground: the protocol's draws 0 (amplitude 3.6 mm) and 2 (9.0 mm) of seed 1.
+// Rough ground: the protocol's draws 4 (amplitude 3.0 mm) and 8 (9.0 mm) of seed 1.
 #[test]
-fn rough_ground_draw_0() {
-    falls_open_loop_and_crossed_with_feedback("rough", 0);
+fn rough_ground_draw_4() {
+    falls_open_loop_and_crossed_with_feedback("rough", 4);
 }
 
 #[test]
-fn rough_ground_draw_2() {
-    falls_open_loop_and_crossed_with_feedback("rough", 2);
+fn rough_ground_draw_8() {
+    falls_open_loop_and_crossed_with_feedback("rough", 8);
 }
 
 #[test]
