@@ -17,7 +17,7 @@
 //! | foot placement | divergent component of motion ξ against the pattern's | swing foot's X, Y goals g, once per step | [`placement`] |
 //! | torso attitude | pelvis tilt and rate (IMU) | stance ankle and hip setpoints; the swing foot's targets into the gravity-aligned frame | [`attitude`] |
 //! | phase | touchdown events | φ (partial reset) and ω (adaptive frequency) of the one oscillator | [`phase`] |
-//! | ground | sole corner loads (centre of pressure), foot attitude | the height the impact-triggered g/r adaptation measures | [`ground`] |
+//! | ground | sole corner loads (centre of pressure), foot attitude, the stance sole's slope | the height the impact-triggered g/r adaptation measures; the feet's height targets sheared along a measured slope; the ankles | [`ground`] |
 //!
 //! Everything per tick is allocation-free and a few hundred floating-point operations.
 
