@@ -3,6 +3,7 @@
 #   make demo    build everything, create the Python environment, run the main job headless
 #   make test    the same set-up, then lint and every Rust and Python test (what CI runs)
 #   make bench   criterion benchmarks          make bench-hil   HIL loop figures
+#   make figures docs/ images and the README's measured tables, from their commands
 #   make wire    regenerate the sim host's generated modules (wire types, robot rules)
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -22,10 +23,10 @@ setup: venv build systemd-analyze
 # The sim host's Python environment, pinned (sim_host/requirements.txt), with the trial
 # runner's optional Ray executor (sim_host/requirements-ray.txt: `--ray ADDRESS`), and its one
 # compiled kernel (the sole load cells' per-step arithmetic, called through ctypes).
-SOLE_KERNEL := sim_host/src/sim_host/_sole.so
+SOLE_KERNEL := sim_host/src/sim_host/simulation/_sole.so
 venv: $(VENV)/.installed $(SOLE_KERNEL)
 
-$(SOLE_KERNEL): sim_host/src/sim_host/sole.c
+$(SOLE_KERNEL): sim_host/src/sim_host/simulation/sole.c
 	$(CC) -O2 -shared -fPIC -Wall -Wextra -Werror -o $@ $<
 
 $(VENV)/.installed: sim_host/requirements.txt sim_host/requirements-ray.txt sim_host/pyproject.toml
@@ -43,7 +44,7 @@ build:
 wire:
 	$(CARGO) run --release -q -p dmpwalk --bin dmpwalk -- schema --python > sim_host/src/sim_host/wire.py
 	$(CARGO) run --release -q -p dmpwalk --bin dmpwalk -- schema --robot-limits \
-		> sim_host/src/sim_host/robot_limits.py
+		> sim_host/src/sim_host/simulation/robot_limits.py
 
 # The main job: stand, start, walk, change speed and step length once, stop, stand (lockstep,
 # headless); then the feet's tracking plot and an animated GIF rendered offscreen.
@@ -53,7 +54,7 @@ demo: setup
 	$(BIN) hil --config configs/walk.toml --script configs/scripts/demo.toml --duration 34 --out $(DEMO)
 	$(PY) -m sim_host.figures tracking --target $(DEMO)/feet_target.csv \
 		--measured $(DEMO)/feet_measured.csv --out $(DEMO)/feet_tracking.png --start 10 --length 4
-	MUJOCO_GL=egl $(PY) -m sim_host.render --width 400 --height 300 video \
+	MUJOCO_GL=egl $(PY) -m sim_host.figures.render --width 400 --height 300 video \
 		--telemetry $(DEMO)/telemetry.csv --sim-config configs/sim/flat.toml \
 		--out $(DEMO)/walk.gif --fps 10 --speedup 2
 	@echo "demo output in $(DEMO)/: summary.json (distance, speed, falls, loop statistics),"
@@ -93,6 +94,13 @@ test-rust: build
 test-python: venv
 	cd sim_host && ../$(VENV)/bin/python -m pytest -q
 
+# The README's measured tables against the committed generated files they came from (a table
+# edited by hand, or a generated file not embedded, fails naming the table and the row).
+.PHONY: check-readme
+check-readme: venv
+	$(PY) tools/figures.py check
+	$(PY) -m pytest -q -p no:cacheprovider tools/tests
+
 # Cross-process tests: one at a time, each with its own service prefix.
 test-hil: setup
 	$(CARGO) test --release -p dmpwalk-tests -- --test-threads=1
@@ -111,7 +119,7 @@ test-ride-through: setup
 test-install: build
 	$(CARGO) test --release -p dmpwalk-tests --test tools -- --ignored an_installed_binary
 
-test: setup lint test-rust test-python test-hil
+test: setup lint test-rust test-python check-readme test-hil
 
 clean:
 	$(CARGO) clean
@@ -152,6 +160,18 @@ rt-tests:
 bench-report: venv
 	$(PY) benches/report.py
 
+# Issue 13.5: every image in docs/ and every measured table of the README from the commands
+# that produce them (tools/figures.py says which): the walk, Fig. 3 kinematic and simulated
+# (one and three demonstrations), Fig. 4, and BENCHMARKS.md's targets (re-rendered from the
+# last bench results when target/ has any). Tables go to docs/generated/*.md and into the README
+# between their markers; intermediate runs to $(OUT)/figures. A few minutes of lockstep runs;
+# FIGURES_JOBS trial workers (default 1: the machine is shared). The robustness table and
+# docs/robustness.png come from `make robustness`.
+FIGURES_JOBS ?= 1
+.PHONY: figures
+figures: setup
+	$(PY) tools/figures.py run --bin $(BIN) --out $(OUT)/figures --jobs $(FIGURES_JOBS)
+
 # Issue 8: the controller as a service.
 .PHONY: soak fuzz systemd-analyze
 
@@ -187,13 +207,13 @@ FUZZ_CASES ?= 200000
 fuzz: build
 	FUZZ_CASES=$(FUZZ_CASES) $(CARGO) test --release -p dmpwalk-tests --test fuzz -- --nocapture
 
-# Issue 15.3 / 17: the robustness protocol through the trial runner (JOBS worker processes,
-# default: the number of cores). RESUME=1 finishes an interrupted run.
+# Issue 15.3 / 17: the robustness protocol through the trial runner (JOBS worker processes;
+# default, the runner's: the number of cores). RESUME=1 finishes an interrupted run.
 .PHONY: robustness bench-sweep
-JOBS ?= $(shell nproc)
+JOBS ?=
 robustness: setup
-	$(BIN) robustness --config configs/robustness.toml --out $(OUT)/robustness --jobs $(JOBS) \
-		$(if $(RESUME),--resume,)
+	$(BIN) robustness --config configs/robustness.toml --out $(OUT)/robustness \
+		$(if $(JOBS),--jobs $(JOBS),) $(if $(RESUME),--resume,)
 
 # Trials per minute of the runner with --jobs 1 and --jobs 2 for the same BENCH_TRIALS trials
 # (the tiny protocol's level and friction draws), and the overhead per trial (the trial's wall

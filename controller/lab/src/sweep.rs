@@ -114,7 +114,8 @@ pub fn parse_jobs(text: &str) -> Result<NonZeroUsize, String> {
         .ok_or_else(|| format!("{n} worker processes (allowed: 1 or more)"))
 }
 
-/// The default `--jobs`: the number of cores.
+/// The default `--jobs`: the number of cores. A lockstep trial's two processes take turns on
+/// one core (each blocks on the other's wake-up, `LockstepWake`), so a worker per core.
 pub fn default_jobs() -> NonZeroUsize {
     std::thread::available_parallelism().unwrap_or(NonZeroUsize::MIN)
 }
@@ -378,6 +379,20 @@ impl SweepReport {
         self.records
             .iter()
             .filter(|r| r.core.status == Status::Error)
+    }
+
+    /// One line per error record for the operator: the trial's name, its error and its log.
+    pub fn error_lines(&self) -> Vec<String> {
+        self.errors()
+            .map(|r| {
+                format!(
+                    "{}: {} (log {})",
+                    r.core.name,
+                    r.core.error,
+                    r.core.log.display()
+                )
+            })
+            .collect()
     }
 }
 

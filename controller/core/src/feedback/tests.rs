@@ -480,3 +480,16 @@ fn a_sole_whose_unloaded_half_falls_is_followed_and_a_tipping_body_is_not() {
     }
     assert_eq!(c[0][1], 0.0);
 }
+
+#[test]
+fn a_config_describes_the_terms_it_switches_on() {
+    assert_eq!(
+        FeedbackConfig::OFF.describe(),
+        "open loop, no balance feedback"
+    );
+    let mut cfg = FeedbackConfig::OFF;
+    cfg.ground.enabled = true;
+    cfg.attitude.enabled = true;
+    assert_eq!(cfg.enabled_terms(), ["attitude", "ground"]);
+    assert_eq!(cfg.describe(), "balance feedback on: attitude, ground");
+}
