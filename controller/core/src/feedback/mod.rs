@@ -17,7 +17,7 @@
 //! | foot placement | divergent component of motion ξ against the pattern's | swing foot's X, Y goals g, once per step | [`placement`] |
 //! | torso attitude | pelvis tilt and rate (IMU) | stance ankle and hip setpoints; the swing foot's targets into the gravity-aligned frame | [`attitude`] |
 //! | phase | touchdown events | φ (partial reset) and ω (adaptive frequency) of the one oscillator | [`phase`] |
-//! | ground | sole corner loads (centre of pressure), foot attitude | the height the impact-triggered g/r adaptation measures | [`ground`] |
+//! | ground | sole corner loads (centre of pressure), foot attitude, the stance sole's slope | the height the impact-triggered g/r adaptation measures; the feet's height targets sheared along a measured slope; the ankles | [`ground`] |
 //!
 //! Everything per tick is allocation-free and a few hundred floating-point operations.
 
@@ -214,7 +214,7 @@ impl Feedback {
             placement: placement::Placement::new(com_above_hip, (GRAVITY / z_c).sqrt()),
             attitude: attitude::Attitude::default(),
             phase: phase::Phase::default(),
-            ground: ground::Ground::new(&robot.geometry),
+            ground: ground::Ground::new(&robot.geometry, z_c),
             last_dq: [[0.0; LEG_JOINTS]; 2],
             contacts: [ground::SoleContact::default(); 2],
             foot_pitch: [0.0; 2],
@@ -279,14 +279,15 @@ impl Feedback {
             let load = load_share(s, walker);
             let contacts = self.ground.sole_contacts(s);
             self.ground
-                .slope_tick(&self.config.ground, est, load, &contacts, walker, dt);
+                .slope_tick(&self.config.ground, est, load, &contacts, dt);
         }
         if self.config.placement.enabled {
             self.placement.tick(&self.config.placement, est, walker);
         }
     }
 
-    /// After the walker's tick: the attitude term and the ground term's conforming ankles.
+    /// After the walker's tick: the ground term's shear along the slope, the attitude term and
+    /// the ground term's conforming ankles.
     /// `feet` (the DMPs' targets, meant in the heading frame) may be turned into the pelvis
     /// frame for the swing leg; the returned offsets are added to the IK's joint setpoints,
     /// `[left, right]` in leg joint order.
@@ -301,6 +302,9 @@ impl Feedback {
         let load = load_share(s, walker);
         self.contacts = self.ground.sole_contacts(s);
         self.foot_pitch = core::array::from_fn(|leg| ground::sole_tilt(est, leg)[1]);
+        if self.config.ground.enabled {
+            self.ground.shear(&self.config.ground, feet);
+        }
         let mut dq = if self.config.attitude.enabled {
             self.attitude
                 .tick(&self.config.attitude, est, load, feet, dt)
