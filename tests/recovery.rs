@@ -109,8 +109,7 @@ impl Link {
                 self.sample = *frame;
                 arrived = true;
             }
-            if arrived && self.answered.is_none_or(|a| self.sample.seq > a)
-            {
+            if arrived && self.answered.is_none_or(|a| self.sample.seq > a) {
                 return self.sample;
             }
             assert!(

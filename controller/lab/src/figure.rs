@@ -77,6 +77,33 @@ struct SpecFile<'a> {
     figure: &'a Figure,
 }
 
+impl Figure {
+    /// Every file path made absolute against the working directory: the spec file's reader
+    /// takes relative paths as relative to the spec's own directory, and the callers' paths
+    /// (e.g. `--out target/x`) are relative to the working directory.
+    fn absolute(&self) -> Result<Figure, String> {
+        let abs = |p: &Path| {
+            std::path::absolute(p).map_err(|e| format!("cannot make {} absolute: {e}", p.display()))
+        };
+        let mut f = self.clone();
+        match &mut f {
+            Figure::Feet { demo, traj, .. } => {
+                *demo = abs(demo)?;
+                *traj = abs(traj)?;
+            }
+            Figure::Fig3 { errors, .. } => *errors = abs(errors)?,
+            Figure::Robustness { table } => *table = abs(table)?,
+            Figure::Strip { rows, .. } => {
+                for row in rows {
+                    row.telemetry = abs(&row.telemetry)?;
+                    row.sim_config = abs(&row.sim_config)?;
+                }
+            }
+        }
+        Ok(f)
+    }
+}
+
 /// The spec file [`draw`] writes for `out`: `fig4.png` → `fig4.spec.json`.
 pub fn spec_path(out: &Path) -> PathBuf {
     out.with_extension("spec.json")
@@ -104,7 +131,9 @@ pub fn draw(python: &Path, figure: &Figure, out: &Path) -> Result<(), String> {
         }
     }
     let spec = spec_path(out);
-    std::fs::write(&spec, spec_json(figure, out))
+    let out_abs = std::path::absolute(out)
+        .map_err(|e| format!("cannot make {} absolute: {e}", out.display()))?;
+    std::fs::write(&spec, spec_json(&figure.absolute()?, &out_abs))
         .map_err(|e| format!("cannot write {}: {e}", spec.display()))?;
     let mut cmd = Command::new(python);
     cmd.args(["-m", "sim_host.figures", "--spec"])

@@ -114,8 +114,9 @@ pub fn parse_jobs(text: &str) -> Result<NonZeroUsize, String> {
         .ok_or_else(|| format!("{n} worker processes (allowed: 1 or more)"))
 }
 
-/// The default `--jobs`: the number of cores. A lockstep trial's two processes take turns on
-/// one core (each blocks on the other's wake-up, `LockstepWake`), so a worker per core.
+/// The default `--jobs`: the number of cores. With more than one trial per two cores, the
+/// trials' lockstep loops block on each other's wake-ups ([`lockstep_wait_for`]), so a
+/// trial's two processes take turns on one core and a worker per core fills the machine.
 pub fn default_jobs() -> NonZeroUsize {
     std::thread::available_parallelism().unwrap_or(NonZeroUsize::MIN)
 }
@@ -512,6 +513,7 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
     } else {
         opts.jobs.get().min(specs.len().max(1))
     };
+    let wait = lockstep_wait_for(local_workers);
     let ray_todo: Vec<usize> = todo.iter().copied().collect();
     let queue = Mutex::new(todo);
     std::thread::scope(|scope| {
@@ -553,7 +555,7 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
                     let _ = writeln!(j, "start {} {}", spec.key(), spec.name);
                 }
                 let prefix = format!("{}-{i}", opts.prefix);
-                if let Some(r) = run_one(spec, &opts.trials_dir, &prefix, &opts.exe, stop) {
+                if let Some(r) = run_one(spec, &opts.trials_dir, &prefix, &opts.exe, wait, stop) {
                     if tx.send((i, r)).is_err() {
                         return;
                     }
@@ -643,12 +645,35 @@ fn complete(mut r: TrialRecord, spec: &TrialSpec) -> TrialRecord {
     r
 }
 
+/// How the trials of a pool of `jobs` workers wait in lockstep: spinning while each trial has
+/// two cores (a controller and a sim host, each on its own, the fastest), blocking on wake-ups
+/// once they share them (spinning processes would take the cores their peers need). Measured
+/// on 2 cores (BENCHMARKS.md §7).
+pub fn lockstep_wait_for(jobs: usize) -> dmpwalk_runtime::control_loop::LockstepWait {
+    use dmpwalk_runtime::control_loop::LockstepWait;
+    let cores = std::thread::available_parallelism().map_or(1, NonZeroUsize::get);
+    if 2 * jobs > cores {
+        LockstepWait::Block
+    } else {
+        LockstepWait::Poll
+    }
+}
+
+/// The value of `LOCKSTEP_WAIT_ENV` for `wait`.
+fn lockstep_wait_word(wait: dmpwalk_runtime::control_loop::LockstepWait) -> &'static str {
+    match wait {
+        dmpwalk_runtime::control_loop::LockstepWait::Poll => "poll",
+        dmpwalk_runtime::control_loop::LockstepWait::Block => "block",
+    }
+}
+
 /// Runs one trial as a `dmpwalk trial` process; None when it was interrupted.
 fn run_one(
     spec: &TrialSpec,
     trials_dir: &Path,
     prefix: &str,
     exe: &Path,
+    wait: dmpwalk_runtime::control_loop::LockstepWait,
     stop: &AtomicBool,
 ) -> Option<TrialRecord> {
     let dir = trials_dir.join(&spec.name);
@@ -684,6 +709,10 @@ fn run_one(
         .arg(&dir)
         .arg("--service-prefix")
         .arg(prefix)
+        .env(
+            dmpwalk_runtime::control_loop::LOCKSTEP_WAIT_ENV,
+            lockstep_wait_word(wait),
+        )
         .stdin(Stdio::null())
         .stdout(log_file)
         .stderr(err_file);

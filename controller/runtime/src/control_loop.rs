@@ -22,10 +22,11 @@
 //! copy of the last good sample, after the command is out, to ride a gap through on it.
 //!
 //! Inside a tick there is no allocation, lock, logging or syscall other than the iceoryx2 calls
-//! and the deadline sleep. Waiting for a sample in lockstep blocks on the sim host's wake-up
+//! and the deadline sleep. Waiting for a sample in lockstep is a bounded spin followed by short
+//! sleeps, never an unbounded busy loop; with [`LockstepWait::Block`] (the trial runner's pool
+//! when it runs more than one trial per two cores) it blocks on the sim host's wake-up instead
 //! ([`crate::ipc::LockstepWake`]; the command's wake-up goes back the same way), so the two
-//! processes of a lockstep run take turns on one core; a peer that sends no wake-ups is polled
-//! for with a bounded spin followed by short sleeps, never an unbounded busy loop.
+//! processes of a lockstep run take turns on one core.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -349,6 +350,39 @@ pub enum LoopError {
     /// The lockstep wake-up ports could not be opened.
     #[error(transparent)]
     Ipc(#[from] crate::ipc::IpcError),
+    /// [`LOCKSTEP_WAIT_ENV`] holds something other than `poll` or `block`.
+    #[error("{LOCKSTEP_WAIT_ENV}={0:?}: expected \"poll\" (the default) or \"block\"")]
+    LockstepWait(String),
+}
+
+/// The environment variable choosing how a lockstep loop waits for its peer (read once, before
+/// the loop): `poll` (the default) or `block`.
+pub const LOCKSTEP_WAIT_ENV: &str = "DMPWALK_LOCKSTEP_WAIT";
+
+/// How a lockstep loop waits for the sim host's next sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LockstepWait {
+    /// Spin, then yield, then nap (and the sim host spins for the command): fastest when the
+    /// run has a core per process (`dmpwalk hil`, one trial on two cores).
+    Poll,
+    /// Block on the peer's wake-ups ([`crate::ipc::LockstepWake`]; the sim host blocks on the
+    /// controller's): the two processes take turns on one core, for trial pools that run a
+    /// trial per core. Each wake-up costs a context switch, so a run alone is slower.
+    Block,
+}
+
+impl LockstepWait {
+    /// From [`LOCKSTEP_WAIT_ENV`]; unset or empty is [`LockstepWait::Poll`].
+    pub fn from_env() -> Result<Self, LoopError> {
+        match std::env::var(LOCKSTEP_WAIT_ENV) {
+            Err(_) => Ok(Self::Poll),
+            Ok(v) => match v.as_str() {
+                "" | "poll" => Ok(Self::Poll),
+                "block" => Ok(Self::Block),
+                _ => Err(LoopError::LockstepWait(v)),
+            },
+        }
+    }
 }
 
 /// Extremes of the pelvis over a run.
@@ -630,13 +664,21 @@ pub fn run_loop(
     let mut clock = MonotonicClock;
     match opts.pacing {
         Pacing::Lockstep => {
-            // Block on the sim host's wake-ups instead of polling (when it sends them).
-            let ports = LockstepPorts {
-                ports,
-                wake: ports.lockstep_wake()?,
-            };
             let frames = LockstepFrames::new(opts.period);
-            run_frames(&ports, &mut clock, frames, controller, opts, links)
+            match LockstepWait::from_env()? {
+                // Block on the sim host's wake-ups instead of polling (it sends them once it
+                // sees this notifier; without one it spins for the command).
+                LockstepWait::Block => {
+                    let ports = LockstepPorts {
+                        ports,
+                        wake: ports.lockstep_wake()?,
+                    };
+                    run_frames(&ports, &mut clock, frames, controller, opts, links)
+                }
+                LockstepWait::Poll => {
+                    run_frames(ports, &mut clock, frames, controller, opts, links)
+                }
+            }
         }
         Pacing::Realtime => {
             if !crate::rt::tighten_timer_slack() {

@@ -42,10 +42,13 @@ EXIT_INTERRUPTED = 130
 CONNECT_TIMEOUT_S = 30.0
 #: Bound on the TCP probe of a ``host:port`` address (s), within the connect timeout.
 PROBE_TIMEOUT_S = 5.0
-#: CPUs a trial holds on its node: the controller and the sim host take turns in lockstep (each
-#: blocks on the other's wake-up), so a trial keeps about one core busy, as one worker of the
-#: local pool does.
+#: CPUs a trial holds on its node: its lockstep loop blocks on wake-ups (LOCKSTEP_WAIT_ENV
+#: below), so the controller and the sim host take turns and keep about one core busy, as one
+#: worker of a local pool of a worker per core does.
 TRIAL_CPUS = 1
+#: The controller's switch for how a lockstep loop waits (control_loop::LOCKSTEP_WAIT_ENV):
+#: tasks share their node's cores, so they block on each other's wake-ups.
+LOCKSTEP_WAIT_ENV = "DMPWALK_LOCKSTEP_WAIT"
 #: How long the driver waits for its cancelled tasks to end (s): Ray kills their workers at
 #: once; a few seconds on a loaded node.
 CANCEL_WAIT_S = 10.0
@@ -102,6 +105,7 @@ def run_trial(job: dict[str, Any]) -> dict[str, Any]:
             proc = subprocess.Popen(
                 cmd,
                 cwd=cwd,
+                env={**os.environ, LOCKSTEP_WAIT_ENV: "block"},
                 stdin=subprocess.DEVNULL,
                 stdout=log_file,
                 stderr=subprocess.STDOUT,
