@@ -39,6 +39,16 @@ fn timed(w: &mut Walking, iters: u64, mut measured: impl FnMut(&mut Walking)) ->
     total
 }
 
+/// What the loop does between a sample and its command: the tick, the final guard and the
+/// telemetry record.
+fn full_tick(w: &mut Walking, record: &mut TickRecord) {
+    w.tick();
+    let damping = w.controller.damping();
+    black_box(guard_command(&mut w.cmd, damping));
+    fill_tick_record(record, &w.controller, &w.robot.sample, &w.cmd);
+    black_box(&*record);
+}
+
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("tick");
 
@@ -56,15 +66,7 @@ fn bench(c: &mut Criterion) {
     let mut w = Walking::new();
     let mut record = TickRecord::zeroed();
     g.bench_function("full", |b| {
-        b.iter_custom(|iters| {
-            timed(&mut w, iters, |w| {
-                w.tick();
-                let damping = w.controller.damping();
-                black_box(guard_command(&mut w.cmd, damping));
-                fill_tick_record(&mut record, &w.controller, &w.robot.sample, &w.cmd);
-                black_box(&record);
-            })
-        })
+        b.iter_custom(|iters| timed(&mut w, iters, |w| full_tick(w, &mut record)))
     });
     assert_eq!(
         w.controller.state(),
@@ -77,15 +79,7 @@ fn bench(c: &mut Criterion) {
     let mut w = Walking::with_all_feedback();
     let mut record = TickRecord::zeroed();
     g.bench_function("full_feedback", |b| {
-        b.iter_custom(|iters| {
-            timed(&mut w, iters, |w| {
-                w.tick();
-                let damping = w.controller.damping();
-                black_box(guard_command(&mut w.cmd, damping));
-                fill_tick_record(&mut record, &w.controller, &w.robot.sample, &w.cmd);
-                black_box(&record);
-            })
-        })
+        b.iter_custom(|iters| timed(&mut w, iters, |w| full_tick(w, &mut record)))
     });
     assert_eq!(w.controller.state(), ControllerState::Walk);
 
