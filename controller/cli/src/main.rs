@@ -267,6 +267,12 @@ enum Cmd {
         /// Service-name prefix of the trials (each appends its index).
         #[arg(long)]
         service_prefix: Option<String>,
+        /// Run no trial: compute summary.md, figure.csv and robustness.png into --out from
+        /// TRIALS_CSV, a trials.csv this protocol (with these --trials and --seed) wrote
+        /// (`make figures` reports docs/data/robustness/trials.csv this way).
+        #[arg(long, value_name = "TRIALS_CSV",
+              conflicts_with_all = ["service_prefix", "jobs", "ray", "resume"])]
+        report: Option<PathBuf>,
         #[command(flatten)]
         sweep: SweepArgs,
     },
@@ -688,7 +694,16 @@ fn main() -> ExitCode {
             out,
             trials,
             seed,
+            report: Some(file),
+            ..
+        } => robustness_report(&config, &out, trials, seed, &file),
+        Cmd::Robustness {
+            config,
+            out,
+            trials,
+            seed,
             service_prefix,
+            report: None,
             sweep,
         } => robustness(&config, &out, trials, seed, service_prefix, &sweep),
         Cmd::Start { ipc } => operator(&ipc, ipc_schema::gait_request_kind::START, None),
@@ -1031,236 +1046,41 @@ fn generalize(
     model: Option<&std::path::Path>,
     sweep: &SweepArgs,
 ) -> ExitCode {
-    use dmpwalk_lab::generalize::{summary, write_errors, Experiment, GeneralizeConfig};
+    use dmpwalk_lab::generalize::RunError;
     let started = std::time::Instant::now();
-    let cfg = match GeneralizeConfig::load(config) {
-        Ok(c) => c,
-        Err(e) => return usage(&e.to_string()),
+    // The results files, trial directories and labels are the experiment's to set.
+    let prefix = format!("gen-{}", std::process::id());
+    let opts = match sweep.options(out.join("results.csv"), out.join("sim"), prefix, "generalize")
+    {
+        Ok(o) => o,
+        Err(code) => return code,
     };
-    // The controller config walks the grid with --sim, and its `[sim] python` draws the figures.
-    let text = match std::fs::read_to_string(&cfg.sim_controller) {
-        Ok(t) => t,
-        Err(e) => {
-            return usage(&format!(
-                "cannot read {}: {e}",
-                cfg.sim_controller.display()
-            ))
-        }
-    };
-    let sim_controller = match Config::from_toml_str(&text, &cfg.sim_controller) {
-        Ok(c) => c,
-        Err(e) => return usage(&e.to_string()),
-    };
-    let python = sim_controller.sim.python.clone();
-    let controller = sim.then_some((sim_controller, text));
-    if let Err(e) = std::fs::create_dir_all(out) {
-        return fail(&format!("cannot create {}: {e}", out.display()));
-    }
-    let x = match Experiment::new(cfg.clone()) {
-        Ok(x) => x,
-        Err(e) => return fail(&e.to_string()),
-    };
-    let grid: Vec<(f64, f64)> = cfg
-        .step_lengths
-        .iter()
-        .flat_map(|&s| cfg.speeds.iter().map(move |&v| (s, v)))
-        .collect();
-    let mut points = Vec::with_capacity(grid.len());
-    for &(s, v) in &grid {
-        match x.kinematic(s, v) {
-            Ok(p) => points.push(p),
-            Err(e) => return fail(&e.to_string()),
-        }
-    }
-    // The other model's grid, checked before anything is written.
-    let beside = match model {
-        None => None,
-        Some(path) => match model_grid(&x, path, &grid) {
-            Ok(b) => Some(b),
-            Err(e) => return usage(&e),
-        },
-    };
-    let mut beside = beside;
-    if let Some((ctl, text)) = &controller {
-        if let Err(code) = simulate_grid(&x, ctl, text, None, &grid, &mut points, out, sweep) {
-            return code;
-        }
-        // The other model's grid walked the same way, the controller's `[gait] model` set to it.
-        if let (Some((_, _, other)), Some(path)) = (&mut beside, model) {
-            if let Err(code) = simulate_grid(&x, ctl, text, Some(path), &grid, other, out, sweep) {
-                return code;
+    match dmpwalk_lab::generalize::run(config, out, sim, model, &opts) {
+        Ok(report) => {
+            if !report.failed.is_empty() {
+                eprintln!(
+                    "dmpwalk: {} simulated points failed (their columns are empty):\n  {}",
+                    report.failed.len(),
+                    report.failed.join("\n  ")
+                );
             }
+            println!("{}", report.summary);
+            println!(
+                "wrote {} in {:.1} s",
+                report
+                    .written
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                started.elapsed().as_secs_f64()
+            );
+            ExitCode::SUCCESS
         }
+        Err(RunError::Sweep(e)) => sweep_failed(&e),
+        Err(e) if e.is_refusal() => usage(&e.to_string()),
+        Err(e) => fail(&e.to_string()),
     }
-    let errors = out.join("errors.csv");
-    if let Err(e) = write_errors(&errors, &points) {
-        return fail(&e.to_string());
-    }
-    let described = controller.as_ref().map(|(c, _)| c.feedback.describe());
-    let mut text = summary(&cfg, &points, described.as_deref());
-    let mut written = vec![errors.clone(), out.join("fig3.png")];
-    if let Some((label, demos, other)) = &beside {
-        let path = out.join("errors_model.csv");
-        if let Err(e) = write_errors(&path, other) {
-            return fail(&e.to_string());
-        }
-        text.push_str(&dmpwalk_lab::generalize::summary_beside(
-            &cfg, &points, other, label, demos,
-        ));
-        if sim {
-            text.push_str(&dmpwalk_lab::generalize::simulated_line(other, label));
-        }
-        written.extend([path, out.join("fig3_model.png")]);
-    }
-    if let Err(e) = std::fs::write(out.join("summary.md"), &text) {
-        return fail(&format!("cannot write summary.md: {e}"));
-    }
-    let mut figures = vec![(
-        errors.clone(),
-        "kin_rmse_mean",
-        "fig3.png",
-        "Kinematic generalisation error (DMP vs reference pattern)".to_string(),
-    )];
-    if let Some((label, _, _)) = &beside {
-        figures.push((
-            out.join("errors_model.csv"),
-            "kin_rmse_mean",
-            "fig3_model.png",
-            format!("Kinematic generalisation error, {label}"),
-        ));
-    }
-    if sim {
-        figures.push((
-            errors.clone(),
-            "sim_rmse_mean",
-            "fig3_sim.png",
-            "Simulated robot: measured feet vs reference pattern".to_string(),
-        ));
-    }
-    for (csv, column, name, title) in figures {
-        let png = out.join(name);
-        let figure = dmpwalk_lab::figure::Figure::Fig3 {
-            errors: csv,
-            column: column.to_string(),
-            scale: cfg.figure_scale,
-            base_step: cfg.base.step_length,
-            base_speed: cfg.base.speed,
-            title,
-        };
-        if let Err(e) = dmpwalk_lab::figure::draw(&python, &figure, &png) {
-            return fail(&format!("drawing {}: {e}", png.display()));
-        }
-    }
-    written.push(out.join("summary.md"));
-    println!("{text}");
-    println!(
-        "wrote {} in {:.1} s",
-        written
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect::<Vec<_>>()
-            .join(", "),
-        started.elapsed().as_secs_f64()
-    );
-    ExitCode::SUCCESS
-}
-
-/// Walks every grid point in lockstep HIL through the trial runner and fills `points`'
-/// simulated columns: with the controller config as it is (`model` None; results in
-/// `results.csv`, trials under `sim/`), or with its `[gait] model` set to `model` (results in
-/// `results_model.csv`, trials under `sim_model/`). Points whose trial failed keep empty columns
-/// and are listed.
-#[allow(clippy::too_many_arguments)]
-fn simulate_grid(
-    x: &dmpwalk_lab::generalize::Experiment,
-    ctl: &Config,
-    text: &str,
-    model: Option<&std::path::Path>,
-    grid: &[(f64, f64)],
-    points: &mut [dmpwalk_lab::generalize::GridPoint],
-    out: &std::path::Path,
-    sweep: &SweepArgs,
-) -> Result<(), ExitCode> {
-    let model = match model {
-        None => None,
-        Some(path) => Some(
-            std::fs::canonicalize(path)
-                .map_err(|e| usage(&format!("model {}: {e}", path.display())))?,
-        ),
-    };
-    let mut specs = Vec::with_capacity(grid.len());
-    for &(s, v) in grid {
-        let mut spec = x.trial(ctl, text, s, v).map_err(|e| fail(&e.to_string()))?;
-        if let Some(path) = &model {
-            dmpwalk_lab::generalize::walk_model(&mut spec, path);
-        }
-        specs.push(spec);
-    }
-    let (results, dir, what) = match model {
-        None => ("results.csv", "sim", "generalize --sim"),
-        Some(_) => ("results_model.csv", "sim_model", "generalize --sim --model"),
-    };
-    let opts = sweep.options(
-        out.join(results),
-        out.join(dir),
-        format!("gen-{dir}-{}", std::process::id()),
-        what,
-    )?;
-    let report = dmpwalk_lab::sweep::run_sweep(&specs, &opts).map_err(|e| sweep_failed(&e))?;
-    for (p, r) in points.iter_mut().zip(&report.records) {
-        p.set_simulated(r);
-    }
-    let errors = report.error_lines();
-    if !errors.is_empty() {
-        eprintln!(
-            "dmpwalk {what}: {} of {} simulated points failed (their columns are empty):\n  {}",
-            errors.len(),
-            grid.len(),
-            errors.join("\n  ")
-        );
-    }
-    Ok(())
-}
-
-/// A row of `generalize --model`: its label, its demonstrations' (step length, speed), its grid.
-type ModelGrid = (
-    String,
-    Vec<(f64, f64)>,
-    Vec<dmpwalk_lab::generalize::GridPoint>,
-);
-
-/// `generalize --model`: the kinematic grid of the model in `path` (one demonstration or
-/// several), for the experiment's robot.
-fn model_grid(
-    x: &dmpwalk_lab::generalize::Experiment,
-    path: &std::path::Path,
-    grid: &[(f64, f64)],
-) -> Result<ModelGrid, String> {
-    let document = dmpwalk_core::dmp::ModelDocument::load(path).map_err(|e| e.to_string())?;
-    let gait = dmpwalk_lab::tools::gait_of_document(document, &x.robot)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    let demos: Vec<(f64, f64)> = match gait.shape() {
-        Some(shape) => shape
-            .bases()
-            .iter()
-            .map(|b| (b.step_length, b.speed))
-            .collect(),
-        None => vec![(gait.base().step_length, gait.base().speed)],
-    };
-    let label = format!(
-        "{} ({} demonstration{})",
-        path.file_name()
-            .unwrap_or(path.as_os_str())
-            .to_string_lossy(),
-        demos.len(),
-        if demos.len() == 1 { "" } else { "s" }
-    );
-    let points = grid
-        .iter()
-        .map(|&(s, v)| x.kinematic_with(&gait, s, v))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    Ok((label, demos, points))
 }
 
 fn uneven(
@@ -1387,6 +1207,46 @@ fn robustness(
         Err(e @ (RobustnessError::Config { .. } | RobustnessError::Controller(_))) => {
             usage(&e.to_string())
         }
+        Err(e) => fail(&e.to_string()),
+    }
+}
+
+/// `dmpwalk robustness --report`: the protocol's tables and figure from its trials.csv alone.
+fn robustness_report(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    trials: Option<i64>,
+    seed: Option<u64>,
+    file: &std::path::Path,
+) -> ExitCode {
+    use dmpwalk_lab::robustness::{RobustnessConfig, RobustnessError};
+    let cfg = match RobustnessConfig::load(config, trials, seed) {
+        Ok(c) => c,
+        Err(e) => return usage(&e.to_string()),
+    };
+    let python = match dmpwalk_lab::robustness::python(&cfg) {
+        Ok(p) => p,
+        Err(e) => return usage(&e.to_string()),
+    };
+    match dmpwalk_lab::robustness::report(&cfg, file, out, &python) {
+        Ok(r) => {
+            println!("{}", r.summary);
+            println!(
+                "{} of the protocol's {} trials in {}; wrote {}, {}, {}",
+                r.found,
+                r.protocol,
+                file.display(),
+                out.join("summary.md").display(),
+                out.join("figure.csv").display(),
+                out.join("robustness.png").display()
+            );
+            ExitCode::SUCCESS
+        }
+        Err(
+            e @ (RobustnessError::Config { .. }
+            | RobustnessError::Controller(_)
+            | RobustnessError::Trials { .. }),
+        ) => usage(&e.to_string()),
         Err(e) => fail(&e.to_string()),
     }
 }

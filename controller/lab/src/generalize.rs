@@ -951,6 +951,251 @@ pub fn simulated_line(points: &[GridPoint], label: &str) -> String {
     )
 }
 
+/// What `dmpwalk generalize` wrote ([`run`]).
+#[derive(Debug, Clone)]
+pub struct Report {
+    /// `summary.md`'s text.
+    pub summary: String,
+    /// The files written, in the order they were (`errors.csv`, the figures, `summary.md`).
+    pub written: Vec<PathBuf>,
+    /// One line per simulated grid point whose trial failed (its columns are empty), with the
+    /// sweep it belonged to.
+    pub failed: Vec<String>,
+}
+
+/// Why `dmpwalk generalize` stopped ([`run`]).
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The experiment's config is refused (nothing was computed).
+    #[error(transparent)]
+    Config(GeneralizeError),
+    /// The experiment failed (its robot, a grid point, writing, a figure).
+    #[error(transparent)]
+    Experiment(#[from] GeneralizeError),
+    /// The controller config the experiment names (`sim_controller`) is unreadable or bad.
+    #[error(transparent)]
+    Controller(#[from] dmpwalk_runtime::config::ConfigError),
+    /// The `--model` file is unreadable or not a model for the experiment's robot.
+    #[error("{0}")]
+    Model(String),
+    /// The trial runner failed.
+    #[error(transparent)]
+    Sweep(#[from] crate::sweep::SweepError),
+}
+
+impl RunError {
+    /// A refused input (the config, the controller, the model, a refused sweep setting):
+    /// nothing was walked.
+    pub fn is_refusal(&self) -> bool {
+        match self {
+            RunError::Config(_) | RunError::Controller(_) | RunError::Model(_) => true,
+            RunError::Sweep(e) => e.is_refusal(),
+            RunError::Experiment(_) => false,
+        }
+    }
+}
+
+/// The other model's grid of `generalize --model`: its label, its demonstrations' (step
+/// length, speed), its points.
+type ModelGrid = (String, Vec<(f64, f64)>, Vec<GridPoint>);
+
+/// `dmpwalk generalize`: the kinematic grid of `config_file`'s experiment into `out`
+/// (`errors.csv`, `fig3.png`, `summary.md`); with `model` the grid of that learned model beside
+/// it (`errors_model.csv`, `fig3_model.png`, a section of `summary.md`); with `sim` every grid
+/// point (and the model's) walked in lockstep HIL through the trial runner (`sweep`: jobs,
+/// executor, resume, binary; the results files, trial directories and labels are set here:
+/// `results.csv` and `sim/`, `results_model.csv` and `sim_model/`, prefix
+/// `<sweep.prefix>-sim` and `-sim_model`) and `fig3_sim.png`. The experiment's `sim_controller`
+/// walks the grid and its `[sim] python` draws the figures.
+pub fn run(
+    config_file: &Path,
+    out: &Path,
+    sim: bool,
+    model: Option<&Path>,
+    sweep: &crate::sweep::SweepOptions,
+) -> Result<Report, RunError> {
+    let cfg = GeneralizeConfig::load(config_file).map_err(RunError::Config)?;
+    let text = std::fs::read_to_string(&cfg.sim_controller).map_err(|source| {
+        dmpwalk_runtime::config::ConfigError::Read {
+            file: cfg.sim_controller.clone(),
+            source,
+        }
+    })?;
+    let sim_controller = Config::from_toml_str(&text, &cfg.sim_controller)?;
+    let python = sim_controller.sim.python.clone();
+    let controller = sim.then_some((sim_controller, text));
+    std::fs::create_dir_all(out).map_err(|source| GeneralizeError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let x = Experiment::new(cfg.clone())?;
+    let grid: Vec<(f64, f64)> = cfg
+        .step_lengths
+        .iter()
+        .flat_map(|&s| cfg.speeds.iter().map(move |&v| (s, v)))
+        .collect();
+    let mut points = grid
+        .iter()
+        .map(|&(s, v)| x.kinematic(s, v))
+        .collect::<Result<Vec<_>, _>>()?;
+    // The other model's grid, checked before anything is written.
+    let mut beside = model
+        .map(|path| model_grid(&x, path, &grid))
+        .transpose()?;
+    let mut failed = Vec::new();
+    if let Some((ctl, text)) = &controller {
+        failed.extend(simulate_grid(&x, ctl, text, None, &grid, &mut points, out, sweep)?);
+        // The other model's grid walked the same way, the controller's `[gait] model` set to it.
+        if let (Some((_, _, other)), Some(path)) = (&mut beside, model) {
+            failed.extend(simulate_grid(&x, ctl, text, Some(path), &grid, other, out, sweep)?);
+        }
+    }
+    let errors = out.join("errors.csv");
+    write_errors(&errors, &points)?;
+    let described = controller.as_ref().map(|(c, _)| c.feedback.describe());
+    let mut text = summary(&cfg, &points, described.as_deref());
+    let mut written = vec![errors.clone(), out.join("fig3.png")];
+    if let Some((label, demos, other)) = &beside {
+        let path = out.join("errors_model.csv");
+        write_errors(&path, other)?;
+        text.push_str(&summary_beside(&cfg, &points, other, label, demos));
+        if sim {
+            text.push_str(&simulated_line(other, label));
+        }
+        written.extend([path, out.join("fig3_model.png")]);
+    }
+    let md = out.join("summary.md");
+    std::fs::write(&md, &text).map_err(|source| GeneralizeError::Io {
+        path: md.clone(),
+        source,
+    })?;
+    let mut figures = vec![(
+        errors.clone(),
+        "kin_rmse_mean",
+        "fig3.png",
+        "Kinematic generalisation error (DMP vs reference pattern)".to_string(),
+    )];
+    if let Some((label, _, _)) = &beside {
+        figures.push((
+            out.join("errors_model.csv"),
+            "kin_rmse_mean",
+            "fig3_model.png",
+            format!("Kinematic generalisation error, {label}"),
+        ));
+    }
+    if sim {
+        figures.push((
+            errors,
+            "sim_rmse_mean",
+            "fig3_sim.png",
+            "Simulated robot: measured feet vs reference pattern".to_string(),
+        ));
+    }
+    for (csv, column, name, title) in figures {
+        let png = out.join(name);
+        let figure = crate::figure::Figure::Fig3 {
+            errors: csv,
+            column: column.to_string(),
+            scale: cfg.figure_scale,
+            base_step: cfg.base.step_length,
+            base_speed: cfg.base.speed,
+            title,
+        };
+        crate::figure::draw(&python, &figure, &png).map_err(|e| {
+            GeneralizeError::Figure(format!("drawing {}: {e}", png.display()))
+        })?;
+    }
+    written.push(md);
+    Ok(Report {
+        summary: text,
+        written,
+        failed,
+    })
+}
+
+/// Walks every grid point in lockstep HIL through the trial runner and fills `points`'
+/// simulated columns: with the controller config as it is (`model` None; results in
+/// `results.csv`, trials under `sim/`), or with its `[gait] model` set to `model` (results in
+/// `results_model.csv`, trials under `sim_model/`). Points whose trial failed keep empty columns
+/// and are returned, one line each.
+#[allow(clippy::too_many_arguments)]
+fn simulate_grid(
+    x: &Experiment,
+    ctl: &Config,
+    text: &str,
+    model: Option<&Path>,
+    grid: &[(f64, f64)],
+    points: &mut [GridPoint],
+    out: &Path,
+    sweep: &crate::sweep::SweepOptions,
+) -> Result<Vec<String>, RunError> {
+    let model = model
+        .map(|path| {
+            std::fs::canonicalize(path)
+                .map_err(|e| RunError::Model(format!("model {}: {e}", path.display())))
+        })
+        .transpose()?;
+    let mut specs = Vec::with_capacity(grid.len());
+    for &(s, v) in grid {
+        let mut spec = x.trial(ctl, text, s, v)?;
+        if let Some(path) = &model {
+            walk_model(&mut spec, path);
+        }
+        specs.push(spec);
+    }
+    let (results, dir, what) = match model {
+        None => ("results.csv", "sim", "generalize --sim"),
+        Some(_) => ("results_model.csv", "sim_model", "generalize --sim --model"),
+    };
+    let opts = crate::sweep::SweepOptions {
+        results: out.join(results),
+        trials_dir: out.join(dir),
+        prefix: format!("{}-{dir}", sweep.prefix),
+        label: what.to_string(),
+        ..sweep.clone()
+    };
+    let report = crate::sweep::run_sweep(&specs, &opts)?;
+    for (p, r) in points.iter_mut().zip(&report.records) {
+        p.set_simulated(r);
+    }
+    Ok(report
+        .error_lines()
+        .into_iter()
+        .map(|line| format!("{what}: {line}"))
+        .collect())
+}
+
+/// `generalize --model`: the kinematic grid of the model in `path` (one demonstration or
+/// several), for the experiment's robot.
+fn model_grid(x: &Experiment, path: &Path, grid: &[(f64, f64)]) -> Result<ModelGrid, RunError> {
+    let model_err = |e: &dyn std::fmt::Display| RunError::Model(format!("{}: {e}", path.display()));
+    let document = dmpwalk_core::dmp::ModelDocument::load(path)
+        .map_err(|e| RunError::Model(e.to_string()))?;
+    let gait = crate::tools::gait_of_document(document, &x.robot).map_err(|e| model_err(&e))?;
+    let demos: Vec<(f64, f64)> = match gait.shape() {
+        Some(shape) => shape
+            .bases()
+            .iter()
+            .map(|b| (b.step_length, b.speed))
+            .collect(),
+        None => vec![(gait.base().step_length, gait.base().speed)],
+    };
+    let label = format!(
+        "{} ({} demonstration{})",
+        path.file_name()
+            .unwrap_or(path.as_os_str())
+            .to_string_lossy(),
+        demos.len(),
+        if demos.len() == 1 { "" } else { "s" }
+    );
+    let points = grid
+        .iter()
+        .map(|&(s, v)| x.kinematic_with(&gait, s, v))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| model_err(&e))?;
+    Ok((label, demos, points))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -72,6 +72,14 @@ pub enum RobustnessError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// A `trials.csv` given to `--report` is not this protocol's.
+    #[error("{path}: {message}")]
+    Trials {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, with the line.
+        message: String,
+    },
     /// The figure could not be drawn.
     #[error("drawing {out}: {message}")]
     Figure {
@@ -787,19 +795,33 @@ pub fn rates(records: &[TrialRecord]) -> BTreeMap<(Category, String), Rate> {
 
 /// `summary.md`.
 pub fn summary(cfg: &RobustnessConfig, records: &[TrialRecord]) -> String {
+    use dmpwalk_core::fall::{FALL_HEIGHT_FRACTION, FALL_TILT_DEG};
     let mut s = String::from("# Robustness: seeded Monte Carlo over terrain and disturbances\n\n");
+    // A report of part of a run (`--report` on a file with fewer rows) says so: each cell
+    // gives its n.
+    let whole = cfg.categories().len() * SETTINGS.len() * cfg.trials as usize;
+    let draws = if records.len() == whole {
+        format!("{} draws per category", cfg.trials)
+    } else {
+        format!(
+            "{} of the protocol's {whole} trials ({} draws per category; each cell gives its n)",
+            records.len(),
+            cfg.trials
+        )
+    };
     s.push_str(&format!(
-        "Seed {}, {} draws per category, each walked with balance feedback off (`{}`) and on \
-         (`{}`), lockstep HIL, {} s simulated per trial. Success: the pelvis {} m past the \
-         disturbance's far end (push, friction, payload: {} m from the start), not fallen (pelvis below 70 % of \
-         the hip height or torso tilt over 30°) and still walking. Intervals: 95 % Wilson.\n\n",
+        "Seed {}, {draws}, each walked with balance feedback off (`{}`) and on (`{}`), lockstep \
+         HIL, {} s simulated per trial. Success: the pelvis {} m past the disturbance's far end \
+         (push, friction, payload: {} m from the start), not fallen (pelvis below {:.0} % of the \
+         hip height or torso tilt over {:.0}°) and still walking. Intervals: 95 % Wilson.\n\n",
         cfg.seed,
-        cfg.trials,
         cfg.controllers.off.display(),
         cfg.controllers.on.display(),
         cfg.duration,
         cfg.walk_past,
-        cfg.flat_distance
+        cfg.flat_distance,
+        100.0 * FALL_HEIGHT_FRACTION,
+        FALL_TILT_DEG
     ));
     s.push_str("| category | distribution | feedback off | feedback on |\n|---|---|---|---|\n");
     let rates = rates(records);
@@ -1053,11 +1075,31 @@ pub fn run(
     let report = crate::sweep::run_sweep(&specs, &opts)?;
     let records = report.records;
     write_trials(&out.join("trials.csv"), &records)?;
-    let text = summary(cfg, &records);
+    let text = write_report(cfg, &records, out, python)?;
+    Ok(Report {
+        summary: text,
+        ran: report.ran,
+        skipped: report.skipped,
+        errors: records
+            .iter()
+            .filter(|r| r.core.status == Status::Error)
+            .count(),
+    })
+}
+
+/// `summary.md`, `figure.csv` and `robustness.png` into `out`, from the protocol's records
+/// alone; `summary.md`'s text.
+fn write_report(
+    cfg: &RobustnessConfig,
+    records: &[TrialRecord],
+    out: &Path,
+    python: &Path,
+) -> Result<String, RobustnessError> {
+    let text = summary(cfg, records);
     let md = out.join("summary.md");
     std::fs::write(&md, &text).map_err(|source| RobustnessError::Io { path: md, source })?;
     let table = out.join("figure.csv");
-    let rows = figure_rows(cfg, &records);
+    let rows = figure_rows(cfg, records);
     let io = |source: std::io::Error| RobustnessError::Io {
         path: table.clone(),
         source,
@@ -1068,17 +1110,125 @@ pub fn run(
     }
     w.flush().map_err(io)?;
     drop(w);
-    let png = out.join("robustness.png");
-    draw(python, &table, &png)?;
-    Ok(Report {
-        summary: text,
-        ran: report.ran,
-        skipped: report.skipped,
-        errors: records
-            .iter()
-            .filter(|r| r.core.status == Status::Error)
-            .count(),
+    draw(python, &table, &out.join("robustness.png"))?;
+    Ok(text)
+}
+
+/// What `dmpwalk robustness --report` computed.
+#[derive(Debug, Clone)]
+pub struct Reported {
+    /// `summary.md`'s text.
+    pub summary: String,
+    /// The protocol's trials found in the file (error rows included).
+    pub found: usize,
+    /// The protocol's trials (categories × draws × 2 settings).
+    pub protocol: usize,
+}
+
+/// `dmpwalk robustness --report FILE`: `summary.md`, `figure.csv` and `robustness.png` into
+/// `out` from a `trials.csv` the protocol wrote (a whole run, a part of one, or several runs'
+/// files joined), without running a trial. Every row must be one of the protocol's trials (its
+/// `key`, the spec's hash, names the controllers' and the sim's text, the draw and the
+/// duration): a row of another protocol, seed or controller is refused, naming its line. The
+/// protocol's trials the file lacks are left out of the rates (each cell says its n).
+pub fn report(
+    cfg: &RobustnessConfig,
+    trials: &Path,
+    out: &Path,
+    python: &Path,
+) -> Result<Reported, RobustnessError> {
+    let specs = specs(cfg)?;
+    let records = read_trials(trials, &specs)?;
+    std::fs::create_dir_all(out).map_err(|source| RobustnessError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let summary = write_report(cfg, &records, out, python)?;
+    Ok(Reported {
+        summary,
+        found: records.len(),
+        protocol: specs.len(),
     })
+}
+
+/// The records of a `trials.csv` ([`write_trials`]), each completed from its spec in `specs`
+/// (matched by `key`), in spec order.
+pub fn read_trials(path: &Path, specs: &[TrialSpec]) -> Result<Vec<TrialRecord>, RobustnessError> {
+    let bad = |message: String| RobustnessError::Trials {
+        path: path.to_path_buf(),
+        message,
+    };
+    let mut r = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
+    let header = r.headers().map_err(|e| bad(e.to_string()))?.clone();
+    let column = |name: &str| {
+        header
+            .iter()
+            .position(|h| h == name)
+            .ok_or_else(|| bad(format!("no `{name}` column: not a trials.csv of `dmpwalk robustness`")))
+    };
+    let [trial, key, status, crossed, fell, distance, tilt, digest, error] = [
+        "trial",
+        "key",
+        "status",
+        "crossed",
+        "fell",
+        "distance_m",
+        "max_tilt_deg",
+        "digest",
+        "error",
+    ]
+    .map(column);
+    let (trial, key, status, crossed, fell) = (trial?, key?, status?, crossed?, fell?);
+    let (distance, tilt, digest, error) = (distance?, tilt?, digest?, error?);
+    let index: std::collections::HashMap<String, usize> = specs
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.key(), i))
+        .collect();
+    let mut found: Vec<Option<TrialRecord>> = vec![None; specs.len()];
+    for (i, row) in r.records().enumerate() {
+        let line = i + 2;
+        let row = row.map_err(|e| bad(format!("line {line}: {e}")))?;
+        let at = |message: String| bad(format!("line {line} ({}): {message}", &row[trial]));
+        let Some(&k) = index.get(&row[key]) else {
+            return Err(at(format!(
+                "key {} is none of this protocol's trials (with these --trials and --seed): \
+                 another protocol, seed, draw count or controller config ran it; give those, \
+                 or run the protocol again",
+                &row[key]
+            )));
+        };
+        if found[k].is_some() {
+            return Err(at(format!("trial {} appears twice", specs[k].name)));
+        }
+        let flag = |c: usize| match &row[c] {
+            "" => Ok(None),
+            "true" => Ok(Some(true)),
+            "false" => Ok(Some(false)),
+            v => Err(at(format!("`{}` is {v:?}, not true, false or empty", &header[c]))),
+        };
+        let number = |c: usize| match &row[c] {
+            "" => Ok(None),
+            v => v
+                .parse::<f64>()
+                .map(Some)
+                .map_err(|_| at(format!("`{}` is {v:?}, not a number", &header[c]))),
+        };
+        let mut rec = TrialRecord::new(&specs[k], Path::new(""));
+        rec.core.status = match &row[status] {
+            "ok" => Status::Ok,
+            "error" => Status::Error,
+            v => return Err(at(format!("`status` is {v:?}, not ok or error"))),
+        };
+        rec.core.crossed = flag(crossed)?;
+        rec.core.fell = flag(fell)?;
+        rec.core.distance_m = number(distance)?;
+        rec.core.max_tilt_deg = number(tilt)?;
+        rec.core.digest = row[digest].to_string();
+        rec.core.error = row[error].to_string();
+        found[k] = Some(rec);
+    }
+    Ok(found.into_iter().flatten().collect())
 }
 
 /// `robustness.png` from `figure.csv` ([`crate::figure`], kind `robustness`).
