@@ -4,6 +4,7 @@
 #   make test    the same set-up, then lint and every Rust and Python test (what CI runs)
 #   make bench   criterion benchmarks          make bench-hil   HIL loop figures
 #   make figures docs/ images and the README's measured tables, from their commands
+#   make reports the robustness and feedback-gains tables from docs/data/ (make figures does too)
 #   make wire    regenerate the sim host's generated modules (wire types, robot rules)
 SHELL := /bin/bash
 .SHELLFLAGS := -eu -o pipefail -c
@@ -173,17 +174,28 @@ rt-tests:
 bench-report: venv
 	$(PY) benches/report.py
 
-# Issue 13.5: every image in docs/ and every measured table of the README from the commands
-# that produce them (tools/figures.py says which): the walk, Fig. 3 kinematic and simulated
-# (one and three demonstrations), Fig. 4, and BENCHMARKS.md's targets (re-rendered from the
-# last bench results when target/ has any). Tables go to docs/generated/*.md and into the README
-# between their markers; intermediate runs to $(OUT)/figures. A few minutes of lockstep runs;
-# FIGURES_JOBS trial workers (default 1: the machine is shared). The robustness table and
-# docs/robustness.png come from `make robustness`.
+# Issue 13.5: every image in docs/ and every measured table of the README and docs/ from the
+# commands that produce them (tools/figures.py says which): the walk, Fig. 3 kinematic and
+# simulated (one and three demonstrations), Fig. 4, and BENCHMARKS.md's targets (re-rendered
+# from the last bench results when target/ has any), then `reports`. Tables go to
+# docs/generated/*.md and into README.md and docs/feedback_gains.md between their markers;
+# intermediate runs to $(OUT)/figures. A few minutes of lockstep runs; FIGURES_JOBS trial
+# workers (default 1: the machine is shared).
 FIGURES_JOBS ?= 1
-.PHONY: figures
+.PHONY: figures reports
 figures: setup
 	$(PY) tools/figures.py run --bin $(BIN) --out $(OUT)/figures --jobs $(FIGURES_JOBS)
+
+# The long sweeps' tables and figure from their committed results files alone (seconds, no
+# trial runs): docs/data/robustness/trials.csv (a trials.csv of `make robustness`, or of
+# `dmpwalk robustness` runs of configs/robustness.toml's categories joined: its rows must be
+# this protocol's trials) gives the README's robustness table (docs/generated/robustness.md,
+# via `dmpwalk robustness --report`) and docs/robustness.png; docs/data/feedback-gains/PAIR/
+# trials.csv (tools/feedback_gains.py's per-pair files) gives docs/feedback_gains.md's result
+# (docs/generated/feedback_gains.md). To publish a new run: copy its trials.csv there, then
+# `make reports` (`make figures` runs it too) and commit docs/.
+reports: build venv
+	$(PY) tools/figures.py reports --bin $(BIN) --out $(OUT)/figures
 
 # Issue 8: the controller as a service.
 .PHONY: soak fuzz systemd-analyze

@@ -11,8 +11,13 @@ beside open loop). The controller of a candidate is ``configs/walk_feedback.toml
 ``[feedback]`` section replaced; nothing else changes.
 
 The choice: the candidate with the most successful trials over all categories; a tie goes to
-the one with fewer terms on. Writes ``DIR/PAIR/`` (the robustness outputs) and
-``DIR/choice.md`` (successes per candidate and category, the choice), and prints the latter.
+the one with fewer terms on. Writes ``DIR/PAIR/`` (the robustness outputs, PAIR =
+``OFF--ON``) and ``DIR/choice.md`` (successes per candidate and category, the choice), and
+prints the latter.
+
+``tools/feedback_gains.py --report DATA --out DIR`` runs nothing: ``DIR/choice.md`` from the
+``DATA/PAIR/trials.csv`` files of an earlier run alone (``make reports`` does this with the
+committed ``docs/data/feedback-gains/`` for ``docs/feedback_gains.md``).
 """
 
 from __future__ import annotations
@@ -88,8 +93,20 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--bin", type=Path, default=ROOT / "target/release/dmpwalk")
     ap.add_argument("--resume", action="store_true", help="finish interrupted runs")
+    ap.add_argument(
+        "--report",
+        type=Path,
+        metavar="DATA",
+        help="run nothing: OUT/choice.md from DATA/OFF--ON/trials.csv of an earlier run",
+    )
     a = ap.parse_args()
     candidates = sorted((CONFIGS / "feedback_gains").glob("*.toml"))
+    if a.report is not None:
+        a.out.mkdir(parents=True, exist_ok=True)
+        text = choice(pair_table(a.report), candidates)
+        (a.out / "choice.md").write_text(text)
+        print(text)
+        return 0
     if len(candidates) < 2:
         raise SystemExit("configs/feedback_gains/: fewer than two candidates")
     a.out.mkdir(parents=True, exist_ok=True)
@@ -127,18 +144,57 @@ def main() -> int:
                 cmd += ["--trials", str(a.trials)]
             print("+", " ".join(cmd), flush=True)
             subprocess.run(cmd, check=True)
-            got = successes(a.out / name / "trials.csv")
-            for setting, cand in (("off", off.stem), ("on", on.stem)):
-                table.setdefault(cand, {})
-                for (s, cat), cell in got.items():
-                    if s == setting:
-                        table[cand][cat] = cell
+            record(table, successes(a.out / name / "trials.csv"), off.stem, on.stem)
     finally:
         for p in written:
             p.unlink(missing_ok=True)
+    text = choice(table, candidates)
+    (a.out / "choice.md").write_text(text)
+    print(text)
+    return 0
+
+
+def pair_table(data: Path) -> dict[str, dict[str, list[int]]]:
+    """candidate -> category -> [successes, trials], from the ``DATA/OFF--ON/trials.csv``
+    files of a run."""
+    table: dict[str, dict[str, list[int]]] = {}
+    pairs = sorted(p for p in data.iterdir() if p.is_dir() and "--" in p.name)
+    if not pairs:
+        raise SystemExit(f"{data}: no OFF--ON/trials.csv (a tools/feedback_gains.py run)")
+    for pair in pairs:
+        off, on = pair.name.split("--", 1)
+        trials = pair / "trials.csv"
+        if not trials.exists():
+            raise SystemExit(f"{pair}: no trials.csv")
+        record(table, successes(trials), off, on)
+    return table
+
+
+def record(
+    table: dict[str, dict[str, list[int]]],
+    got: dict[tuple[str, str], list[int]],
+    off: str,
+    on: str,
+) -> None:
+    """A pair's successes into ``table``: its ``off`` column is candidate ``off``'s, ``on``
+    candidate ``on``'s."""
+    for setting, cand in (("off", off), ("on", on)):
+        table.setdefault(cand, {})
+        for (s, cat), cell in got.items():
+            if s == setting:
+                table[cand][cat] = cell
+
+
+def choice(table: dict[str, dict[str, list[int]]], candidates: list[Path]) -> str:
+    """``choice.md``: successes per candidate and category, and the choice."""
+    terms = {c.stem: terms_on(c) for c in candidates}
+    unknown = sorted(set(table) - set(terms))
+    if unknown:
+        raise SystemExit(
+            f"candidates {', '.join(unknown)} ran but are not in configs/feedback_gains/"
+        )
     cats = sorted({c for row in table.values() for c in row})
     total = {k: sum(v[0] for v in row.values()) for k, row in table.items()}
-    terms = {c.stem: terms_on(c) for c in candidates}
     chosen = max(table, key=lambda k: (total[k], -terms[k]))
     lines = [
         "# Feedback gain candidates on the training draws (configs/robustness_train.toml)",
@@ -155,10 +211,7 @@ def main() -> int:
             f"| {k} | {terms[k]} | " + " | ".join(cells) + f" | {total[k]}/{n} |"
         )
     lines += ["", f"Chosen: `{chosen}` (most successes; a tie goes to fewer terms)."]
-    text = "\n".join(lines) + "\n"
-    (a.out / "choice.md").write_text(text)
-    print(text)
-    return 0
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":

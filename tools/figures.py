@@ -45,6 +45,14 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 DOCS = ROOT / "docs"
 GENERATED = DOCS / "generated"
+#: The documents besides the README with generated blocks.
+OTHER_DOCUMENTS = ("docs/feedback_gains.md",)
+#: The committed results the long sweeps' reports are computed from (``reports``): a
+#: ``trials.csv`` of ``dmpwalk robustness`` (``configs/robustness.toml``; a whole run, part of
+#: one, or several runs' files joined), and ``tools/feedback_gains.py``'s per-pair
+#: ``trials.csv`` files (``PAIR/trials.csv``, PAIR = ``OFF--ON`` candidates).
+ROBUSTNESS_DATA = DOCS / "data" / "robustness" / "trials.csv"
+FEEDBACK_GAINS_DATA = DOCS / "data" / "feedback-gains"
 BEGIN = re.compile(
     r"^<!-- generated: (docs/generated/[\w.-]+\.md) \(make figures\) -->$"
 )
@@ -99,8 +107,9 @@ class Block:
     lines: list[str]
 
 
-def blocks(readme: str) -> list[Block]:
-    """The README's generated blocks; a marker without its partner is an error naming its line."""
+def blocks(readme: str, name: str = "README.md") -> list[Block]:
+    """The generated blocks of a document (``name``, for the messages); a marker without its
+    partner is an error naming its line."""
     out: list[Block] = []
     lines = readme.splitlines()
     i = 0
@@ -108,12 +117,12 @@ def blocks(readme: str) -> list[Block]:
         m = BEGIN.match(lines[i])
         if lines[i] == END:
             raise CheckError(
-                f"README.md line {i + 1}: '{END}' without a block before it"
+                f"{name} line {i + 1}: '{END}' without a block before it"
             )
         if not m:
             if lines[i].startswith("<!-- generated:"):
                 raise CheckError(
-                    f"README.md line {i + 1}: malformed marker {lines[i]!r}"
+                    f"{name} line {i + 1}: malformed marker {lines[i]!r}"
                 )
             i += 1
             continue
@@ -121,25 +130,42 @@ def blocks(readme: str) -> list[Block]:
             j = lines.index(END, i + 1)
         except ValueError:
             raise CheckError(
-                f"README.md line {i + 1}: {m.group(1)}'s block has no end"
+                f"{name} line {i + 1}: {m.group(1)}'s block has no end"
             ) from None
         inner = lines[i + 1 : j]
         nested = [k for k, line in enumerate(inner) if BEGIN.match(line)]
         if nested:
             raise CheckError(
-                f"README.md line {i + 2 + nested[0]}: a block inside another"
+                f"{name} line {i + 2 + nested[0]}: a block inside another"
             )
         out.append(Block(m.group(1), i, inner))
         i = j + 1
     return out
 
 
-def check(readme: str, root: Path) -> list[str]:
-    """Every disagreement between the README's blocks and their files, one line each."""
+def check(readme: str, root: Path, others: dict[str, str] | None = None) -> list[str]:
+    """Every disagreement between the blocks of the README (and of the ``others``, name to
+    text) and their files, one line each; a generated file embedded nowhere is one too."""
     problems: list[str] = []
     seen: set[str] = set()
-    for b in blocks(readme):
-        where = f"README.md line {b.start + 1}"
+    texts = {"README.md": readme, **(others or {})}
+    for name, text in texts.items():
+        problems += check_blocks(text, name, root, seen)
+    gen = root / "docs" / "generated"
+    for path in sorted(gen.glob("*.md")) if gen.exists() else []:
+        rel = path.relative_to(root).as_posix()
+        if rel not in seen:
+            where = " or ".join(texts)
+            problems.append(f"{rel} is not embedded in {where} (add its markers)")
+    return problems
+
+
+def check_blocks(text: str, name: str, root: Path, seen: set[str]) -> list[str]:
+    """The disagreements of one document's blocks; adds their sources to ``seen``."""
+    problems: list[str] = []
+    label = "README" if name == "README.md" else name
+    for b in blocks(text, name):
+        where = f"{name} line {b.start + 1}"
         if b.source in seen:
             problems.append(f"{where}: {b.source} is embedded twice")
         seen.add(b.source)
@@ -154,22 +180,17 @@ def check(readme: str, root: Path) -> list[str]:
             if have_row != want_row:
                 problems.append(
                     f"{where}: table {b.source}, row {k + 1} differs:\n"
-                    f"  README:    {have_row if have_row is not None else '(missing)'}\n"
+                    f"  {label + ':':<10} {have_row if have_row is not None else '(missing)'}\n"
                     f"  generated: {want_row if want_row is not None else '(missing)'}"
                 )
                 break
-    gen = root / "docs" / "generated"
-    for path in sorted(gen.glob("*.md")) if gen.exists() else []:
-        rel = path.relative_to(root).as_posix()
-        if rel not in seen:
-            problems.append(f"{rel} is not embedded in README.md (add its markers)")
     return problems
 
 
-def embed(readme: str, root: Path) -> str:
-    """The README with every block's lines replaced by its file's."""
+def embed(readme: str, root: Path, name: str = "README.md") -> str:
+    """The document with every block's lines replaced by its file's."""
     lines = readme.splitlines()
-    for b in reversed(blocks(readme)):
+    for b in reversed(blocks(readme, name)):
         lines[b.start + 1 : b.start + 1 + len(b.lines)] = body(root / b.source)
     return "\n".join(lines) + "\n"
 
@@ -429,6 +450,49 @@ def regenerate(bin_: Path, out: Path, jobs: int, python: Path, resume: bool) -> 
     write_generated("benchmarks.md", targets_cmd, md_tables(targets[1])[0])
 
 
+def summary_body(path: Path) -> list[str]:
+    """A ``summary.md`` or ``choice.md`` without its ``# `` title (and the blank line after)."""
+    lines = path.read_text(encoding="utf-8").splitlines()
+    while lines and (lines[0].startswith("# ") or not lines[0].strip()):
+        lines = lines[1:]
+    return lines
+
+
+def reports(bin_: Path, out: Path, python: Path) -> None:
+    """The long sweeps' tables and figure from their committed results files alone (no trial
+    runs; seconds): the robustness protocol's (README "Robustness", ``docs/robustness.png``) and
+    the feedback gains' choice (``docs/feedback_gains.md``). Drop a new results file at its path
+    and run ``make reports`` (or ``make figures``)."""
+    out.mkdir(parents=True, exist_ok=True)
+    for data in (ROBUSTNESS_DATA, FEEDBACK_GAINS_DATA):
+        if not data.exists():
+            raise SystemExit(
+                f"figures: no {data.relative_to(ROOT)}: commit the sweep's results there "
+                "(see the Makefile's `reports`)"
+            )
+    rel = ROBUSTNESS_DATA.relative_to(ROOT).as_posix()
+    robust = out / "robustness"
+    # The protocol as it was run: as many draws per category as the file's longest category.
+    with open(ROBUSTNESS_DATA, newline="") as f:
+        draws = 1 + max((int(row["draw"]) for row in csv.DictReader(f)), default=0)
+    run([bin_, "robustness", "--config", "configs/robustness.toml", "--trials", str(draws),
+         "--report", rel, "--out", robust], stdout=subprocess.DEVNULL)  # fmt: skip
+    cmd = f"dmpwalk robustness --trials {draws} --report {rel}"
+    write_generated("robustness.md", cmd, summary_body(robust / "summary.md"))
+    copy(robust / "robustness.png", "robustness.png")
+
+    rel = FEEDBACK_GAINS_DATA.relative_to(ROOT).as_posix()
+    gains = out / "feedback-gains"
+    run([python, "tools/feedback_gains.py", "--report", rel, "--out", gains],
+        stdout=subprocess.DEVNULL)  # fmt: skip
+    cmd = f"tools/feedback_gains.py --report {rel}"
+    write_generated("feedback_gains.md", cmd, summary_body(gains / "choice.md"))
+
+
+def documents() -> dict[str, str]:
+    return {n: (ROOT / n).read_text(encoding="utf-8") for n in OTHER_DOCUMENTS}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="what", required=True)
@@ -445,6 +509,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="keep the sweeps' trials already in OUT (same spec hash) from an earlier run",
     )
+    rp = sub.add_parser(
+        "reports",
+        help="only the long sweeps' tables and figure, from their committed results files",
+    )
+    rp.add_argument("--bin", type=Path, default=ROOT / "target" / "release" / "dmpwalk")
+    rp.add_argument("--out", type=Path, default=ROOT / "out" / "figures")
     sub.add_parser("check", help="the README's tables agree with docs/generated/")
     sub.add_parser("embed", help="rewrite the README's tables from docs/generated/")
     a = p.parse_args(argv)
@@ -453,12 +523,16 @@ def main(argv: list[str] | None = None) -> int:
             regenerate(
                 a.bin.resolve(), a.out.resolve(), a.jobs, Path(sys.executable), a.resume
             )
-        if a.what in ("run", "embed"):
+        if a.what in ("run", "reports"):
+            reports(a.bin.resolve(), a.out.resolve(), Path(sys.executable))
+        if a.what in ("run", "reports", "embed"):
             README.write_text(
                 embed(README.read_text(encoding="utf-8"), ROOT), encoding="utf-8"
             )
-            print("README.md: generated tables embedded")
-        problems = check(README.read_text(encoding="utf-8"), ROOT)
+            for name, text in documents().items():
+                (ROOT / name).write_text(embed(text, ROOT, name), encoding="utf-8")
+            print(f"README.md, {', '.join(OTHER_DOCUMENTS)}: generated tables embedded")
+        problems = check(README.read_text(encoding="utf-8"), ROOT, documents())
     except CheckError as e:
         print(f"figures: {e}", file=sys.stderr)
         return 1
@@ -466,7 +540,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"figures: {line}", file=sys.stderr)
     if not problems:
         n = len(blocks(README.read_text(encoding="utf-8")))
-        print(f"README.md: {n} generated tables agree with docs/generated/")
+        n += sum(len(blocks(t, name)) for name, t in documents().items())
+        print(f"README.md, {', '.join(OTHER_DOCUMENTS)}: {n} generated tables agree with docs/generated/")
     return 1 if problems else 0
 
 

@@ -1375,4 +1375,65 @@ mod tests {
         assert!(e.contains("--trials"), "{e}");
         let _ = std::fs::remove_dir_all(&dir);
     }
+
+    #[test]
+    fn a_trials_file_reads_back_into_the_same_report_and_a_foreign_row_is_refused() {
+        let dir = std::env::temp_dir().join(format!("robust-report-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let small = RobustnessConfig::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/robustness_tiny.toml"),
+            Some(2),
+            None,
+        )
+        .unwrap();
+        let specs = specs(&small).unwrap();
+        // Outcomes drawn from a seeded stream: successes, falls, an error row.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let records: Vec<TrialRecord> = specs
+            .iter()
+            .enumerate()
+            .map(|(i, spec)| {
+                let mut r = TrialRecord::new(spec, Path::new(""));
+                if i == 1 {
+                    r.core.status = Status::Error;
+                    r.core.error = "sim host exited".into();
+                } else {
+                    let crossed = rng.random_bool(0.5);
+                    r.core.crossed = Some(crossed);
+                    r.core.fell = Some(!crossed);
+                    r.core.distance_m = Some(rng.random_range(0.2..2.0));
+                    r.core.max_tilt_deg = Some(rng.random_range(1.0..90.0));
+                    r.core.digest = format!("{:016x}", rng.random::<u64>());
+                }
+                r
+            })
+            .collect();
+        let file = dir.join("trials.csv");
+        write_trials(&file, &records).unwrap();
+        let back = read_trials(&file, &specs).unwrap();
+        assert_eq!(rates(&back), rates(&records));
+        assert_eq!(summary(&small, &back), summary(&small, &records));
+        // (Debug: an empty bin's rate is NaN, equal to itself only as text.)
+        let rows = |r: &[TrialRecord]| format!("{:?}", figure_rows(&small, r));
+        assert_eq!(rows(&back), rows(&records));
+        assert!(summary(&small, &back).contains("2 draws per category"));
+        // A larger protocol (the same draws extended) reports the smaller run's file as a
+        // part of itself.
+        let large = RobustnessConfig { trials: 5, ..small.clone() };
+        let part = read_trials(&file, &super::specs(&large).unwrap()).unwrap();
+        assert_eq!(rates(&part), rates(&records));
+        let text = summary(&large, &part);
+        assert!(
+            text.contains(&format!("{} of the protocol's {} trials", records.len(), 5 * records.len() / 2)),
+            "{text}"
+        );
+        // Another seed's trials are not this protocol's: refused, naming the line.
+        let other = RobustnessConfig { seed: small.seed + 1, ..small.clone() };
+        let e = read_trials(&file, &super::specs(&other).unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2") && e.contains("none of this protocol's trials"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
 }
