@@ -2,15 +2,16 @@
 
 ``python tools/figures.py run`` (``make figures``) runs each command below, copies its images
 into ``docs/`` and writes its tables to ``docs/generated/*.md``, then embeds every generated
-table into the README between its markers::
+table into the README (and ``docs/feedback_gains.md``) between its markers::
 
     <!-- generated: docs/generated/NAME.md (make figures) -->
     | ... the table ... |
     <!-- end generated -->
 
-``python tools/figures.py check`` (in ``make test``) fails when a README block differs from the
-file it was generated from, naming the table and the first differing row; ``embed`` rewrites the
-README's blocks from the committed files without running anything.
+``python tools/figures.py check`` (in ``make test``) fails when a block differs from the file it
+was generated from, naming the document, the table and the first differing row; ``embed``
+rewrites the blocks from the committed files without running anything; ``reports`` (``make
+reports``) only the long sweeps' tables and figure, from their committed results files.
 
 | output | command |
 |---|---|
@@ -20,9 +21,12 @@ README's blocks from the committed files without running anything.
 | ``fig3.md``, ``fig3_three.md``, ``fig3_three_sim.md``, ``docs/fig3_*.png`` | ``dmpwalk generalize --sim --model three.toml`` (three demonstrations: the base gait, a fast and a slow one) |
 | ``fig4.md``, ``docs/fig4.png`` | ``dmpwalk uneven`` |
 | ``benchmarks.md`` | the targets table of ``BENCHMARKS.md``, after ``benches/report.py`` re-renders it from the last bench results (``target/criterion``, ``target/bench-results``) when there are any |
+| ``robustness.md``, ``docs/robustness.png`` | ``dmpwalk robustness --trials N --report docs/data/robustness/trials.csv`` (``reports``; the committed results of ``make robustness``, N its draws per category) |
+| ``feedback_gains.md`` (in ``docs/feedback_gains.md``) | ``tools/feedback_gains.py --report docs/data/feedback-gains`` (``reports``; the committed ``PAIR/trials.csv`` of a ``tools/feedback_gains.py`` run) |
 
-Not here: the robustness table and ``docs/robustness.png`` (``make robustness``, tens of minutes
-of lockstep trials) and ``docs/feedback_gains.md`` (``tools/feedback_gains.py``).
+The two sweeps behind ``reports`` take tens of minutes to hours, so their results files are
+committed and only the reports are recomputed: drop a new ``trials.csv`` at its path and run
+``make reports``.
 """
 
 from __future__ import annotations

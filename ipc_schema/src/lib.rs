@@ -12,7 +12,13 @@
 //! layout tables here ([`python_module`]); tests fail if the committed file differs from the
 //! generator's output or if any size, alignment, field offset or type name differs.
 //!
-//! ```no_run
+//! | module | what |
+//! |---|---|
+//! | this crate's root | the payloads ([`SensorSample`], [`CommandSample`], the operator's [`GaitRequest`] and [`GaitReply`], [`ControllerStatus`]), their enums as `u32` constants, [`SCHEMA_VERSION`] |
+//! | [`services`] | the service names the processes meet on, from one prefix |
+//! | `layout` | each payload's layout table, the source of [`python_module`] and [`schema_json`] |
+//!
+//! ```
 //! use ipc_schema::{SensorSample, services::ServiceNames};
 //! let names = ServiceNames::new("dmpwalk").unwrap();
 //! assert_eq!(names.sensor(), "dmpwalk/sensor");

@@ -867,7 +867,7 @@ fn pose_csv(
             step_width: controller.stance.step_width,
         };
         let roll = model
-            .rollout(&req, 2, 1e-3)
+            .rollout(&req, 2, dmpwalk_core::gait::learned::ROLLOUT_DT)
             .map_err(|e| err(e.to_string()))?;
         // Second cycle (on the limit cycle), a quarter in: the left foot's mid-swing.
         let cycle = 2.0 * req.step_period();

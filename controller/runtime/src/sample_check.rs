@@ -38,6 +38,17 @@ const MAX_ABS_QD: f64 = 100.0;
 const MAX_ABS_TAU: f64 = 10_000.0;
 const MAX_ABS_POSITION: f64 = 1.0e4;
 const MAX_FOOT_FORCE: f64 = 1.0e5;
+/// Simulated or robot time (s): about 31 years, a clock that was never started or set wrong.
+const MAX_TIME: f64 = 1.0e9;
+/// Pelvis speed (m/s) and IMU rate (rad/s): far beyond any fall of a 1 m robot.
+const MAX_ABS_RATE: f64 = 1.0e3;
+/// IMU acceleration (m/s²): a thousand g, beyond any impact the sensor reports.
+const MAX_ABS_ACCELERATION: f64 = 1.0e4;
+/// Slack of a unit quaternion's components (rounding in the publisher's normalisation).
+const QUATERNION_SLACK: f64 = 1e-6;
+/// Largest |‖q‖² − 1| of the pelvis quaternion: a publisher that normalises it in f32 stays
+/// well inside; a quaternion that is not one (or a misread field) is far outside.
+const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
 
 fn all_finite_within(values: &[f64], limit: f64) -> Result<(), RejectReason> {
     for &v in values {
@@ -55,7 +66,7 @@ fn check_values(s: &SensorSample) -> Result<(), RejectReason> {
     if s.schema_version != SCHEMA_VERSION {
         return Err(RejectReason::SchemaVersion);
     }
-    all_finite_within(&[s.time], 1.0e9)?;
+    all_finite_within(&[s.time], MAX_TIME)?;
     if s.time < 0.0 {
         return Err(RejectReason::OutOfRange);
     }
@@ -63,12 +74,12 @@ fn check_values(s: &SensorSample) -> Result<(), RejectReason> {
     all_finite_within(&s.qd, MAX_ABS_QD)?;
     all_finite_within(&s.tau, MAX_ABS_TAU)?;
     all_finite_within(&s.pelvis_position, MAX_ABS_POSITION)?;
-    all_finite_within(&s.pelvis_velocity, 1.0e3)?;
-    all_finite_within(&s.imu_angular_velocity, 1.0e3)?;
-    all_finite_within(&s.imu_acceleration, 1.0e4)?;
-    all_finite_within(&s.pelvis_orientation, 1.0 + 1e-6)?;
+    all_finite_within(&s.pelvis_velocity, MAX_ABS_RATE)?;
+    all_finite_within(&s.imu_angular_velocity, MAX_ABS_RATE)?;
+    all_finite_within(&s.imu_acceleration, MAX_ABS_ACCELERATION)?;
+    all_finite_within(&s.pelvis_orientation, 1.0 + QUATERNION_SLACK)?;
     let n2: f64 = s.pelvis_orientation.iter().map(|v| v * v).sum();
-    if (n2 - 1.0).abs() > 1e-3 {
+    if (n2 - 1.0).abs() > QUATERNION_NORM_TOLERANCE {
         return Err(RejectReason::OutOfRange);
     }
     all_finite_within(&s.foot_force, MAX_FOOT_FORCE)?;

@@ -39,8 +39,8 @@ use crate::ik::LegKinematics;
 use crate::robot::{leg_joint, RobotModel};
 use crate::walk::{FeetTargets, Walker};
 
-/// Standard gravity (m/s²), for the pendulum's ω₀ = √(g/z_c).
-pub const GRAVITY: f64 = 9.81;
+/// Gravity (m/s²), for the pendulum's ω₀ = √(g/z_c): the gait's, one definition.
+pub use crate::gait::pattern::GRAVITY;
 
 /// Normal force below which the soles together count as unloaded (N): a robot in the air, or
 /// sensors that say nothing; far above the contact sensors' noise.
