@@ -160,7 +160,9 @@ def pair_table(data: Path) -> dict[str, dict[str, list[int]]]:
     table: dict[str, dict[str, list[int]]] = {}
     pairs = sorted(p for p in data.iterdir() if p.is_dir() and "--" in p.name)
     if not pairs:
-        raise SystemExit(f"{data}: no OFF--ON/trials.csv (a tools/feedback_gains.py run)")
+        raise SystemExit(
+            f"{data}: no OFF--ON/trials.csv (a tools/feedback_gains.py run)"
+        )
     for pair in pairs:
         off, on = pair.name.split("--", 1)
         trials = pair / "trials.csv"

@@ -120,14 +120,10 @@ def blocks(readme: str, name: str = "README.md") -> list[Block]:
     while i < len(lines):
         m = BEGIN.match(lines[i])
         if lines[i] == END:
-            raise CheckError(
-                f"{name} line {i + 1}: '{END}' without a block before it"
-            )
+            raise CheckError(f"{name} line {i + 1}: '{END}' without a block before it")
         if not m:
             if lines[i].startswith("<!-- generated:"):
-                raise CheckError(
-                    f"{name} line {i + 1}: malformed marker {lines[i]!r}"
-                )
+                raise CheckError(f"{name} line {i + 1}: malformed marker {lines[i]!r}")
             i += 1
             continue
         try:
@@ -139,9 +135,7 @@ def blocks(readme: str, name: str = "README.md") -> list[Block]:
         inner = lines[i + 1 : j]
         nested = [k for k, line in enumerate(inner) if BEGIN.match(line)]
         if nested:
-            raise CheckError(
-                f"{name} line {i + 2 + nested[0]}: a block inside another"
-            )
+            raise CheckError(f"{name} line {i + 2 + nested[0]}: a block inside another")
         out.append(Block(m.group(1), i, inner))
         i = j + 1
     return out
@@ -545,7 +539,9 @@ def main(argv: list[str] | None = None) -> int:
     if not problems:
         n = len(blocks(README.read_text(encoding="utf-8")))
         n += sum(len(blocks(t, name)) for name, t in documents().items())
-        print(f"README.md, {', '.join(OTHER_DOCUMENTS)}: {n} generated tables agree with docs/generated/")
+        print(
+            f"README.md, {', '.join(OTHER_DOCUMENTS)}: {n} generated tables agree with docs/generated/"
+        )
     return 1 if problems else 0
 
 

@@ -91,10 +91,48 @@ def test_tables_are_found_in_markdown():
 
 
 def test_the_committed_readme_agrees_with_docs_generated():
-    """What `make test` checks: the README's tables are the committed generated ones."""
+    """What `make test` checks: the README's and docs/'s tables are the committed generated
+    ones, and every generated file is embedded in one of them."""
     readme = figures.README.read_text(encoding="utf-8")
     assert figures.blocks(readme), "README.md has no generated tables"
-    assert figures.check(readme, figures.ROOT) == []
+    others = figures.documents()
+    assert all(figures.blocks(t, n) for n, t in others.items()), list(others)
+    assert figures.check(readme, figures.ROOT, others) == []
+
+
+def test_a_block_of_another_document_is_checked_and_named(tmp_path):
+    readme = repo(tmp_path, TABLE)
+    header = figures.HEADER.format(command="tools/x.py --report d")
+    (tmp_path / "docs" / "generated" / "u.md").write_text(
+        "\n".join([header, *TABLE]) + "\n"
+    )
+    doc = "\n".join(
+        [
+            "# Doc",
+            "<!-- generated: docs/generated/u.md (make figures) -->",
+            *TABLE[:3],
+            "| 3 | 9 |",
+            "<!-- end generated -->",
+        ]
+    )
+    # Without the document its file is embedded nowhere.
+    assert figures.check(readme, tmp_path) == [
+        "docs/generated/u.md is not embedded in README.md (add its markers)"
+    ]
+    problems = figures.check(readme, tmp_path, {"docs/doc.md": doc})
+    assert len(problems) == 1, problems
+    assert problems[0].startswith(
+        "docs/doc.md line 2: table docs/generated/u.md, row 4"
+    )
+    assert "docs/doc.md: | 3 | 9 |" in problems[0]
+    fixed = figures.embed(doc, tmp_path, "docs/doc.md")
+    assert figures.check(readme, tmp_path, {"docs/doc.md": fixed}) == []
+
+
+def test_a_reports_body_drops_the_title_only(tmp_path):
+    md = tmp_path / "summary.md"
+    md.write_text("# Robustness\n\nSeed 1, 2 draws.\n\n| a |\n|---|\n")
+    assert figures.summary_body(md) == ["Seed 1, 2 draws.", "", "| a |", "|---|"]
 
 
 def test_a_run_the_machine_stalled_is_named_disturbed(tmp_path):

@@ -1050,8 +1050,12 @@ fn generalize(
     let started = std::time::Instant::now();
     // The results files, trial directories and labels are the experiment's to set.
     let prefix = format!("gen-{}", std::process::id());
-    let opts = match sweep.options(out.join("results.csv"), out.join("sim"), prefix, "generalize")
-    {
+    let opts = match sweep.options(
+        out.join("results.csv"),
+        out.join("sim"),
+        prefix,
+        "generalize",
+    ) {
         Ok(o) => o,
         Err(code) => return code,
     };

@@ -1039,15 +1039,31 @@ pub fn run(
         .map(|&(s, v)| x.kinematic(s, v))
         .collect::<Result<Vec<_>, _>>()?;
     // The other model's grid, checked before anything is written.
-    let mut beside = model
-        .map(|path| model_grid(&x, path, &grid))
-        .transpose()?;
+    let mut beside = model.map(|path| model_grid(&x, path, &grid)).transpose()?;
     let mut failed = Vec::new();
     if let Some((ctl, text)) = &controller {
-        failed.extend(simulate_grid(&x, ctl, text, None, &grid, &mut points, out, sweep)?);
+        failed.extend(simulate_grid(
+            &x,
+            ctl,
+            text,
+            None,
+            &grid,
+            &mut points,
+            out,
+            sweep,
+        )?);
         // The other model's grid walked the same way, the controller's `[gait] model` set to it.
         if let (Some((_, _, other)), Some(path)) = (&mut beside, model) {
-            failed.extend(simulate_grid(&x, ctl, text, Some(path), &grid, other, out, sweep)?);
+            failed.extend(simulate_grid(
+                &x,
+                ctl,
+                text,
+                Some(path),
+                &grid,
+                other,
+                out,
+                sweep,
+            )?);
         }
     }
     let errors = out.join("errors.csv");
@@ -1101,9 +1117,8 @@ pub fn run(
             base_speed: cfg.base.speed,
             title,
         };
-        crate::figure::draw(&python, &figure, &png).map_err(|e| {
-            GeneralizeError::Figure(format!("drawing {}: {e}", png.display()))
-        })?;
+        crate::figure::draw(&python, &figure, &png)
+            .map_err(|e| GeneralizeError::Figure(format!("drawing {}: {e}", png.display())))?;
     }
     written.push(md);
     Ok(Report {
@@ -1169,8 +1184,8 @@ fn simulate_grid(
 /// several), for the experiment's robot.
 fn model_grid(x: &Experiment, path: &Path, grid: &[(f64, f64)]) -> Result<ModelGrid, RunError> {
     let model_err = |e: &dyn std::fmt::Display| RunError::Model(format!("{}: {e}", path.display()));
-    let document = dmpwalk_core::dmp::ModelDocument::load(path)
-        .map_err(|e| RunError::Model(e.to_string()))?;
+    let document =
+        dmpwalk_core::dmp::ModelDocument::load(path).map_err(|e| RunError::Model(e.to_string()))?;
     let gait = crate::tools::gait_of_document(document, &x.robot).map_err(|e| model_err(&e))?;
     let demos: Vec<(f64, f64)> = match gait.shape() {
         Some(shape) => shape

@@ -1161,10 +1161,11 @@ pub fn read_trials(path: &Path, specs: &[TrialSpec]) -> Result<Vec<TrialRecord>,
     let mut r = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
     let header = r.headers().map_err(|e| bad(e.to_string()))?.clone();
     let column = |name: &str| {
-        header
-            .iter()
-            .position(|h| h == name)
-            .ok_or_else(|| bad(format!("no `{name}` column: not a trials.csv of `dmpwalk robustness`")))
+        header.iter().position(|h| h == name).ok_or_else(|| {
+            bad(format!(
+                "no `{name}` column: not a trials.csv of `dmpwalk robustness`"
+            ))
+        })
     };
     let [trial, key, status, crossed, fell, distance, tilt, digest, error] = [
         "trial",
@@ -1205,7 +1206,10 @@ pub fn read_trials(path: &Path, specs: &[TrialSpec]) -> Result<Vec<TrialRecord>,
             "" => Ok(None),
             "true" => Ok(Some(true)),
             "false" => Ok(Some(false)),
-            v => Err(at(format!("`{}` is {v:?}, not true, false or empty", &header[c]))),
+            v => Err(at(format!(
+                "`{}` is {v:?}, not true, false or empty",
+                &header[c]
+            ))),
         };
         let number = |c: usize| match &row[c] {
             "" => Ok(None),
@@ -1419,21 +1423,33 @@ mod tests {
         assert!(summary(&small, &back).contains("2 draws per category"));
         // A larger protocol (the same draws extended) reports the smaller run's file as a
         // part of itself.
-        let large = RobustnessConfig { trials: 5, ..small.clone() };
+        let large = RobustnessConfig {
+            trials: 5,
+            ..small.clone()
+        };
         let part = read_trials(&file, &super::specs(&large).unwrap()).unwrap();
         assert_eq!(rates(&part), rates(&records));
         let text = summary(&large, &part);
         assert!(
-            text.contains(&format!("{} of the protocol's {} trials", records.len(), 5 * records.len() / 2)),
+            text.contains(&format!(
+                "{} of the protocol's {} trials",
+                records.len(),
+                5 * records.len() / 2
+            )),
             "{text}"
         );
         // Another seed's trials are not this protocol's: refused, naming the line.
-        let other = RobustnessConfig { seed: small.seed + 1, ..small.clone() };
+        let other = RobustnessConfig {
+            seed: small.seed + 1,
+            ..small.clone()
+        };
         let e = read_trials(&file, &super::specs(&other).unwrap())
             .unwrap_err()
             .to_string();
-        assert!(e.contains("line 2") && e.contains("none of this protocol's trials"), "{e}");
+        assert!(
+            e.contains("line 2") && e.contains("none of this protocol's trials"),
+            "{e}"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
-
 }
