@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-use dmpwalk_core::gait::task::{LimitError, TaskUpdate};
+use dmpwalk_core::gait::task::TaskUpdate;
 use dmpwalk_runtime::config::{Config, Pacing};
 use dmpwalk_runtime::files::{LoadFile, SaveFile};
 use dmpwalk_runtime::hil::{format_summary, run_hil, HilOptions};
@@ -916,54 +916,12 @@ fn operator(ipc: &IpcArgs, kind: u32, task: Option<TaskUpdate>) -> ExitCode {
         Ok(reply) => {
             eprintln!(
                 "dmpwalk: refused: {}; the walk goes on unchanged",
-                refusal_text(kind, &reply)
+                dmpwalk_runtime::ipc::refusal_text(kind, &reply)
             );
             ExitCode::from(EXIT_CONFIG)
         }
         Err(e) => fail(&e.to_string()),
     }
-}
-
-/// What a refused request was refused for, in the controller's words: the field, its value
-/// and the allowed range, or the state it was in and what would make the request possible.
-fn refusal_text(kind: u32, reply: &ipc_schema::GaitReply) -> String {
-    use dmpwalk_core::state::ControllerState as S;
-    use ipc_schema::{gait_request_kind, refusal};
-    if let Some(limit) = LimitError::from_reply(reply) {
-        return limit.to_string();
-    }
-    if reply.reason != refusal::WRONG_STATE {
-        return format!("unknown request kind {kind}");
-    }
-    let state = S::from_wire(reply.state);
-    let name = ipc_schema::controller_state_name(reply.state);
-    let when = match state {
-        _ if kind == gait_request_kind::STOP => {
-            "the robot is not walking, so there is nothing to stop".to_string()
-        }
-        Some(S::Waiting) => "no sensor sample has arrived yet: start the sim host (or the \
-                             robot's interface) with the same service prefix; the robot then \
-                             stands up"
-            .to_string(),
-        Some(S::StandUp) => "the robot is standing up: wait until `dmpwalk status` shows state \
-                             stand (a few seconds)"
-            .to_string(),
-        Some(S::LinkLost | S::SafeStop) => "the controller is in a safe stop after a fault or a \
-                                            gap in the sensor samples: once samples arrive \
-                                            again the robot stands up, then it can walk"
-            .to_string(),
-        _ if kind == gait_request_kind::START => {
-            "the walk could not be started from here: stop it, let the robot stand, then start"
-                .to_string()
-        }
-        _ => format!("not possible in state {name}"),
-    };
-    let what = match kind {
-        gait_request_kind::START => "start",
-        gait_request_kind::STOP => "stop",
-        _ => "the request",
-    };
-    format!("{what} is not possible in state {name}: {when}")
 }
 
 fn status(ipc: &IpcArgs) -> ExitCode {
