@@ -118,6 +118,46 @@ fn robustness_writes_rows_rates_figure_and_resumes_after_sigint_without_rerunnin
     let png = std::fs::read(whole.path().join("robustness.png")).unwrap();
     assert!(png.starts_with(b"\x89PNG\r\n\x1a\n"));
 
+    // `--report`: the same summary, figure table and figure from trials.csv alone (no trial
+    // runs: `make reports`); another seed's protocol refuses the file, naming its line.
+    let report = Scratch::new("robust-report");
+    let file = whole.path().join("trials.csv");
+    let mut cmd = Command::new(dmpwalk_bin());
+    cmd.args(["robustness", "--trials", "1", "--report"])
+        .arg(&file)
+        .arg("--config")
+        .arg(config("robustness_tiny.toml"))
+        .arg("--out")
+        .arg(report.path())
+        .current_dir(repo_root());
+    let o = run_bounded(cmd, RUN_TIMEOUT);
+    assert_eq!(o.code(), 0, "{}\n{}", o.stdout, o.stderr);
+    assert!(!report.path().join("trials").exists(), "no trial ran");
+    for name in ["summary.md", "figure.csv", "robustness.png"] {
+        let (a, b) = (whole.path().join(name), report.path().join(name));
+        assert!(
+            std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+            "{} differs from {}",
+            b.display(),
+            a.display()
+        );
+    }
+    let mut cmd = Command::new(dmpwalk_bin());
+    cmd.args(["robustness", "--trials", "1", "--seed", "999", "--report"])
+        .arg(&file)
+        .arg("--config")
+        .arg(config("robustness_tiny.toml"))
+        .arg("--out")
+        .arg(report.path())
+        .current_dir(repo_root());
+    let o = run_bounded(cmd, RUN_TIMEOUT);
+    assert_eq!(o.code(), 2, "{}\n{}", o.stdout, o.stderr);
+    assert!(
+        o.stderr.contains("trials.csv: line 2") && o.stderr.contains("none of this protocol's"),
+        "{}",
+        o.stderr
+    );
+
     // The same sweep one trial at a time, interrupted by SIGINT once a row is on disk.
     let cut = Scratch::new("robust-cut");
     let mut cmd = robustness(

@@ -8,7 +8,7 @@
 //! | [`frames`] | the loop's ticks: one frame source per pacing mode (lockstep, realtime) |
 //! | [`rt`] | the injectable clock, the deadline pacer, loop statistics, the realtime set-up (SCHED_FIFO, mlockall, pinning) |
 //! | [`sample_check`] | the validation of every sensor sample before the controller sees it |
-//! | [`ipc`] | the iceoryx2 ports of the controller and the operator |
+//! | [`ipc`] | the iceoryx2 ports of the controller and the operator, and the operator's refusal messages |
 //! | [`telemetry`] | the per-tick record out of the loop through a lock-free ring, into CSV and MCAP |
 //! | [`hil`] | `dmpwalk hil`: the sim host and the controller as two processes |
 //! | [`daemon`] | `dmpwalk run`: the controller as a service (signals, reloads, systemd) |
