@@ -558,9 +558,9 @@ pub fn summary(config: &UnevenConfig, controller: &Config, rows: &[Outcome]) -> 
          ground level: a rise {} m from the start (a platform: up there, down {} m later), a \
          drop {} m from the start. Only the sim host is told the terrain. Each run: lockstep \
          HIL, {} s simulated. **Crossed**: the pelvis got {} m beyond the (far) edge without \
-         falling and still walking; **fell**: pelvis below 70 % of the hip height or torso tilt \
-         over 30°; tilt is the largest torso tilt while walking, force the largest normal force \
-         of either sole while walking (BW = body weight).\n\n",
+         falling and still walking; **fell**: pelvis below {:.0} % of the hip height or torso \
+         tilt over {:.0}°; tilt is the largest torso tilt while walking, force the largest normal \
+         force of either sole while walking (BW = body weight).\n\n",
         controller.file.display(),
         t.step_length,
         t.speed,
@@ -571,6 +571,8 @@ pub fn summary(config: &UnevenConfig, controller: &Config, rows: &[Outcome]) -> 
         config.drop_x,
         config.duration,
         config.walk_past,
+        100.0 * dmpwalk_core::fall::FALL_HEIGHT_FRACTION,
+        dmpwalk_core::fall::FALL_TILT_DEG,
     ));
     out.push_str(&format!(
         "Adaptation (`[gait.adaptation]`): an impact after {} of the swing on ground more than \

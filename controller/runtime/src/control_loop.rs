@@ -32,7 +32,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use dmpwalk_core::fall::{fallen, tilt_from_quaternion};
 use dmpwalk_core::state::{ControllerState, SafeStopReason};
-use ipc_schema::{command_mode, CommandSample, ControllerStatus, SensorSample};
+use ipc_schema::{command_mode, CommandSample, ControllerStatus, SensorSample, JOINT_COUNT};
 
 use crate::config::Pacing;
 use crate::frames::{Frame, FrameSource, LockstepFrames, RealtimeFrames};
@@ -517,10 +517,10 @@ pub fn guard_command(c: &mut CommandSample, damping: f64) -> bool {
         return false;
     }
     c.mode = command_mode::DAMP;
-    c.q_des = [0.0; 12];
-    c.qd_des = [0.0; 12];
-    c.kp = [0.0; 12];
-    c.kd = [damping; 12];
+    c.q_des = [0.0; JOINT_COUNT];
+    c.qd_des = [0.0; JOINT_COUNT];
+    c.kp = [0.0; JOINT_COUNT];
+    c.kd = [damping; JOINT_COUNT];
     true
 }
 

@@ -73,6 +73,11 @@ pub const MCAP_SCHEMA_NAME: &str = "dmpwalk.TickRecord.v2";
 /// Write buffer of each telemetry file (bytes): a second of CSV rows, so the writer makes a
 /// few large writes a second instead of one per row.
 const FILE_BUFFER: usize = 1 << 20;
+
+/// The smallest telemetry ring (records): a smaller one would drop records while the writer
+/// sleeps its period (`WRITER_PERIOD`, 5 ticks); 16 hold three periods' ticks.
+const MIN_RING_CAPACITY: usize = 16;
+
 /// Initial size of the buffer one JSON message is written into (bytes): a message is about
 /// 5 kB, so it never grows after the first.
 const MESSAGE_BUFFER: usize = 8192;
@@ -565,7 +570,8 @@ pub fn start_with(
     formats: TelemetryFormats,
 ) -> Result<(TelemetrySink, TelemetryWriter), TelemetryError> {
     let mut files = Files::open(dir, formats)?;
-    let (mut producer, mut consumer) = RingBuffer::<TickRecord>::new(capacity.max(16));
+    let (mut producer, mut consumer) =
+        RingBuffer::<TickRecord>::new(capacity.max(MIN_RING_CAPACITY));
     // Touch every slot once now: the loop's first pass through the ring then takes no page
     // faults, and the memory is resident from the start instead of growing for `capacity`
     // ticks.
