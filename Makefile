@@ -95,8 +95,9 @@ test-rust: build
 test-python: venv
 	cd sim_host && ../$(VENV)/bin/python -m pytest -q
 
-# The README's measured tables against the committed generated files they came from (a table
-# edited by hand, or a generated file not embedded, fails naming the table and the row).
+# The README's (and docs/feedback_gains.md's) measured tables against the committed generated
+# files they came from (a table edited by hand, or a generated file not embedded, fails naming
+# the table and the row), and the reports against the results files in docs/data/.
 .PHONY: check-readme
 check-readme: venv
 	$(PY) tools/figures.py check
@@ -193,7 +194,8 @@ figures: setup
 # via `dmpwalk robustness --report`) and docs/robustness.png; docs/data/feedback-gains/PAIR/
 # trials.csv (tools/feedback_gains.py's per-pair files) gives docs/feedback_gains.md's result
 # (docs/generated/feedback_gains.md). To publish a new run: copy its trials.csv there, then
-# `make reports` (`make figures` runs it too) and commit docs/.
+# `make reports` (`make figures` runs it too) and commit docs/. Each report names its results
+# file's SHA-256; `make check-readme` fails while a results file differs from its report's.
 reports: build venv
 	$(PY) tools/figures.py reports --bin $(BIN) --out $(OUT)/figures
 

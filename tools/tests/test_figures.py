@@ -18,7 +18,7 @@ def repo(
 ) -> str:
     gen = tmp_path / "docs" / "generated"
     gen.mkdir(parents=True)
-    header = figures.HEADER.format(command="dmpwalk x")
+    header = figures.HEADER.format(command="dmpwalk x", data="")
     (gen / "t.md").write_text("\n".join([header, *(generated or TABLE)]) + "\n")
     return "\n".join(
         [
@@ -102,7 +102,7 @@ def test_the_committed_readme_agrees_with_docs_generated():
 
 def test_a_block_of_another_document_is_checked_and_named(tmp_path):
     readme = repo(tmp_path, TABLE)
-    header = figures.HEADER.format(command="tools/x.py --report d")
+    header = figures.HEADER.format(command="tools/x.py --report d", data="")
     (tmp_path / "docs" / "generated" / "u.md").write_text(
         "\n".join([header, *TABLE]) + "\n"
     )
@@ -154,3 +154,27 @@ def test_a_run_the_machine_stalled_is_named_disturbed(tmp_path):
         figures.disturbed(quiet, log)
         == "sim host holds 2: the machine stalled a process"
     )
+
+
+def test_a_results_file_replaced_without_make_reports_is_stale(tmp_path, monkeypatch):
+    data = tmp_path / "docs" / "data" / "r" / "trials.csv"
+    data.parent.mkdir(parents=True)
+    data.write_text("trial,draw\na,00000\n")
+    monkeypatch.setattr(figures, "ROOT", tmp_path)
+    monkeypatch.setattr(figures, "GENERATED", tmp_path / "docs" / "generated")
+    figures.write_generated("r.md", "dmpwalk r --report", TABLE, data)
+    first = (tmp_path / "docs" / "generated" / "r.md").read_text().splitlines()[0]
+    assert f"data docs/data/r/trials.csv sha256:{figures.data_digest(data)}" in first
+    assert figures.stale_data(tmp_path) == []
+    data.write_text("trial,draw\na,00000\nb,00001\n")
+    (problem,) = figures.stale_data(tmp_path)
+    assert problem.startswith("docs/generated/r.md: docs/data/r/trials.csv is ")
+    assert problem.endswith("run `make reports`")
+    # A directory of results (the feedback gains' pairs): a file added to it is a change.
+    pairs = tmp_path / "docs" / "data" / "g"
+    (pairs / "a--b").mkdir(parents=True)
+    (pairs / "a--b" / "trials.csv").write_text("x\n")
+    before = figures.data_digest(pairs)
+    (pairs / "c--d").mkdir()
+    (pairs / "c--d" / "trials.csv").write_text("x\n")
+    assert figures.data_digest(pairs) != before
