@@ -484,17 +484,10 @@ fn main() -> ExitCode {
                     Err(e) => return usage(&e.to_string()),
                 }
             }
-            if !(duration.is_finite() && duration > 0.0) {
-                eprintln!(
-                    "dmpwalk: --duration must be a positive number of seconds, got {duration}"
-                );
-                return ExitCode::from(EXIT_CONFIG);
-            }
-            if let Some(p) = &service_prefix {
-                if let Err(e) = ipc_schema::services::ServiceNames::new(p) {
-                    eprintln!("dmpwalk: --service-prefix {p:?}: {e}");
-                    return ExitCode::from(EXIT_CONFIG);
-                }
+            if let Err(code) = seconds("--duration", Some(duration))
+                .and_then(|()| service_prefix.as_deref().map_or(Ok(()), prefix_ok))
+            {
+                return code;
             }
             let pacing = if realtime {
                 Pacing::Realtime
@@ -541,22 +534,11 @@ fn main() -> ExitCode {
                 Ok(c) => c,
                 Err(code) => return code,
             };
-            for (name, v) in [
-                ("--connect-timeout", connect_timeout),
-                ("--duration", duration),
-            ] {
-                if let Some(v) = v {
-                    if !(v.is_finite() && v > 0.0) {
-                        eprintln!("dmpwalk: {name} must be a positive number of seconds, got {v}");
-                        return ExitCode::from(EXIT_CONFIG);
-                    }
-                }
-            }
-            if let Some(p) = &service_prefix {
-                if let Err(e) = ipc_schema::services::ServiceNames::new(p) {
-                    eprintln!("dmpwalk: --service-prefix {p:?}: {e}");
-                    return ExitCode::from(EXIT_CONFIG);
-                }
+            if let Err(code) = seconds("--connect-timeout", connect_timeout)
+                .and_then(|()| seconds("--duration", duration))
+                .and_then(|()| service_prefix.as_deref().map_or(Ok(()), prefix_ok))
+            {
+                return code;
             }
             let formats = telemetry.formats();
             let opts = dmpwalk_runtime::daemon::DaemonOptions {
@@ -881,6 +863,23 @@ fn rollout(
     }
 }
 
+/// A duration option, when given: a positive, finite number of seconds.
+fn seconds(name: &str, value: Option<f64>) -> Result<(), ExitCode> {
+    match value {
+        Some(v) if !(v.is_finite() && v > 0.0) => Err(usage(&format!(
+            "{name} must be a positive number of seconds, got {v}"
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// A `--service-prefix` the service names can be built from.
+fn prefix_ok(prefix: &str) -> Result<(), ExitCode> {
+    ipc_schema::services::ServiceNames::new(prefix)
+        .map(|_| ())
+        .map_err(|e| usage(&format!("--service-prefix {prefix:?}: {e}")))
+}
+
 fn usage(message: &str) -> ExitCode {
     eprintln!("dmpwalk: {message}");
     ExitCode::from(EXIT_CONFIG)
@@ -1089,8 +1088,8 @@ fn trial(
         Err(e) => return usage(&e.to_string()),
     };
     let prefix = prefix.unwrap_or_else(|| format!("trial-{}-{}", spec.key(), std::process::id()));
-    if let Err(e) = ipc_schema::services::ServiceNames::new(&prefix) {
-        return usage(&format!("--service-prefix {prefix:?}: {e}"));
+    if let Err(code) = prefix_ok(&prefix) {
+        return code;
     }
     let stop = dmpwalk_runtime::signals::termination_flag();
     if let Some(pid) = parent {
