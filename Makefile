@@ -235,7 +235,8 @@ fuzz: build
 	FUZZ_CASES=$(FUZZ_CASES) $(CARGO) test --release -p dmpwalk-tests --test fuzz -- --nocapture
 
 # Issue 15.3 / 17: the robustness protocol through the trial runner (JOBS worker processes;
-# default, the runner's: the number of cores). RESUME=1 finishes an interrupted run.
+# default, the runner's: the number of cores). RESUME=1 finishes an interrupted run. To publish
+# it in the README: cp $(OUT)/robustness/trials.csv docs/data/robustness/ && make reports.
 .PHONY: robustness bench-sweep
 JOBS ?=
 robustness: setup
