@@ -142,6 +142,28 @@ fn robustness_writes_rows_rates_figure_and_resumes_after_sigint_without_rerunnin
             a.display()
         );
     }
+    // The runner's results.csv (all an interrupted run has) reports the same, and gives the
+    // trials.csv.
+    let from_results = Scratch::new("robust-report-results");
+    let mut cmd = Command::new(dmpwalk_bin());
+    cmd.args(["robustness", "--trials", "1", "--report"])
+        .arg(whole.path().join("results.csv"))
+        .arg("--config")
+        .arg(config("robustness_tiny.toml"))
+        .arg("--out")
+        .arg(from_results.path())
+        .current_dir(repo_root());
+    let o = run_bounded(cmd, RUN_TIMEOUT);
+    assert_eq!(o.code(), 0, "{}\n{}", o.stdout, o.stderr);
+    for name in ["trials.csv", "summary.md", "figure.csv", "robustness.png"] {
+        let (a, b) = (whole.path().join(name), from_results.path().join(name));
+        assert!(
+            std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+            "{} differs from {}",
+            b.display(),
+            a.display()
+        );
+    }
     let mut cmd = Command::new(dmpwalk_bin());
     cmd.args(["robustness", "--trials", "1", "--seed", "999", "--report"])
         .arg(&file)

@@ -268,8 +268,9 @@ enum Cmd {
         #[arg(long)]
         service_prefix: Option<String>,
         /// Run no trial: compute summary.md, figure.csv and robustness.png into --out from
-        /// TRIALS_CSV, a trials.csv this protocol (with these --trials and --seed) wrote
-        /// (`make figures` reports docs/data/robustness/trials.csv this way).
+        /// TRIALS_CSV, a trials.csv this protocol (with these --trials and --seed) wrote, or its
+        /// results.csv (then trials.csv too; an interrupted run has only that). `make reports`
+        /// reports docs/data/robustness/trials.csv this way.
         #[arg(long, value_name = "TRIALS_CSV",
               conflicts_with_all = ["service_prefix", "jobs", "ray", "resume"])]
         report: Option<PathBuf>,
@@ -1206,7 +1207,8 @@ fn robustness_report(
         Err(
             e @ (RobustnessError::Config { .. }
             | RobustnessError::Controller(_)
-            | RobustnessError::Trials { .. }),
+            | RobustnessError::Trials { .. }
+            | RobustnessError::Sweep(_)),
         ) => usage(&e.to_string()),
         Err(e) => fail(&e.to_string()),
     }

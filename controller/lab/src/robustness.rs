@@ -1130,7 +1130,9 @@ pub struct Reported {
 /// files joined), without running a trial. Every row must be one of the protocol's trials (its
 /// `key`, the spec's hash, names the controllers' and the sim's text, the draw and the
 /// duration): a row of another protocol, seed or controller is refused, naming its line. The
-/// protocol's trials the file lacks are left out of the rates (each cell says its n).
+/// protocol's trials the file lacks are left out of the rates (each cell says its n). FILE may
+/// also be the runner's `results.csv` (an interrupted run has no `trials.csv` yet): its rows are
+/// matched by spec hash, and `out/trials.csv` is written from them too.
 pub fn report(
     cfg: &RobustnessConfig,
     trials: &Path,
@@ -1138,17 +1140,69 @@ pub fn report(
     python: &Path,
 ) -> Result<Reported, RobustnessError> {
     let specs = specs(cfg)?;
-    let records = read_trials(trials, &specs)?;
+    let runners = is_results_file(trials)?;
+    let records = if runners {
+        read_results(trials, &specs)?
+    } else {
+        read_trials(trials, &specs)?
+    };
     std::fs::create_dir_all(out).map_err(|source| RobustnessError::Io {
         path: out.to_path_buf(),
         source,
     })?;
+    if runners {
+        write_trials(&out.join("trials.csv"), &records)?;
+    }
     let summary = write_report(cfg, &records, out, python)?;
     Ok(Reported {
         summary,
         found: records.len(),
         protocol: specs.len(),
     })
+}
+
+/// Whether `path` is the runner's results file (its header opens with the record's fields).
+fn is_results_file(path: &Path) -> Result<bool, RobustnessError> {
+    let mut r = csv::Reader::from_path(path).map_err(|e| RobustnessError::Trials {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let header = r.headers().map_err(|e| RobustnessError::Trials {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    let core = crate::sweep::core_header();
+    Ok(header.len() >= core.len() && header.iter().zip(&core).all(|(a, b)| a == b))
+}
+
+/// The records of the runner's `results.csv`, each completed from its spec in `specs` (matched
+/// by spec hash), in spec order.
+fn read_results(path: &Path, specs: &[TrialSpec]) -> Result<Vec<TrialRecord>, RobustnessError> {
+    let (_, records) = crate::sweep::read_results(path)?;
+    let index: std::collections::HashMap<String, usize> = specs
+        .iter()
+        .enumerate()
+        .map(|(i, s)| (s.hash(), i))
+        .collect();
+    let mut found: Vec<Option<TrialRecord>> = vec![None; specs.len()];
+    for (i, r) in records.into_iter().enumerate() {
+        let at = |message: String| RobustnessError::Trials {
+            path: path.to_path_buf(),
+            message: format!("line {} ({}): {message}", i + 2, r.core.name),
+        };
+        let Some(&k) = index.get(&r.core.spec_hash) else {
+            return Err(at(format!(
+                "spec hash {} is none of this protocol's trials (with these --trials and \
+                 --seed): another protocol, seed, draw count or controller config ran it",
+                r.core.spec_hash
+            )));
+        };
+        if found[k].is_some() {
+            return Err(at(format!("trial {} appears twice", specs[k].name)));
+        }
+        found[k] = Some(crate::sweep::complete(r, &specs[k]));
+    }
+    Ok(found.into_iter().flatten().collect())
 }
 
 /// The records of a `trials.csv` ([`write_trials`]), each completed from its spec in `specs`

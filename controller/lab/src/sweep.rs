@@ -637,7 +637,7 @@ fn outcome_word(r: &TrialRecord) -> &'static str {
 
 /// A record read back from the results file gets the spec's params, tags and measure names
 /// (the file alone cannot tell a numeric tag from a param).
-fn complete(mut r: TrialRecord, spec: &TrialSpec) -> TrialRecord {
+pub(crate) fn complete(mut r: TrialRecord, spec: &TrialSpec) -> TrialRecord {
     let measures = spec.analysis.measures();
     r.measures.retain(|k, _| measures.contains(&k.as_str()));
     r.params = spec.params.clone();
