@@ -236,7 +236,9 @@ fuzz: build
 
 # Issue 15.3 / 17: the robustness protocol through the trial runner (JOBS worker processes;
 # default, the runner's: the number of cores). RESUME=1 finishes an interrupted run. To publish
-# it in the README: cp $(OUT)/robustness/trials.csv docs/data/robustness/ && make reports.
+# it in the README: cp $(OUT)/robustness/trials.csv docs/data/robustness/ && make reports (an
+# interrupted run: `$(BIN) robustness --report $(OUT)/robustness/results.csv --out DIR` first
+# writes DIR/trials.csv from its results.csv).
 .PHONY: robustness bench-sweep
 JOBS ?=
 robustness: setup
