@@ -11,11 +11,14 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from .. import wire
 from .robot import Robot, load_robot
 from .strict_toml import ConfigError, bounded, load_toml
+
+if TYPE_CHECKING:
+    from .user_model import ImportedRobot
 
 #: Physics timestep (s). Fixed: the wire's tick is one physics step and the controller runs at
 #: 1 kHz.
@@ -419,7 +422,19 @@ class Setup:
     config_path: Path
     robot_path: Path
     config: SimConfig
-    robot: Robot
+    #: The parametric robot (robot.toml), or a user's MJCF robot (a robot file with [source]).
+    robot: Robot | ImportedRobot
+
+
+def load_any_robot(path: str | Path) -> Robot | ImportedRobot:
+    """A robot file: one written by ``dmpwalk robot import`` (it has a [source] table naming
+    the user's MJCF), or the parametric robot.toml."""
+    from .user_model import load_imported, source_of
+
+    source = source_of(path)
+    if source is not None:
+        return load_imported(path, source)
+    return load_robot(path)
 
 
 def load_config(path: str | Path, robot_override: str | Path | None = None) -> Setup:
@@ -430,8 +445,10 @@ def load_config(path: str | Path, robot_override: str | Path | None = None) -> S
     path = Path(path)
     cfg = load_toml(path, SimConfig)
     robot_path = Path(robot_override) if robot_override is not None else path.parent / cfg.robot
-    robot = load_robot(robot_path)
+    robot = load_any_robot(robot_path)
     for i, (qi, j) in enumerate(zip(cfg.initial.q, robot.joints, strict=True)):
+        if j.range is None:
+            continue
         lo, hi = j.range
         if not lo <= qi <= hi:
             raise ConfigError(

@@ -21,6 +21,9 @@ from .config import Setup
 from .contact import NEVER, TouchdownDetector
 from .disturbance import Pushes
 from .sole import SoleLoadCells
+from .user_model import ImportedRobot, compile_user_model
+from .wiring import Wiring
+from .wiring import builtin as builtin_wiring
 
 #: Standard gravity (m/s²): the robot's weight, against which the contact thresholds are set.
 GRAVITY = 9.81
@@ -32,16 +35,27 @@ _CMD_ARRAYS = wire.RUST_LAYOUT["CommandSample"][3]["q_des"] // 8
 _TIME = _F["time"]
 
 
+def plant_model(setup: Setup) -> tuple[mujoco.MjModel, Wiring]:
+    """The compiled model of the setup's robot and its wiring: the parametric biped built from
+    robot.toml, or the user's own MJCF for a robot file from ``dmpwalk robot import``."""
+    cfg = setup.config
+    if isinstance(setup.robot, ImportedRobot):
+        return compile_user_model(setup.robot, cfg.terrain, cfg.physics, cfg.payload)
+    model = mdl.compile_model(setup.robot, cfg.terrain, cfg.physics, cfg.payload)
+    return model, builtin_wiring(model)
+
+
 class Simulation:
     """The robot: model, data, servo law, contact detection and the sensor sample."""
 
     def __init__(self, setup: Setup) -> None:
         cfg = setup.config
         self.setup = setup
-        self.model = mdl.compile_model(setup.robot, cfg.terrain, cfg.physics, cfg.payload)
+        self.model, w = plant_model(setup)
+        self.wiring = w
         self.data = mujoco.MjData(self.model)
         m, d = self.model, self.data
-        total = float(m.body_subtreemass[m.body("pelvis").id])
+        total = float(m.body_subtreemass[m.body(w.pelvis).id])
         #: The payload's mass (kg), 0 without one.
         self.payload_mass = 0.0 if cfg.payload is None else float(m.body(mdl.PAYLOAD_BODY).mass[0])
         #: The robot's own mass and weight, without the payload: the contact thresholds are
@@ -50,45 +64,44 @@ class Simulation:
         self.weight = self.mass * GRAVITY
         self.hold_kd = cfg.damping_hold.kd
 
-        # Index bookkeeping: the wire's joint order in qpos/qvel, checked rather than assumed.
-        qadr = [int(m.jnt_qposadr[m.joint(n).id]) for n in wire.JOINT_NAMES]
-        vadr = [int(m.jnt_dofadr[m.joint(n).id]) for n in wire.JOINT_NAMES]
-        if qadr != list(range(7, 19)) or vadr != list(range(6, 18)):
-            raise RuntimeError("the model's joints are not in wire order after the free joint")
-        sadr = {
-            n: int(m.sensor_adr[m.sensor(n).id])
-            for n in (mdl.ACCEL_SENSOR, *mdl.TOUCH_SENSORS, mdl.GYRO_SENSOR)
-        }
-        acc, tl, tr = sadr[mdl.ACCEL_SENSOR], *(sadr[n] for n in mdl.TOUCH_SENSORS)
+        sadr = {n: int(m.sensor_adr[m.sensor(n).id]) for n in (w.accel, *w.touch, w.gyro)}
+        acc, tl, tr = sadr[w.accel], *(sadr[n] for n in w.touch)
         if not (tl == acc + 3 and tr == tl + 1):
             raise RuntimeError("sensor order changed: accelerometer, left touch, right touch")
 
-        # The sample and numpy views of it, made once. Each step copies six slices of MjData
-        # into it, or (see _gather) one gather with the same effect.
+        # The sample and numpy views of it, made once. Each step copies six gathers of MjData
+        # into it (destination, source array, indices into it), or (see _gather) one gather
+        # with the same effect.
         self.sample = wire.SensorSample()
         self.sample_addr = ctypes.addressof(self.sample)
         f = np.frombuffer(self.sample, dtype=np.float64)
+        fq, fd = w.free_qpos, w.free_dof
         self._copies = (
-            (f[_F["q"] : _F["q"] + 12], d.qpos[7:19]),
-            (f[_F["pelvis_position"] : _F["pelvis_position"] + 7], d.qpos[0:7]),
-            (f[_F["qd"] : _F["qd"] + 12], d.qvel[6:18]),
+            (f[_F["q"] : _F["q"] + 12], d.qpos, w.qpos),
+            (f[_F["pelvis_position"] : _F["pelvis_position"] + 7], d.qpos, np.arange(fq, fq + 7)),
+            (f[_F["qd"] : _F["qd"] + 12], d.qvel, w.dof),
             # Free-joint qvel: linear velocity in the world frame, then angular velocity in the
             # pelvis frame, which is what the gyro at the pelvis origin reads at this state.
-            (f[_F["pelvis_velocity"] : _F["pelvis_velocity"] + 6], d.qvel[0:6]),
-            (f[_F["tau"] : _F["tau"] + 12], d.actuator_force),
+            (f[_F["pelvis_velocity"] : _F["pelvis_velocity"] + 6], d.qvel, np.arange(fd, fd + 6)),
+            (f[_F["tau"] : _F["tau"] + 12], d.actuator_force, np.arange(12)),
             # Accelerometer and the two touch sensors, contiguous in sensordata and the sample.
-            (f[_F["imu_acceleration"] : _F["imu_acceleration"] + 5], d.sensordata[acc : acc + 5]),
+            (
+                f[_F["imu_acceleration"] : _F["imu_acceleration"] + 5],
+                d.sensordata,
+                np.arange(acc, acc + 5),
+            ),
         )
         self._f = f
         self._sensordata = d.sensordata
         self._touch = (tl, tr)
         self._gather = self._make_gather()
         corners = f[_F["foot_corner_force"] : _F["foot_corner_force"] + 8].reshape(2, 4)
-        self.load_cells = SoleLoadCells(m, d, mdl.FOOT_GEOMS, mdl.CONTACT_SENSORS, corners)
+        kind, frames = w.frames
+        self.load_cells = SoleLoadCells(m, d, frames, w.contacts, corners, frame_kind=kind)
         self._load_cells = self.load_cells.update
 
         # Pushes on the pelvis: xfrc_applied is written only where a window opens or closes.
-        pelvis = m.body("pelvis").id
+        pelvis = m.body(w.pelvis).id
         self.pushes = Pushes(
             cfg.pushes,
             d.xfrc_applied[pelvis],
@@ -97,9 +110,10 @@ class Simulation:
         #: The next step at which a push window opens or closes (NO_EVENT if none).
         self._disturb_at = self.pushes.next_event
 
-        # The servo: actuator force = ctrl − kp·q − kd·qd (unit gain, affine bias).
-        self._ctrl = d.ctrl
-        self._bias = m.actuator_biasprm[:, 1:3]  # columns (−kp, −kd), one row per joint
+        # The servo: actuator force = ctrl − kp·q − kd·qd (unit gain, affine bias) on the first
+        # twelve actuators, the legs in wire order (a user's model has hold PDs after them).
+        self._ctrl = d.ctrl[:12]
+        self._bias = m.actuator_biasprm[:12, 1:3]  # columns (−kp, −kd), one row per joint
         self._tmp = np.zeros((2, 12))
         self._gains_set: bytes | None = None  # the kp, kd bytes now in actuator_biasprm
 
@@ -130,14 +144,16 @@ class Simulation:
         """Put the robot in its initial pose (at rest) and fill sample 0."""
         m, d = self.model, self.data
         ini = self.setup.config.initial
+        w = self.wiring
         mujoco.mj_resetData(m, d)
-        d.qpos[0:7] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
-        d.qpos[7:19] = ini.q
+        d.qpos[w.free_qpos : w.free_qpos + 7] = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+        d.qpos[w.qpos] = ini.q
+        d.qpos[w.held_qpos] = w.held_posture
         mujoco.mj_kinematics(m, d)
-        lowest = [self._lowest_sole_point(g) for g in mdl.FOOT_GEOMS]
+        lowest = [min(self._lowest_sole_point(g) for g in foot) for foot in w.sole_geoms]
         ground = self.setup.config.terrain.height_at(0.0)
         height = ini.height if ini.height is not None else ground - min(lowest)
-        d.qpos[2] = height
+        d.qpos[w.free_qpos + 2] = height
         self.servo_damp(0.0)
         mujoco.mj_forward(m, d)  # includes mj_step1's stages: the first advance() can follow
         on_ground = [abs(z + height - ground) < 1e-3 for z in lowest]
@@ -164,17 +180,17 @@ class Simulation:
         """
         base = self.data.qpos.ctypes.data
         first = self._copies[0][0].ctypes.data
-        idx = np.empty(sum(dst.size for dst, _ in self._copies), dtype=np.intp)
+        idx = np.empty(sum(dst.size for dst, _, _ in self._copies), dtype=np.intp)
         end = 0
-        for dst, src in self._copies:
+        for dst, src, at_src in self._copies:
             off = src.ctypes.data - base
             if off < 0 or off % 8 or src.strides != (8,) or dst.strides != (8,):
                 return None
             at = (dst.ctypes.data - first) // 8
             if not 0 <= at <= idx.size - dst.size:
                 return None
-            idx[at : at + dst.size] = off // 8 + np.arange(src.size)
-            end = max(end, off + src.nbytes)
+            idx[at : at + dst.size] = off // 8 + at_src
+            end = max(end, off + 8 * (int(at_src.max()) + 1))
         block = self._f[_F["q"] : _F["q"] + idx.size]
         if block.ctypes.data != first or _F["foot_force"] + 2 != _F["q"] + idx.size:
             return None
@@ -197,8 +213,8 @@ class Simulation:
             take, idx, block = self._gather
             take(idx, out=block, mode="clip")  # the method: np.take() adds ~0.7 µs of dispatch
         else:
-            for dst, src in self._copies:
-                dst[...] = src
+            for dst, src, at_src in self._copies:
+                np.take(src, at_src, out=dst)
         s = self.sample
         seq = self.seq
         s.seq = seq

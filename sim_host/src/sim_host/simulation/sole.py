@@ -106,19 +106,34 @@ class SoleLoadCells:
     __slots__ = ("_ctx", "_keep", "_found", "_sensordata", "update")
 
     def __init__(
-        self, model, data, foot_geoms: tuple[str, str], sensors: tuple[str, str], out: np.ndarray
+        self,
+        model,
+        data,
+        foot_geoms: tuple[str, str],
+        sensors: tuple[str, str],
+        out: np.ndarray,
+        frame_kind: str = "geom",
     ) -> None:
-        ids = [int(model.geom(n).id) for n in foot_geoms]
+        """``foot_geoms`` name the two sole boxes, or with ``frame_kind="site"`` two box sites
+        whose frame and half sizes are the sole rectangle's (a sole of several boxes)."""
+        if frame_kind == "geom":
+            ids = [int(model.geom(n).id) for n in foot_geoms]
+            sizes, xpos, xmat = model.geom_size, data.geom_xpos, data.geom_xmat
+        elif frame_kind == "site":
+            ids = [int(model.site(n).id) for n in foot_geoms]
+            sizes, xpos, xmat = model.site_size, data.site_xpos, data.site_xmat
+        else:
+            raise ValueError(f"frame_kind {frame_kind!r}: expected 'geom' or 'site'")
         adr = [int(model.sensor_adr[model.sensor(n).id]) for n in sensors]
         dims = [int(model.sensor_dim[model.sensor(n).id]) for n in sensors]
         if dims != [CONTACT_SLOTS * _SLOT] * 2:
             raise RuntimeError("the feet's contact sensors are not the load cells' layout")
-        half = [model.geom_size[i][:2] for i in ids]
+        half = [sizes[i][:2] for i in ids]
         if not np.array_equal(half[0], half[1]):
             raise RuntimeError("the two soles differ in size")
         if out.shape != (2, 4) or not out.flags["C_CONTIGUOUS"] or out.dtype != np.float64:
             raise ValueError("out must be a contiguous 2 × 4 float64 array")
-        sd, xpos, xmat = data.sensordata, data.geom_xpos, data.geom_xmat
+        sd = data.sensordata
         for a in (sd, xpos, xmat):
             if not a.flags["C_CONTIGUOUS"] or a.dtype != np.float64:
                 raise RuntimeError("MjData's arrays are not contiguous float64")
