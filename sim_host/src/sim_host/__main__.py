@@ -114,8 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # noqa: BLE001 - a model that does not compile is a runtime failure
         log.error("cannot build the model from %s: %s", setup.robot_path, e)
         return EXIT_RUNTIME
-    r = setup.robot
-    height = r.standing_hip_height + r.geometry.torso_height + r.geometry.head_height
+    height = setup.robot.height
     mode = "sim-alone" if args.sim_alone else ("realtime" if realtime else "lockstep")
     log.info(
         "model %.1f kg%s, %.2f m (%s); %s; prefix %s; config %s",

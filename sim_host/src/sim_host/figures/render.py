@@ -31,7 +31,8 @@ from PIL import Image, ImageDraw  # noqa: E402
 
 from .. import wire  # noqa: E402
 from ..simulation.config import load_config  # noqa: E402
-from ..simulation.model import CAMERA, compile_model  # noqa: E402
+from ..simulation.model import CAMERA  # noqa: E402
+from ..simulation.plant import plant_model  # noqa: E402
 from .spec import Strip  # noqa: E402
 
 
@@ -69,18 +70,20 @@ class Scene:
 
     def __init__(self, sim_config: str, robot: str | None, width: int, height: int) -> None:
         setup = load_config(sim_config, robot)
-        self.model = compile_model(
-            setup.robot, setup.config.terrain, setup.config.physics, setup.config.payload
-        )
+        self.model, self.wiring = plant_model(setup)
         self.model.vis.global_.offwidth = max(self.model.vis.global_.offwidth, width)
         self.model.vis.global_.offheight = max(self.model.vis.global_.offheight, height)
         self.data = mujoco.MjData(self.model)
+        self.data.qpos[self.wiring.held_qpos] = self.wiring.held_posture
         self.renderer = mujoco.Renderer(self.model, height=height, width=width)
 
     def frame(self, qpos: np.ndarray, camera: str = CAMERA) -> np.ndarray:
-        """The robot in pose `qpos`, seen by the model's camera `camera`, or with "above" from
-        the side and slightly above, following the pelvis (small steps in the ground show)."""
-        self.data.qpos[: len(qpos)] = qpos
+        """The robot in pose `qpos` (pelvis position, quaternion, the 12 joints in wire order),
+        seen by the model's camera `camera`, or with "above" from the side and slightly above,
+        following the pelvis (small steps in the ground show)."""
+        w = self.wiring
+        self.data.qpos[w.free_qpos : w.free_qpos + 7] = qpos[:7]
+        self.data.qpos[w.qpos] = qpos[7:]
         mujoco.mj_forward(self.model, self.data)
         if camera == "above":
             cam = mujoco.MjvCamera()

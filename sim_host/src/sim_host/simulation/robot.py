@@ -172,6 +172,12 @@ class Robot:
         g = self.geometry
         return g.thigh_length + g.shank_length + g.ankle_height
 
+    @property
+    def height(self) -> float:
+        """Overall height standing with straight legs (m): sole to the top of the head."""
+        g = self.geometry
+        return self.standing_hip_height + g.torso_height + g.head_height
+
 
 def load_robot(path: str | Path) -> Robot:
     """Load and validate robot.toml; raises ConfigError naming the file and field."""

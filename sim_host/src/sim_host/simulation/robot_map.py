@@ -292,7 +292,7 @@ def _soles(
                 raise ConfigError(
                     f,
                     where,
-                    f"{name!r} is not fixed to {last_joint!r}'s body {last_name!r} "
+                    f"{name!r} is not fixed to the body {last_name!r} of {last_joint!r} "
                     "(expected that body or a child welded to it)",
                 )
             out.append(g)
@@ -305,7 +305,7 @@ def _soles(
         raise ConfigError(
             f,
             where,
-            f"{leg.foot!r} is not {last_joint!r}'s body {last_name!r} or a child welded to it",
+            f"{leg.foot!r} is not the body {last_name!r} of {last_joint!r} or a child welded to it",
         )
     boxes = tuple(
         g

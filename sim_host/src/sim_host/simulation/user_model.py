@@ -404,7 +404,9 @@ def compile_user_model(
     try:
         model = spec.compile()
     except Exception as e:  # noqa: BLE001 - a name clash with what the sim host adds, ...
-        raise ConfigError(robot.mjcf, "", f"cannot compile it with the sim host's additions: {e}")
+        raise ConfigError(
+            robot.mjcf, "", f"cannot compile it with the sim host's additions: {e}"
+        ) from None
     return model, _wiring(model, robot, st, m0)
 
 
