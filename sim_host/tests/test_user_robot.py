@@ -237,16 +237,25 @@ def test_a_slide_joint_is_refused(tmp_path):
 # ---- the sim host on mini's own MJCF ----------------------------------------------------------
 
 
-def robot_file(tmp_path: Path, sha256: str | None = None) -> Path:
-    """A robot file as `dmpwalk robot import` writes it: a [source] (other tables ignored here)."""
+#: mini's wire signs, wire order: right hip yaw, right hip roll, left knee, right ankle roll are −1.
+SIGNS = [1, 1, 1, -1, 1, 1, -1, -1, 1, 1, 1, -1]
+
+
+def robot_file(tmp_path: Path, sha256: str | None = None, signs: list[int] = SIGNS) -> Path:
+    """A robot file as `dmpwalk robot import` writes it: [source] with paths relative to it, and
+    the chains' signs (the rest is the controller's, not read by the sim host)."""
     import hashlib
+    import os
 
     sha = sha256 or hashlib.sha256(MJCF.read_bytes()).hexdigest()
+    rel = lambda p: os.path.relpath(p, tmp_path)  # noqa: E731
+    text = f'name = "mini"\n[source]\nmjcf = "{rel(MJCF)}"\nmap = "{rel(MAP)}"\nsha256 = "{sha}"\n'
+    for k, (side, names) in enumerate((("left", LEFT), ("right", RIGHT))):
+        text += f"[chain.{side}]\nsole_length = 0.12\n"
+        for i, n in enumerate(names):
+            text += f'[[chain.{side}.joint]]\nname = "{n}"\nsign = {signs[6 * k + i]}\n'
     p = tmp_path / "robot.toml"
-    p.write_text(
-        f'name = "mini"\n[source]\nmjcf = "{MJCF}"\nmap = "{MAP}"\nsha256 = "{sha}"\n'
-        "[controller_only]\nanything = 1\n"
-    )
+    p.write_text(text)
     return p
 
 
@@ -280,11 +289,41 @@ def test_mini_is_wired_to_the_wire(mini_sim):
     assert [j.torque_limit for j in sim.setup.robot.joints] == limits
     assert sim.mass == pytest.approx(3.11)
     assert sim._gather is not None  # the one-gather fill works on a user's layout too
-    # The sample's q is the model's qpos of the mapped joints.
-    sim.data.qpos[m.jnt_qposadr[m.joint("r_knee").id]] = 0.3
-    sim.data.qpos[m.jnt_qposadr[m.joint("l_knee").id]] = -0.2
-    sim.fill()
-    assert sim.sample.q[3] == -0.2 and sim.sample.q[9] == 0.3
+    # Wire signs: the joints whose axes point the other way are turned round in the sim's model,
+    # their ranges in the wire's sign.
+    joints = sim.setup.robot.joints
+    assert [j.sign for j in joints] == SIGNS
+    assert joints[3].range == (0.0, 2.2) and joints[9].range == (0.0, 2.2)  # both knees
+    assert joints[7].range == (-0.6, 0.4)  # right hip roll: [-0.4, 0.6] about -x
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    canonical = [[0, 0, 1], [1, 0, 0], [0, 1, 0], [0, 1, 0], [0, 1, 0], [1, 0, 0]] * 2
+    for n, axis in zip(LEFT + RIGHT, canonical, strict=True):
+        assert d.xaxis[m.joint(n).id] == pytest.approx(axis, abs=1e-12), n
+
+
+def test_the_wire_angle_is_the_signed_model_angle(mini_sim, mj):
+    """The sim's turned-round joints at wire angles q put the feet where mini itself puts them
+    at sign × q; and the sample reads q back."""
+    sim, m0 = mini_sim, mj[0]
+    m, d = sim.model, sim.data
+    d0 = mujoco.MjData(m0)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q = rng.uniform(-0.4, 0.4, 12)
+        d.qpos[sim.wiring.free_qpos : sim.wiring.free_qpos + 7] = [0, 0, 0, 1, 0, 0, 0]
+        d.qpos[sim.wiring.qpos] = q
+        mujoco.mj_kinematics(m, d)
+        d0.qpos[:] = 0.0
+        d0.qpos[3] = 1.0
+        for n, qi, s in zip(LEFT + RIGHT, q, SIGNS, strict=True):
+            d0.qpos[m0.jnt_qposadr[m0.joint(n).id]] = s * qi
+        mujoco.mj_kinematics(m0, d0)
+        for foot in ("l_foot", "r_foot"):
+            assert d.xpos[m.body(foot).id] == pytest.approx(d0.xpos[m0.body(foot).id], abs=1e-12)
+            assert d.xmat[m.body(foot).id] == pytest.approx(d0.xmat[m0.body(foot).id], abs=1e-12)
+        sim.fill()
+        assert list(sim.sample.q) == pytest.approx(q, abs=0)
 
 
 def test_mini_stands_still_under_a_hold_command(mini_sim):
@@ -321,6 +360,13 @@ def test_the_servo_stays_within_minis_torque_limits(mini_sim):
     limits = np.array([j.torque_limit for j in sim.setup.robot.joints])
     assert np.all(tau <= limits + 1e-9)
     assert np.all(tau >= limits - 1e-9)  # every joint saturates at 300 N·m asked
+
+
+def test_signs_that_disagree_with_the_model_are_refused(tmp_path, write_config):
+    bad = robot_file(tmp_path, signs=[1] * 12)
+    with pytest.raises(ConfigError) as e:
+        load_config(write_config(robot=bad))
+    assert e.value.field == "chain.left.joint[3].sign"
 
 
 def test_a_changed_mjcf_is_refused(tmp_path, write_config):

@@ -429,11 +429,11 @@ class Setup:
 def load_any_robot(path: str | Path) -> Robot | ImportedRobot:
     """A robot file: one written by ``dmpwalk robot import`` (it has a [source] table naming
     the user's MJCF), or the parametric robot.toml."""
-    from .user_model import load_imported, source_of
+    from .user_model import imported_table, load_imported
 
-    source = source_of(path)
-    if source is not None:
-        return load_imported(path, source)
+    table = imported_table(path)
+    if table is not None:
+        return load_imported(path, table)
     return load_robot(path)
 
 

@@ -8,7 +8,8 @@ model's sign, anchor, range, torque limit) and its sole (reference point below t
 anchor, centre and size of the sole rectangle), the masses, the standing heights, the held
 joints, and optionally ``fk_samples``: MuJoCo's forward kinematics of the sole at seeded random
 joint angles, for the controller's FK test. Everything is in the pelvis frame with every joint at
-q = 0 (m, rad, kg). A structural error exits 2 with one line on stderr naming the file, the map
+q = 0 (the centre of mass with the held joints at their posture), angles in the model's own sign
+(m, rad, kg). A structural error exits 2 with one line on stderr naming the file, the map
 field, the joint, body or geom and what was expected; a model MuJoCo cannot compile exits 2 too.
 """
 
@@ -106,7 +107,7 @@ class Imported:
 
     def report(self, fk_samples: int = 0, seed: int = 0) -> dict[str, Any]:
         """The import's JSON object."""
-        m, st, pose = self.model, self.structure, self.pose
+        m, st = self.model, self.structure
         legs = {}
         for k, (side, leg) in enumerate(zip(SIDES, st.legs, strict=True)):
             joints = []
@@ -131,7 +132,7 @@ class Imported:
                     "width": s.width,
                 },
             }
-        com = pose.point(pose.data.subtree_com[0])
+        com = self.standing_com()
         out: dict[str, Any] = {
             "schema": SCHEMA,
             "source": {
@@ -156,6 +157,17 @@ class Imported:
         if fk_samples > 0:
             out["fk_samples"] = self.fk_samples(fk_samples, seed)
         return out
+
+    def standing_com(self) -> np.ndarray:
+        """The whole model's centre of mass standing: legs at q = 0, held joints at posture."""
+        m, pose = self.model, self.pose
+        for j, posture in self.structure.held:
+            pose.data.qpos[m.jnt_qposadr[j]] = posture
+        mujoco.mj_kinematics(m, pose.data)
+        mujoco.mj_comPos(m, pose.data)
+        com = pose.point(pose.data.subtree_com[0])
+        pose.set_zero()
+        return com
 
     def fk_samples(self, n: int, seed: int) -> list[dict[str, Any]]:
         """MuJoCo's FK of each leg's sole at ``n`` random joint angles within the ranges: the

@@ -38,6 +38,16 @@ from .strict_toml import ConfigError
 SIDES = ("left", "right")
 #: The joints of one leg, in wire order.
 LEG_JOINTS = ("hip yaw", "hip roll", "hip pitch", "knee", "ankle pitch", "ankle roll")
+#: The axis each leg joint turns about in the wire's convention (pelvis frame, x forward, y left,
+#: z up, see robot.toml): a model joint whose axis points the other way has the wire angle
+#: −1 × its own angle (the controller's ``sign``, computed by the same rule).
+CANONICAL_AXES = ((0, 0, 1), (1, 0, 0), (0, 1, 0), (0, 1, 0), (0, 1, 0), (1, 0, 0))
+
+
+def wire_sign(axis: np.ndarray, k: int) -> float:
+    """+1 or −1: the wire angle of leg joint ``k`` (wire order) over the model's angle."""
+    return -1.0 if float(np.dot(axis, CANONICAL_AXES[k])) < 0.0 else 1.0
+
 
 _JOINT_TYPES = {
     int(mujoco.mjtJoint.mjJNT_FREE): "free",

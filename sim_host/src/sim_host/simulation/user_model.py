@@ -18,8 +18,11 @@ edits it:
   sole's body, whose contacts the load cells share among the corners of the sole rectangle (a site
   on the sole plane gives them the sole frame); a tracking camera for figures.
 
-The wire's q of each leg joint is that joint's qpos in the user's model: the axis signs are the
-model's, and the controller reads them from the robot file.
+The wire's angle of a leg joint is ``sign`` × the model's angle, where ``sign`` is −1 for a joint
+whose axis points against the wire's convention (:data:`.robot_map.CANONICAL_AXES`: the right
+hip roll about −x, say) and +1 otherwise; the controller's robot file carries the same signs. The
+sim host's copy of the model has those joints turned round (axis, range and reference angles
+negated: the same mechanism), so its qpos is the wire's angle and no sign appears per step.
 """
 
 from __future__ import annotations
@@ -35,7 +38,17 @@ import numpy as np
 
 from .. import wire
 from .config import TIMESTEP, Payload, Physics, Terrain
-from .robot_map import SIDES, Pose0, RobotMap, load_map, resolve, sole_at_zero, torque_limit
+from .robot_map import (
+    SIDES,
+    Pose0,
+    RobotMap,
+    Structure,
+    load_map,
+    resolve,
+    sole_at_zero,
+    torque_limit,
+    wire_sign,
+)
 from .strict_toml import ConfigError
 from .terrain import boxes as terrain_boxes
 from .wiring import Wiring
@@ -78,7 +91,8 @@ class ModelJoint:
 
     name: str  # the wire's name (ipc_schema JOINT_NAMES)
     model_name: str
-    range: tuple[float, float] | None  # rad, None if unlimited
+    sign: float  # +1 or −1: wire angle = sign × the model's angle
+    range: tuple[float, float] | None  # rad in the wire's sign, None if unlimited
     torque_limit: float | None  # N·m, None if the model has none
 
 
@@ -95,21 +109,22 @@ class ImportedRobot:
     height: float  # overall, from the lowest sole point to the highest point of any geom (m)
 
 
-def source_of(path: str | Path) -> dict | None:
-    """The robot file's [source] table, or None (a parametric robot.toml, or not TOML: the
-    strict loader then says what is wrong)."""
+def imported_table(path: str | Path) -> dict | None:
+    """The robot file's tables if it has a [source] (an imported robot), else None (a parametric
+    robot.toml, or not TOML: the strict loader then says what is wrong)."""
     try:
         table = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return None
-    src = table.get("source")
-    return src if src is not None else None
+    return table if "source" in table else None
 
 
-def load_imported(path: str | Path, source: object) -> ImportedRobot:
-    """Read the robot file's [source] (other tables are the controller's), check the MJCF's hash
-    and the map against the compiled model; ConfigError naming the file and field."""
+def load_imported(path: str | Path, table: dict) -> ImportedRobot:
+    """Read the robot file's [source] (the other tables are the controller's), check the MJCF's
+    hash, the map against the compiled model, and the joint signs against the file's
+    ``[[chain.<leg>.joint]]`` ``sign``s if it has them; ConfigError naming the file and field."""
     path = Path(path)
+    source = table.get("source")
     if not isinstance(source, dict):
         raise ConfigError(path, "source", "expected a table with mjcf, map and sha256")
 
@@ -146,13 +161,17 @@ def load_imported(path: str | Path, source: object) -> ImportedRobot:
         sole_at_zero(pose, leg.soles, rmap.path, f"legs.{side}").plane
         for side, leg in zip(SIDES, st.legs, strict=True)
     )
+    wire_signs = signs(model, st, pose)
+    _check_signs(path, table, wire_signs)
     joints = []
-    for i, j in enumerate(j for leg in st.legs for j in leg.joints):
+    for i, (j, sign) in enumerate(zip(_leg_joints(st), wire_signs, strict=True)):
+        lo, hi = (float(x) for x in model.jnt_range[j])
         joints.append(
             ModelJoint(
                 name=wire.JOINT_NAMES[i],
                 model_name=mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j),
-                range=tuple(float(x) for x in model.jnt_range[j]) if model.jnt_limited[j] else None,
+                sign=sign,
+                range=((lo, hi) if sign > 0 else (-hi, -lo)) if model.jnt_limited[j] else None,
                 torque_limit=torque_limit(model, j),
             )
         )
@@ -165,6 +184,62 @@ def load_imported(path: str | Path, source: object) -> ImportedRobot:
         standing_hip_height=-lowest,
         height=_top(pose) - lowest,
     )
+
+
+def _check_signs(path: Path, table: dict, wire_signs: list[float]) -> None:
+    """The robot file's joint signs (where it lists them) must be the ones the sim host uses."""
+    chain = table.get("chain")
+    if not isinstance(chain, dict):
+        return
+    for k, side in enumerate(SIDES):
+        joints = chain.get(side, {}).get("joint") if isinstance(chain.get(side), dict) else None
+        if not isinstance(joints, list):
+            continue
+        for i, j in enumerate(joints[:6]):
+            sign = j.get("sign") if isinstance(j, dict) else None
+            if sign is not None and float(sign) != wire_signs[6 * k + i]:
+                raise ConfigError(
+                    path,
+                    f"chain.{side}.joint[{i}].sign",
+                    f"{sign} but the model's axis gives {wire_signs[6 * k + i]:+g}; "
+                    "run `dmpwalk robot import` again",
+                )
+
+
+def _leg_joints(st: Structure) -> list[int]:
+    return [j for leg in st.legs for j in leg.joints]
+
+
+def signs(model: mujoco.MjModel, st: Structure, pose: Pose0) -> list[float]:
+    """Each leg joint's wire sign (wire order), from its axis at q = 0 (:func:`wire_sign`)."""
+    return [
+        wire_sign(pose.direction(pose.data.xaxis[j]), k % 6) for k, j in enumerate(_leg_joints(st))
+    ]
+
+
+def _flip(spec: mujoco.MjSpec, m0: mujoco.MjModel, st: Structure, pose: Pose0, file: Path) -> None:
+    """Turn each leg joint whose axis points against the wire's convention the other way round
+    (axis, range, reference angles and actuator force range negated): the same mechanism, whose
+    qpos is now the wire's angle, so the sample and the servo need no sign anywhere."""
+    flipped = {j for j, s in zip(_leg_joints(st), signs(m0, st, pose), strict=True) if s < 0}
+    for w in range(m0.nwrap):
+        if m0.wrap_type[w] == mujoco.mjtWrap.mjWRAP_JOINT and m0.wrap_objid[w] in flipped:
+            n = mujoco.mj_id2name(m0, mujoco.mjtObj.mjOBJ_JOINT, int(m0.wrap_objid[w]))
+            raise ConfigError(file, "", f"{n!r} is in a fixed tendon: cannot turn its axis")
+    for e in range(m0.neq):
+        if m0.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT and (
+            m0.eq_obj1id[e] in flipped or m0.eq_obj2id[e] in flipped
+        ):
+            raise ConfigError(file, "", "a joint equality couples a leg joint: not supported")
+    for j in flipped:
+        js = spec.joint(mujoco.mj_id2name(m0, mujoco.mjtObj.mjOBJ_JOINT, j))
+        js.axis = [-a for a in js.axis]
+        lo, hi = js.range
+        js.range = [-hi, -lo]
+        lo, hi = js.actfrcrange
+        js.actfrcrange = [-hi, -lo]
+        js.ref = -js.ref
+        js.springref = -js.springref
 
 
 def _top(pose: Pose0) -> float:
@@ -234,6 +309,7 @@ def compile_user_model(
             robot.mjcf, "", f"the pelvis {pelvis!r} has joints other than one free joint"
         )
 
+    _flip(spec, m0, st, pose, robot.mjcf)
     opt = spec.option
     opt.timestep = TIMESTEP
     opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
@@ -410,7 +486,9 @@ def compile_user_model(
     return model, _wiring(model, robot, st, m0)
 
 
-def _wiring(model: mujoco.MjModel, robot: ImportedRobot, st, m0: mujoco.MjModel) -> Wiring:
+def _wiring(
+    model: mujoco.MjModel, robot: ImportedRobot, st: Structure, m0: mujoco.MjModel
+) -> Wiring:
     def jid(n: str) -> int:
         return int(model.joint(n).id)
 
