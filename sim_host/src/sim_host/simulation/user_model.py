@@ -450,6 +450,14 @@ def compile_user_model(
             **ground,
             **extra,
         )
+    if not list(spec.lights):  # the built-in robot's sun, for figures
+        world.add_light(
+            name=PREFIX + "sun",
+            type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+            pos=[0, 0, 5],
+            dir=[0.3, 0.4, -1],
+            castshadow=True,
+        )
     if not any(c.name == CAMERA for c in spec.cameras):
         s = robot.height / 1.3  # the built-in's view, scaled to the robot
         cam = spec.body(pelvis).add_camera(
