@@ -152,5 +152,7 @@
   <sensor>
     <gyro name="imu_gyro" site="imu"/>
     <accelerometer name="imu_acc" site="imu"/>
+    <actuatorfrc name="l_knee_force" actuator="l_knee"/>
+    <jointpos name="l_knee_angle" joint="l_knee"/>
   </sensor>
 </mujoco>

@@ -225,8 +225,12 @@ def test_a_slide_joint_is_refused(tmp_path):
     knee = '<joint name="l_knee" axis="0 -1 0" range="-2.2 0"/>'
     assert knee in xml
     xml = xml.replace(knee, '<joint name="l_knee" type="slide" axis="0 0 1" range="-0.02 0"/>')
-    # A position servo's ctrlrange must hold in the slide's range; drop the knee's servos.
-    xml = "\n".join(line for line in xml.splitlines() if 'joint="l_knee"' not in line)
+    # Drop the knee's servo (and its force sensor): the slide is passive.
+    xml = "\n".join(
+        line
+        for line in xml.splitlines()
+        if 'joint="l_knee"' not in line and "l_knee_force" not in line
+    )
     (tmp_path / "mini.xml").write_text(xml)
     with pytest.raises(ConfigError) as e:
         Imported(tmp_path / "mini.xml", load_map(MAP))
@@ -360,6 +364,24 @@ def test_the_servo_stays_within_minis_torque_limits(mini_sim):
     limits = np.array([j.torque_limit for j in sim.setup.robot.joints])
     assert np.all(tau <= limits + 1e-9)
     assert np.all(tau >= limits - 1e-9)  # every joint saturates at 300 N·m asked
+
+
+def test_a_model_with_its_own_ground_is_refused(tmp_path, write_config):
+    shutil.copytree(MINI, tmp_path / "mini")
+    xml = (tmp_path / "mini" / "mini.xml").read_text()
+    xml = xml.replace(
+        "<worldbody>", '<worldbody>\n<geom name="ground" type="plane" size="5 5 0.1"/>'
+    )
+    (tmp_path / "mini" / "mini.xml").write_text(xml)
+    import hashlib
+
+    sha = hashlib.sha256(xml.encode()).hexdigest()
+    robot = tmp_path / "robot.toml"
+    robot.write_text(f'[source]\nmjcf = "mini/mini.xml"\nmap = "mini/map.toml"\nsha256 = "{sha}"\n')
+    sim_config = write_config(robot=robot)
+    with pytest.raises(ConfigError) as e:
+        Simulation(load_config(sim_config))
+    assert "own ground (plane 'ground')" in e.value.message
 
 
 def test_signs_that_disagree_with_the_model_are_refused(tmp_path, write_config):

@@ -45,8 +45,8 @@ _THIGH_RADIUS = 0.05
 _SHANK_RADIUS = 0.04
 _PELVIS_HALF_HEIGHT = 0.06  # the hip housing spans z in [−0.03, 0.09] about the hip centres
 _PELVIS_CENTRE_Z = 0.03
-_TOUCH_MARGIN = 0.005  # the touch site overhangs the sole box by this much on every side
-_TOUCH_DEPTH = 0.01  # ... and reaches this far below the sole
+TOUCH_MARGIN = 0.005  # the touch site overhangs the sole box by this much on every side
+TOUCH_DEPTH = 0.01  # ... and reaches this far below the sole
 #: A payload is a solid cube of this side (m): a compact load, whose own inertia is small beside
 #: the torso's (5 kg: 0.008 kg·m² about its centre against the torso's ~1 kg·m²).
 PAYLOAD_SIZE = 0.1
@@ -98,11 +98,11 @@ def _leg(robot: Robot, side: str) -> str:
 
     foot_z = -g.ankle_height + g.foot_thickness / 2
     touch_half = (
-        g.foot_length / 2 + _TOUCH_MARGIN,
-        g.foot_width / 2 + _TOUCH_MARGIN,
-        g.foot_thickness / 2 + _TOUCH_DEPTH / 2,
+        g.foot_length / 2 + TOUCH_MARGIN,
+        g.foot_width / 2 + TOUCH_MARGIN,
+        g.foot_thickness / 2 + TOUCH_DEPTH / 2,
     )
-    touch_z = foot_z - _TOUCH_DEPTH / 2
+    touch_z = foot_z - TOUCH_DEPTH / 2
     return f"""
       <body name="{side}_thigh" pos="{_v(0, sign * g.hip_offset_y, 0)}">
         {joint("hip_yaw", "0 0 1")}

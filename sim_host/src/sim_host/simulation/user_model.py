@@ -38,6 +38,7 @@ import numpy as np
 
 from .. import wire
 from .config import TIMESTEP, Payload, Physics, Terrain
+from .model import CAMERA, PAYLOAD_BODY, PAYLOAD_SIZE, TOUCH_DEPTH, TOUCH_MARGIN
 from .robot_map import (
     SIDES,
     Pose0,
@@ -53,8 +54,6 @@ from .strict_toml import ConfigError
 from .terrain import boxes as terrain_boxes
 from .wiring import Wiring
 
-#: Standard gravity (m/s²), for the hold gains.
-GRAVITY = 9.81
 #: Names the sim host gives to what it adds (a prefix the user's model is unlikely to use).
 PREFIX = "dmpwalk_"
 IMU_SITE = PREFIX + "imu"
@@ -64,14 +63,8 @@ TOUCH_SITES = (PREFIX + "left_touch", PREFIX + "right_touch")
 TOUCH_SENSORS = (PREFIX + "left_foot_touch", PREFIX + "right_foot_touch")
 SOLE_FRAMES = (PREFIX + "left_sole", PREFIX + "right_sole")
 CONTACT_SENSORS = (PREFIX + "left_foot_contacts", PREFIX + "right_foot_contacts")
-CAMERA = "track"
-PAYLOAD_BODY = "payload"
-PAYLOAD_SIZE = 0.1
-
-#: The touch site overhangs the sole rectangle by this much on every side (m) ...
-TOUCH_MARGIN = 0.005
-#: ... and reaches this far below the sole plane (m).
-TOUCH_DEPTH = 0.01
+# The touch sites are the built-in robot's: they overhang the sole rectangle by TOUCH_MARGIN on
+# every side and reach TOUCH_DEPTH below the sole plane.
 
 #: Hold PD rule. kp is what keeps the joint's worst gravity torque (subtree mass × g × COM
 #: distance from the axis) to HOLD_SAG of deflection, at least a natural frequency of HOLD_MIN_HZ
@@ -256,7 +249,7 @@ def hold_gains(model: mujoco.MjModel, joint: int, pose: Pose0) -> tuple[float, f
     axis = d.xaxis[joint]
     r = d.subtree_com[b] - d.xanchor[joint]
     r_perp = float(np.linalg.norm(r - (r @ axis) * axis))
-    torque = float(model.body_subtreemass[b]) * GRAVITY * r_perp
+    torque = float(model.body_subtreemass[b] * np.linalg.norm(model.opt.gravity)) * r_perp
     mujoco.mj_crb(model, d)
     dense = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, d, dense)
@@ -322,8 +315,19 @@ def compile_user_model(
     spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, 1280)
     spec.visual.global_.offheight = max(spec.visual.global_.offheight, 720)
 
+    for g in range(m0.ngeom):
+        if m0.geom_bodyid[g] == 0 and m0.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+            raise ConfigError(
+                robot.mjcf,
+                "",
+                f"it has its own ground (plane {name(mujoco.mjtObj.mjOBJ_GEOM, g)!r}); give the "
+                "robot's MJCF without a scene: the sim host adds the sim config's terrain",
+            )
     for key in list(spec.keys):  # sized for the model's own actuators and joints
         spec.delete(key)
+    for sensor in list(spec.sensors):  # those of the actuators about to go
+        if sensor.objtype == mujoco.mjtObj.mjOBJ_ACTUATOR:
+            spec.delete(sensor)
     for act in list(spec.actuators):
         spec.delete(act)
 
