@@ -7,6 +7,7 @@ import json
 import math
 import shutil
 import subprocess
+import time
 from pathlib import Path
 
 import mujoco
@@ -396,3 +397,39 @@ def test_a_changed_mjcf_is_refused(tmp_path, write_config):
     with pytest.raises(ConfigError) as e:
         load_config(write_config(robot=bad))
     assert e.value.field == "source.sha256" and "dmpwalk robot import" in e.value.message
+
+
+def test_the_sim_host_process_runs_mini_in_lockstep(tmp_path, write_config, prefix, env):
+    """`python -m sim_host --robot <imported robot file>` against a stand-in controller holding
+    mini's legs straight: 0.5 s in lockstep, standing at the end."""
+    from sim_host.bench.standin import NEVER, StandIn
+
+    sim_config = write_config()  # the built-in robot's config; --robot overrides it, as hil does
+    robot = robot_file(tmp_path)
+    args = ["--config", str(sim_config), "--robot", str(robot), "--service-prefix", prefix]
+    p = subprocess.Popen(
+        [PYTHON, "-m", "sim_host", *args, "--duration", "0.5"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    ctl = StandIn(prefix, kp=30.0, kd=0.5)
+    try:
+        deadline = time.monotonic() + 60
+        while (ctl.last_seq == NEVER or ctl.last_seq < 500) and time.monotonic() < deadline:
+            if not ctl.poll() and p.poll() is not None:
+                break
+        out, err = p.communicate(timeout=60)
+    finally:
+        ctl.close()
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 0, err
+    summary = json.loads(out)
+    assert summary["steps"] == 500 and summary["holds"] == 0 and summary["rejected"] == 0
+    assert "model 3.1 kg" in err
+    s = ctl.sample
+    assert s.seq == 500 and list(s.foot_contact) == [1, 1]
+    assert s.pelvis_position[2] == pytest.approx(0.29, abs=0.005)
