@@ -433,3 +433,32 @@ def test_the_sim_host_process_runs_mini_in_lockstep(tmp_path, write_config, pref
     s = ctl.sample
     assert s.seq == 500 and list(s.foot_contact) == [1, 1]
     assert s.pelvis_position[2] == pytest.approx(0.29, abs=0.005)
+
+
+def test_a_pelvis_without_joint_and_soles_on_a_welded_plate(tmp_path, write_config):
+    """mini varied: no free joint on the pelvis (the sim host adds one) and the left soles in a
+    child body welded to the foot (the touch and contact sensors go on that body)."""
+    import hashlib
+
+    shutil.copytree(MINI, tmp_path / "mini")
+    path = tmp_path / "mini" / "mini.xml"
+    xml = path.read_text()
+    xml = xml.replace('<freejoint name="floating_base"/>', "")
+    start = xml.index('<geom name="l_sole_heel"')
+    end = xml.index("</body>", start)
+    xml = xml[:start] + '<body name="l_sole_plate">' + xml[start:end] + "</body>" + xml[end:]
+    path.write_text(xml)
+    robot = tmp_path / "robot.toml"
+    sha = hashlib.sha256(xml.encode()).hexdigest()
+    robot.write_text(f'[source]\nmjcf = "mini/mini.xml"\nmap = "mini/map.toml"\nsha256 = "{sha}"\n')
+    sim = Simulation(load_config(write_config(robot=robot)))
+    m = sim.model
+    assert m.body(m.site("dmpwalk_left_touch").bodyid[0]).name == "l_sole_plate"
+    assert sim.wiring.free_qpos == 0 and m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+    set_hold(sim, np.zeros(12), kp=30.0, kd=0.5)
+    for _ in range(500):
+        sim.step()
+    s = sim.sample
+    assert s.pelvis_position[2] == pytest.approx(0.29, abs=0.005)
+    assert s.foot_force[0] == pytest.approx(s.foot_force[1], rel=0.05)
+    assert sum(s.foot_force) == pytest.approx(sim.weight, rel=0.02)
