@@ -57,7 +57,8 @@ def compile_mjcf(path: Path) -> tuple[mujoco.MjSpec, mujoco.MjModel]:
         spec = mujoco.MjSpec.from_file(str(path))
         return spec, spec.compile()
     except Exception as e:  # noqa: BLE001 - MuJoCo raises ValueError or its own error types
-        raise ConfigError(path, "", f"MuJoCo cannot compile it: {e}") from None
+        why = " ".join(str(e).split())  # MuJoCo's messages span lines; ours is one
+        raise ConfigError(path, "", f"MuJoCo cannot compile it: {why}") from None
 
 
 class Imported:

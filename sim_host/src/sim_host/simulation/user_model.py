@@ -493,7 +493,9 @@ def compile_user_model(
         model = spec.compile()
     except Exception as e:  # noqa: BLE001 - a name clash with what the sim host adds, ...
         raise ConfigError(
-            robot.mjcf, "", f"cannot compile it with the sim host's additions: {e}"
+            robot.mjcf,
+            "",
+            f"cannot compile it with the sim host's additions: {' '.join(str(e).split())}",
         ) from None
     return model, _wiring(model, robot, st, m0)
 
