@@ -357,6 +357,31 @@ def test_mini_stands_still_under_a_hold_command(mini_sim):
     assert held == pytest.approx(sim.wiring.held_posture, abs=0.02)
 
 
+def test_mini_holds_seeded_random_crouches(mini_sim):
+    """Six crouches drawn from a seeded generator (hip pitch −a, knee 2a, ankle pitch −a with a
+    up to 0.5 rad, both legs; hip roll and yaw up to ±0.05): each held for 0.5 s from the
+    straight stance, mini stays up on both feet with its pelvis level at the crouch's height."""
+    sim = mini_sim
+    rng = np.random.default_rng(18)
+    for _ in range(6):
+        a = rng.uniform(0.0, 0.5)
+        q = np.zeros(12)
+        for leg in (0, 6):
+            q[leg + 0 : leg + 2] = rng.uniform(-0.05, 0.05, 2)
+            q[leg + 2], q[leg + 3], q[leg + 4] = -a, 2 * a, -a
+        sim.reset()
+        set_hold(sim, q, kp=30.0, kd=0.5)
+        for _ in range(500):
+            sim.step()
+        s = sim.sample
+        _, x, y, _ = s.pelvis_orientation
+        tilt = 2 * math.asin(min(1.0, math.hypot(x, y)))
+        assert list(s.foot_contact) == [1, 1], (a, q)
+        assert tilt < 0.1, (a, q)
+        # Two 110 mm links folded by a: the pelvis lowers by 0.22 (1 − cos a).
+        assert s.pelvis_position[2] == pytest.approx(0.29 - 0.22 * (1 - math.cos(a)), abs=0.005)
+
+
 def test_the_servo_stays_within_minis_torque_limits(mini_sim):
     sim = mini_sim
     set_hold(sim, np.full(12, 0.3), kp=1000.0, kd=1.0)
