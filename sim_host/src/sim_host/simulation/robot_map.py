@@ -20,6 +20,9 @@ previous one's or a descendant of it) below the pelvis, the soles are boxes fixe
 joint's body, the held joints are other hinges. Every failure is a :class:`ConfigError` naming the
 file, the map field and the joint, body or geom, and what was expected. The geometry of the legs
 (which axes are parallel, how far apart) is the controller's to judge.
+
+The pelvis body's frame is the controller's pelvis frame: x forward, y left, z up, with the legs
+hanging straight down at q = 0 (every hinge joint's qpos 0).
 """
 
 from __future__ import annotations
