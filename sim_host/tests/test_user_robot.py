@@ -487,3 +487,34 @@ def test_a_pelvis_without_joint_and_soles_on_a_welded_plate(tmp_path, write_conf
     assert s.pelvis_position[2] == pytest.approx(0.29, abs=0.005)
     assert s.foot_force[0] == pytest.approx(s.foot_force[1], rel=0.05)
     assert sum(s.foot_force) == pytest.approx(sim.weight, rel=0.02)
+
+
+def test_a_joint_without_a_model_limit_takes_the_robot_files(tmp_path, write_config):
+    """mini with the left ankle pitch's actuatorfrcrange removed: the robot file's [[joint]]
+    torque limit (the import's default) applies; without one the actuator is unlimited."""
+    import hashlib
+
+    shutil.copytree(MINI, tmp_path / "mini")
+    path = tmp_path / "mini" / "mini.xml"
+    xml = path.read_text()
+    old = 'range="-1.0 0.8" actuatorfrcrange="-4 4"/>'
+    assert xml.count(old) == 2
+    xml = xml.replace(old, 'range="-1.0 0.8"/>', 1)  # the left leg's comes first
+    path.write_text(xml)
+    sha = hashlib.sha256(xml.encode()).hexdigest()
+    head = f'[source]\nmjcf = "mini/mini.xml"\nmap = "mini/map.toml"\nsha256 = "{sha}"\n'
+    joints = "".join(
+        f'[[joint]]\nname = "{n}"\ntorque_limit = {7.0 if n == "left_ankle_pitch" else 1.0}\n'
+        for n in wire.JOINT_NAMES
+    )
+    for text, limit in ((head + joints, 7.0), (head, None)):
+        robot = tmp_path / "robot.toml"
+        robot.write_text(text)
+        sim = Simulation(load_config(write_config(robot=robot)))
+        assert sim.setup.robot.joints[4].torque_limit == limit
+        assert sim.setup.robot.joints[3].torque_limit == 6.0  # the model's wins where it has one
+        a = sim.model.actuator("dmpwalk_left_ankle_pitch")
+        if limit is None:
+            assert not sim.model.actuator_forcelimited[a.id]
+        else:
+            assert list(sim.model.actuator_forcerange[a.id]) == [-limit, limit]

@@ -97,7 +97,9 @@ class ImportedRobot:
     name: str
     mjcf: Path
     map: RobotMap
-    joints: tuple[ModelJoint, ...]  # twelve, wire order
+    #: Twelve, wire order. A torque limit is the model's, or where it has none the robot file's
+    #: ``[[joint]]`` one (the import's default), or None (then the sim does not limit it).
+    joints: tuple[ModelJoint, ...]
     standing_hip_height: float  # pelvis origin above the lowest sole point at q = 0 (m)
     height: float  # overall, from the lowest sole point to the highest point of any geom (m)
 
@@ -165,7 +167,7 @@ def load_imported(path: str | Path, table: dict) -> ImportedRobot:
                 model_name=mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j),
                 sign=sign,
                 range=((lo, hi) if sign > 0 else (-hi, -lo)) if model.jnt_limited[j] else None,
-                torque_limit=torque_limit(model, j),
+                torque_limit=_limit(torque_limit(model, j), table, i),
             )
         )
     return ImportedRobot(
@@ -177,6 +179,20 @@ def load_imported(path: str | Path, table: dict) -> ImportedRobot:
         standing_hip_height=-lowest,
         height=_top(pose) - lowest,
     )
+
+
+def _limit(model_limit: float | None, table: dict, i: int) -> float | None:
+    """The model's torque limit of wire joint ``i``, or where it has none the robot file's
+    ``[[joint]]`` one (the import writes a default there), or None."""
+    if model_limit is not None:
+        return model_limit
+    joints = table.get("joint")
+    if isinstance(joints, list) and i < len(joints) and isinstance(joints[i], dict):
+        j = joints[i]
+        v = j.get("torque_limit")
+        if j.get("name") == wire.JOINT_NAMES[i] and isinstance(v, int | float) and v > 0:
+            return float(v)
+    return None
 
 
 def _check_signs(path: Path, table: dict, wire_signs: list[float]) -> None:
@@ -345,8 +361,8 @@ def compile_user_model(
         return a
 
     leg_joints = [j for leg in st.legs for j in leg.joints]
-    for wire_name, j in zip(wire.JOINT_NAMES, leg_joints, strict=True):
-        actuator(PREFIX + wire_name, joint_name(j), torque_limit(m0, j))
+    for joint, j in zip(robot.joints, leg_joints, strict=True):
+        actuator(PREFIX + joint.name, joint_name(j), joint.torque_limit)
     for j, posture in st.held:  # force = kp·(posture − q) − kd·qd, no ctrl
         kp, kd = hold_gains(m0, j, pose)
         a = actuator(PREFIX + "hold_" + joint_name(j), joint_name(j), torque_limit(m0, j))
