@@ -16,7 +16,6 @@ field, the joint, body or geom and what was expected; a model MuJoCo cannot comp
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import sys
 from pathlib import Path
@@ -31,8 +30,10 @@ from .robot_map import (
     RobotMap,
     Sole,
     Structure,
+    compile_mjcf,
     load_map,
     resolve,
+    sha256,
     sole_at_zero,
     torque_limit,
 )
@@ -43,22 +44,6 @@ EXIT_OK = 0
 EXIT_ERROR = 2
 #: Joint angles drawn for an unlimited joint's FK samples (rad).
 UNLIMITED_DRAW = (-1.0, 1.0)
-
-
-def sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def compile_mjcf(path: Path) -> tuple[mujoco.MjSpec, mujoco.MjModel]:
-    """The spec and the compiled model of an MJCF file; ConfigError if MuJoCo refuses it."""
-    if not path.is_file():
-        raise ConfigError(path, "", "file not found")
-    try:
-        spec = mujoco.MjSpec.from_file(str(path))
-        return spec, spec.compile()
-    except Exception as e:  # noqa: BLE001 - MuJoCo raises ValueError or its own error types
-        why = " ".join(str(e).split())  # MuJoCo's messages span lines; ours is one
-        raise ConfigError(path, "", f"MuJoCo cannot compile it: {why}") from None
 
 
 class Imported:

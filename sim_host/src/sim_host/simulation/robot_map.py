@@ -27,6 +27,7 @@ hanging straight down at q = 0 (every hinge joint's qpos 0).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import tomllib
 from dataclasses import dataclass
@@ -156,6 +157,22 @@ def load_map(path: str | Path) -> RobotMap:
 
 
 # ---- the map against the model ---------------------------------------------------------------
+
+
+def sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def compile_mjcf(path: Path) -> tuple[mujoco.MjSpec, mujoco.MjModel]:
+    """The spec and the compiled model of an MJCF file; ConfigError if MuJoCo refuses it."""
+    if not path.is_file():
+        raise ConfigError(path, "", "file not found")
+    try:
+        spec = mujoco.MjSpec.from_file(str(path))
+        return spec, spec.compile()
+    except Exception as e:  # noqa: BLE001 - MuJoCo raises ValueError or its own error types
+        why = " ".join(str(e).split())  # MuJoCo's messages span lines; ours is one
+        raise ConfigError(path, "", f"MuJoCo cannot compile it: {why}") from None
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,6 @@ negated: the same mechanism), so its qpos is the wire's angle and no sign appear
 
 from __future__ import annotations
 
-import hashlib
 import math
 import tomllib
 from dataclasses import dataclass
@@ -44,8 +43,10 @@ from .robot_map import (
     Pose0,
     RobotMap,
     Structure,
+    compile_mjcf,
     load_map,
     resolve,
+    sha256,
     sole_at_zero,
     torque_limit,
     wire_sign,
@@ -138,7 +139,7 @@ def load_imported(path: str | Path, table: dict) -> ImportedRobot:
         if key == "map_sha256" and key not in source:
             continue
         want = text(key).lower()
-        got = hashlib.sha256(p.read_bytes()).hexdigest()
+        got = sha256(p)
         if got != want:
             raise ConfigError(
                 path,
@@ -147,8 +148,6 @@ def load_imported(path: str | Path, table: dict) -> ImportedRobot:
                 f"says {want[:12]}…); run `dmpwalk robot import` again",
             )
     rmap = load_map(map_path)
-    from .importer import compile_mjcf
-
     spec, model = compile_mjcf(mjcf)
     st = resolve(model, rmap, mjcf)
     pose = Pose0(model, st.pelvis)
@@ -289,8 +288,6 @@ def compile_user_model(
     payload: Payload | None = None,
 ) -> tuple[mujoco.MjModel, Wiring]:
     """The user's MJCF edited for the sim host (see the module doc), compiled, and its wiring."""
-    from .importer import compile_mjcf
-
     terrain = terrain if terrain is not None else Terrain()
     physics = physics if physics is not None else Physics()
     spec, m0 = compile_mjcf(robot.mjcf)
