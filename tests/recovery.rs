@@ -376,7 +376,13 @@ fn fall_rate_after_a_long_gap() {
     let seed = env_or("RECOVERY_SEED", 1u64);
     let gap = env_or("RECOVERY_GAP_MS", 300.0f64) * 1e-3;
     let mut bad = 0;
-    for side in [Side::Sim, Side::Controller] {
+    let sides: &[Side] = match std::env::var("RECOVERY_SIDE").as_deref() {
+        Ok("sim") => &[Side::Sim],
+        Ok("controller") => &[Side::Controller],
+        Ok(other) => panic!("RECOVERY_SIDE={other}: expected sim or controller"),
+        Err(_) => &[Side::Sim, Side::Controller],
+    };
+    for &side in sides {
         for o in draws(side, seed, n, gap) {
             bad += (o.fell.is_some() || o.stood.is_none() || !o.walked_again) as usize;
         }
