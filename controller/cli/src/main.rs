@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 
 use dmpwalk_core::gait::task::{LimitError, TaskUpdate};
 use dmpwalk_runtime::config::{Config, Pacing};
+use dmpwalk_runtime::control_loop::LockstepWait;
 use dmpwalk_runtime::files::{LoadFile, SaveFile};
 use dmpwalk_runtime::hil::{format_summary, run_hil, HilOptions};
 
@@ -104,6 +105,10 @@ enum Cmd {
         /// Telemetry files written into --out.
         #[arg(long, value_enum, default_value_t = TelemetryChoice::All, requires = "out")]
         telemetry: TelemetryChoice,
+        /// How the lockstep loop waits for the sim host: `poll` (spin, the fastest with a core
+        /// per process) or `block` (sleep on its wake-ups: a trial per core). Same run either way.
+        #[arg(long, value_name = "poll|block", default_value_t = LockstepWait::Poll)]
+        lockstep_wait: LockstepWait,
     },
     /// Run the controller in the foreground next to a separately started sim host or robot.
     Run {
@@ -299,6 +304,10 @@ enum Cmd {
         /// ends (Linux's parent-death signal).
         #[arg(long, value_name = "PID")]
         parent_pid: Option<u32>,
+        /// How the lockstep loop waits for the sim host: `poll` (spin, the fastest with a core
+        /// per process) or `block` (sleep on its wake-ups: a trial per core). Same run either way.
+        #[arg(long, value_name = "poll|block", default_value_t = LockstepWait::Poll)]
+        lockstep_wait: LockstepWait,
     },
     /// Start walking (a running controller).
     Start {
@@ -467,6 +476,7 @@ fn main() -> ExitCode {
             out,
             script,
             telemetry,
+            lockstep_wait,
         } => {
             let mut cfg = match load_config(&config) {
                 Ok(c) => c,
@@ -502,6 +512,7 @@ fn main() -> ExitCode {
                 out: out.clone(),
                 sim_args: Vec::new(),
                 telemetry: telemetry.formats(),
+                lockstep_wait,
             };
             match run_hil(&cfg, &opts) {
                 Ok(summary) => {
@@ -676,7 +687,8 @@ fn main() -> ExitCode {
             out,
             service_prefix,
             parent_pid,
-        } => trial(&spec, &out, service_prefix, parent_pid),
+            lockstep_wait,
+        } => trial(&spec, &out, service_prefix, parent_pid, lockstep_wait),
         Cmd::Sweep {
             specs,
             out,
@@ -1301,6 +1313,7 @@ fn trial(
     out: &std::path::Path,
     prefix: Option<String>,
     parent: Option<u32>,
+    wait: LockstepWait,
 ) -> ExitCode {
     let spec = match dmpwalk_lab::trial::TrialSpec::load(spec) {
         Ok(s) => s,
@@ -1317,7 +1330,7 @@ fn trial(
             return ExitCode::from(EXIT_INTERRUPTED);
         }
     }
-    match dmpwalk_lab::trial::run_trial(&spec, out, &prefix, &stop) {
+    match dmpwalk_lab::trial::run_trial(&spec, out, &prefix, wait, &stop) {
         Ok(Some(r)) if r.core.status == dmpwalk_lab::trial::Status::Ok => {
             println!(
                 "trial {} ({}): fell {:?}, crossed {:?}, distance {:?} m, digest {}, {:.2} s",

@@ -659,14 +659,6 @@ pub fn lockstep_wait_for(jobs: usize) -> dmpwalk_runtime::control_loop::Lockstep
     }
 }
 
-/// The value of `LOCKSTEP_WAIT_ENV` for `wait`.
-fn lockstep_wait_word(wait: dmpwalk_runtime::control_loop::LockstepWait) -> &'static str {
-    match wait {
-        dmpwalk_runtime::control_loop::LockstepWait::Poll => "poll",
-        dmpwalk_runtime::control_loop::LockstepWait::Block => "block",
-    }
-}
-
 /// Runs one trial as a `dmpwalk trial` process; None when it was interrupted.
 fn run_one(
     spec: &TrialSpec,
@@ -709,10 +701,8 @@ fn run_one(
         .arg(&dir)
         .arg("--service-prefix")
         .arg(prefix)
-        .env(
-            dmpwalk_runtime::control_loop::LOCKSTEP_WAIT_ENV,
-            lockstep_wait_word(wait),
-        )
+        .arg("--lockstep-wait")
+        .arg(wait.as_str())
         .stdin(Stdio::null())
         .stdout(log_file)
         .stderr(err_file);

@@ -28,6 +28,7 @@ use dmpwalk_core::leg::Leg;
 use dmpwalk_core::record::Field;
 use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::{Config, Pacing};
+use dmpwalk_runtime::control_loop::LockstepWait;
 use dmpwalk_runtime::telemetry::TelemetryCsv;
 
 /// The spec format's version; a spec of another version is refused.
@@ -454,11 +455,12 @@ impl TrialRecord {
 /// given service prefix, measures, keeps the telemetry asked for and writes `record.json`.
 /// A run that fails becomes an error record (also written); `Err` only when even that fails.
 /// `stop` is the termination flag: when it is set at the end, the run was cut short and no
-/// record is written (`Ok(None)`).
+/// record is written (`Ok(None)`). `wait` changes only the wall time, not the record's figures.
 pub fn run_trial(
     spec: &TrialSpec,
     dir: &Path,
     prefix: &str,
+    wait: LockstepWait,
     stop: &std::sync::atomic::AtomicBool,
 ) -> Result<Option<TrialRecord>, TrialError> {
     let started = std::time::Instant::now();
@@ -467,7 +469,7 @@ pub fn run_trial(
     if record_path.exists() {
         std::fs::remove_file(&record_path).map_err(io(&record_path))?;
     }
-    let mut record = match measure(spec, dir, prefix) {
+    let mut record = match measure(spec, dir, prefix, wait) {
         Ok(r) => r,
         Err(e) => TrialRecord::error(spec, dir, e.to_string()),
     };
@@ -509,7 +511,12 @@ pub fn write_record(path: &Path, record: &TrialRecord) -> Result<(), TrialError>
     std::fs::rename(&tmp, path).map_err(io(path))
 }
 
-fn measure(spec: &TrialSpec, dir: &Path, prefix: &str) -> Result<TrialRecord, TrialError> {
+fn measure(
+    spec: &TrialSpec,
+    dir: &Path,
+    prefix: &str,
+    wait: LockstepWait,
+) -> Result<TrialRecord, TrialError> {
     spec.check()?;
     let sim = dir.join("sim.toml");
     std::fs::write(&sim, &spec.sim.toml).map_err(io(&sim))?;
@@ -520,6 +527,7 @@ fn measure(spec: &TrialSpec, dir: &Path, prefix: &str) -> Result<TrialRecord, Tr
         service_prefix: Some(prefix.to_string()),
         out: Some(dir.to_path_buf()),
         sim_args: Vec::new(),
+        lockstep_wait: wait,
         telemetry: match spec.telemetry {
             TelemetryWanted::All => dmpwalk_runtime::telemetry::TelemetryFormats::ALL,
             // The measurement reads the CSV files.

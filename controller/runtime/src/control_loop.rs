@@ -336,6 +336,8 @@ pub struct LoopOptions {
     pub ride_through: f64,
     /// Give up if no first sample arrives within this (s).
     pub connect_timeout: f64,
+    /// How a lockstep loop waits for its peer (realtime pacing ignores it).
+    pub lockstep_wait: LockstepWait,
 }
 
 /// Why the loop ended early.
@@ -350,20 +352,16 @@ pub enum LoopError {
     /// The lockstep wake-up ports could not be opened.
     #[error(transparent)]
     Ipc(#[from] crate::ipc::IpcError),
-    /// [`LOCKSTEP_WAIT_ENV`] holds something other than `poll` or `block`.
-    #[error("{LOCKSTEP_WAIT_ENV}={0:?}: expected \"poll\" (the default) or \"block\"")]
-    LockstepWait(String),
 }
 
-/// The environment variable choosing how a lockstep loop waits for its peer (read once, before
-/// the loop): `poll` (the default) or `block`.
-pub const LOCKSTEP_WAIT_ENV: &str = "DMPWALK_LOCKSTEP_WAIT";
-
-/// How a lockstep loop waits for the sim host's next sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// How a lockstep loop waits for the sim host's next sample (`--lockstep-wait` of `hil` and
+/// `trial`; the trial runner chooses it for its pool, [`LockstepWait::Poll`] elsewhere). Either
+/// way the run is the same, sample for sample: only the wall time differs.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub enum LockstepWait {
     /// Spin, then yield, then nap (and the sim host spins for the command): fastest when the
     /// run has a core per process (`dmpwalk hil`, one trial on two cores).
+    #[default]
     Poll,
     /// Block on the peer's wake-ups ([`crate::ipc::LockstepWake`]; the sim host blocks on the
     /// controller's): the two processes take turns on one core, for trial pools that run a
@@ -372,15 +370,33 @@ pub enum LockstepWait {
 }
 
 impl LockstepWait {
-    /// From [`LOCKSTEP_WAIT_ENV`]; unset or empty is [`LockstepWait::Poll`].
-    pub fn from_env() -> Result<Self, LoopError> {
-        match std::env::var(LOCKSTEP_WAIT_ENV) {
-            Err(_) => Ok(Self::Poll),
-            Ok(v) => match v.as_str() {
-                "" | "poll" => Ok(Self::Poll),
-                "block" => Ok(Self::Block),
-                _ => Err(LoopError::LockstepWait(v)),
-            },
+    /// The word for it on the command line: `poll` or `block`.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Self::Poll => "poll",
+            Self::Block => "block",
+        }
+    }
+}
+
+impl std::fmt::Display for LockstepWait {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A lockstep wait that is neither `poll` nor `block`.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0:?}: expected \"poll\" (spin for the peer, the default) or \"block\" (sleep on its wake-ups)")]
+pub struct LockstepWaitError(String);
+
+impl std::str::FromStr for LockstepWait {
+    type Err = LockstepWaitError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "poll" => Ok(Self::Poll),
+            "block" => Ok(Self::Block),
+            _ => Err(LockstepWaitError(s.to_string())),
         }
     }
 }
@@ -665,7 +681,7 @@ pub fn run_loop(
     match opts.pacing {
         Pacing::Lockstep => {
             let frames = LockstepFrames::new(opts.period);
-            match LockstepWait::from_env()? {
+            match opts.lockstep_wait {
                 // Block on the sim host's wake-ups instead of polling (it sends them once it
                 // sees this notifier; without one it spins for the command).
                 LockstepWait::Block => {
@@ -1028,6 +1044,20 @@ pub fn run_frames<P: LoopPort, C: Clock, F: FrameSource>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lockstep_wait_reads_its_two_words_and_names_a_wrong_one() {
+        for w in [LockstepWait::Poll, LockstepWait::Block] {
+            assert_eq!(w.as_str().parse::<LockstepWait>(), Ok(w));
+            assert_eq!(w.to_string(), w.as_str());
+        }
+        assert_eq!(LockstepWait::default(), LockstepWait::Poll);
+        let e = "Block".parse::<LockstepWait>().unwrap_err().to_string();
+        assert!(
+            e.contains("\"Block\"") && e.contains("poll") && e.contains("block"),
+            "{e}"
+        );
+    }
 
     #[test]
     fn guard_replaces_non_finite_commands() {

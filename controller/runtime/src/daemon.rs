@@ -28,7 +28,7 @@ use dmpwalk_core::state::ControllerState;
 use ipc_schema::{gait_request_kind, ControllerStatus, GaitRequest};
 
 use crate::config::{Config, Pacing};
-use crate::control_loop::{LoopOptions, LoopShared, RunSummary};
+use crate::control_loop::{LockstepWait, LoopOptions, LoopShared, RunSummary};
 use crate::notify::{status_line, Heartbeat, Notifier, StatusView};
 use crate::stack::{open_ports, ControllerStack, RunLinks};
 use crate::telemetry::TelemetryFormats;
@@ -116,6 +116,7 @@ pub fn run_daemon(config: &Config, opts: &DaemonOptions) -> Result<RunSummary, D
         connect_timeout: opts
             .connect_timeout
             .unwrap_or(config.loop_.connect_timeout_s),
+        lockstep_wait: LockstepWait::Poll,
     };
 
     // Side threads first: they inherit the scheduler of the thread that starts them.

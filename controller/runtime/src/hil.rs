@@ -6,7 +6,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::config::{Config, Pacing};
-use crate::control_loop::{LoopOptions, RunSummary};
+use crate::control_loop::{LockstepWait, LoopOptions, RunSummary};
 use crate::stack::{open_ports, ControllerStack, RunLinks};
 
 /// Why a HIL run failed.
@@ -74,6 +74,8 @@ pub struct HilOptions {
     pub telemetry: crate::telemetry::TelemetryFormats,
     /// Extra arguments for the sim host.
     pub sim_args: Vec<String>,
+    /// How a lockstep run waits for the sim host (and it for the controller).
+    pub lockstep_wait: LockstepWait,
 }
 
 /// The sim host child; killed on drop if still running, so no run leaves an orphan.
@@ -208,6 +210,7 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
             Pacing::Realtime => config.loop_.ride_through_ms * 1e-3,
         },
         connect_timeout: config.loop_.connect_timeout_s,
+        lockstep_wait: opts.lockstep_wait,
     };
     let result = stack.run_loop(
         &ports,

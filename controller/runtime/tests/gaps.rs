@@ -14,7 +14,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::{Config, Pacing};
-use dmpwalk_runtime::control_loop::{run_frames, LoopLinks, LoopOptions, LoopShared, RunSummary};
+use dmpwalk_runtime::control_loop::{
+    run_frames, LockstepWait, LoopLinks, LoopOptions, LoopShared, RunSummary,
+};
 use dmpwalk_runtime::frames::RealtimeFrames;
 use dmpwalk_runtime::ipc::LoopPort;
 use dmpwalk_runtime::rt::Clock;
@@ -226,6 +228,7 @@ fn run(duration_s: f64, gap_at_s: f64, gap_s: f64, requests: Vec<(f64, u32)>) ->
         link_timeout: config.loop_.link_timeout_ms * 1e-3,
         ride_through: config.loop_.ride_through_ms * 1e-3,
         connect_timeout: config.loop_.connect_timeout_s,
+        lockstep_wait: LockstepWait::Poll,
     };
     let stop = AtomicBool::new(false);
     let links = LoopLinks {
@@ -553,6 +556,7 @@ fn a_lockstep_wait_past_the_bound_is_a_safe_stop_made_while_waiting() {
         link_timeout: config.loop_.link_timeout_ms * 1e-3,
         ride_through: config.loop_.ride_through_ms * 1e-3,
         connect_timeout: config.loop_.connect_timeout_s,
+        lockstep_wait: LockstepWait::Poll,
     };
     let stop = AtomicBool::new(false);
     let links = LoopLinks {

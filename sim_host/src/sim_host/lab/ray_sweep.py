@@ -42,13 +42,13 @@ EXIT_INTERRUPTED = 130
 CONNECT_TIMEOUT_S = 30.0
 #: Bound on the TCP probe of a ``host:port`` address (s), within the connect timeout.
 PROBE_TIMEOUT_S = 5.0
-#: CPUs a trial holds on its node: its lockstep loop blocks on wake-ups (LOCKSTEP_WAIT_ENV
+#: CPUs a trial holds on its node: its lockstep loop blocks on wake-ups (LOCKSTEP_WAIT
 #: below), so the controller and the sim host take turns and keep about one core busy, as one
 #: worker of a local pool of a worker per core does.
 TRIAL_CPUS = 1
-#: The controller's switch for how a lockstep loop waits (control_loop::LOCKSTEP_WAIT_ENV):
-#: tasks share their node's cores, so they block on each other's wake-ups.
-LOCKSTEP_WAIT_ENV = "DMPWALK_LOCKSTEP_WAIT"
+#: How a trial's lockstep loop waits (`dmpwalk trial --lockstep-wait`): tasks share their
+#: node's cores, so they block on each other's wake-ups.
+LOCKSTEP_WAIT = "block"
 #: How long the driver waits for its cancelled tasks to end (s): Ray kills their workers at
 #: once; a few seconds on a loaded node.
 CANCEL_WAIT_S = 10.0
@@ -100,12 +100,12 @@ def run_trial(job: dict[str, Any]) -> dict[str, Any]:
     # A cancelled task's worker is killed; the trial then stops as under the local runner
     # (SIGTERM: no record) instead of running on without anyone to report to.
     cmd += ["--service-prefix", job["prefix"], "--parent-pid", str(os.getpid())]
+    cmd += ["--lockstep-wait", LOCKSTEP_WAIT]
     with log_file:
         try:
             proc = subprocess.Popen(
                 cmd,
                 cwd=cwd,
-                env={**os.environ, LOCKSTEP_WAIT_ENV: "block"},
                 stdin=subprocess.DEVNULL,
                 stdout=log_file,
                 stderr=subprocess.STDOUT,
