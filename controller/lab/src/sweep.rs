@@ -116,7 +116,8 @@ pub fn parse_jobs(text: &str) -> Result<NonZeroUsize, String> {
 
 /// The default `--jobs`: the number of cores. With more than one trial per two cores, the
 /// trials' lockstep loops block on each other's wake-ups ([`lockstep_wait_for`]), so a
-/// trial's two processes take turns on one core and a worker per core fills the machine.
+/// trial's two processes take turns on one core (each worker's trials pinned to its own) and
+/// a worker per core fills the machine.
 pub fn default_jobs() -> NonZeroUsize {
     std::thread::available_parallelism().unwrap_or(NonZeroUsize::MIN)
 }
@@ -514,6 +515,7 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
         opts.jobs.get().min(specs.len().max(1))
     };
     let wait = lockstep_wait_for(local_workers);
+    let cores = worker_cores(wait, local_workers);
     let ray_todo: Vec<usize> = todo.iter().copied().collect();
     let queue = Mutex::new(todo);
     std::thread::scope(|scope| {
@@ -540,9 +542,10 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
                 )
             })
         });
-        for _ in 0..local_workers {
+        for w in 0..local_workers {
             let tx = tx.clone();
             let (queue, stop, journal) = (&queue, &stop, &journal);
+            let core = cores.as_ref().map(|c| c[w % c.len()]);
             scope.spawn(move || loop {
                 if stop.load(Ordering::Relaxed) {
                     return;
@@ -555,7 +558,8 @@ pub fn run_sweep(specs: &[TrialSpec], opts: &SweepOptions) -> Result<SweepReport
                     let _ = writeln!(j, "start {} {}", spec.key(), spec.name);
                 }
                 let prefix = format!("{}-{i}", opts.prefix);
-                if let Some(r) = run_one(spec, &opts.trials_dir, &prefix, &opts.exe, wait, stop) {
+                let run = Worker { wait, core };
+                if let Some(r) = run_one(spec, &opts.trials_dir, &prefix, &opts.exe, run, stop) {
                     if tx.send((i, r)).is_err() {
                         return;
                     }
@@ -659,15 +663,52 @@ pub fn lockstep_wait_for(jobs: usize) -> dmpwalk_runtime::control_loop::Lockstep
     }
 }
 
+/// How a local worker runs its trials.
+#[derive(Debug, Clone, Copy)]
+struct Worker {
+    /// How the trial's lockstep loop waits.
+    wait: dmpwalk_runtime::control_loop::LockstepWait,
+    /// The core its trials are pinned to (both processes), if any.
+    core: Option<usize>,
+}
+
+/// The cores the local workers' trials are pinned to, worker `w` on `cores[w % len]`: when the
+/// trials block on wake-ups, a trial's two processes take turns, and on one core a wake-up
+/// hands that core straight to the woken process instead of waking another core (measured on
+/// 2 cores: BENCHMARKS.md §7). None when they poll (each process wants its own core) or the
+/// process's CPU set cannot be read.
+fn worker_cores(
+    wait: dmpwalk_runtime::control_loop::LockstepWait,
+    workers: usize,
+) -> Option<Vec<usize>> {
+    if wait != dmpwalk_runtime::control_loop::LockstepWait::Block || workers == 0 {
+        return None;
+    }
+    // SAFETY: sched_getaffinity writes the calling process's CPU set into `set`, which is
+    // a plain bit set of the size passed.
+    let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+    let ok =
+        unsafe { libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) };
+    if ok != 0 {
+        return None;
+    }
+    let cpus: Vec<usize> = (0..libc::CPU_SETSIZE as usize)
+        // SAFETY: CPU_ISSET reads a bit of the set within CPU_SETSIZE.
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+        .collect();
+    (!cpus.is_empty()).then_some(cpus)
+}
+
 /// Runs one trial as a `dmpwalk trial` process; None when it was interrupted.
 fn run_one(
     spec: &TrialSpec,
     trials_dir: &Path,
     prefix: &str,
     exe: &Path,
-    wait: dmpwalk_runtime::control_loop::LockstepWait,
+    worker: Worker,
     stop: &AtomicBool,
 ) -> Option<TrialRecord> {
+    let wait = worker.wait;
     let dir = trials_dir.join(&spec.name);
     let log = dir.join(LOG_FILE);
     let fail = |message: String| {
@@ -707,6 +748,9 @@ fn run_one(
         .stdout(log_file)
         .stderr(err_file);
     own_group_dying_with_parent(&mut cmd);
+    if let Some(core) = worker.core {
+        pin_to_core(&mut cmd, core);
+    }
     let mut child = match cmd.spawn() {
         Ok(c) => c,
         Err(e) => return fail(format!("cannot start {} trial: {e}", exe.display())),
@@ -800,6 +844,22 @@ pub(crate) fn own_group_dying_with_parent(cmd: &mut Command) {
     }
 }
 
+/// Runs `cmd` (and the processes it starts, which inherit it) on `core` only.
+fn pin_to_core(cmd: &mut Command, core: usize) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: sched_setaffinity is async-signal-safe; the set is built on the child's stack.
+    unsafe {
+        cmd.pre_exec(move || {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(core, &mut set);
+            if libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}
+
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SweepError + '_ {
     move |source| SweepError::Io {
         path: path.to_path_buf(),
@@ -810,6 +870,16 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> SweepError + '_ {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn blocking_workers_are_pinned_to_the_process_s_cores_and_polling_ones_are_not() {
+        use dmpwalk_runtime::control_loop::LockstepWait;
+        assert_eq!(worker_cores(LockstepWait::Poll, 2), None);
+        assert_eq!(worker_cores(LockstepWait::Block, 0), None);
+        let cores = worker_cores(LockstepWait::Block, 2).expect("this process's CPU set");
+        assert!(!cores.is_empty());
+        assert!(cores.windows(2).all(|w| w[0] < w[1]), "{cores:?}");
+    }
 
     #[test]
     fn jobs_must_be_positive() {
