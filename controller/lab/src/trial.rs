@@ -28,7 +28,7 @@ use dmpwalk_core::leg::Leg;
 use dmpwalk_core::record::Field;
 use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::{Config, Pacing};
-use dmpwalk_runtime::control_loop::LockstepWait;
+use dmpwalk_runtime::control_loop::{LockstepWait, RunSummary};
 use dmpwalk_runtime::telemetry::TelemetryCsv;
 
 /// The spec format's version; a spec of another version is refused.
@@ -81,6 +81,25 @@ pub enum TrialError {
     /// The HIL run failed.
     #[error(transparent)]
     Hil(#[from] dmpwalk_runtime::hil::HilError),
+    /// Every attempt at the lockstep run was disturbed by the machine (a process stalled past
+    /// the wall-time bounds of lockstep), so its figures are not the run's own.
+    #[error(
+        "the machine stalled the lockstep run in each of {attempts} attempts (last: {gaps} link \
+         gaps, {losses} link losses, {ridden} ticks ridden through, {held} samples from the sim \
+         host's hold); run it on a less loaded machine"
+    )]
+    Stalled {
+        /// Attempts made.
+        attempts: usize,
+        /// The last attempt's link gaps.
+        gaps: u64,
+        /// Its link losses.
+        losses: u64,
+        /// Its ticks ridden through.
+        ridden: u64,
+        /// Its samples sent from the sim host's damping hold.
+        held: u64,
+    },
     /// The run's telemetry could not be measured.
     #[error("measuring {dir}: {message}")]
     Measure {
@@ -511,6 +530,46 @@ pub fn write_record(path: &Path, record: &TrialRecord) -> Result<(), TrialError>
     std::fs::rename(&tmp, path).map_err(io(path))
 }
 
+/// Attempts at a trial's lockstep run when the machine disturbs it.
+const STALL_ATTEMPTS: usize = 3;
+
+/// The lockstep run of `opts`, run again (up to [`STALL_ATTEMPTS`] in all) while the machine
+/// disturbs it. Lockstep waits for the peer only up to bounds of wall time (the controller's
+/// link timeout and ride-through, the sim host's command timeout), so a process stalled past
+/// them on a loaded machine makes a gap or a damping hold the same spec does not make on a
+/// quiet one; such a run's figures are not the trial's. A run without gaps, ridden-through
+/// ticks or held samples is the deterministic one (its digest says so).
+fn run_undisturbed(
+    mut run: impl FnMut() -> Result<RunSummary, dmpwalk_runtime::hil::HilError>,
+) -> Result<RunSummary, TrialError> {
+    let mut attempt = 1;
+    loop {
+        let s = run()?;
+        let disturbed =
+            s.link_gaps + s.link_losses + s.ridden_through_ticks + s.peer_held_samples > 0;
+        if !disturbed {
+            return Ok(s);
+        }
+        if attempt == STALL_ATTEMPTS {
+            return Err(TrialError::Stalled {
+                attempts: attempt,
+                gaps: s.link_gaps,
+                losses: s.link_losses,
+                ridden: s.ridden_through_ticks,
+                held: s.peer_held_samples,
+            });
+        }
+        tracing::warn!(
+            "attempt {attempt} of the lockstep run was disturbed by the machine ({} link gaps, {} \
+             ticks ridden through, {} samples from the sim host's hold): running it again",
+            s.link_gaps,
+            s.ridden_through_ticks,
+            s.peer_held_samples
+        );
+        attempt += 1;
+    }
+}
+
 fn measure(
     spec: &TrialSpec,
     dir: &Path,
@@ -536,7 +595,7 @@ fn measure(
             }
         },
     };
-    let summary = dmpwalk_runtime::hil::run_hil(&config, &opts)?;
+    let summary = run_undisturbed(|| dmpwalk_runtime::hil::run_hil(&config, &opts))?;
     let mut r = TrialRecord::new(spec, dir);
     let c = &mut r.core;
     c.walk_time_s = Some(summary.walk.time);
@@ -720,6 +779,39 @@ pub fn analyse_walk(
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
+
+    #[test]
+    fn a_run_the_machine_disturbed_is_run_again_and_after_three_becomes_an_error() {
+        let quiet = RunSummary::default();
+        let gap = RunSummary {
+            link_gaps: 1,
+            ..RunSummary::default()
+        };
+        let held = RunSummary {
+            peer_held_samples: 40,
+            ..RunSummary::default()
+        };
+        let mut runs = vec![quiet, held.clone(), gap];
+        let mut calls = 0;
+        let s = run_undisturbed(|| {
+            calls += 1;
+            Ok(runs.pop().unwrap())
+        })
+        .unwrap();
+        assert_eq!((calls, s.link_gaps, s.peer_held_samples), (3, 0, 0));
+        calls = 0;
+        let e = run_undisturbed(|| {
+            calls += 1;
+            Ok(held.clone())
+        })
+        .unwrap_err();
+        assert_eq!(calls, STALL_ATTEMPTS);
+        let text = e.to_string();
+        assert!(
+            text.contains("3 attempts") && text.contains("40 samples"),
+            "{text}"
+        );
+    }
 
     pub(crate) fn spec(name: &str) -> TrialSpec {
         TrialSpec {

@@ -477,6 +477,9 @@ pub struct RunSummary {
     pub link_gaps: u64,
     /// Ticks run on the last good sample inside gaps, within the ride-through bound.
     pub ridden_through_ticks: u64,
+    /// Fresh samples the sim host (or robot) sent from its damping hold: it had no fresh
+    /// command for its own timeout.
+    pub peer_held_samples: u64,
     /// Safe stops (gaps past the ride-through bound, swing feet without ground, DMP faults).
     pub safe_stops: u64,
     /// Why the last safe stop was made ("none" before the first).
@@ -618,6 +621,9 @@ impl Tracker {
             self.first_time = Some(s.time);
         }
         self.last_time = s.time;
+        if s.status & ipc_schema::sensor_status::DAMPING_HOLD != 0 {
+            self.summary.peer_held_samples += 1;
+        }
         let h = s.pelvis_position[2];
         self.hmin = self.hmin.min(h);
         self.hmax = self.hmax.max(h);

@@ -261,7 +261,8 @@ pub fn format_summary(s: &RunSummary, hip_height: f64) -> String {
          ({rtf:.1}x real time)\n\
          samples: {fresh} fresh, {dup} resent, {rej} rejected; commands sent: {sent} \
          (non-finite replaced: {nf}); link losses: {ll}\n\
-         link gaps: {gaps} ({ridden} ticks ridden through); safe stops: {stops} (last: {why})\n\
+         link gaps: {gaps} ({ridden} ticks ridden through); samples from the sim host's hold: \
+         {held}; safe stops: {stops} (last: {why})\n\
          lateness p50/p99/p99.9/max: {lp50:.1}/{lp99:.1}/{lp999:.1}/{lmax:.1} us; \
          compute p50/max: {cp50:.1}/{cmax:.1} us\n\
          pelvis height: final {hf:.4} m (target {hip_height:.3}), min {hmin:.4}, max {hmax:.4}; \
@@ -289,6 +290,7 @@ pub fn format_summary(s: &RunSummary, hip_height: f64) -> String {
         ll = s.link_losses,
         gaps = s.link_gaps,
         ridden = s.ridden_through_ticks,
+        held = s.peer_held_samples,
         stops = s.safe_stops,
         why = s.safe_stop_reason,
         lp50 = s.lateness_ns.p50 as f64 * 1e-3,
