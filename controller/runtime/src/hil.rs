@@ -6,7 +6,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::config::{Config, Pacing};
-use crate::control_loop::{LoopOptions, RunSummary};
+use crate::control_loop::{LockstepWait, LoopOptions, RunSummary};
 use crate::stack::{open_ports, ControllerStack, RunLinks};
 
 /// Why a HIL run failed.
@@ -74,6 +74,8 @@ pub struct HilOptions {
     pub telemetry: crate::telemetry::TelemetryFormats,
     /// Extra arguments for the sim host.
     pub sim_args: Vec<String>,
+    /// How a lockstep run waits for the sim host (and it for the controller).
+    pub lockstep_wait: LockstepWait,
 }
 
 /// The sim host child; killed on drop if still running, so no run leaves an orphan.
@@ -208,6 +210,7 @@ pub fn run_hil(config: &Config, opts: &HilOptions) -> Result<RunSummary, HilErro
             Pacing::Realtime => config.loop_.ride_through_ms * 1e-3,
         },
         connect_timeout: config.loop_.connect_timeout_s,
+        lockstep_wait: opts.lockstep_wait,
     };
     let result = stack.run_loop(
         &ports,
@@ -258,7 +261,8 @@ pub fn format_summary(s: &RunSummary, hip_height: f64) -> String {
          ({rtf:.1}x real time)\n\
          samples: {fresh} fresh, {dup} resent, {rej} rejected; commands sent: {sent} \
          (non-finite replaced: {nf}); link losses: {ll}\n\
-         link gaps: {gaps} ({ridden} ticks ridden through); safe stops: {stops} (last: {why})\n\
+         link gaps: {gaps} ({ridden} ticks ridden through); samples from the sim host's hold: \
+         {held}; safe stops: {stops} (last: {why})\n\
          lateness p50/p99/p99.9/max: {lp50:.1}/{lp99:.1}/{lp999:.1}/{lmax:.1} us; \
          compute p50/max: {cp50:.1}/{cmax:.1} us\n\
          pelvis height: final {hf:.4} m (target {hip_height:.3}), min {hmin:.4}, max {hmax:.4}; \
@@ -286,6 +290,7 @@ pub fn format_summary(s: &RunSummary, hip_height: f64) -> String {
         ll = s.link_losses,
         gaps = s.link_gaps,
         ridden = s.ridden_through_ticks,
+        held = s.peer_held_samples,
         stops = s.safe_stops,
         why = s.safe_stop_reason,
         lp50 = s.lateness_ns.p50 as f64 * 1e-3,
