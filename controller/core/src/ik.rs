@@ -38,6 +38,9 @@ use ipc_schema::{JOINT_COUNT, LEG_JOINTS};
 use crate::leg::{Leg, PerLeg};
 use crate::robot::{leg_joint, RobotModel};
 
+mod numeric;
+use numeric::Chain;
+
 /// What the IK had to do to return a reachable pose. A plain `u16` underneath ([`IkFlags::bits`])
 /// for telemetry: the low byte holds the condition bits, bit `8 + k` says leg joint `k` (hip yaw
 /// = 0 … ankle roll = 5) was clamped at one of its limits.
@@ -199,6 +202,9 @@ pub struct LegKinematics {
     roll: PerLeg<Interval>,
     /// Per leg: the straight-ish pose returned for non-finite input.
     safe: PerLeg<[f64; LEG_JOINTS]>,
+    /// An imported robot's general chains; `None` for the built-in robot, whose legs are exactly
+    /// the closed form's.
+    chain: Option<PerLeg<Chain>>,
 }
 
 /// Which leg joints bind at each end of a coupled interval.
@@ -301,23 +307,38 @@ impl LegKinematics {
             limits,
             roll,
             safe: PerLeg::splat([0.0; LEG_JOINTS]),
+            chain: model.chain.as_ref().map(|c| PerLeg {
+                left: Chain::new(&c.left),
+                right: Chain::new(&c.right),
+            }),
         };
         // The fallback: the foot flat straight below the hip, knee slightly bent.
         let depth = limit(0.98 * kin.reach_max, kin.reach_min, kin.reach_max);
         for side in Leg::BOTH {
-            let target = FootTarget::flat([
-                0.0,
-                side.sign() * kin.hip_offset_y,
-                -depth - kin.ankle_height,
-            ]);
+            let hip = kin.hip(side);
+            let target = FootTarget::flat([hip[0], hip[1], hip[2] - depth - kin.ankle_height]);
             kin.safe[side] = kin.solve(side, &target, &[0.0; LEG_JOINTS]).q;
         }
         kin
     }
 
-    /// The hip centre of a leg in the pelvis frame.
+    /// The hip centre of a leg in the pelvis frame (for an imported chain: x and z of the hip
+    /// pitch anchor, y of the hip roll anchor).
     pub fn hip(&self, side: Leg) -> [f64; 3] {
+        match &self.chain {
+            None => self.ideal_hip(side),
+            Some(c) => c[side].hip,
+        }
+    }
+
+    /// The closed form's hip centre.
+    fn ideal_hip(&self, side: Leg) -> [f64; 3] {
         [0.0, side.sign() * self.hip_offset_y, 0.0]
+    }
+
+    /// Whether the legs are an imported robot's general chains (IK refined numerically).
+    pub fn is_general_chain(&self) -> bool {
+        self.chain.is_some()
     }
 
     /// The smallest and largest hip-centre-to-ankle-centre distance the knee range allows (m).
@@ -425,7 +446,72 @@ impl LegKinematics {
         (qd, a.flags | b.flags)
     }
 
+    #[inline(always)]
     fn solve(&self, side: Leg, target: &FootTarget, fallback: &[f64; LEG_JOINTS]) -> LegSolution {
+        match &self.chain {
+            None => self.closed_form(side, target, fallback),
+            Some(c) => self.refined(side, &c[side], target, fallback),
+        }
+    }
+
+    /// A general chain's IK: the closed form for the nearest ideal leg (about the chain's hip
+    /// centre) as the seed, then Newton steps on the real chain ([`numeric`]). A target the seed
+    /// had to clamp is replaced by the ideal leg's clamped pose, so the refinement aims at a
+    /// reachable pose; the result is limited to the joint ranges (flagged) and always finite.
+    fn refined(
+        &self,
+        side: Leg,
+        chain: &Chain,
+        target: &FootTarget,
+        fallback: &[f64; LEG_JOINTS],
+    ) -> LegSolution {
+        let ideal = self.ideal_hip(side);
+        let shift: [f64; 3] = core::array::from_fn(|i| ideal[i] - chain.hip[i]);
+        let seed_target = FootTarget {
+            position: core::array::from_fn(|i| target.position[i] + shift[i]),
+            yaw: target.yaw,
+        };
+        let seed = self.closed_form(side, &seed_target, fallback);
+        if seed.flags.contains(IkFlags::NON_FINITE_INPUT) {
+            return seed;
+        }
+        let (position, rotation) = if seed.flags.is_empty() {
+            let (s, c) = target.yaw.sin_cos();
+            (
+                target.position,
+                [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]],
+            )
+        } else {
+            let pose = self.fk_ideal(side, &seed.q);
+            (
+                core::array::from_fn(|i| pose.sole[i] - shift[i]),
+                pose.rotation,
+            )
+        };
+        let mut q = seed.q;
+        numeric::refine(chain, &position, &rotation, &mut q);
+        let lim = &self.limits[side];
+        let mut clamped = 0u8;
+        for k in 0..LEG_JOINTS {
+            let x = limit(q[k], lim[k][0], lim[k][1]);
+            if x != q[k] {
+                clamped |= bit(k);
+            }
+            q[k] = x;
+        }
+        LegSolution {
+            q,
+            flags: seed.flags | IkFlags::joints(clamped),
+        }
+    }
+
+    /// The closed form (the built-in robot's whole IK; a general chain's seed).
+    fn closed_form(
+        &self,
+        side: Leg,
+        target: &FootTarget,
+        fallback: &[f64; LEG_JOINTS],
+    ) -> LegSolution {
         let lim = &self.limits[side];
         let [px, py, pz] = target.position;
         if !(px.is_finite() && py.is_finite() && pz.is_finite() && target.yaw.is_finite()) {
@@ -544,8 +630,25 @@ impl LegKinematics {
     }
 
     /// Forward kinematics: the foot's pose in the pelvis frame from a leg's joint angles (any
-    /// angles; limits are not applied).
+    /// angles; limits are not applied). For a general chain, `knee` is the knee anchor and
+    /// `ankle` the ankle roll anchor, where the joints above carry them.
     pub fn fk(&self, side: Leg, q: &[f64; LEG_JOINTS]) -> FootPose {
+        match &self.chain {
+            None => self.fk_ideal(side, q),
+            Some(c) => {
+                let pass = numeric::forward(&c[side], q);
+                FootPose {
+                    sole: pass.sole,
+                    ankle: pass.anchor[leg_joint::ANKLE_ROLL],
+                    knee: pass.anchor[leg_joint::KNEE],
+                    rotation: pass.rotation,
+                }
+            }
+        }
+    }
+
+    /// The closed form's forward kinematics (the ideal leg).
+    fn fk_ideal(&self, side: Leg, q: &[f64; LEG_JOINTS]) -> FootPose {
         let (s0, c0) = q[0].sin_cos();
         let (s1, c1) = q[1].sin_cos();
         let (s2, c2) = q[2].sin_cos();
@@ -556,7 +659,7 @@ impl LegKinematics {
         let t0 = [c0 * c2 - s0 * s1 * s2, s0 * c2 + c0 * s1 * s2, -c1 * s2];
         let t1 = [-s0 * c1, c0 * c1, s1];
         let t2 = [c0 * s2 + s0 * s1 * c2, s0 * s2 - c0 * s1 * c2, c1 * c2];
-        let hip = self.hip(side);
+        let hip = self.ideal_hip(side);
         let knee: [f64; 3] = core::array::from_fn(|i| hip[i] - self.thigh * t2[i]);
         // Shank z axis: (thigh · Ry(q3)) column 2.
         let ankle: [f64; 3] =

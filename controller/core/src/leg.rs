@@ -77,6 +77,12 @@ impl Leg {
     }
 }
 
+impl core::fmt::Display for Leg {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// One value per leg.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash, serde::Serialize)]
 pub struct PerLeg<T> {

@@ -46,6 +46,7 @@
 // Numerical code indexes several parallel arrays ([leg][axis], joints) in one loop; indices read
 // better there than zipped iterators.
 #![allow(clippy::needless_range_loop)]
+pub mod chain;
 pub mod control;
 pub mod dmp;
 pub mod fall;

@@ -23,7 +23,8 @@ use std::path::{Path, PathBuf};
 use ipc_schema::{JOINT_COUNT, JOINT_NAMES, LEG_JOINTS};
 use serde::Deserialize;
 
-use crate::leg::Leg;
+use crate::chain::{check_chain, ChainError, ChainJoint, LegChain};
+use crate::leg::{Leg, PerLeg};
 
 /// The `format_version` this loader understands.
 pub const FORMAT_VERSION: u32 = 1;
@@ -110,6 +111,14 @@ pub enum RobotModelError {
         /// The name the wire order expects.
         expected: &'static str,
     },
+    /// A `[chain.*]` section that the controller's leg kinematics cannot work with.
+    #[error("robot model {}: chain: {source}", path.display())]
+    Chain {
+        /// The file.
+        path: PathBuf,
+        /// What the chain check found.
+        source: ChainError,
+    },
     /// Not exactly one `[[joint]]` entry per wire joint.
     #[error(
         "robot model {}: joint has {found} entries; allowed: exactly {expected} \
@@ -137,6 +146,37 @@ struct RobotFile {
     mass: Masses,
     joint: Vec<JointFile>,
     drive: Drive,
+    /// Only in robot files written by `dmpwalk robot import`.
+    source: Option<Source>,
+    /// Only in robot files written by `dmpwalk robot import` (or by hand for such a robot).
+    chain: Option<ChainFiles>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ChainFiles {
+    left: ChainFile,
+    right: ChainFile,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ChainFile {
+    sole_geoms: Vec<String>,
+    sole_reference: [f64; 3],
+    sole_centre: [f64; 3],
+    sole_length: f64,
+    sole_width: f64,
+    joint: Vec<ChainJointFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ChainJointFile {
+    name: String,
+    axis: [f64; 3],
+    anchor: [f64; 3],
+    sign: i64,
 }
 
 #[derive(Debug, Deserialize)]
@@ -148,6 +188,20 @@ struct JointFile {
 }
 
 // ---- The validated model -------------------------------------------------------------------
+
+/// Where an imported robot came from, as in `[source]`: the sim host loads `mjcf` itself.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Source {
+    /// The MJCF model, relative to the robot file's directory.
+    pub mjcf: String,
+    /// The joint map (`MAP.toml`), relative to the robot file's directory.
+    pub map: String,
+    /// SHA-256 of the MJCF file (lowercase hex).
+    pub sha256: String,
+    /// SHA-256 of the map file (lowercase hex).
+    pub map_sha256: String,
+}
 
 /// Link geometry (metres), as in `[geometry]`.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -232,6 +286,11 @@ pub struct RobotModel {
     pub joints: [Joint; JOINT_COUNT],
     /// Drive parameters.
     pub drive: Drive,
+    /// An imported robot's model files (`None` for the built-in robot).
+    pub source: Option<Source>,
+    /// An imported robot's general leg chains, checked by [`check_chain`] (`None` for the
+    /// built-in robot, whose legs are exactly the closed form's).
+    pub chain: Option<PerLeg<LegChain>>,
 }
 
 /// Largest link length accepted (m): anything longer is a unit mistake, not a humanoid.
@@ -309,7 +368,7 @@ impl Bounds {
 /// The numeric fields of `robot.toml` and the intervals they must lie in: the one rule set of
 /// the robot's values. The validator below applies it; `make wire` writes it for the sim host
 /// (`sim_host/src/sim_host/simulation/robot_limits.py`, [`robot_limits_python`]), which applies the same.
-pub const FIELD_BOUNDS: [(&str, Bounds); 20] = [
+pub const FIELD_BOUNDS: [(&str, Bounds); 23] = [
     ("geometry.hip_offset_y", Bounds::positive(MAX_LENGTH, "m")),
     ("geometry.thigh_length", Bounds::positive(MAX_LENGTH, "m")),
     ("geometry.shank_length", Bounds::positive(MAX_LENGTH, "m")),
@@ -337,6 +396,14 @@ pub const FIELD_BOUNDS: [(&str, Bounds); 20] = [
         Bounds::closed(0.0, MAX_DAMPING, "N·m·s/rad"),
     ),
     ("joint.torque_limit", Bounds::positive(MAX_TORQUE, "N·m")),
+    // An imported robot's chains (`[chain.left]`, `[chain.right]`); `chain.coordinate` is every
+    // component of every anchor, sole reference and sole centre.
+    ("chain.sole_length", Bounds::positive(MAX_LENGTH, "m")),
+    ("chain.sole_width", Bounds::positive(MAX_LENGTH, "m")),
+    (
+        "chain.coordinate",
+        Bounds::closed(-MAX_LENGTH, MAX_LENGTH, "m"),
+    ),
 ];
 
 /// The bounds of a field of [`FIELD_BOUNDS`].
@@ -479,12 +546,38 @@ impl RobotModel {
             };
         }
 
+        let chain = match file.chain {
+            Some(c) => Some(v.chain(c)?),
+            None => None,
+        };
+        if file.source.is_some() && chain.is_none() {
+            return Err(v.out_of_range(
+                "source",
+                "a table",
+                "[source] only with [chain.left] and [chain.right] (an imported robot has both)",
+            ));
+        }
+        if let Some(src) = &file.source {
+            for (field, hash) in [("source.sha256", &src.sha256), ("source.map_sha256", &src.map_sha256)] {
+                if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)) {
+                    return Err(v.out_of_range(field, format_args!("\"{hash}\""), "64 lowercase hex digits (SHA-256)"));
+                }
+            }
+            for (field, rel) in [("source.mjcf", &src.mjcf), ("source.map", &src.map)] {
+                if rel.trim().is_empty() {
+                    return Err(v.out_of_range(field, "\"\"", "a path relative to the robot file"));
+                }
+            }
+        }
+
         Ok(Self {
             name: file.name,
             geometry: file.geometry,
             mass: file.mass,
             joints,
             drive: file.drive,
+            source: file.source,
+            chain,
         })
     }
 
@@ -629,6 +722,68 @@ impl Validator<'_> {
             value: value.to_string(),
             allowed: allowed.to_string(),
         }
+    }
+
+    /// The `[chain.*]` sections, typed and checked ([`check_chain`]).
+    fn chain(&self, files: ChainFiles) -> Result<PerLeg<LegChain>, RobotModelError> {
+        let coordinate = bounds("chain.coordinate");
+        let leg_chain = |leg: Leg, c: ChainFile| -> Result<LegChain, RobotModelError> {
+            let at = format!("chain.{}", leg.name());
+            self.within(&format!("{at}.sole_length"), c.sole_length, &bounds("chain.sole_length"))?;
+            self.within(&format!("{at}.sole_width"), c.sole_width, &bounds("chain.sole_width"))?;
+            for (key, p) in [("sole_reference", &c.sole_reference), ("sole_centre", &c.sole_centre)] {
+                for x in p {
+                    self.within(&format!("{at}.{key}"), *x, &coordinate)?;
+                }
+            }
+            if c.sole_geoms.is_empty() {
+                return Err(self.out_of_range(&format!("{at}.sole_geoms"), "[]", "at least one geom name"));
+            }
+            if c.joint.len() != LEG_JOINTS {
+                return Err(self.out_of_range(
+                    &format!("{at}.joint"),
+                    format_args!("{} entries", c.joint.len()),
+                    "exactly 6 (hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll)",
+                ));
+            }
+            let mut joints = Vec::with_capacity(LEG_JOINTS);
+            for (k, j) in c.joint.into_iter().enumerate() {
+                let field = format!("{at}.joint[{k}]");
+                for x in &j.anchor {
+                    self.within(&format!("{field}.anchor"), *x, &coordinate)?;
+                }
+                if j.sign != 1 && j.sign != -1 {
+                    return Err(self.out_of_range(&format!("{field}.sign"), j.sign, "1 or -1"));
+                }
+                joints.push(ChainJoint {
+                    name: j.name,
+                    axis: j.axis,
+                    anchor: j.anchor,
+                    sign: j.sign as f64,
+                });
+            }
+            let joints: [ChainJoint; LEG_JOINTS] = match joints.try_into() {
+                Ok(j) => j,
+                Err(_) => unreachable!("the count is checked above"),
+            };
+            Ok(LegChain {
+                joints,
+                sole_geoms: c.sole_geoms,
+                sole_reference: c.sole_reference,
+                sole_centre: c.sole_centre,
+                sole_length: c.sole_length,
+                sole_width: c.sole_width,
+            })
+        };
+        let legs = PerLeg {
+            left: leg_chain(Leg::Left, files.left)?,
+            right: leg_chain(Leg::Right, files.right)?,
+        };
+        check_chain(&legs).map_err(|source| RobotModelError::Chain {
+            path: self.path.to_path_buf(),
+            source,
+        })?;
+        Ok(legs)
     }
 
     /// `value` within `bounds`, finite.
