@@ -341,7 +341,12 @@ fn check_leg(leg: Leg, chain: &LegChain, report: &mut ChainReport) -> Result<(),
             name: joint.name.clone(),
             what,
         };
-        if !joint.axis.iter().chain(&joint.anchor).all(|x| x.is_finite()) {
+        if !joint
+            .axis
+            .iter()
+            .chain(&joint.anchor)
+            .all(|x| x.is_finite())
+        {
             return Err(malformed(format!(
                 "axis {:?} or anchor {:?} is not finite",
                 joint.axis, joint.anchor
@@ -368,7 +373,7 @@ fn check_leg(leg: Leg, chain: &LegChain, report: &mut ChainReport) -> Result<(),
             });
         }
         let along = dot(&joint.axis, canonical);
-        let expected = if along > 0.0 { 1.0 } else { -1.0 };
+        let expected = if along < 0.0 { -1.0 } else { 1.0 };
         if joint.sign != expected {
             return Err(ChainError::Sign {
                 leg,
@@ -377,7 +382,7 @@ fn check_leg(leg: Leg, chain: &LegChain, report: &mut ChainReport) -> Result<(),
                 sign: joint.sign,
                 expected: format!(
                     "along {}{}",
-                    if along > 0.0 { '+' } else { '-' },
+                    if along < 0.0 { '-' } else { '+' },
                     AXIS_LETTER[k]
                 ),
                 dir: AXIS_LETTER[k],
@@ -413,7 +418,11 @@ fn check_leg(leg: Leg, chain: &LegChain, report: &mut ChainReport) -> Result<(),
     let (hip_z, knee_z, ankle_z) = (z(hp), z(leg_joint::KNEE), z(leg_joint::ANKLE_ROLL));
     let sole_z = chain.sole_reference[2];
     for (upper, lower, what) in [
-        (hip_z, knee_z, "the knee anchor must lie below the hip pitch anchor"),
+        (
+            hip_z,
+            knee_z,
+            "the knee anchor must lie below the hip pitch anchor",
+        ),
         (
             knee_z,
             z(leg_joint::ANKLE_PITCH),
@@ -454,7 +463,10 @@ fn check_leg(leg: Leg, chain: &LegChain, report: &mut ChainReport) -> Result<(),
         axis_pair(leg_joint::HIP_YAW, leg_joint::HIP_PITCH),
         axis_pair(leg_joint::ANKLE_PITCH, leg_joint::ANKLE_ROLL),
         (
-            format!("{} x offset from the hip pitch anchor", name(leg_joint::KNEE)),
+            format!(
+                "{} x offset from the hip pitch anchor",
+                name(leg_joint::KNEE)
+            ),
             xz(leg_joint::KNEE),
         ),
         (

@@ -53,6 +53,7 @@ pub mod fall;
 pub mod feedback;
 pub mod gait;
 pub mod ik;
+pub mod import;
 pub mod leg;
 pub mod record;
 pub mod robot;

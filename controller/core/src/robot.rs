@@ -558,9 +558,20 @@ impl RobotModel {
             ));
         }
         if let Some(src) = &file.source {
-            for (field, hash) in [("source.sha256", &src.sha256), ("source.map_sha256", &src.map_sha256)] {
-                if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b)) {
-                    return Err(v.out_of_range(field, format_args!("\"{hash}\""), "64 lowercase hex digits (SHA-256)"));
+            for (field, hash) in [
+                ("source.sha256", &src.sha256),
+                ("source.map_sha256", &src.map_sha256),
+            ] {
+                if hash.len() != 64
+                    || !hash
+                        .bytes()
+                        .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+                {
+                    return Err(v.out_of_range(
+                        field,
+                        format_args!("\"{hash}\""),
+                        "64 lowercase hex digits (SHA-256)",
+                    ));
                 }
             }
             for (field, rel) in [("source.mjcf", &src.mjcf), ("source.map", &src.map)] {
@@ -729,15 +740,30 @@ impl Validator<'_> {
         let coordinate = bounds("chain.coordinate");
         let leg_chain = |leg: Leg, c: ChainFile| -> Result<LegChain, RobotModelError> {
             let at = format!("chain.{}", leg.name());
-            self.within(&format!("{at}.sole_length"), c.sole_length, &bounds("chain.sole_length"))?;
-            self.within(&format!("{at}.sole_width"), c.sole_width, &bounds("chain.sole_width"))?;
-            for (key, p) in [("sole_reference", &c.sole_reference), ("sole_centre", &c.sole_centre)] {
+            self.within(
+                &format!("{at}.sole_length"),
+                c.sole_length,
+                &bounds("chain.sole_length"),
+            )?;
+            self.within(
+                &format!("{at}.sole_width"),
+                c.sole_width,
+                &bounds("chain.sole_width"),
+            )?;
+            for (key, p) in [
+                ("sole_reference", &c.sole_reference),
+                ("sole_centre", &c.sole_centre),
+            ] {
                 for x in p {
                     self.within(&format!("{at}.{key}"), *x, &coordinate)?;
                 }
             }
             if c.sole_geoms.is_empty() {
-                return Err(self.out_of_range(&format!("{at}.sole_geoms"), "[]", "at least one geom name"));
+                return Err(self.out_of_range(
+                    &format!("{at}.sole_geoms"),
+                    "[]",
+                    "at least one geom name",
+                ));
             }
             if c.joint.len() != LEG_JOINTS {
                 return Err(self.out_of_range(

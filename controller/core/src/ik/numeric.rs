@@ -58,7 +58,9 @@ type Mat3 = [[f64; 3]; 3];
 /// `a · b` for row-major 3×3 matrices.
 #[inline(always)]
 fn mul(a: &Mat3, b: &Mat3) -> Mat3 {
-    core::array::from_fn(|i| core::array::from_fn(|j| a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j]))
+    core::array::from_fn(|i| {
+        core::array::from_fn(|j| a[i][0] * b[0][j] + a[i][1] * b[1][j] + a[i][2] * b[2][j])
+    })
 }
 
 #[inline(always)]
