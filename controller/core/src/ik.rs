@@ -1261,3 +1261,133 @@ mod tests {
         assert!(IkFlags::default().is_empty());
     }
 }
+
+/// IK and FK of imported, general chains: signed axes, offsets between the hip joints, tilted
+/// pitch axes (seeded random chains and targets).
+#[cfg(test)]
+mod chain_tests {
+    use super::*;
+    use crate::import::testing::{model, Rng};
+
+    /// FK∘IK position tolerance (m) of the task.
+    const TOL: f64 = 1e-6;
+
+    fn rotation_error(pose: &FootPose, yaw: f64) -> f64 {
+        let (s, c) = yaw.sin_cos();
+        let want = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+        let mut e: f64 = 0.0;
+        for i in 0..3 {
+            for j in 0..3 {
+                e = e.max((pose.rotation[i][j] - want[i][j]).abs());
+            }
+        }
+        e
+    }
+
+    #[test]
+    fn fk_of_ik_reaches_random_targets_on_random_offset_chains() {
+        let mut worst: f64 = 0.0;
+        let mut solved = 0;
+        for seed in 0..20u64 {
+            let offset = 0.002 + 0.006 * (seed as f64 / 20.0);
+            let robot = model(seed, offset, 0.01);
+            let kin = LegKinematics::new(&robot);
+            assert!(kin.is_general_chain());
+            let mut rng = Rng(1000 + seed);
+            for side in Leg::BOTH {
+                let hip = kin.hip(side);
+                for _ in 0..200 {
+                    let target = FootTarget {
+                        position: [
+                            hip[0] + rng.in_range(-0.06, 0.08),
+                            hip[1] + rng.in_range(-0.03, 0.03),
+                            hip[2] - rng.in_range(0.27, 0.33),
+                        ],
+                        yaw: rng.in_range(-0.3, 0.3),
+                    };
+                    let sol = kin.ik(side, &target);
+                    assert_within_limits(&kin, side, &sol.q);
+                    if !sol.flags.is_empty() {
+                        continue;
+                    }
+                    solved += 1;
+                    let pose = kin.fk(side, &sol.q);
+                    let d = (0..3)
+                        .map(|i| (pose.sole[i] - target.position[i]).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    worst = worst.max(d);
+                    assert!(d <= TOL, "seed {seed} {side:?} {target:?}: {d} m");
+                    assert!(rotation_error(&pose, target.yaw) < 1e-6, "seed {seed}");
+                }
+            }
+        }
+        // Most of the box is inside the workspace: the check above ran on thousands of targets.
+        assert!(solved > 6000, "only {solved} reachable targets");
+        assert!(worst <= TOL);
+    }
+
+    #[test]
+    fn unreachable_and_wild_targets_stay_finite_and_within_limits() {
+        let kin = LegKinematics::new(&model(3, 0.006, 0.01));
+        let mut rng = Rng(77);
+        for side in Leg::BOTH {
+            for _ in 0..20_000 {
+                let scale = [0.01, 0.3, 1.0, 1e3, 1e300][(rng.next() * 5.0) as usize];
+                let target = FootTarget {
+                    position: [
+                        scale * rng.in_range(-1.0, 1.0),
+                        scale * rng.in_range(-1.0, 1.0),
+                        scale * rng.in_range(-1.0, 1.0),
+                    ],
+                    yaw: rng.in_range(-4.0, 4.0),
+                };
+                let sol = kin.ik(side, &target);
+                assert_within_limits(&kin, side, &sol.q);
+                assert!(kin.fk(side, &sol.q).sole.iter().all(|x| x.is_finite()));
+            }
+            for bad in [f64::NAN, f64::INFINITY] {
+                let sol = kin.ik(side, &FootTarget::flat([0.0, bad, -0.3]));
+                assert_eq!(sol.flags, IkFlags::NON_FINITE_INPUT);
+                assert_eq!(sol.q, kin.safe_pose(side));
+            }
+        }
+    }
+
+    #[test]
+    fn chain_fk_with_signed_axes_turns_each_joint_the_wire_way() {
+        // Whatever the model's axis sign, a positive wire knee angle swings the shank backwards
+        // (the ankle moves to −x) and a positive wire hip roll moves the foot to +y.
+        for seed in 0..8u64 {
+            let kin = LegKinematics::new(&model(seed, 0.004, 0.0));
+            for side in Leg::BOTH {
+                let zero = kin.fk(side, &[0.0; 6]);
+                let mut q = [0.0; 6];
+                q[leg_joint::KNEE] = 0.3;
+                assert!(
+                    kin.fk(side, &q).ankle[0] < zero.ankle[0] - 0.01,
+                    "seed {seed}"
+                );
+                let mut q = [0.0; 6];
+                q[leg_joint::HIP_ROLL] = 0.2;
+                assert!(
+                    kin.fk(side, &q).sole[1] > zero.sole[1] + 0.01,
+                    "seed {seed}"
+                );
+                let mut q = [0.0; 6];
+                q[leg_joint::HIP_YAW] = 0.4;
+                assert!((kin.fk(side, &q).yaw() - 0.4).abs() < 1e-9, "seed {seed}");
+            }
+        }
+    }
+
+    fn assert_within_limits(kin: &LegKinematics, side: Leg, q: &[f64; LEG_JOINTS]) {
+        for (k, &x) in q.iter().enumerate() {
+            let [lo, hi] = kin.limits(side)[k];
+            assert!(
+                x.is_finite() && lo <= x && x <= hi,
+                "joint {k} = {x} not in [{lo}, {hi}]"
+            );
+        }
+    }
+}

@@ -1063,9 +1063,50 @@ mod tests {
         toml::to_string(&table).unwrap()
     }
 
+    /// An imported robot's file with one chain number replaced; the field's name in messages.
+    fn with_chain_value(field: &str, value: f64) -> (String, &'static str) {
+        let rec = crate::import::testing::record(1, 0.004, 0.0);
+        let text = crate::import::robot_file(&rec, "mini.xml", "map.toml")
+            .unwrap()
+            .text;
+        let mut table: toml::Table = toml::from_str(&text).unwrap();
+        let left = table["chain"]["left"].as_table_mut().unwrap();
+        match field {
+            "chain.coordinate" => {
+                let joint = left["joint"].as_array_mut().unwrap()[0]
+                    .as_table_mut()
+                    .unwrap();
+                joint["anchor"].as_array_mut().unwrap()[0] = toml::Value::Float(value);
+                (
+                    toml::to_string(&table).unwrap(),
+                    "chain.left.joint[0].anchor",
+                )
+            }
+            "chain.sole_length" | "chain.sole_width" => {
+                let key = field.trim_start_matches("chain.");
+                left.insert(key.into(), toml::Value::Float(value));
+                let name = if key == "sole_length" {
+                    "chain.left.sole_length"
+                } else {
+                    "chain.left.sole_width"
+                };
+                (toml::to_string(&table).unwrap(), name)
+            }
+            _ => panic!("{field} has no test here"),
+        }
+    }
+
     #[test]
     fn every_bound_of_the_table_is_applied_and_named() {
         for (field, b) in FIELD_BOUNDS {
+            if field.starts_with("chain.") {
+                for value in [b.lo - 1.0, b.hi * 1.5 + 1.0, f64::NAN] {
+                    let (text, name) = with_chain_value(field, value);
+                    let msg = load_err(&text);
+                    assert!(msg.contains(name), "{field} = {value}: {msg}");
+                }
+                continue;
+            }
             let outside = [
                 if b.lo_open { b.lo } else { b.lo - 1.0 },
                 b.hi * 1.5 + 1.0,

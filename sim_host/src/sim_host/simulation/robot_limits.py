@@ -29,6 +29,9 @@ FIELDS: dict[str, tuple[float, float, bool, bool, str]] = {
     "drive.armature": (0.0, 100.0, False, False, "kg·m²"),
     "drive.damping": (0.0, 1000.0, False, False, "N·m·s/rad"),
     "joint.torque_limit": (0.0, 10000.0, True, False, "N·m"),
+    "chain.sole_length": (0.0, 5.0, True, False, "m"),
+    "chain.sole_width": (0.0, 5.0, True, False, "m"),
+    "chain.coordinate": (-5.0, 5.0, False, False, "m"),
 }
 
 # Both ends of each joint's range lie within these (the leg IK's preconditions).
