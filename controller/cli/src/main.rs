@@ -335,6 +335,38 @@ enum Cmd {
         #[arg(long)]
         robot_limits: bool,
     },
+    /// Bring your own robot: make a robot file from a model.
+    Robot {
+        #[command(subcommand)]
+        command: RobotCmd,
+    },
+}
+
+#[derive(Subcommand)]
+enum RobotCmd {
+    /// A robot file from your MJCF and a map naming the pelvis, each leg's six joints (hip yaw,
+    /// hip roll, hip pitch, knee, ankle pitch, ankle roll) and soles: checks the legs' structure
+    /// and writes the robot file with the model's path and hash.
+    Import {
+        /// The MJCF model.
+        #[arg(long)]
+        mjcf: PathBuf,
+        /// The map (MAP.toml).
+        #[arg(long)]
+        map: PathBuf,
+        /// The robot file to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Compare the controller's FK with MuJoCo's at this many random configurations.
+        #[arg(long)]
+        fk_samples: Option<usize>,
+        /// Seed of the FK samples.
+        #[arg(long, default_value_t = 1, requires = "fk_samples")]
+        seed: u64,
+        /// Controller config whose `[sim] python` (the sim host's environment) runs the importer.
+        #[arg(long, default_value = "configs/walk.toml")]
+        config: PathBuf,
+    },
 }
 
 /// The robot model of an offline tool: `--robot FILE`, or the `robot` of a controller config
@@ -652,6 +684,17 @@ fn main() -> ExitCode {
             robot,
             out,
         } => rollout(&model, &task, periods, &robot, &out),
+        Cmd::Robot {
+            command:
+                RobotCmd::Import {
+                    mjcf,
+                    map,
+                    out,
+                    fk_samples,
+                    seed,
+                    config,
+                },
+        } => robot_import(&mjcf, &map, &out, fk_samples.map(|n| (n, seed)), &config),
         Cmd::Plot {
             demo,
             traj,
@@ -1000,6 +1043,58 @@ fn status(ipc: &IpcArgs) -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(e) => fail(&e.to_string()),
+    }
+}
+
+/// Largest distance between the controller's foot reference point and MuJoCo's that an import
+/// accepts (m), and the largest rotation-matrix entry difference.
+const FK_TOL: (f64, f64) = (1e-6, 1e-6);
+
+/// `dmpwalk robot import`.
+fn robot_import(
+    mjcf: &std::path::Path,
+    map: &std::path::Path,
+    out: &std::path::Path,
+    fk_samples: Option<(usize, u64)>,
+    config: &std::path::Path,
+) -> ExitCode {
+    let controller = match load_config(config) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    match dmpwalk_lab::import::import(&controller.sim.python, mjcf, map, out, fk_samples) {
+        Ok(done) => {
+            for o in &done.file.report.offsets {
+                println!("{} leg: {} = {:.6} m", o.leg, o.what, o.size);
+            }
+            for n in &done.file.notes {
+                println!("note: {n}");
+            }
+            let m = &done.model;
+            println!(
+                "robot \"{}\": {:.3} kg, hip height {:.4} m with straight legs; written to {}",
+                m.name,
+                m.total_mass(),
+                m.straight_leg_hip_height(),
+                out.display()
+            );
+            if let Some((pos, rot)) = done.fk_error {
+                let n = done.record.fk_samples.len();
+                println!(
+                    "FK vs MuJoCo over {n} samples: position {pos:.3e} m, rotation {rot:.3e} (allowed {:.0e}, {:.0e})",
+                    FK_TOL.0, FK_TOL.1
+                );
+                if !(pos <= FK_TOL.0 && rot <= FK_TOL.1) {
+                    eprintln!("dmpwalk robot import: the controller's FK disagrees with MuJoCo's");
+                    return ExitCode::FAILURE;
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("dmpwalk robot import: {e}");
+            ExitCode::from(EXIT_CONFIG)
+        }
     }
 }
 

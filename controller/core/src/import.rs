@@ -397,11 +397,12 @@ pub fn robot_file(record: &RobotImport, mjcf: &str, map: &str) -> Result<RobotFi
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "# Robot \"{}\", imported by `dmpwalk robot import` from\n#   {} (sha256 {})\n# with the map\n#   {} (sha256 {}).\n\
+        "# Robot \"{}\", imported by `dmpwalk robot import` from\n#   {} (sha256 {})\n# with the map\n#   {} (sha256 {})\n\
+         # (paths relative to this file).\n\
          # Re-import instead of editing: [chain.*] is the model's, the other sections are fitted to it\n\
          # (see dmpwalk_core::import for the rules). Pelvis body \"{}\"; offsets where the closed-form IK\n\
          # assumes axes meet (largest allowed {:.6} m):",
-        record.name, src.mjcf, src.sha256, src.map, src.map_sha256, record.pelvis, report.max_offset
+        record.name, mjcf, src.sha256, map, src.map_sha256, record.pelvis, report.max_offset
     );
     for o in &report.offsets {
         let _ = writeln!(s, "#   {} leg: {} = {:.6} m", o.leg, o.what, o.size);

@@ -5,6 +5,7 @@
 //! |---|---|
 //! | [`tools`] | `dmpwalk demo`, `learn`, `rollout`, `plot`: demonstrations, learning, generalisation, figures |
 //! | [`figure`] | the figure scripts' interface: a JSON spec file per figure, drawn by the sim host's Python |
+//! | [`import`] | `dmpwalk robot import`: a robot file from the user's MJCF and joint map |
 //! | [`generalize`] | the paper's Fig. 3: generalisation over step length × speed, kinematic and simulated |
 //! | [`uneven`] | the paper's Fig. 4: a step up or down with and without the ground adaptation |
 //! | [`trial`] | one trial: a lockstep HIL run from a JSON spec to a result record |
@@ -29,6 +30,7 @@
 
 pub mod figure;
 pub mod generalize;
+pub mod import;
 pub mod ray;
 pub mod robustness;
 pub mod sweep;
