@@ -1,0 +1,157 @@
+//! `dmpwalk robot import` end to end on the hand-written second biped `robots/mini` (issue 18):
+//! the import succeeds, the controller's FK of the imported chains agrees with MuJoCo's at a few
+//! hundred random configurations, the committed `robots/mini/robot.toml` is what the import
+//! writes today, and the bad maps of `robots/mini/bad/` are refused with the importer's reason.
+//!
+//! Runs the sim host's importer (`python -m sim_host.simulation.importer`) through the binary and
+//! directly; about a second per MuJoCo run.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use dmpwalk_core::ik::LegKinematics;
+use dmpwalk_core::leg::Leg;
+use dmpwalk_core::robot::RobotModel;
+use dmpwalk_lab::import::run_importer;
+use dmpwalk_runtime::files::LoadFile;
+use dmpwalk_tests::{dmpwalk_bin, python, repo_root, Scratch};
+
+/// FK agreement required (m, and rotation-matrix entries).
+const TOL: f64 = 1e-6;
+/// FK samples per leg.
+const SAMPLES: usize = 200;
+
+fn mini(file: &str) -> PathBuf {
+    repo_root().join("robots/mini").join(file)
+}
+
+fn import(map: &Path, out: &Path) -> std::process::Output {
+    Command::new(dmpwalk_bin())
+        .current_dir(repo_root())
+        .args(["robot", "import", "--mjcf"])
+        .arg(mini("mini.xml"))
+        .arg("--map")
+        .arg(map)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("dmpwalk runs")
+}
+
+#[test]
+fn mini_imports_and_its_fk_matches_mujoco() {
+    let scratch = Scratch::new("robot-import");
+    let out = scratch.path().join("robot.toml");
+    let run = import(&mini("map.toml"), &out);
+    assert!(
+        run.status.success(),
+        "import failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let robot = RobotModel::load(&out).expect("the imported robot file loads");
+    let chain = robot.chain.as_ref().expect("an imported robot has chains");
+    let kin = LegKinematics::new(&robot);
+    assert!(kin.is_general_chain());
+
+    // MuJoCo's FK at seeded random configurations, against the controller's.
+    let record = run_importer(
+        &python(),
+        &mini("mini.xml"),
+        &mini("map.toml"),
+        Some((SAMPLES, 11)),
+    )
+    .expect("the importer runs");
+    assert_eq!(record.fk_samples.len(), 2 * SAMPLES);
+    let mut worst: (f64, f64) = (0.0, 0.0);
+    for s in &record.fk_samples {
+        let side = if s.leg == "left" {
+            Leg::Left
+        } else {
+            Leg::Right
+        };
+        let q: [f64; 6] = core::array::from_fn(|k| chain[side].joints[k].sign * s.q[k]);
+        let pose = kin.fk(side, &q);
+        let d = (0..3)
+            .map(|i| (pose.sole[i] - s.reference[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let r = (0..9)
+            .map(|n| (pose.rotation[n / 3][n % 3] - s.rotation[n / 3][n % 3]).abs())
+            .fold(0.0, f64::max);
+        worst = (worst.0.max(d), worst.1.max(r));
+    }
+    assert!(
+        worst.0 <= TOL && worst.1 <= TOL,
+        "controller FK vs MuJoCo: {worst:?}"
+    );
+    // Samples that exercise the joints: the feet are not all at the q = 0 pose.
+    let spread = record
+        .fk_samples
+        .iter()
+        .map(|s| s.reference[0].abs())
+        .fold(0.0, f64::max);
+    assert!(spread > 0.02, "FK samples barely move the feet: {spread} m");
+
+    // IK on the imported chains reaches the FK samples' poses that are flat feet... and any
+    // target near the stance: FK∘IK ≤ 1e-6 m.
+    for side in Leg::BOTH {
+        let hip = kin.hip(side);
+        for dx in [-0.04, 0.0, 0.05] {
+            let target = dmpwalk_core::ik::FootTarget::flat([
+                hip[0] + dx,
+                hip[1],
+                hip[2] - 0.9 * (robot.straight_leg_hip_height()),
+            ]);
+            let sol = kin.ik(side, &target);
+            assert!(sol.flags.is_empty(), "{side:?} {dx}: {:?}", sol.flags);
+            let p = kin.fk(side, &sol.q).sole;
+            let d = (0..3)
+                .map(|i| (p[i] - target.position[i]).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            assert!(d <= TOL, "{side:?} {dx}: {d} m");
+        }
+    }
+
+    // The committed robot file is today's import (same model, same hashes).
+    let committed = RobotModel::load(mini("robot.toml")).expect("robots/mini/robot.toml loads");
+    let mut fresh = robot.clone();
+    fresh.source = committed.source.clone();
+    assert_eq!(
+        fresh.source.as_ref().map(|s| &s.sha256),
+        robot.source.as_ref().map(|s| &s.sha256),
+        "robots/mini/mini.xml changed: re-import (dmpwalk robot import --mjcf robots/mini/mini.xml \
+         --map robots/mini/map.toml --out robots/mini/robot.toml)"
+    );
+    assert!(
+        fresh == committed,
+        "robots/mini/robot.toml is stale: re-import it (dmpwalk robot import --mjcf \
+         robots/mini/mini.xml --map robots/mini/map.toml --out robots/mini/robot.toml)"
+    );
+}
+
+#[test]
+fn bad_maps_are_refused_with_the_importers_reason() {
+    let scratch = Scratch::new("robot-import-bad");
+    let mut seen = 0;
+    for entry in std::fs::read_dir(mini("bad")).expect("robots/mini/bad exists") {
+        let map = entry.unwrap().path();
+        if map.extension().is_none_or(|e| e != "toml") {
+            continue;
+        }
+        seen += 1;
+        let out = scratch.path().join("robot.toml");
+        let run = import(&map, &out);
+        let stderr = String::from_utf8_lossy(&run.stderr);
+        assert_eq!(run.status.code(), Some(2), "{}: {stderr}", map.display());
+        assert!(
+            stderr.starts_with("dmpwalk robot import: the importer refused")
+                && (stderr.contains("legs.") || stderr.contains("hold."))
+                && stderr.trim().lines().count() == 1,
+            "{}: {stderr}",
+            map.display()
+        );
+        assert!(!out.exists(), "{}: a robot file was written", map.display());
+    }
+    assert!(seen >= 5, "only {seen} bad maps in robots/mini/bad");
+}
