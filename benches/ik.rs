@@ -4,6 +4,10 @@
 //! Targets cycle through a walking-like set (feet swinging ±0.12 m about the hips at a 0.56 m hip
 //! height, with yaw) so that the numbers are not those of one lucky input.
 //!
+//! `one_leg_general_chain` is one leg's IK on an imported robot's general chain (`robots/mini`,
+//! signed axes and a 3 mm hip yaw–roll offset): the closed-form seed plus the Newton refinement
+//! (target: median ≤ 2 µs), on mini's own walking-like targets (scaled to its leg length).
+//!
 //! `cargo bench -p dmpwalk-benches --bench ik`
 
 use std::hint::black_box;
@@ -20,6 +24,24 @@ const N: usize = 64;
 fn kinematics() -> LegKinematics {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/robot.toml");
     LegKinematics::new(&RobotModel::load(path).expect("configs/robot.toml loads"))
+}
+
+/// The imported `robots/mini`, whose legs are general chains.
+fn mini() -> LegKinematics {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../robots/mini/robot.toml");
+    LegKinematics::new(&RobotModel::load(path).expect("robots/mini/robot.toml loads"))
+}
+
+/// `targets` scaled to a leg of `scale` times the built-in one, about `hip`.
+fn scaled_targets(side: Leg, scale: f64, hip: [f64; 3]) -> [FootTarget; N] {
+    targets(side).map(|t| FootTarget {
+        position: [
+            hip[0] + scale * t.position[0],
+            hip[1] + scale * (t.position[1] - side.sign() * 0.09),
+            hip[2] + scale * t.position[2],
+        ],
+        yaw: t.yaw,
+    })
 }
 
 /// One foot's targets over a gait cycle, in the pelvis frame.
@@ -86,6 +108,23 @@ fn bench(c: &mut Criterion) {
                 black_box(&v),
                 1e-3,
             )
+        })
+    });
+
+    // An imported robot: mini's leg is 0.255 m from hip to sole, the built-in's 0.67 m.
+    let general = mini();
+    let scale = 0.255 / 0.67;
+    let mini_left = scaled_targets(Leg::Left, scale, general.hip(Leg::Left));
+    assert!(
+        mini_left
+            .iter()
+            .all(|t| general.ik(Leg::Left, t).flags.is_empty()),
+        "mini's bench targets must be reachable"
+    );
+    g.bench_function("one_leg_general_chain", |b| {
+        b.iter(|| {
+            i = (i + 1) % N;
+            general.ik(black_box(Leg::Left), black_box(&mini_left[i]))
         })
     });
     g.finish();

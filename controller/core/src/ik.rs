@@ -465,8 +465,13 @@ impl LegKinematics {
         target: &FootTarget,
         fallback: &[f64; LEG_JOINTS],
     ) -> LegSolution {
+        // The hip centre where the hip yaw carries it (the yaw as the closed form will take it):
+        // with that shift the seed is exact for a chain whose only offset is the yaw axis'.
+        let yaw = target.yaw - TAU * (target.yaw / TAU).round();
+        let [yaw_lo, yaw_hi] = self.limits[side][leg_joint::HIP_YAW];
+        let hip = chain.hip_after_yaw(limit(yaw, yaw_lo, yaw_hi));
         let ideal = self.ideal_hip(side);
-        let shift: [f64; 3] = core::array::from_fn(|i| ideal[i] - chain.hip[i]);
+        let shift: [f64; 3] = core::array::from_fn(|i| ideal[i] - hip[i]);
         let seed_target = FootTarget {
             position: core::array::from_fn(|i| target.position[i] + shift[i]),
             yaw: target.yaw,

@@ -21,8 +21,9 @@ use crate::chain::{cross, dot, LegChain};
 
 /// Newton steps at most (each ≈ 100 ns); a reachable target converges in 2–4.
 pub const MAX_STEPS: usize = 8;
-/// Residual (m, and rad for the rotation) below which the refinement stops.
-pub const CONVERGED: f64 = 1e-13;
+/// Residual (m, and rad for the rotation) below which the refinement stops: a hundredth of the
+/// 1e-6 m the task asks of FK∘IK; from a seed a few millimetres off, two steps get there.
+pub const CONVERGED: f64 = 1e-8;
 /// Largest change of one joint angle in one step (rad).
 const MAX_STEP: f64 = 0.3;
 
@@ -50,6 +51,17 @@ impl Chain {
             reference: c.sole_reference,
             hip: [j[2].anchor[0], j[1].anchor[1], j[2].anchor[2]],
         }
+    }
+}
+
+impl Chain {
+    /// The hip centre after the hip yaw joint turns by `yaw` (finite; NaN propagates).
+    #[inline(always)]
+    pub fn hip_after_yaw(&self, yaw: f64) -> [f64; 3] {
+        let a = &self.anchor[0];
+        let arm = core::array::from_fn(|i| self.hip[i] - a[i]);
+        let turned = apply(&rotation(&self.axis[0], yaw), &arm);
+        core::array::from_fn(|i| a[i] + turned[i])
     }
 }
 
