@@ -434,7 +434,7 @@ fn check_leg(leg: Leg, chain: &LegChain, report: &mut ChainReport) -> Result<(),
             "the sole reference must lie below the ankle roll anchor",
         ),
     ] {
-        if !(lower < upper) {
+        if lower >= upper {
             return Err(ChainError::Shape {
                 leg,
                 what: format!("{what} at q = 0 (z {lower} vs {upper})"),
@@ -492,7 +492,7 @@ fn check_leg(leg: Leg, chain: &LegChain, report: &mut ChainReport) -> Result<(),
         ),
     ];
     for (what, size) in offsets {
-        if !(size <= max) {
+        if size > max || size.is_nan() {
             return Err(ChainError::Offset {
                 leg,
                 what,

@@ -117,7 +117,7 @@ pub enum RobotModelError {
         /// The file.
         path: PathBuf,
         /// What the chain check found.
-        source: ChainError,
+        source: Box<ChainError>,
     },
     /// Not exactly one `[[joint]]` entry per wire joint.
     #[error(
@@ -807,7 +807,7 @@ impl Validator<'_> {
         };
         check_chain(&legs).map_err(|source| RobotModelError::Chain {
             path: self.path.to_path_buf(),
-            source,
+            source: Box::new(source),
         })?;
         Ok(legs)
     }

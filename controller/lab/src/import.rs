@@ -73,7 +73,7 @@ pub enum RobotImportError {
         /// The model.
         mjcf: PathBuf,
         /// What is wrong.
-        source: ImportError,
+        source: Box<ImportError>,
     },
     /// The robot file could not be written.
     #[error("cannot write {}: {source}", path.display())]
@@ -215,7 +215,7 @@ pub fn import(
     let file = robot_file(&record, &rel(&mjcf_abs), &rel(&map_abs)).map_err(|source| {
         RobotImportError::Import {
             mjcf: mjcf.to_path_buf(),
-            source,
+            source: Box::new(source),
         }
     })?;
     std::fs::write(out, &file.text).map_err(|source| RobotImportError::Write {

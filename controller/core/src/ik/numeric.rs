@@ -158,7 +158,7 @@ pub(crate) fn refine(c: &Chain, position: &[f64; 3], target: &Mat3, q: &mut [f64
     let mut e = residual(&pass, position, target);
     for _ in 0..MAX_STEPS {
         let size = e.amax();
-        if !(size > CONVERGED) {
+        if size.is_nan() || size <= CONVERGED {
             break;
         }
         let mut jac = Matrix6::<f64>::zeros();
