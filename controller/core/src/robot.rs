@@ -368,7 +368,7 @@ impl Bounds {
 /// The numeric fields of `robot.toml` and the intervals they must lie in: the one rule set of
 /// the robot's values. The validator below applies it; `make wire` writes it for the sim host
 /// (`sim_host/src/sim_host/simulation/robot_limits.py`, [`robot_limits_python`]), which applies the same.
-pub const FIELD_BOUNDS: [(&str, Bounds); 23] = [
+pub const FIELD_BOUNDS: [(&str, Bounds); 20] = [
     ("geometry.hip_offset_y", Bounds::positive(MAX_LENGTH, "m")),
     ("geometry.thigh_length", Bounds::positive(MAX_LENGTH, "m")),
     ("geometry.shank_length", Bounds::positive(MAX_LENGTH, "m")),
@@ -396,8 +396,12 @@ pub const FIELD_BOUNDS: [(&str, Bounds); 23] = [
         Bounds::closed(0.0, MAX_DAMPING, "N·m·s/rad"),
     ),
     ("joint.torque_limit", Bounds::positive(MAX_TORQUE, "N·m")),
-    // An imported robot's chains (`[chain.left]`, `[chain.right]`); `chain.coordinate` is every
-    // component of every anchor, sole reference and sole centre.
+];
+
+/// The numeric fields of an imported robot's chains (`[chain.left]`, `[chain.right]`, per leg;
+/// `chain.coordinate` is every component of every anchor, sole reference and sole centre), with
+/// [`FIELD_BOUNDS`] the rule set of a robot file (written for the sim host as `CHAIN_FIELDS`).
+pub const CHAIN_BOUNDS: [(&str, Bounds); 3] = [
     ("chain.sole_length", Bounds::positive(MAX_LENGTH, "m")),
     ("chain.sole_width", Bounds::positive(MAX_LENGTH, "m")),
     (
@@ -408,7 +412,11 @@ pub const FIELD_BOUNDS: [(&str, Bounds); 23] = [
 
 /// The bounds of a field of [`FIELD_BOUNDS`].
 fn bounds(field: &str) -> Bounds {
-    match FIELD_BOUNDS.iter().find(|(f, _)| *f == field) {
+    match FIELD_BOUNDS
+        .iter()
+        .chain(&CHAIN_BOUNDS)
+        .find(|(f, _)| *f == field)
+    {
         Some((_, b)) => *b,
         None => unreachable!("{field} is not in FIELD_BOUNDS"),
     }
@@ -699,6 +707,11 @@ pub fn robot_limits_python() -> String {
     s.push_str("# The numeric fields, by their TOML path; joint.torque_limit is every joint's.\n");
     s.push_str("FIELDS: dict[str, tuple[float, float, bool, bool, str]] = {\n");
     for (field, b) in &FIELD_BOUNDS {
+        let _ = writeln!(s, "    \"{field}\": {},", py(b));
+    }
+    s.push_str("}\n\n# An imported robot's [chain.left] / [chain.right] numbers (per leg); chain.coordinate is\n# every component of every anchor, sole_reference and sole_centre.\n");
+    s.push_str("CHAIN_FIELDS: dict[str, tuple[float, float, bool, bool, str]] = {\n");
+    for (field, b) in &CHAIN_BOUNDS {
         let _ = writeln!(s, "    \"{field}\": {},", py(b));
     }
     s.push_str(
@@ -1098,7 +1111,7 @@ mod tests {
 
     #[test]
     fn every_bound_of_the_table_is_applied_and_named() {
-        for (field, b) in FIELD_BOUNDS {
+        for (field, b) in FIELD_BOUNDS.into_iter().chain(CHAIN_BOUNDS) {
             if field.starts_with("chain.") {
                 for value in [b.lo - 1.0, b.hi * 1.5 + 1.0, f64::NAN] {
                     let (text, name) = with_chain_value(field, value);

@@ -29,6 +29,11 @@ FIELDS: dict[str, tuple[float, float, bool, bool, str]] = {
     "drive.armature": (0.0, 100.0, False, False, "kg·m²"),
     "drive.damping": (0.0, 1000.0, False, False, "N·m·s/rad"),
     "joint.torque_limit": (0.0, 10000.0, True, False, "N·m"),
+}
+
+# An imported robot's [chain.left] / [chain.right] numbers (per leg); chain.coordinate is
+# every component of every anchor, sole_reference and sole_centre.
+CHAIN_FIELDS: dict[str, tuple[float, float, bool, bool, str]] = {
     "chain.sole_length": (0.0, 5.0, True, False, "m"),
     "chain.sole_width": (0.0, 5.0, True, False, "m"),
     "chain.coordinate": (-5.0, 5.0, False, False, "m"),
