@@ -367,6 +367,13 @@ enum RobotCmd {
         #[arg(long, default_value = "configs/walk.toml")]
         config: PathBuf,
     },
+    /// Print stance, servo and gait defaults scaled to a robot from the built-in walk (TOML to
+    /// paste into a controller config).
+    Defaults {
+        /// The robot file.
+        #[arg(long)]
+        robot: PathBuf,
+    },
 }
 
 /// The robot model of an offline tool: `--robot FILE`, or the `robot` of a controller config
@@ -695,6 +702,21 @@ fn main() -> ExitCode {
                     config,
                 },
         } => robot_import(&mjcf, &map, &out, fk_samples.map(|n| (n, seed)), &config),
+        Cmd::Robot {
+            command: RobotCmd::Defaults { robot },
+        } => match dmpwalk_core::robot::RobotModel::load(&robot) {
+            Ok(model) => {
+                print!(
+                    "{}",
+                    dmpwalk_core::gait::defaults::GaitDefaults::for_robot(&model).to_toml()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("dmpwalk robot defaults: {e}");
+                ExitCode::from(EXIT_CONFIG)
+            }
+        },
         Cmd::Plot {
             demo,
             traj,

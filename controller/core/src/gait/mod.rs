@@ -6,6 +6,8 @@
 //!   (step length, width, hip height, clearance, step period or speed, double support), with
 //!   the hip moving as a linear inverted pendulum solved in closed form. t = 0 is the left
 //!   foot's lift-off; the right leg runs half a cycle behind.
+//! - [`defaults`]: [`defaults::GaitDefaults`], stance, gait and servo defaults scaled to a robot
+//!   from the built-in walk (issue 18.4).
 //! - [`demo_csv`]: [`Demonstration`] (a validated time series) and its CSV file,
 //!   `t,left_x,left_y,left_z,right_x,right_y,right_z`, with errors that name the line and column.
 //!
@@ -29,6 +31,7 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
+pub mod defaults;
 pub mod demo_csv;
 pub mod learned;
 #[cfg(test)]
