@@ -6,7 +6,8 @@
 //! The rules scale the built-in robot's tuned walk (`configs/walk.toml`: leg L₀ = 0.67 m from
 //! hip to sole, 49 kg) by the robot's own numbers:
 //! - lengths (hip height, step length, clearance and their operator limits) by the leg length
-//!   ratio s = L / L₀, L = [`RobotModel::straight_leg_hip_height`];
+//!   ratio s = L / L₀, L = [`RobotModel::straight_leg_hip_height`] (an imported robot's hip
+//!   height adds how far its hip centres lie below its pelvis origin);
 //! - the step width is the distance between the hips (feet below the hips);
 //! - times (step period and its limits) by the linear inverted pendulum's time scale
 //!   √(z_c / z_c₀), z_c the centre-of-mass height above the soles at the default hip height
@@ -68,7 +69,20 @@ pub struct GaitDefaults {
     pub kd: [f64; 6],
 }
 
-/// The centre-of-mass height above the soles at `hip_height` (the LIPM's z_c).
+/// How far the hip centres lie below the pelvis origin (m): 0 for the built-in robot, the mean
+/// hip pitch anchor depth of an imported one.
+fn hip_drop(robot: &RobotModel) -> f64 {
+    use crate::robot::leg_joint::HIP_PITCH;
+    match &robot.chain {
+        None => 0.0,
+        Some(c) => {
+            -0.5 * (c.left.joints[HIP_PITCH].anchor[2] + c.right.joints[HIP_PITCH].anchor[2])
+        }
+    }
+}
+
+/// The centre-of-mass height above the soles with the hips `hip_height` above them (the
+/// LIPM's z_c).
 fn zc(robot: &RobotModel, hip_height: f64) -> f64 {
     hip_height + robot.com_height_above_hip(hip_height)
 }
@@ -78,8 +92,11 @@ impl GaitDefaults {
     pub fn for_robot(robot: &RobotModel) -> Self {
         let leg = robot.straight_leg_hip_height();
         let s = leg / L0;
-        let hip_height = HIP_HEIGHT0 * s;
-        let time = (zc(robot, hip_height) / ZC0).sqrt();
+        // An imported robot's pelvis origin (its pelvis body's) may sit above the hip centres:
+        // the stance's hip height is the pelvis origin's, the leg's share is scaled.
+        let drop = hip_drop(robot);
+        let hip_height = HIP_HEIGHT0 * s + drop;
+        let time = (zc(robot, hip_height - drop) / ZC0).sqrt();
         let scale = |v: [f64; 2], k: f64| [v[0] * k, v[1] * k];
         let step_length = STEP_LENGTH0 * s;
         let step_period = STEP_PERIOD0 * time;
@@ -95,7 +112,10 @@ impl GaitDefaults {
             step_length_limits: scale(STEP_LENGTH_LIMITS0, s),
             speed_limits: scale(SPEED_LIMITS0, s / time),
             clearance_limits: scale(CLEARANCE_LIMITS0, s),
-            hip_height_limits: scale(HIP_HEIGHT_LIMITS0, s),
+            hip_height_limits: [
+                HIP_HEIGHT_LIMITS0[0] * s + drop,
+                HIP_HEIGHT_LIMITS0[1] * s + drop,
+            ],
             step_period_limits: scale(STEP_PERIOD_LIMITS0, time),
             kp,
             kd: kp.map(|k| k * KD_OVER_KP0 * time),
@@ -175,8 +195,10 @@ mod tests {
             GaitDefaults::for_robot(&builtin()),
         );
         let s = small.straight_leg_hip_height() / L0;
-        assert!((d.hip_height / b.hip_height - s).abs() < 1e-12);
-        assert!(d.hip_height < small.straight_leg_hip_height());
+        let drop = hip_drop(&small);
+        assert!(drop > 0.0);
+        assert!(((d.hip_height - drop) / b.hip_height - s).abs() < 1e-12);
+        assert!(d.hip_height - drop < small.straight_leg_hip_height());
         assert!((d.step_width - 2.0 * small.geometry.hip_offset_y).abs() < 1e-12);
         // Shorter pendulum: shorter period, lower speed.
         assert!(d.step_period < b.step_period && d.speed < b.speed);
