@@ -49,7 +49,7 @@ fn config_errors_name_file_field_and_range() {
         (
             "range",
             Box::new(|t: String| t.replace("hip_height = 0.58", "hip_height = 0.95")),
-            vec!["stance.hip_height", "0.95", "0.3 to 0.7"],
+            vec!["stance.hip_height", "0.95", "0.1 to 0.7"],
         ),
         (
             "gain",

@@ -16,6 +16,10 @@ pub use dmpwalk_core::settings::{
     StanceConfig,
 };
 
+/// `stance.hip_height` and `gait.limits.hip_height` (m): from a small imported robot's
+/// (`robots/mini`, 0.25 m) to the built-in robot's straight legs and a little beyond.
+const HIP_HEIGHT_RANGE: (f64, f64) = (0.1, 0.7);
+
 /// Why a configuration was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -348,7 +352,14 @@ impl Config {
             allowed: e.to_string(),
         })?;
         let s = &raw.stance;
-        c.range("stance.hip_height", s.hip_height, 0.3, 0.7)?;
+        // Down to 0.1 m for small imported robots (issue 18: robots/mini stands at 0.25 m); the
+        // robot's own reach is what the leg IK enforces.
+        c.range(
+            "stance.hip_height",
+            s.hip_height,
+            HIP_HEIGHT_RANGE.0,
+            HIP_HEIGHT_RANGE.1,
+        )?;
         c.range("stance.step_width", s.step_width, 0.05, 0.4)?;
         c.range("stance.foot_x", s.foot_x, -0.15, 0.15)?;
         c.range("stance.stand_up_time", s.stand_up_time, 0.1, 30.0)?;
@@ -383,7 +394,12 @@ impl Config {
             ("step_length", lim.step_length, 0.0, 0.5),
             ("speed", lim.speed, 0.0, 2.0),
             ("clearance", lim.clearance, 0.0, 0.2),
-            ("hip_height", lim.hip_height, 0.3, 0.7),
+            (
+                "hip_height",
+                lim.hip_height,
+                HIP_HEIGHT_RANGE.0,
+                HIP_HEIGHT_RANGE.1,
+            ),
             ("step_period", lim.step_period, 0.1, 5.0),
         ] {
             c.range(&format!("gait.limits.{name}[0]"), lo, min, max)?;
@@ -530,7 +546,7 @@ mod tests {
         let e = with(|t| t.replace("hip_height = 0.58", "hip_height = 1.58")).unwrap_err();
         let m = e.to_string();
         assert!(
-            m.contains("stance.hip_height") && m.contains("1.58") && m.contains("0.3 to 0.7"),
+            m.contains("stance.hip_height") && m.contains("1.58") && m.contains("0.1 to 0.7"),
             "{m}"
         );
         let e = with(|t| t.replace("fifo_priority = 0", "fifo_priority = 120")).unwrap_err();
