@@ -38,6 +38,9 @@ use ipc_schema::{JOINT_COUNT, LEG_JOINTS};
 use crate::leg::{Leg, PerLeg};
 use crate::robot::{leg_joint, RobotModel};
 
+mod numeric;
+use numeric::Chain;
+
 /// What the IK had to do to return a reachable pose. A plain `u16` underneath ([`IkFlags::bits`])
 /// for telemetry: the low byte holds the condition bits, bit `8 + k` says leg joint `k` (hip yaw
 /// = 0 … ankle roll = 5) was clamped at one of its limits.
@@ -199,6 +202,9 @@ pub struct LegKinematics {
     roll: PerLeg<Interval>,
     /// Per leg: the straight-ish pose returned for non-finite input.
     safe: PerLeg<[f64; LEG_JOINTS]>,
+    /// An imported robot's general chains; `None` for the built-in robot, whose legs are exactly
+    /// the closed form's.
+    chain: Option<PerLeg<Chain>>,
 }
 
 /// Which leg joints bind at each end of a coupled interval.
@@ -301,23 +307,38 @@ impl LegKinematics {
             limits,
             roll,
             safe: PerLeg::splat([0.0; LEG_JOINTS]),
+            chain: model.chain.as_ref().map(|c| PerLeg {
+                left: Chain::new(&c.left),
+                right: Chain::new(&c.right),
+            }),
         };
         // The fallback: the foot flat straight below the hip, knee slightly bent.
         let depth = limit(0.98 * kin.reach_max, kin.reach_min, kin.reach_max);
         for side in Leg::BOTH {
-            let target = FootTarget::flat([
-                0.0,
-                side.sign() * kin.hip_offset_y,
-                -depth - kin.ankle_height,
-            ]);
+            let hip = kin.hip(side);
+            let target = FootTarget::flat([hip[0], hip[1], hip[2] - depth - kin.ankle_height]);
             kin.safe[side] = kin.solve(side, &target, &[0.0; LEG_JOINTS]).q;
         }
         kin
     }
 
-    /// The hip centre of a leg in the pelvis frame.
+    /// The hip centre of a leg in the pelvis frame (for an imported chain: x and z of the hip
+    /// pitch anchor, y of the hip roll anchor).
     pub fn hip(&self, side: Leg) -> [f64; 3] {
+        match &self.chain {
+            None => self.ideal_hip(side),
+            Some(c) => c[side].hip,
+        }
+    }
+
+    /// The closed form's hip centre.
+    fn ideal_hip(&self, side: Leg) -> [f64; 3] {
         [0.0, side.sign() * self.hip_offset_y, 0.0]
+    }
+
+    /// Whether the legs are an imported robot's general chains (IK refined numerically).
+    pub fn is_general_chain(&self) -> bool {
+        self.chain.is_some()
     }
 
     /// The smallest and largest hip-centre-to-ankle-centre distance the knee range allows (m).
@@ -425,7 +446,77 @@ impl LegKinematics {
         (qd, a.flags | b.flags)
     }
 
+    #[inline(always)]
     fn solve(&self, side: Leg, target: &FootTarget, fallback: &[f64; LEG_JOINTS]) -> LegSolution {
+        match &self.chain {
+            None => self.closed_form(side, target, fallback),
+            Some(c) => self.refined(side, &c[side], target, fallback),
+        }
+    }
+
+    /// A general chain's IK: the closed form for the nearest ideal leg (about the chain's hip
+    /// centre) as the seed, then Newton steps on the real chain ([`numeric`]). A target the seed
+    /// had to clamp is replaced by the ideal leg's clamped pose, so the refinement aims at a
+    /// reachable pose; the result is limited to the joint ranges (flagged) and always finite.
+    fn refined(
+        &self,
+        side: Leg,
+        chain: &Chain,
+        target: &FootTarget,
+        fallback: &[f64; LEG_JOINTS],
+    ) -> LegSolution {
+        // The hip centre where the hip yaw carries it (the yaw as the closed form will take it):
+        // with that shift the seed is exact for a chain whose only offset is the yaw axis'.
+        let yaw = target.yaw - TAU * (target.yaw / TAU).round();
+        let [yaw_lo, yaw_hi] = self.limits[side][leg_joint::HIP_YAW];
+        let hip = chain.hip_after_yaw(limit(yaw, yaw_lo, yaw_hi));
+        let ideal = self.ideal_hip(side);
+        let shift: [f64; 3] = core::array::from_fn(|i| ideal[i] - hip[i]);
+        let seed_target = FootTarget {
+            position: core::array::from_fn(|i| target.position[i] + shift[i]),
+            yaw: target.yaw,
+        };
+        let seed = self.closed_form(side, &seed_target, fallback);
+        if seed.flags.contains(IkFlags::NON_FINITE_INPUT) {
+            return seed;
+        }
+        let (position, rotation) = if seed.flags.is_empty() {
+            let (s, c) = target.yaw.sin_cos();
+            (
+                target.position,
+                [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]],
+            )
+        } else {
+            let pose = self.fk_ideal(side, &seed.q);
+            (
+                core::array::from_fn(|i| pose.sole[i] - shift[i]),
+                pose.rotation,
+            )
+        };
+        let mut q = seed.q;
+        numeric::refine(chain, &position, &rotation, &mut q);
+        let lim = &self.limits[side];
+        let mut clamped = 0u8;
+        for k in 0..LEG_JOINTS {
+            let x = limit(q[k], lim[k][0], lim[k][1]);
+            if x != q[k] {
+                clamped |= bit(k);
+            }
+            q[k] = x;
+        }
+        LegSolution {
+            q,
+            flags: seed.flags | IkFlags::joints(clamped),
+        }
+    }
+
+    /// The closed form (the built-in robot's whole IK; a general chain's seed).
+    fn closed_form(
+        &self,
+        side: Leg,
+        target: &FootTarget,
+        fallback: &[f64; LEG_JOINTS],
+    ) -> LegSolution {
         let lim = &self.limits[side];
         let [px, py, pz] = target.position;
         if !(px.is_finite() && py.is_finite() && pz.is_finite() && target.yaw.is_finite()) {
@@ -544,8 +635,25 @@ impl LegKinematics {
     }
 
     /// Forward kinematics: the foot's pose in the pelvis frame from a leg's joint angles (any
-    /// angles; limits are not applied).
+    /// angles; limits are not applied). For a general chain, `knee` is the knee anchor and
+    /// `ankle` the ankle roll anchor, where the joints above carry them.
     pub fn fk(&self, side: Leg, q: &[f64; LEG_JOINTS]) -> FootPose {
+        match &self.chain {
+            None => self.fk_ideal(side, q),
+            Some(c) => {
+                let pass = numeric::forward(&c[side], q);
+                FootPose {
+                    sole: pass.sole,
+                    ankle: pass.anchor[leg_joint::ANKLE_ROLL],
+                    knee: pass.anchor[leg_joint::KNEE],
+                    rotation: pass.rotation,
+                }
+            }
+        }
+    }
+
+    /// The closed form's forward kinematics (the ideal leg).
+    fn fk_ideal(&self, side: Leg, q: &[f64; LEG_JOINTS]) -> FootPose {
         let (s0, c0) = q[0].sin_cos();
         let (s1, c1) = q[1].sin_cos();
         let (s2, c2) = q[2].sin_cos();
@@ -556,7 +664,7 @@ impl LegKinematics {
         let t0 = [c0 * c2 - s0 * s1 * s2, s0 * c2 + c0 * s1 * s2, -c1 * s2];
         let t1 = [-s0 * c1, c0 * c1, s1];
         let t2 = [c0 * s2 + s0 * s1 * c2, s0 * s2 - c0 * s1 * c2, c1 * c2];
-        let hip = self.hip(side);
+        let hip = self.ideal_hip(side);
         let knee: [f64; 3] = core::array::from_fn(|i| hip[i] - self.thigh * t2[i]);
         // Shank z axis: (thigh · Ry(q3)) column 2.
         let ankle: [f64; 3] =
@@ -1156,5 +1264,135 @@ mod tests {
         assert!(!f.joint_clamped(40));
         assert_eq!(IkFlags::from_bits(f.bits()), f);
         assert!(IkFlags::default().is_empty());
+    }
+}
+
+/// IK and FK of imported, general chains: signed axes, offsets between the hip joints, tilted
+/// pitch axes (seeded random chains and targets).
+#[cfg(test)]
+mod chain_tests {
+    use super::*;
+    use crate::import::testing::{model, Rng};
+
+    /// FK∘IK position tolerance (m) of the task.
+    const TOL: f64 = 1e-6;
+
+    fn rotation_error(pose: &FootPose, yaw: f64) -> f64 {
+        let (s, c) = yaw.sin_cos();
+        let want = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]];
+        let mut e: f64 = 0.0;
+        for i in 0..3 {
+            for j in 0..3 {
+                e = e.max((pose.rotation[i][j] - want[i][j]).abs());
+            }
+        }
+        e
+    }
+
+    #[test]
+    fn fk_of_ik_reaches_random_targets_on_random_offset_chains() {
+        let mut worst: f64 = 0.0;
+        let mut solved = 0;
+        for seed in 0..20u64 {
+            let offset = 0.002 + 0.006 * (seed as f64 / 20.0);
+            let robot = model(seed, offset, 0.01);
+            let kin = LegKinematics::new(&robot);
+            assert!(kin.is_general_chain());
+            let mut rng = Rng(1000 + seed);
+            for side in Leg::BOTH {
+                let hip = kin.hip(side);
+                for _ in 0..200 {
+                    let target = FootTarget {
+                        position: [
+                            hip[0] + rng.in_range(-0.06, 0.08),
+                            hip[1] + rng.in_range(-0.03, 0.03),
+                            hip[2] - rng.in_range(0.27, 0.33),
+                        ],
+                        yaw: rng.in_range(-0.3, 0.3),
+                    };
+                    let sol = kin.ik(side, &target);
+                    assert_within_limits(&kin, side, &sol.q);
+                    if !sol.flags.is_empty() {
+                        continue;
+                    }
+                    solved += 1;
+                    let pose = kin.fk(side, &sol.q);
+                    let d = (0..3)
+                        .map(|i| (pose.sole[i] - target.position[i]).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    worst = worst.max(d);
+                    assert!(d <= TOL, "seed {seed} {side:?} {target:?}: {d} m");
+                    assert!(rotation_error(&pose, target.yaw) < 1e-6, "seed {seed}");
+                }
+            }
+        }
+        // Most of the box is inside the workspace: the check above ran on thousands of targets.
+        assert!(solved > 6000, "only {solved} reachable targets");
+        assert!(worst <= TOL);
+    }
+
+    #[test]
+    fn unreachable_and_wild_targets_stay_finite_and_within_limits() {
+        let kin = LegKinematics::new(&model(3, 0.006, 0.01));
+        let mut rng = Rng(77);
+        for side in Leg::BOTH {
+            for _ in 0..20_000 {
+                let scale = [0.01, 0.3, 1.0, 1e3, 1e300][(rng.next() * 5.0) as usize];
+                let target = FootTarget {
+                    position: [
+                        scale * rng.in_range(-1.0, 1.0),
+                        scale * rng.in_range(-1.0, 1.0),
+                        scale * rng.in_range(-1.0, 1.0),
+                    ],
+                    yaw: rng.in_range(-4.0, 4.0),
+                };
+                let sol = kin.ik(side, &target);
+                assert_within_limits(&kin, side, &sol.q);
+                assert!(kin.fk(side, &sol.q).sole.iter().all(|x| x.is_finite()));
+            }
+            for bad in [f64::NAN, f64::INFINITY] {
+                let sol = kin.ik(side, &FootTarget::flat([0.0, bad, -0.3]));
+                assert_eq!(sol.flags, IkFlags::NON_FINITE_INPUT);
+                assert_eq!(sol.q, kin.safe_pose(side));
+            }
+        }
+    }
+
+    #[test]
+    fn chain_fk_with_signed_axes_turns_each_joint_the_wire_way() {
+        // Whatever the model's axis sign, a positive wire knee angle swings the shank backwards
+        // (the ankle moves to −x) and a positive wire hip roll moves the foot to +y.
+        for seed in 0..8u64 {
+            let kin = LegKinematics::new(&model(seed, 0.004, 0.0));
+            for side in Leg::BOTH {
+                let zero = kin.fk(side, &[0.0; 6]);
+                let mut q = [0.0; 6];
+                q[leg_joint::KNEE] = 0.3;
+                assert!(
+                    kin.fk(side, &q).ankle[0] < zero.ankle[0] - 0.01,
+                    "seed {seed}"
+                );
+                let mut q = [0.0; 6];
+                q[leg_joint::HIP_ROLL] = 0.2;
+                assert!(
+                    kin.fk(side, &q).sole[1] > zero.sole[1] + 0.01,
+                    "seed {seed}"
+                );
+                let mut q = [0.0; 6];
+                q[leg_joint::HIP_YAW] = 0.4;
+                assert!((kin.fk(side, &q).yaw() - 0.4).abs() < 1e-9, "seed {seed}");
+            }
+        }
+    }
+
+    fn assert_within_limits(kin: &LegKinematics, side: Leg, q: &[f64; LEG_JOINTS]) {
+        for (k, &x) in q.iter().enumerate() {
+            let [lo, hi] = kin.limits(side)[k];
+            assert!(
+                x.is_finite() && lo <= x && x <= hi,
+                "joint {k} = {x} not in [{lo}, {hi}]"
+            );
+        }
     }
 }

@@ -46,12 +46,14 @@
 // Numerical code indexes several parallel arrays ([leg][axis], joints) in one loop; indices read
 // better there than zipped iterators.
 #![allow(clippy::needless_range_loop)]
+pub mod chain;
 pub mod control;
 pub mod dmp;
 pub mod fall;
 pub mod feedback;
 pub mod gait;
 pub mod ik;
+pub mod import;
 pub mod leg;
 pub mod record;
 pub mod robot;

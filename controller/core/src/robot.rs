@@ -23,7 +23,8 @@ use std::path::{Path, PathBuf};
 use ipc_schema::{JOINT_COUNT, JOINT_NAMES, LEG_JOINTS};
 use serde::Deserialize;
 
-use crate::leg::Leg;
+use crate::chain::{check_chain, ChainError, ChainJoint, LegChain};
+use crate::leg::{Leg, PerLeg};
 
 /// The `format_version` this loader understands.
 pub const FORMAT_VERSION: u32 = 1;
@@ -110,6 +111,14 @@ pub enum RobotModelError {
         /// The name the wire order expects.
         expected: &'static str,
     },
+    /// A `[chain.*]` section that the controller's leg kinematics cannot work with.
+    #[error("robot model {}: chain: {source}", path.display())]
+    Chain {
+        /// The file.
+        path: PathBuf,
+        /// What the chain check found.
+        source: Box<ChainError>,
+    },
     /// Not exactly one `[[joint]]` entry per wire joint.
     #[error(
         "robot model {}: joint has {found} entries; allowed: exactly {expected} \
@@ -137,6 +146,37 @@ struct RobotFile {
     mass: Masses,
     joint: Vec<JointFile>,
     drive: Drive,
+    /// Only in robot files written by `dmpwalk robot import`.
+    source: Option<Source>,
+    /// Only in robot files written by `dmpwalk robot import` (or by hand for such a robot).
+    chain: Option<ChainFiles>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ChainFiles {
+    left: ChainFile,
+    right: ChainFile,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ChainFile {
+    sole_geoms: Vec<String>,
+    sole_reference: [f64; 3],
+    sole_centre: [f64; 3],
+    sole_length: f64,
+    sole_width: f64,
+    joint: Vec<ChainJointFile>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ChainJointFile {
+    name: String,
+    axis: [f64; 3],
+    anchor: [f64; 3],
+    sign: i64,
 }
 
 #[derive(Debug, Deserialize)]
@@ -148,6 +188,20 @@ struct JointFile {
 }
 
 // ---- The validated model -------------------------------------------------------------------
+
+/// Where an imported robot came from, as in `[source]`: the sim host loads `mjcf` itself.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Source {
+    /// The MJCF model, relative to the robot file's directory.
+    pub mjcf: String,
+    /// The joint map (`MAP.toml`), relative to the robot file's directory.
+    pub map: String,
+    /// SHA-256 of the MJCF file (lowercase hex).
+    pub sha256: String,
+    /// SHA-256 of the map file (lowercase hex).
+    pub map_sha256: String,
+}
 
 /// Link geometry (metres), as in `[geometry]`.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -232,6 +286,11 @@ pub struct RobotModel {
     pub joints: [Joint; JOINT_COUNT],
     /// Drive parameters.
     pub drive: Drive,
+    /// An imported robot's model files (`None` for the built-in robot).
+    pub source: Option<Source>,
+    /// An imported robot's general leg chains, checked by [`check_chain`] (`None` for the
+    /// built-in robot, whose legs are exactly the closed form's).
+    pub chain: Option<PerLeg<LegChain>>,
 }
 
 /// Largest link length accepted (m): anything longer is a unit mistake, not a humanoid.
@@ -339,9 +398,25 @@ pub const FIELD_BOUNDS: [(&str, Bounds); 20] = [
     ("joint.torque_limit", Bounds::positive(MAX_TORQUE, "N·m")),
 ];
 
+/// The numeric fields of an imported robot's chains (`[chain.left]`, `[chain.right]`, per leg;
+/// `chain.coordinate` is every component of every anchor, sole reference and sole centre), with
+/// [`FIELD_BOUNDS`] the rule set of a robot file (written for the sim host as `CHAIN_FIELDS`).
+pub const CHAIN_BOUNDS: [(&str, Bounds); 3] = [
+    ("chain.sole_length", Bounds::positive(MAX_LENGTH, "m")),
+    ("chain.sole_width", Bounds::positive(MAX_LENGTH, "m")),
+    (
+        "chain.coordinate",
+        Bounds::closed(-MAX_LENGTH, MAX_LENGTH, "m"),
+    ),
+];
+
 /// The bounds of a field of [`FIELD_BOUNDS`].
 fn bounds(field: &str) -> Bounds {
-    match FIELD_BOUNDS.iter().find(|(f, _)| *f == field) {
+    match FIELD_BOUNDS
+        .iter()
+        .chain(&CHAIN_BOUNDS)
+        .find(|(f, _)| *f == field)
+    {
         Some((_, b)) => *b,
         None => unreachable!("{field} is not in FIELD_BOUNDS"),
     }
@@ -479,12 +554,49 @@ impl RobotModel {
             };
         }
 
+        let chain = match file.chain {
+            Some(c) => Some(v.chain(c)?),
+            None => None,
+        };
+        if file.source.is_some() && chain.is_none() {
+            return Err(v.out_of_range(
+                "source",
+                "a table",
+                "[source] only with [chain.left] and [chain.right] (an imported robot has both)",
+            ));
+        }
+        if let Some(src) = &file.source {
+            for (field, hash) in [
+                ("source.sha256", &src.sha256),
+                ("source.map_sha256", &src.map_sha256),
+            ] {
+                if hash.len() != 64
+                    || !hash
+                        .bytes()
+                        .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+                {
+                    return Err(v.out_of_range(
+                        field,
+                        format_args!("\"{hash}\""),
+                        "64 lowercase hex digits (SHA-256)",
+                    ));
+                }
+            }
+            for (field, rel) in [("source.mjcf", &src.mjcf), ("source.map", &src.map)] {
+                if rel.trim().is_empty() {
+                    return Err(v.out_of_range(field, "\"\"", "a path relative to the robot file"));
+                }
+            }
+        }
+
         Ok(Self {
             name: file.name,
             geometry: file.geometry,
             mass: file.mass,
             joints,
             drive: file.drive,
+            source: file.source,
+            chain,
         })
     }
 
@@ -597,6 +709,11 @@ pub fn robot_limits_python() -> String {
     for (field, b) in &FIELD_BOUNDS {
         let _ = writeln!(s, "    \"{field}\": {},", py(b));
     }
+    s.push_str("}\n\n# An imported robot's [chain.left] / [chain.right] numbers (per leg); chain.coordinate is\n# every component of every anchor, sole_reference and sole_centre.\n");
+    s.push_str("CHAIN_FIELDS: dict[str, tuple[float, float, bool, bool, str]] = {\n");
+    for (field, b) in &CHAIN_BOUNDS {
+        let _ = writeln!(s, "    \"{field}\": {},", py(b));
+    }
     s.push_str(
         "}\n\n# Both ends of each joint's range lie within these (the leg IK's preconditions).\n",
     );
@@ -629,6 +746,83 @@ impl Validator<'_> {
             value: value.to_string(),
             allowed: allowed.to_string(),
         }
+    }
+
+    /// The `[chain.*]` sections, typed and checked ([`check_chain`]).
+    fn chain(&self, files: ChainFiles) -> Result<PerLeg<LegChain>, RobotModelError> {
+        let coordinate = bounds("chain.coordinate");
+        let leg_chain = |leg: Leg, c: ChainFile| -> Result<LegChain, RobotModelError> {
+            let at = format!("chain.{}", leg.name());
+            self.within(
+                &format!("{at}.sole_length"),
+                c.sole_length,
+                &bounds("chain.sole_length"),
+            )?;
+            self.within(
+                &format!("{at}.sole_width"),
+                c.sole_width,
+                &bounds("chain.sole_width"),
+            )?;
+            for (key, p) in [
+                ("sole_reference", &c.sole_reference),
+                ("sole_centre", &c.sole_centre),
+            ] {
+                for x in p {
+                    self.within(&format!("{at}.{key}"), *x, &coordinate)?;
+                }
+            }
+            if c.sole_geoms.is_empty() {
+                return Err(self.out_of_range(
+                    &format!("{at}.sole_geoms"),
+                    "[]",
+                    "at least one geom name",
+                ));
+            }
+            if c.joint.len() != LEG_JOINTS {
+                return Err(self.out_of_range(
+                    &format!("{at}.joint"),
+                    format_args!("{} entries", c.joint.len()),
+                    "exactly 6 (hip yaw, hip roll, hip pitch, knee, ankle pitch, ankle roll)",
+                ));
+            }
+            let mut joints = Vec::with_capacity(LEG_JOINTS);
+            for (k, j) in c.joint.into_iter().enumerate() {
+                let field = format!("{at}.joint[{k}]");
+                for x in &j.anchor {
+                    self.within(&format!("{field}.anchor"), *x, &coordinate)?;
+                }
+                if j.sign != 1 && j.sign != -1 {
+                    return Err(self.out_of_range(&format!("{field}.sign"), j.sign, "1 or -1"));
+                }
+                joints.push(ChainJoint {
+                    name: j.name,
+                    axis: j.axis,
+                    anchor: j.anchor,
+                    sign: j.sign as f64,
+                });
+            }
+            let joints: [ChainJoint; LEG_JOINTS] = match joints.try_into() {
+                Ok(j) => j,
+                Err(_) => unreachable!("the count is checked above"),
+            };
+            Ok(LegChain {
+                joints,
+                sole_geoms: c.sole_geoms,
+                sole_reference: c.sole_reference,
+                sole_centre: c.sole_centre,
+                sole_length: c.sole_length,
+                sole_width: c.sole_width,
+            })
+        };
+        let legs = PerLeg {
+            left: leg_chain(Leg::Left, files.left)?,
+            right: leg_chain(Leg::Right, files.right)?,
+        };
+        check_chain(&legs).map_err(|source| RobotModelError::Chain {
+            path: self.path.to_path_buf(),
+            source: Box::new(source),
+        })?;
+        Ok(legs)
     }
 
     /// `value` within `bounds`, finite.
@@ -882,9 +1076,50 @@ mod tests {
         toml::to_string(&table).unwrap()
     }
 
+    /// An imported robot's file with one chain number replaced; the field's name in messages.
+    fn with_chain_value(field: &str, value: f64) -> (String, &'static str) {
+        let rec = crate::import::testing::record(1, 0.004, 0.0);
+        let text = crate::import::robot_file(&rec, "mini.xml", "map.toml")
+            .unwrap()
+            .text;
+        let mut table: toml::Table = toml::from_str(&text).unwrap();
+        let left = table["chain"]["left"].as_table_mut().unwrap();
+        match field {
+            "chain.coordinate" => {
+                let joint = left["joint"].as_array_mut().unwrap()[0]
+                    .as_table_mut()
+                    .unwrap();
+                joint["anchor"].as_array_mut().unwrap()[0] = toml::Value::Float(value);
+                (
+                    toml::to_string(&table).unwrap(),
+                    "chain.left.joint[0].anchor",
+                )
+            }
+            "chain.sole_length" | "chain.sole_width" => {
+                let key = field.trim_start_matches("chain.");
+                left.insert(key.into(), toml::Value::Float(value));
+                let name = if key == "sole_length" {
+                    "chain.left.sole_length"
+                } else {
+                    "chain.left.sole_width"
+                };
+                (toml::to_string(&table).unwrap(), name)
+            }
+            _ => panic!("{field} has no test here"),
+        }
+    }
+
     #[test]
     fn every_bound_of_the_table_is_applied_and_named() {
-        for (field, b) in FIELD_BOUNDS {
+        for (field, b) in FIELD_BOUNDS.into_iter().chain(CHAIN_BOUNDS) {
+            if field.starts_with("chain.") {
+                for value in [b.lo - 1.0, b.hi * 1.5 + 1.0, f64::NAN] {
+                    let (text, name) = with_chain_value(field, value);
+                    let msg = load_err(&text);
+                    assert!(msg.contains(name), "{field} = {value}: {msg}");
+                }
+                continue;
+            }
             let outside = [
                 if b.lo_open { b.lo } else { b.lo - 1.0 },
                 b.hi * 1.5 + 1.0,

@@ -31,6 +31,14 @@ FIELDS: dict[str, tuple[float, float, bool, bool, str]] = {
     "joint.torque_limit": (0.0, 10000.0, True, False, "N·m"),
 }
 
+# An imported robot's [chain.left] / [chain.right] numbers (per leg); chain.coordinate is
+# every component of every anchor, sole_reference and sole_centre.
+CHAIN_FIELDS: dict[str, tuple[float, float, bool, bool, str]] = {
+    "chain.sole_length": (0.0, 5.0, True, False, "m"),
+    "chain.sole_width": (0.0, 5.0, True, False, "m"),
+    "chain.coordinate": (-5.0, 5.0, False, False, "m"),
+}
+
 # Both ends of each joint's range lie within these (the leg IK's preconditions).
 JOINT_RANGES: dict[str, tuple[float, float, bool, bool, str]] = {
     "left_hip_yaw": (-3.141592653589793, 3.141592653589793, False, False, "rad"),
