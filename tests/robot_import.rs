@@ -1,7 +1,8 @@
 //! `dmpwalk robot import` end to end on the hand-written second biped `robots/mini` (issue 18):
 //! the import succeeds, the controller's FK of the imported chains agrees with MuJoCo's at a few
 //! hundred random configurations, the committed `robots/mini/robot.toml` is what the import
-//! writes today, and the bad maps of `robots/mini/bad/` are refused with the importer's reason.
+//! writes today, the bad maps of `robots/mini/bad/` are refused with the importer's reason, and
+//! mini walks 10 m in lockstep with the same controller.
 //!
 //! Runs the sim host's importer (`python -m sim_host.simulation.importer`) through the binary and
 //! directly; about a second per MuJoCo run.
@@ -154,4 +155,37 @@ fn bad_maps_are_refused_with_the_importers_reason() {
         assert!(!out.exists(), "{}: a robot file was written", map.display());
     }
     assert!(seen >= 5, "only {seen} bad maps in robots/mini/bad");
+}
+
+/// The imported mini walks: `configs/mini_walk.toml` (the gait defaults of `dmpwalk robot
+/// defaults` for `robots/mini/robot.toml`, feedback off) in lockstep HIL with the sim host
+/// simulating `robots/mini/mini.xml` itself, 70 s: at least 10 m forward, no fall, no safe stop,
+/// still walking at the end.
+#[test]
+fn mini_walks_ten_metres_in_lockstep_without_a_fall() {
+    let out = Scratch::new("mini-walk");
+    let cfg = dmpwalk_tests::config("mini_walk.toml");
+    let args = [
+        "--config",
+        cfg.to_str().unwrap(),
+        "--duration",
+        "70",
+        "--out",
+        out.path().to_str().unwrap(),
+        "--telemetry",
+        "csv",
+    ];
+    let o = dmpwalk_tests::hil(
+        &args,
+        &dmpwalk_tests::unique_prefix("mini-walk"),
+        std::time::Duration::from_secs(300),
+    );
+    assert_eq!(o.code(), 0, "stdout:\n{}\nstderr:\n{}", o.stdout, o.stderr);
+    let s = dmpwalk_tests::read_json(&out.path().join("summary.json"));
+    assert_eq!(s["fell"], false, "{s}");
+    assert_eq!(s["final_state"], "walk", "{s}");
+    assert_eq!(s["safe_stops"], 0, "{s}");
+    let forward = s["walk"]["distance"].as_f64().unwrap();
+    assert!(forward >= 10.0, "walked {forward:.2} m: {s}");
+    println!("mini walked {forward:.2} m forward in 70 s");
 }
