@@ -181,20 +181,19 @@ pub struct Ground {
     corners: [Vector3<f64>; 4],
     /// The ankle corrections in effect, `[leg][roll, pitch]` (rad).
     conform: [[f64; 2]; 2],
-    /// Each sole's unloaded half is falling (followed), `[leg][roll, pitch]`.
-    falling: [[bool; 2]; 2],
+    /// Each sole's falling end, followed, `[leg][roll, pitch]`: +1 the toe or the left side,
+    /// -1 the heel or the right side, 0 none.
+    falling: [[f64; 2]; 2],
     /// The ground's slope along the heading (rad, > 0 descending), as measured.
     slope: f64,
     /// The sole's extent: heel and toe x (m).
     heel: f64,
     toe: f64,
+    /// Half the sole's width (m).
+    half_width: f64,
     /// The centre of mass' height above the soles (m), for the lean.
     com_height: f64,
 }
-
-/// A centre of pressure this far off a sole's middle line loads that half (m): the sole's
-/// corner cells place it to well within this.
-const SIDE_MARGIN: f64 = 0.005;
 
 impl Ground {
     /// For the robot's sole geometry, its centre of mass `com_height` (m) above the soles.
@@ -210,7 +209,8 @@ impl Ground {
                 Vector3::new(rear, -half, 0.0),
             ],
             conform: [[0.0; 2]; 2],
-            falling: [[false; 2]; 2],
+            falling: [[0.0; 2]; 2],
+            half_width: half,
             slope: 0.0,
             heel: rear,
             toe: front,
@@ -248,7 +248,7 @@ impl Ground {
     /// No correction.
     pub fn reset(&mut self) {
         self.conform = [[0.0; 2]; 2];
-        self.falling = [[false; 2]; 2];
+        self.falling = [[0.0; 2]; 2];
         self.slope = 0.0;
     }
 
@@ -313,10 +313,10 @@ impl Ground {
     /// One tick of the conforming ankles: the ankle follows the ground under a loaded sole, so
     /// the pelvis stays upright over a sole lying tilted (on an edge, a slope, rough ground).
     ///
-    /// - **A half falls**: the centre of pressure sits in one half of the sole (toe or heel,
-    ///   left or right of its middle line) and the sole turns the *other* half down, faster
-    ///   than `fall_rate`: there is no ground under that half (the sole lies across an edge or
-    ///   a stair's nosing, its load on the edge). The ankle turns with the sole at its measured
+    /// - **An end falls**: the sole turns one end down (toe or heel, left or right side),
+    ///   faster than `fall_rate`, and its centre of pressure (the pivot) is not within
+    ///   `edge_band` of that end: there is no ground under it (the sole lies across an edge or
+    ///   a stair's nosing, its load on the edge, in the middle of the sole or behind it). The ankle turns with the sole at its measured
     ///   rate, as long as it keeps turning that way, so the sole settles onto whatever is below
     ///   and the body does not turn with it.
     /// - **Lying still** (slower than `still_rate`): the sole has the ground's attitude; the
@@ -349,38 +349,46 @@ impl Ground {
                 for k in 0..2 {
                     self.conform[leg][k] += a * (want[k] - self.conform[leg][k]);
                 }
-                self.falling[leg] = [false; 2];
+                self.falling[leg] = [0.0; 2];
                 continue;
             }
             let c = &contacts[leg];
             let bearing = c.force >= cfg.min_corner_force;
-            // Which half carries the load, per axis: +1 the toe's (pitch) or the left side's
-            // (roll), -1 the heel's or the right side's, 0 the centre of pressure on the
-            // middle line.
-            let middle = [0.0, 0.5 * (self.heel + self.toe)];
-            let half = [c.cop[1], c.cop[0]];
-            let end: [f64; 2] = core::array::from_fn(|k| {
-                let d = half[k] - middle[k];
-                if d > SIDE_MARGIN {
-                    1.0
-                } else if d < -SIDE_MARGIN {
-                    -1.0
-                } else {
-                    0.0
-                }
-            });
             let still = est.foot_rate[leg].norm() < cfg.still_rate;
+            // The sole's extent and its centre of pressure per axis: across (y, for roll) and
+            // along (x, for pitch).
+            let extent = [(-self.half_width, self.half_width), (self.heel, self.toe)];
+            let cop = [c.cop[1], c.cop[0]];
             for k in 0..2 {
                 let corr = &mut self.conform[leg][k];
-                // Roll > 0 lowers the right side, pitch > 0 the toe: the unloaded half falls
-                // when the turn is away from the loaded one (about a rim or an edge under the
-                // sole: no ground under that half). Once faster than `fall_rate`, the sole is
-                // followed until it stops turning that way.
-                let away = if k == 0 { rate[k] } else { -rate[k] } * end[k];
+                // Roll > 0 lowers the right side (y < 0), pitch > 0 the toe (x > 0): the end
+                // the turn lowers, +1 the high end of the extent, -1 the low one.
+                let lowered = if (k == 1) == (rate[k] > 0.0) {
+                    1.0
+                } else {
+                    -1.0
+                };
+                // The sole pivots about its centre of pressure. At the lowered end's rim it is
+                // the body tipping over that rim (the other end rises); anywhere else the
+                // lowered end is falling: no ground under it (the sole lies across an edge or
+                // a nosing, its load there or behind it).
+                let (lo, hi) = extent[k];
+                let off_rim = if lowered > 0.0 {
+                    cop[k] < hi - cfg.edge_band
+                } else {
+                    cop[k] > lo + cfg.edge_band
+                };
+                // Once faster than `fall_rate`, the sole is followed until it stops turning
+                // that way.
                 let falling = &mut self.falling[leg][k];
-                *falling =
-                    bearing && end[k] != 0.0 && away > if *falling { 0.0 } else { cfg.fall_rate };
-                if *falling {
+                let same_way = *falling == lowered;
+                let fast = rate[k].abs() > if same_way { 0.0 } else { cfg.fall_rate };
+                *falling = if bearing && off_rim && fast && (same_way || *falling == 0.0) {
+                    lowered
+                } else {
+                    0.0
+                };
+                if *falling != 0.0 {
                     *corr = (*corr + rate[k] * dt).clamp(-m, m);
                 } else if still {
                     let want = (cfg.conform * tilt[k]).clamp(-m, m);

@@ -430,7 +430,7 @@ fn a_measured_slope_is_followed_by_shearing_the_targets_and_levelling_the_height
 }
 
 #[test]
-fn a_sole_whose_unloaded_half_falls_is_followed_and_a_tipping_body_is_not() {
+fn a_sole_whose_unloaded_end_falls_is_followed_and_a_tipping_body_is_not() {
     let robot = robot();
     let cfg = ground_config();
     let estimate = |pitch_rate: f64| BodyEstimate {
@@ -470,6 +470,21 @@ fn a_sole_whose_unloaded_half_falls_is_followed_and_a_tipping_body_is_not() {
     let mut g = ground::Ground::new(&robot.geometry, 0.6);
     for _ in 0..100 {
         c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(-0.07), 1e-3);
+    }
+    assert_eq!(c[0][1], 0.0);
+    // The load on a nosing under the sole's middle (its x = +2 cm), the toe turning down:
+    // no ground under the toe; followed.
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    let e = estimate(0.5);
+    for _ in 0..100 {
+        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.02), 1e-3);
+    }
+    assert!((c[0][1] - 0.05).abs() < 1e-9, "{c:?}");
+    // The same turn with the load at the toe's rim (the body tipping forward over it, the
+    // heel rising): held.
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    for _ in 0..100 {
+        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.12), 1e-3);
     }
     assert_eq!(c[0][1], 0.0);
     // Slower than fall_rate from the start: not taken for a fall.
