@@ -10,9 +10,9 @@
 //!   criterion (the very trials of the protocol). The draws are, per category, the first two
 //!   (lowest index) of the evaluation run quoted in README ("Robustness") that fall open loop
 //!   and are crossed with feedback, not placed by hand; each test checks both halves.
-//!   Categories where the feedback does not help yet have no such test: stairs (no draw crossed
-//!   either way), friction and payload (every draw walked open loop already); README
-//!   ("Robustness") has the rates.
+//!   Categories where the feedback does not help have no such test: friction and payload (every
+//!   draw that the feedback walked was walked open loop too); README ("Robustness") has the
+//!   rates.
 //! - The gains: `walk_feedback.toml`'s `[feedback]` is the candidate the documented procedure
 //!   chose (docs/feedback_gains.md), and the training protocol it used has the evaluation
 //!   protocol's distributions with another seed.
@@ -102,15 +102,26 @@ fn level_change_draw_3() {
     falls_open_loop_and_crossed_with_feedback("level", 3);
 }
 
-// Ramps: the protocol's draws 2 (+4.7° from 1.45 m) and 5 (+4.7° from 1.42 m).
+// Stairs: the protocol's draws 14 (first edge at 1.32 m) and 19 (at 1.37 m).
+#[test]
+fn stairs_draw_14() {
+    falls_open_loop_and_crossed_with_feedback("stairs", 14);
+}
+
+#[test]
+fn stairs_draw_19() {
+    falls_open_loop_and_crossed_with_feedback("stairs", 19);
+}
+
+// Ramps: the protocol's draws 2 (+4.7° from 1.45 m) and 8 (+3.7° from 1.32 m).
 #[test]
 fn ramp_draw_2() {
     falls_open_loop_and_crossed_with_feedback("ramp", 2);
 }
 
 #[test]
-fn ramp_draw_5() {
-    falls_open_loop_and_crossed_with_feedback("ramp", 5);
+fn ramp_draw_8() {
+    falls_open_loop_and_crossed_with_feedback("ramp", 8);
 }
 
 // Pushes: the protocol's draws 11 (11.9 N·s towards −54°) and 17 (13.1 N·s towards 107°).
@@ -124,15 +135,15 @@ fn push_draw_17() {
     falls_open_loop_and_crossed_with_feedback("push", 17);
 }
 
-// Rough ground: the protocol's draws 4 (amplitude 3.0 mm) and 8 (9.0 mm) of seed 1.
+// Rough ground: the protocol's draws 0 (amplitude 3.6 mm) and 4 (3.0 mm) of seed 1.
 #[test]
-fn rough_ground_draw_4() {
-    falls_open_loop_and_crossed_with_feedback("rough", 4);
+fn rough_ground_draw_0() {
+    falls_open_loop_and_crossed_with_feedback("rough", 0);
 }
 
 #[test]
-fn rough_ground_draw_8() {
-    falls_open_loop_and_crossed_with_feedback("rough", 8);
+fn rough_ground_draw_4() {
+    falls_open_loop_and_crossed_with_feedback("rough", 4);
 }
 
 #[test]
