@@ -17,6 +17,7 @@ reports``) only the long sweeps' tables and figure, from their committed results
 |---|---|
 | ``walk.md`` | ``dmpwalk hil --config configs/walk.toml --duration 90`` (its ``summary.json``) |
 | ``docs/feet_tracking.png`` | the demo walk (``make demo``'s run), its feet against the targets |
+| ``mini_walk.md``, ``docs/mini_walk.gif`` | ``dmpwalk hil --config configs/mini_walk.toml --duration 70`` (the imported second biped ``robots/mini``) and ``python -m sim_host.figures.render --robot robots/mini/robot.toml video`` of 4 s of it |
 | ``docs/feet_demo_vs_dmp.png`` | ``dmpwalk demo``, ``learn``, ``rollout --periods 2`` (the base gait), ``plot`` |
 | ``fig3.md``, ``fig3_three.md``, ``fig3_three_sim.md``, ``docs/fig3_*.png`` | ``dmpwalk generalize --sim --model three.toml`` (three demonstrations: the base gait, a fast and a slow one) |
 | ``fig4.md``, ``docs/fig4.png`` | ``dmpwalk uneven`` |
@@ -258,9 +259,15 @@ def write_generated(
     print(f"  wrote docs/generated/{name}")
 
 
+#: The leading bytes of the image files the figures copy into docs/, by suffix.
+IMAGE_MAGIC = {".png": (b"\x89PNG\r\n\x1a\n",), ".gif": (b"GIF87a", b"GIF89a")}
+
+
 def copy(src: Path, name: str) -> None:
-    if not src.read_bytes().startswith(b"\x89PNG\r\n\x1a\n"):
-        raise SystemExit(f"figures: {src} is not a PNG")
+    magic = IMAGE_MAGIC.get(Path(name).suffix, ())
+    if not src.read_bytes().startswith(magic):
+        kind = Path(name).suffix.lstrip(".").upper() or "known image"
+        raise SystemExit(f"figures: {src} is not a {kind}")
     shutil.copyfile(src, DOCS / name)
     print(f"  copied {src.name} to docs/{name}")
 
@@ -428,6 +435,18 @@ def regenerate(bin_: Path, out: Path, jobs: int, python: Path, resume: bool) -> 
     })  # fmt: skip
     run([python, "-m", "sim_host.figures", "--spec", tracking], env=env)
     copy(demo / "feet_tracking.png", "feet_tracking.png")
+
+    # Bring your own robot: the hand-written robots/mini, imported, walked by the same controller.
+    mini = out / "mini"
+    summary = hil([d, "hil", "--config", "configs/mini_walk.toml", "--duration", "70", "--out",
+                   mini, "--service-prefix", f"{prefix}-mini"], mini, env)  # fmt: skip
+    write_generated("mini_walk.md", "dmpwalk hil --config configs/mini_walk.toml --duration 70",
+                    walk_table(summary))  # fmt: skip
+    run([python, "-m", "sim_host.figures.render", "--robot", "robots/mini/robot.toml",
+         "--width", "320", "--height", "240", "video", "--telemetry", mini / "telemetry.csv",
+         "--sim-config", "configs/sim/flat.toml", "--out", mini / "mini_walk.gif",
+         "--fps", "10", "--speedup", "1", "--start", "30", "--length", "4"], env=env)  # fmt: skip
+    copy(mini / "mini_walk.gif", "mini_walk.gif")
 
     # One demonstration and the DMPs' rollout of it (the paper's Fig. 1 and 2 for this robot).
     feet = out / "feet"
