@@ -13,7 +13,7 @@ use std::process::Command;
 use dmpwalk_core::ik::LegKinematics;
 use dmpwalk_core::leg::Leg;
 use dmpwalk_core::robot::RobotModel;
-use dmpwalk_lab::import::run_importer;
+use dmpwalk_lab::import::{fk_error, run_importer};
 use dmpwalk_runtime::files::LoadFile;
 use dmpwalk_tests::{dmpwalk_bin, python, repo_root, Scratch};
 
@@ -50,7 +50,7 @@ fn mini_imports_and_its_fk_matches_mujoco() {
         String::from_utf8_lossy(&run.stderr)
     );
     let robot = RobotModel::load(&out).expect("the imported robot file loads");
-    let chain = robot.chain.as_ref().expect("an imported robot has chains");
+    assert!(robot.chain.is_some(), "an imported robot has chains");
     let kin = LegKinematics::new(&robot);
     assert!(kin.is_general_chain());
 
@@ -63,24 +63,7 @@ fn mini_imports_and_its_fk_matches_mujoco() {
     )
     .expect("the importer runs");
     assert_eq!(record.fk_samples.len(), 2 * SAMPLES);
-    let mut worst: (f64, f64) = (0.0, 0.0);
-    for s in &record.fk_samples {
-        let side = if s.leg == "left" {
-            Leg::Left
-        } else {
-            Leg::Right
-        };
-        let q: [f64; 6] = core::array::from_fn(|k| chain[side].joints[k].sign * s.q[k]);
-        let pose = kin.fk(side, &q);
-        let d = (0..3)
-            .map(|i| (pose.sole[i] - s.reference[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        let r = (0..9)
-            .map(|n| (pose.rotation[n / 3][n % 3] - s.rotation[n / 3][n % 3]).abs())
-            .fold(0.0, f64::max);
-        worst = (worst.0.max(d), worst.1.max(r));
-    }
+    let worst = fk_error(&record, &robot).expect("an imported robot has chains");
     assert!(
         worst.0 <= TOL && worst.1 <= TOL,
         "controller FK vs MuJoCo: {worst:?}"

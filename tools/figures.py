@@ -340,10 +340,11 @@ def disturbed(summary: dict, log: Path | None = None) -> str | None:
     Lockstep waits for the other process only up to a bound of wall time (the controller's
     ride-through, the sim host's command timeout): a machine that stalls either process longer
     (a loaded, shared one does) makes a link gap or a damping hold, and the walk differs from
-    the one the same command gives on a quiet machine. ``log`` (a trial's ``trial.log``) holds
-    the sim host's exit line with its holds.
+    the one the same command gives on a quiet machine. The counters are the ones of
+    ``RunSummary::machine_disturbed`` (controller/runtime/src/control_loop.rs); ``log`` (a
+    trial's ``trial.log``) holds the sim host's exit line with its holds as well.
     """
-    keys = ("link_gaps", "link_losses", "ridden_through_ticks")
+    keys = ("link_gaps", "link_losses", "ridden_through_ticks", "peer_held_samples")
     counts = {k: summary.get(k, 0) for k in keys}
     if log is not None and log.exists():
         text = log.read_text(errors="replace")

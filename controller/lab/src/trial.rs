@@ -545,9 +545,7 @@ fn run_undisturbed(
     let mut attempt = 1;
     loop {
         let s = run()?;
-        let disturbed =
-            s.link_gaps + s.link_losses + s.ridden_through_ticks + s.peer_held_samples > 0;
-        if !disturbed {
+        if !s.machine_disturbed() {
             return Ok(s);
         }
         if attempt == STALL_ATTEMPTS {

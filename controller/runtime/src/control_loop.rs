@@ -502,6 +502,15 @@ pub struct RunSummary {
     pub trajectory_digest: String,
 }
 
+impl RunSummary {
+    /// Whether the machine disturbed this run: link gaps or losses, ticks ridden through, or
+    /// samples from the peer's damping hold. In lockstep each is a process stalled past the
+    /// wall-time bounds, and the run is not the deterministic one (its digest differs).
+    pub fn machine_disturbed(&self) -> bool {
+        self.link_gaps + self.link_losses + self.ridden_through_ticks + self.peer_held_samples > 0
+    }
+}
+
 /// FNV-1a over 64-bit words (the bit patterns of the floats).
 #[derive(Debug, Clone, Copy)]
 struct Digest(u64);
