@@ -177,8 +177,8 @@ bench-report: venv
 
 # Issue 13.5: every image in docs/ and every measured table of the README and docs/ from the
 # commands that produce them (tools/figures.py says which): the walk, Fig. 3 kinematic and
-# simulated (one and three demonstrations), Fig. 4, and BENCHMARKS.md's targets (re-rendered
-# from the last bench results when target/ has any), then `reports`. Tables go to
+# simulated (one and three demonstrations), Fig. 4, and BENCHMARKS.md's targets (as committed:
+# `make bench` and `make bench-hil` regenerate BENCHMARKS.md), then `reports`. Tables go to
 # docs/generated/*.md and into README.md and docs/feedback_gains.md between their markers;
 # intermediate runs to $(OUT)/figures. A few minutes of lockstep runs; FIGURES_JOBS trial
 # workers (default 1: the machine is shared).

@@ -21,7 +21,7 @@ reports``) only the long sweeps' tables and figure, from their committed results
 | ``docs/feet_demo_vs_dmp.png`` | ``dmpwalk demo``, ``learn``, ``rollout --periods 2`` (the base gait), ``plot`` |
 | ``fig3.md``, ``fig3_three.md``, ``fig3_three_sim.md``, ``docs/fig3_*.png`` | ``dmpwalk generalize --sim --model three.toml`` (three demonstrations: the base gait, a fast and a slow one) |
 | ``fig4.md``, ``docs/fig4.png`` | ``dmpwalk uneven`` |
-| ``benchmarks.md`` | the targets table of ``BENCHMARKS.md``, after ``benches/report.py`` re-renders it from the last bench results (``target/criterion``, ``target/bench-results``) when there are any |
+| ``benchmarks.md`` | the targets table of the committed ``BENCHMARKS.md`` (``make bench`` and ``make bench-hil`` regenerate that file with ``benches/report.py``) |
 | ``robustness.md``, ``docs/robustness.png`` | ``dmpwalk robustness --trials N --report docs/data/robustness/trials.csv`` (``reports``; the committed results of ``make robustness``, N its draws per category) |
 | ``feedback_gains.md`` (in ``docs/feedback_gains.md``) | ``tools/feedback_gains.py --report docs/data/feedback-gains`` (``reports``; the committed ``PAIR/trials.csv`` of a ``tools/feedback_gains.py`` run) |
 
@@ -493,14 +493,10 @@ def regenerate(bin_: Path, out: Path, jobs: int, python: Path, resume: bool) -> 
     write_generated("fig4.md", "dmpwalk uneven", only_table(uneven / "summary.md", 0))
     copy(uneven / "fig4.png", "fig4.png")
 
-    # The benchmarks' targets, as BENCHMARKS.md states them from the last results.
-    results = [ROOT / "target" / "criterion", ROOT / "target" / "bench-results"]
-    if any(p.exists() for p in results):
-        run([python, "benches/report.py"])
-    else:
-        print(
-            "  no bench results in target/: BENCHMARKS.md as committed (make bench, bench-hil)"
-        )
+    # The benchmarks' targets, as the committed BENCHMARKS.md states them: `make bench` and
+    # `make bench-hil` regenerate that file (benches/report.py) from their own runs; re-rendering
+    # it here from whatever happens to be in target/ would replace the figures of any bench not
+    # re-run with "not measured".
     bench = ROOT / "BENCHMARKS.md"
     targets = bench.read_text(encoding="utf-8").split("\n## Targets\n", 1)
     if len(targets) != 2:
