@@ -8,9 +8,10 @@
 //!   ticks on (as `control_loop` does in realtime); the sim host, continued, steps with the
 //!   newest command; the next sample is the return of the samples;
 //! - **controller stopped** for `GAP`: the sim host keeps the last command for its
-//!   `command_timeout` (the bound), then damps the joints (its damping hold, `kd` of
-//!   configs/sim/flat.toml) until the controller runs again; the first sample it sees is past
-//!   the bound: the safe stop, the samples' return and a tick of the longest `dt` at once.
+//!   `command_timeout` (the bound), then goes into its hold (`[damping_hold]` of
+//!   configs/sim/flat.toml: the last command's positions with its gains, then a fade into
+//!   damping) until the controller runs again; the first sample it sees is past the bound: the
+//!   safe stop, the samples' return and a tick of the longest `dt` at once.
 //!
 //! Afterwards the robot must stand (STAND) without having fallen, and `start` must walk again.
 //! Each draw is its own sim host; the figure is the fall rate over the draws with its Wilson
@@ -39,8 +40,6 @@ mod support;
 /// The ride-through bound of configs/walk.toml (`[loop] ride_through_ms`) and the sim host's
 /// `command_timeout` of configs/sim/flat.toml (s).
 const BOUND: f64 = 0.050;
-/// The sim host's damping hold (configs/sim/flat.toml `[damping_hold] kd`, N·m·s/rad).
-const HOLD_KD: f64 = 20.0;
 /// The control period (s).
 const DT: f64 = 0.001;
 /// The longest tick the controller integrates (control.rs MAX_TICK), the `dt` a stalled
@@ -93,6 +92,50 @@ struct Outcome {
     max_tilt: f64,
 }
 
+/// The sim host's hold when commands stop (`[damping_hold]` of its config): the last command's
+/// positions with its gains for `position_time`, then the gains faded linearly over
+/// `fade_time` into the damping `kd`.
+struct Hold {
+    position_time: f64,
+    fade_time: f64,
+    kd: f64,
+}
+
+impl Hold {
+    fn load(sim_config: &Path) -> Self {
+        let text = std::fs::read_to_string(sim_config).unwrap();
+        let t: toml::Table = toml::from_str(&text).unwrap();
+        let h = &t["damping_hold"];
+        let get = |k: &str| {
+            h[k].as_float()
+                .unwrap_or_else(|| panic!("{}: damping_hold.{k}", sim_config.display()))
+        };
+        Self {
+            position_time: get("position_time"),
+            fade_time: get("fade_time"),
+            kd: get("kd"),
+        }
+    }
+
+    /// The servo law `t` s into the hold after `held`, as a HOLD command (kp·(q_des − q) − kd·qd,
+    /// the same law the sim host sets).
+    fn command(&self, held: &CommandSample, t: f64) -> CommandSample {
+        let x = if self.fade_time > 0.0 {
+            ((t - self.position_time) / self.fade_time).clamp(0.0, 1.0)
+        } else {
+            f64::from(t >= self.position_time)
+        };
+        let mut c = *held;
+        c.mode = command_mode::HOLD;
+        c.qd_des = [0.0; ipc_schema::JOINT_COUNT];
+        for j in 0..ipc_schema::JOINT_COUNT {
+            c.kp[j] = (1.0 - x) * held.kp[j];
+            c.kd[j] = (1.0 - x) * held.kd[j] + x * self.kd;
+        }
+        c
+    }
+}
+
 /// The lockstep link to the sim host: the newest sample not yet answered.
 struct Link {
     ports: ControllerPorts,
@@ -137,14 +180,21 @@ fn start_request() -> GaitRequest {
 }
 
 /// One draw: walk, a gap of `gap` s of `side` at sensor time `at`, recover, start again.
-fn draw(ctl_config: &Config, robot: &RobotModel, side: Side, at: f64, gap: f64) -> Outcome {
+fn draw(
+    ctl_config: &Config,
+    robot: &RobotModel,
+    hold: &Hold,
+    side: Side,
+    at: f64,
+    gap: f64,
+) -> Outcome {
     let prefix = unique_prefix("recovery");
     let mut cmd = Command::new(python());
     cmd.args(["-m", "sim_host", "--config"])
         .arg(config("sim/flat.toml"))
         .args(["--service-prefix", &prefix])
         // Lockstep: this harness never keeps it waiting on purpose; a loaded machine must not
-        // put it into its damping hold either.
+        // put it into its hold either.
         .args(["--command-timeout", "10"]);
     let mut sim = support::Proc::spawn("sim host", cmd);
     // Python and MuJoCo take a while to load on a loaded machine.
@@ -213,16 +263,17 @@ fn draw(ctl_config: &Config, robot: &RobotModel, side: Side, at: f64, gap: f64) 
                     link.answer(&s, &mut out);
                 }
                 Side::Controller => {
-                    // The sim host on the last command, then in its damping hold.
+                    // The sim host on the last command, then in its hold.
                     link.answer(&s, &mut out);
                     let held = out;
-                    let mut damp = CommandSample::zeroed();
-                    damp.schema_version = held.schema_version;
-                    damp.mode = command_mode::DAMP;
-                    damp.kd = [HOLD_KD; ipc_schema::JOINT_COUNT];
                     for i in 1..ticks {
                         let s = link.next();
-                        let mut cmd = if i as f64 * DT <= BOUND { held } else { damp };
+                        let t = i as f64 * DT;
+                        let mut cmd = if t <= BOUND {
+                            held
+                        } else {
+                            hold.command(&held, t - BOUND - DT)
+                        };
                         link.answer(&s, &mut cmd);
                     }
                     let s = link.next();
@@ -328,11 +379,12 @@ fn draws(side: Side, seed: u64, n: usize, gap: f64) -> Vec<Outcome> {
     let file = config("walk.toml");
     let ctl_config = Config::load(Path::new(&file)).unwrap();
     let robot = RobotModel::load(&ctl_config.robot).unwrap();
+    let hold = Hold::load(&ctl_config.sim.config);
     let mut rng = Rng(seed);
     let mut v = Vec::new();
     for k in 0..n {
         let at = GAP_FROM + GAP_SPAN * rng.uniform();
-        let o = draw(&ctl_config, &robot, side, at, gap);
+        let o = draw(&ctl_config, &robot, &hold, side, at, gap);
         println!(
             "{side:?} stopped {:.0} ms, draw {k}: at {:.4} s (phase {:.2} rad): fell {:?}, stood \
              {:?}, walked again {}; after the gap pelvis min {:.3} m, tilt max {:.1} deg",
@@ -406,19 +458,19 @@ fn a_long_stop_of_the_sim_host_mid_walk_ends_standing_and_walks_again() {
     assert!(bad.is_empty(), "{bad:#?}");
 }
 
-/// `make test`'s share, controller side: six seeded draws (seed 1). The robot spends 250 ms of
-/// the 300 ms in the sim host's damping hold (its spec: no position servo), sags 4-8 cm and
-/// tilts; from some of those poses the stand-up still falls (measured about 1 in 5 over seeded
-/// draws, before the fix about 3 in 5, `make test-recovery`; four of these six fell before).
-/// So: at most two of the six fall, and every draw that does not fall stands and walks again.
+/// `make test`'s share, controller side: six seeded draws (seed 1), every one stands and walks
+/// again. Of the 300 ms, 250 are in the sim host's hold past its command timeout, which keeps
+/// the last command's positions with its gains for its first second (configs/sim/flat.toml
+/// `[damping_hold]`, as a robot's drives hold on a lost command stream): the robot is where it
+/// was when the controller returns (measured, `make test-recovery`: 0 of 60 draws of seeds 7
+/// and 11 fall, pelvis at least 0.55 m and tilt at most 5°; with the pure damping hold before,
+/// 6 of 30 of seed 7 fell after a 4-8 cm sag, and four of these six).
 #[test]
-fn a_long_stop_of_the_controller_mid_walk_mostly_ends_standing_and_walks_again() {
+fn a_long_stop_of_the_controller_mid_walk_ends_standing_and_walks_again() {
     let v = draws(Side::Controller, 1, 6, 0.300);
-    let falls = v.iter().filter(|o| o.fell.is_some()).count();
-    assert!(falls <= 2, "{falls} of 6 fell: {v:#?}");
     let bad: Vec<_> = v
         .iter()
-        .filter(|o| o.fell.is_none() && (o.stood.is_none() || !o.walked_again))
+        .filter(|o| o.fell.is_some() || o.stood.is_none() || !o.walked_again)
         .collect();
     assert!(bad.is_empty(), "{bad:#?}");
 }

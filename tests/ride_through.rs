@@ -370,7 +370,7 @@ fn long_stop_is_a_safe_stop_then_start_walks_again(name: &str, stop_sim: bool) {
     let who = if stop_sim { "sim host" } else { "controller" };
     println!(
         "{who} stopped {lasted:.1} ms mid-walk: safe stop (link gap), {hold} stance-hold \
-         commands, {held} samples in the sim host's damping hold; stands again: pelvis {:.3} m, \
+         commands, {held} samples in the sim host's hold; stands again: pelvis {:.3} m, \
          tilt {:.1} deg",
         s.pelvis_height,
         s.tilt.to_degrees()
@@ -379,7 +379,7 @@ fn long_stop_is_a_safe_stop_then_start_walks_again(name: &str, stop_sim: bool) {
         // The sim host was frozen with its robot: it never went limp.
         assert_eq!(held, 0);
     } else {
-        // Past its command timeout (the same 50 ms) the sim host damped the joints.
+        // Past its command timeout (the same 50 ms) the sim host went into its hold.
         assert!(held > 0);
     }
     drop(commands);

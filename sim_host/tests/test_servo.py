@@ -135,3 +135,27 @@ def test_stiff_hold_stands_stably(sim):
     # Standing still, the accelerometer reads +g upwards in the pelvis frame.
     np.testing.assert_allclose(s.imu_acceleration, [0, 0, 9.81], atol=0.01)
     assert sum(s.foot_force) == pytest.approx(sim.weight, rel=0.02)
+
+
+@pytest.mark.parametrize("mode", [wire.CommandMode.ACTIVE, wire.CommandMode.HOLD])
+def test_the_hold_keeps_the_last_positions_then_fades_into_damping(sim, mode):
+    # flat.toml's hold: the positions for 1 s, then a 0.5 s fade into kd 20.
+    hold = sim.setup.config.damping_hold
+    assert (hold.position_time, hold.fade_time, hold.kd) == (1.0, 0.5, 20.0)
+    q_des = np.array(sim.sample.q) + 0.01
+    kp, kd = np.linspace(100, 1200, 12), np.linspace(1, 12, 12)
+    set_command(sim, mode, q_des, np.full(12, 5.0), kp, kd, seq=3)
+    sim.apply_command(3)
+    sim.step()
+    sim.begin_hold()
+    assert sim.sample.applied_cmd_seq == NEVER
+    for k in range(2001):
+        q, qd = np.array(sim.sample.q), np.array(sim.sample.qd)
+        sim.hold_step()
+        sim.step()
+        if k in (0, 999, 1000, 1250, 1499, 1500, 2000):
+            x = min(max((k - 1000) / 500, 0.0), 1.0)
+            # No velocity feed-forward: a position hold, whatever the last command's mode.
+            expected = (1 - x) * (kp * (q_des - q) - kd * qd) - x * 20.0 * qd
+            expected = np.clip(expected, -limits(sim), limits(sim))
+            np.testing.assert_allclose(sim.sample.tau, expected, rtol=1e-9, atol=1e-9)

@@ -199,14 +199,18 @@ class SimHost:
 
     def _enter_hold(self, since: float) -> None:
         sim = self.sim
-        sim.servo_damp(sim.hold_kd)
+        sim.begin_hold()
         sim.status |= wire.SensorStatus.DAMPING_HOLD | wire.SensorStatus.REALTIME
         self.n.holds += 1
         self._hold_since = since
+        hold = sim.setup.config.damping_hold
         log.warning(
-            "no command for %.0f ms: damping hold (kd %g N·m·s/rad)",
+            "no command for %.0f ms: damping hold (the last positions for %g s, then fading "
+            "over %g s into kd %g N·m·s/rad)",
             self.timeout * 1e3,
-            sim.hold_kd,
+            hold.position_time,
+            hold.fade_time,
+            hold.kd,
         )
 
     def _exit_hold(self) -> None:
@@ -392,6 +396,7 @@ class SimHost:
         clock = self.clock
         deadline = clock()
         while not self._done():
+            self.sim.hold_step()
             self._step()
             deadline = self._next_slot(deadline)
             r = self._await(self.sim.seq, deadline)
@@ -437,6 +442,8 @@ class SimHost:
             elif not hold and t - last_fresh > self.timeout:
                 hold = True
                 self._enter_hold(last_fresh)
+            if hold:
+                self.sim.hold_step()
             self.n.t_host += clock() - t
             self._step()
             deadline = self._next_slot(deadline)

@@ -69,9 +69,24 @@ class Contact:
 
 @dataclass(frozen=True)
 class DampingHold:
-    """What the joints do when commands stop: torque = −kd·qd."""
+    """What the joints do when commands stop (after ``pacing.command_timeout``), as a robot's
+    drives do on a lost command stream: first hold the last command's joint positions with its
+    gains (the velocity feed-forward dropped: a position hold, not a motion), then fade those
+    gains linearly into pure damping, torque = −kd·qd, which stays until commands return.
 
+    The position hold keeps a robot that was walking on its feet through a stop of its
+    controller of a few hundred ms (issue 16: 300 ms; pure damping at once let it sag 4-8 cm and
+    drift sideways, and about one stand-up in five fell afterwards); the fade bounds how long a
+    controller that is gone for good leaves the robot stiff in whatever pose it last commanded.
+    """
+
+    #: Damping of the final hold (N·m·s/rad).
     kd: float = bounded(0.0, 1000.0, unit="N·m·s/rad", default=20.0)
+    #: How long the last command's positions are held with its gains (s of sim time; 0: the
+    #: fade starts at once).
+    position_time: float = bounded(0.0, 60.0, unit="s", default=1.0)
+    #: How long the gains then fade into the damping (s of sim time; 0: a switch).
+    fade_time: float = bounded(0.0, 60.0, unit="s", default=0.5)
 
 
 @dataclass(frozen=True)

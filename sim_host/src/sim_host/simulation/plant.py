@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import wire
 from . import model as mdl
-from .config import Setup
+from .config import TIMESTEP, Setup
 from .contact import NEVER, TouchdownDetector
 from .disturbance import Pushes
 from .sole import SoleLoadCells
@@ -62,7 +62,11 @@ class Simulation:
         #: fractions of this weight, as a robot's contact sensing is set up for the robot.
         self.mass = total if cfg.payload is None else total - self.payload_mass
         self.weight = self.mass * GRAVITY
-        self.hold_kd = cfg.damping_hold.kd
+        hold = cfg.damping_hold
+        self.hold_kd = hold.kd
+        #: The hold's position stage and fade, in physics steps.
+        self._hold_position_steps = round(hold.position_time / TIMESTEP)
+        self._hold_fade_steps = round(hold.fade_time / TIMESTEP)
 
         sadr = {n: int(m.sensor_adr[m.sensor(n).id]) for n in (w.accel, *w.touch, w.gyro)}
         acc, tl, tr = sadr[w.accel], *(sadr[n] for n in w.touch)
@@ -115,6 +119,12 @@ class Simulation:
         self._ctrl = d.ctrl[:12]
         self._bias = m.actuator_biasprm[:12, 1:3]  # columns (−kp, −kd), one row per joint
         self._tmp = np.zeros((2, 12))
+        #: The mode of the last applied command (its kp·q_des is in _tmp[0] when ACTIVE, in
+        #: _ctrl when HOLD).
+        self._applied_mode = wire.CommandMode.DAMP
+        #: At the hold's start: the last command's kp·q_des, kp and kd; steps held so far.
+        self._held = np.zeros((3, 12))
+        self._hold_steps = 0
         self._gains_set: bytes | None = None  # the kp, kd bytes now in actuator_biasprm
 
         # The command buffer every received command is copied into.
@@ -261,6 +271,7 @@ class Simulation:
     def apply_command(self, cmd_seq: int) -> None:
         """Set the servo law from the (checked) command in the buffer."""
         mode = self.command.mode
+        self._applied_mode = mode
         if mode == wire.CommandMode.DAMP:  # torque = −kd·qd
             self._ctrl[:] = 0.0
             self._bias[:, 0] = 0.0
@@ -286,6 +297,40 @@ class Simulation:
         self._bias[:, 1] = -kd
         self._gains_set = None
         self.sample.applied_cmd_seq = NEVER
+
+    def begin_hold(self) -> None:
+        """Commands stopped: the hold starts from the last applied command, its joint positions
+        (kp·q_des, no velocity feed-forward) and its gains; :meth:`hold_step` sets each step's
+        law."""
+        h = self._held
+        if self._applied_mode == wire.CommandMode.ACTIVE:
+            h[0] = self._tmp[0]
+        elif self._applied_mode == wire.CommandMode.HOLD:
+            h[0] = self._ctrl
+        else:  # a damping command holds no position
+            h[0] = 0.0
+        h[1] = -self._bias[:, 0]
+        h[2] = -self._bias[:, 1]
+        self._hold_steps = 0
+        self.sample.applied_cmd_seq = NEVER
+
+    def hold_step(self) -> None:
+        """The hold's servo law for the next step: the held positions with the last command's
+        gains for ``damping_hold.position_time``, then those gains faded linearly over
+        ``fade_time`` into the damping ``kd`` (torque = −kd·qd), which stays."""
+        k = self._hold_steps
+        self._hold_steps = k + 1
+        p, f = self._hold_position_steps, self._hold_fade_steps
+        if k != 0 and not p <= k <= p + f:
+            return  # the law of this stage is set
+        x = min(max((k - p) / f, 0.0), 1.0) if f > 0 else float(k >= p)
+        h = self._held
+        keep = 1.0 - x
+        np.multiply(h[0], keep, out=self._ctrl)
+        np.multiply(h[1], -keep, out=self._bias[:, 0])
+        np.multiply(h[2], -keep, out=self._bias[:, 1])
+        self._bias[:, 1] -= x * self.hold_kd
+        self._gains_set = None
 
     def servo_hold(self, q: np.ndarray, kp: float, kd: float) -> None:
         """A PD hold of pose q with the same gains on every joint (stand-in commands, tests)."""
