@@ -320,7 +320,9 @@ impl Ground {
     ///   rate, as long as it keeps turning that way, so the sole settles onto whatever is below
     ///   and the body does not turn with it.
     /// - **Lying still** (slower than `still_rate`): the sole has the ground's attitude; the
-    ///   correction moves to a share `conform` of its tilt with the time constant.
+    ///   correction moves to a share `conform` of its tilt with the time constant. Not when
+    ///   its centre of pressure sits within `edge_band` of the end the tilt lowers: that sole
+    ///   stands on its rim, tipped by the body leaning over it, and is held as below.
     /// - Otherwise the correction is held. In particular a sole turning about its loaded rim
     ///   with the other end rising (the whole body tipping over the sole's edge) is not
     ///   followed: the stiff ankle keeps pushing against it, and the ankle never chases a
@@ -373,11 +375,15 @@ impl Ground {
                 // lowered end is falling: no ground under it (the sole lies across an edge or
                 // a nosing, its load there or behind it).
                 let (lo, hi) = extent[k];
-                let off_rim = if lowered > 0.0 {
-                    cop[k] < hi - cfg.edge_band
-                } else {
-                    cop[k] > lo + cfg.edge_band
+                // Whether the load sits at the rim of the end `end` (+1 high, -1 low).
+                let at_rim = |end: f64| {
+                    if end > 0.0 {
+                        cop[k] >= hi - cfg.edge_band
+                    } else {
+                        cop[k] <= lo + cfg.edge_band
+                    }
                 };
+                let off_rim = !at_rim(lowered);
                 // Once faster than `fall_rate`, the sole is followed until it stops turning
                 // that way.
                 let falling = &mut self.falling[leg][k];
@@ -388,9 +394,20 @@ impl Ground {
                 } else {
                     0.0
                 };
+                // A still sole tilted down at the end its load sits on stands on that rim with
+                // the other end in the air: its tilt is the body's lean over the rim, not the
+                // ground's attitude. Taking it into the ankle would let the body lean further,
+                // and a slow lean keeps the sole "still" while it grows (long single supports
+                // of slow, long steps fell that way): held instead, like a tipping body.
+                let tilted_end = if (k == 1) == (tilt[k] > 0.0) {
+                    1.0
+                } else {
+                    -1.0
+                };
+                let on_rim = bearing && at_rim(tilted_end);
                 if *falling != 0.0 {
                     *corr = (*corr + rate[k] * dt).clamp(-m, m);
-                } else if still {
+                } else if still && !on_rim {
                     let want = (cfg.conform * tilt[k]).clamp(-m, m);
                     *corr += a * (want - *corr);
                 }

@@ -497,6 +497,60 @@ fn a_sole_whose_unloaded_end_falls_is_followed_and_a_tipping_body_is_not() {
 }
 
 #[test]
+fn a_still_sole_lying_tilted_is_conformed_to_and_one_standing_on_its_rim_is_not() {
+    let robot = robot();
+    let cfg = ground_config();
+    // The left sole still, rolled 0.05 rad (its right side down), carrying the body.
+    let roll = 0.05;
+    let e = BodyEstimate {
+        tilt: nalgebra::Rotation3::identity(),
+        roll: 0.0,
+        pitch: 0.0,
+        yaw: 0.0,
+        rate: Vector3::zeros(),
+        sole: [
+            Vector3::new(0.0, 0.09, -0.53),
+            Vector3::new(0.0, -0.09, -0.53),
+        ],
+        sole_velocity: [Vector3::zeros(); 2],
+        foot: [
+            nalgebra::Rotation3::from_euler_angles(roll, 0.0, 0.0),
+            nalgebra::Rotation3::identity(),
+        ],
+        foot_rate: [Vector3::zeros(); 2],
+    };
+    let contact = |cop_y: f64| {
+        [
+            ground::SoleContact {
+                force: 480.0,
+                cop: [0.02, cop_y],
+            },
+            ground::SoleContact::default(),
+        ]
+    };
+    // The load in the sole's middle: it lies on tilted ground; the ankle takes the tilt.
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    let mut c = [[0.0; 2]; 2];
+    for _ in 0..1000 {
+        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.0), 1e-3);
+    }
+    assert!((c[0][0] - roll).abs() < 1e-6, "{c:?}");
+    // The load at the lowered (right) rim: the sole stands on it, tipped by the body leaning
+    // over it; the ankle keeps pushing it flat.
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    for _ in 0..1000 {
+        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(-0.05), 1e-3);
+    }
+    assert_eq!(c[0][0], 0.0);
+    // The load at the raised rim is no pivot of this tilt: conformed to.
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    for _ in 0..1000 {
+        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.05), 1e-3);
+    }
+    assert!((c[0][0] - roll).abs() < 1e-6, "{c:?}");
+}
+
+#[test]
 fn a_config_describes_the_terms_it_switches_on() {
     assert_eq!(
         FeedbackConfig::OFF.describe(),
