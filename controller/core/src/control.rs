@@ -528,27 +528,18 @@ impl Controller {
         foot_yaw: &mut [f64; 2],
     ) -> FeetTargets {
         let estimate = self.feedback.as_ref().map(|f| f.estimate(s, &self.kin));
-        let (sole_height, hold_lift, across_drop, bearing) = match (&self.feedback, &estimate) {
+        let (sole_height, hold_lift) = match (&self.feedback, &estimate) {
             (Some(f), Some(e)) if f.ground_on() => (
                 PerLeg::from_array(f.contact_heights(e, s)),
                 PerLeg::from_array(f.hold_lifts(s)),
-                PerLeg::from_array(f.across_drops(e, s)),
-                PerLeg::from_array(f.bearing(s)),
             ),
-            _ => (
-                self.sole_heights(s),
-                PerLeg::splat(0.0),
-                PerLeg::splat(false),
-                PerLeg::splat(false),
-            ),
+            _ => (self.sole_heights(s), PerLeg::splat(0.0)),
         };
         let contacts = ContactInput {
             touchdowns: PerLeg::from_array(s.touchdown_count),
             contact: PerLeg::from_array(s.foot_contact.map(|c| c == 1)),
             sole_height,
             hold_lift,
-            across_drop,
-            bearing,
         };
         self.walker.observe_contacts(&contacts, dt);
         if let Some(a) = self.walker.last_adjustment() {

@@ -119,16 +119,6 @@ pub struct ContactInput {
     /// (the toe met a riser, or the rim of a step the sole barely reaches), so the foot clears
     /// it and is set down on what lies beyond; 0 without it.
     pub hold_lift: PerLeg<f64>,
-    /// Whether each sole lies across a drop, its heel on the rim of the higher level and its
-    /// toe on the lower ground (the ground feedback's [`crate::feedback::GroundConfig::drop_tilt`];
-    /// `sole_height` is then the toe's): a standing foot's ground is taken at the lower level,
-    /// once per step, so the next steps are planned down to it; false without it.
-    pub across_drop: PerLeg<bool>,
-    /// Whether each sole carries weight (the ground feedback's corner loads, at least
-    /// `min_corner_force`): it stands on the ground whatever its command says, so a late
-    /// touchdown's measured rise takes its sole as it is, not less a commanded lift it has not
-    /// made (a late foot's partner stays down while the body sinks onto it); false without it.
-    pub bearing: PerLeg<bool>,
 }
 
 /// What made an adjustment.
@@ -143,9 +133,6 @@ pub enum AdjustmentKind {
     Ordinary,
     /// The planned touchdown of a held (early) foot: r back to nominal above the new level.
     Release,
-    /// A standing sole settled across a drop (its toe on the lower ground): the lower level
-    /// taken for that foot.
-    Drop,
     /// No contact within `max_depth`: safe stop.
     SafeStop,
 }
@@ -182,8 +169,6 @@ struct FootStep {
     depth: f64,
     /// Z target g before the continued descent (m).
     g_before: f64,
-    /// The lower level of a drop the sole lies across was taken in this step.
-    dropped: bool,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -231,19 +216,13 @@ impl Adaptation {
 
     /// How much higher (> 0) or lower the ground under `leg` is than planned, at an impact.
     /// While the other foot stands on its ground, measured: the soles' height difference (less
-    /// the other's commanded lift, if it has begun to rise; after a late touchdown only if it is
-    /// not known to bear weight: the late foot's partner, lifting on time, stays down while the
-    /// body sinks onto it) is the grounds'. Otherwise (the
+    /// the other's commanded lift, if it has begun to rise) is the grounds'. Otherwise (the
     /// other foot already in the air) from the command: the foot's height above its planned
     /// stance level when the impact came.
     fn measured_rise(&self, leg: Leg, input: &ContactInput) -> f64 {
         let other = leg.other();
         if input.contact[other] && !self.foot[other].descending {
-            let lift = if self.foot[leg].descending && input.bearing[other] {
-                0.0
-            } else {
-                (self.z_out[other] - self.stance_level(other)).max(0.0)
-            };
+            let lift = (self.z_out[other] - self.stance_level(other)).max(0.0);
             let diff = input.sole_height[leg] - (input.sole_height[other] - lift);
             self.ground[other] + diff - self.ground[leg]
         } else {
@@ -548,19 +527,6 @@ impl Walker {
                     self.adapt.foot[leg].landed = true;
                     self.adapt.safe_stop = true;
                     self.record(&cfg, leg, (f.g_before, before.1), AdjustmentKind::SafeStop);
-                }
-            } else if !in_swing
-                && f.landed
-                && !f.dropped
-                && input.across_drop[leg]
-                && input.contact[leg]
-            {
-                // Standing across a drop: the toe's level is this foot's ground (once a step).
-                let delta = input.sole_height[leg] - self.adapt.stance_level(leg);
-                if delta < -cfg.min_height {
-                    self.adapt.foot[leg].dropped = true;
-                    self.adapt.adopt(leg, delta);
-                    self.record(&cfg, leg, before, AdjustmentKind::Drop);
                 }
             } else if !in_swing && !f.landed && input.contact[leg] {
                 // In contact at the planned touchdown without a new impact (it never lifted).
@@ -963,8 +929,6 @@ mod tests {
                 // Upright body: the hip frame is gravity-aligned.
                 sole_height: z,
                 hold_lift: PerLeg::splat(0.0),
-                across_drop: PerLeg::splat(false),
-                bearing: PerLeg::splat(false),
             }
         }
     }
@@ -1024,42 +988,6 @@ mod tests {
         }
         rec.walker = w;
         rec
-    }
-
-    #[test]
-    fn a_standing_sole_across_a_drop_takes_the_lower_level_once_a_step() {
-        // From 6 s the right sole, whenever it stands, lies across a drop with its toe (its
-        // reported contact) 1 cm below where the flat stand-in puts it.
-        let dt = 1e-3;
-        let mut w = walker();
-        w.set_adaptation(Some(ADAPT));
-        let mut world = World::new();
-        w.start().unwrap();
-        let mut drops = Vec::new();
-        while world.t < 9.0 {
-            let mut c = world.sense(&w, &|_| 0.0);
-            if world.t > 6.0 && c.contact.right {
-                c.across_drop.right = true;
-                c.sole_height.right -= 0.01;
-            }
-            w.observe_contacts(&c, dt);
-            if let Some(a) = w.last_adjustment() {
-                if a.kind == AdjustmentKind::Drop {
-                    drops.push((a.foot, a.g[1] - a.g[0]));
-                }
-            }
-            w.tick(dt).unwrap();
-            world.t += dt;
-        }
-        // One drop per right stance (a step is 0.7 s: four from 6 to 9 s), each lowering its
-        // Z goal; none for the left, which never lies across one.
-        assert!((3..=5).contains(&drops.len()), "{drops:?}");
-        assert!(
-            drops
-                .iter()
-                .all(|(foot, dg)| *foot == Leg::Right && *dg < 0.0),
-            "{drops:?}"
-        );
     }
 
     fn count(rec: &Record, foot: Leg, kind: AdjustmentKind) -> usize {

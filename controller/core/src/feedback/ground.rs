@@ -78,15 +78,6 @@ pub struct GroundConfig {
     /// above the rim, so that it is set down beyond it (on the higher ground, or across the rim
     /// with the heel on the level it came from) rather than hanging at the riser.
     pub rim_lift: f64,
-    /// A loaded sole lying still with its toe at least this much lower than the followed slope
-    /// (rad, toe down) and its centre of pressure short of the toe's `edge_band` lies across a
-    /// drop: its heel on the rim of the higher level (a stair's nosing, a step down), its toe
-    /// on the lower ground. Its contact height is then its lowest point, the toe on the lower
-    /// ground, and the adaptation takes the lower level for that foot while it stands
-    /// ([`crate::walk::ContactInput::across_drop`]), so the next step is planned down to it
-    /// rather than onto the rim again. The level walk's soles stay within about 1° of flat; a
-    /// centre of pressure at the toe is the body tipping over it, not a drop.
-    pub drop_tilt: f64,
 }
 
 /// Share of the body's weight from which a sole counts as standing on the ground: more than a
@@ -110,7 +101,6 @@ impl GroundConfig {
         slope_dead_band: 0.03,
         slope_lean: 0.0,
         rim_lift: 0.0,
-        drop_tilt: 0.5,
     };
 
     pub(crate) fn check(&self) -> Result<(), RangeError> {
@@ -162,8 +152,7 @@ impl GroundConfig {
             1.0,
             "share of the lean",
         )?;
-        bounded("ground.rim_lift", self.rim_lift, 0.0, 0.1, "m")?;
-        bounded("ground.drop_tilt", self.drop_tilt, 0.0, 0.5, "rad")
+        bounded("ground.rim_lift", self.rim_lift, 0.0, 0.1, "m")
     }
 }
 
@@ -411,15 +400,13 @@ impl Ground {
     }
 
     /// Each sole's contact height relative to the pelvis origin, gravity-aligned (m), less the
-    /// followed slope's rise at its x (the frame the sheared targets are meant in). A sole
-    /// across a drop ([`Ground::across_drops`]) has its lowest point's.
+    /// followed slope's rise at its x (the frame the sheared targets are meant in).
     pub fn contact_heights(
         &self,
         cfg: &GroundConfig,
         est: &BodyEstimate,
         s: &SensorSample,
     ) -> [f64; 2] {
-        let across = self.across_drops(cfg, est, s);
         core::array::from_fn(|leg| {
             let forces = &s.foot_corner_force[4 * leg..4 * leg + 4];
             let total: f64 = forces.iter().map(|f| f.max(0.0)).sum();
@@ -429,11 +416,7 @@ impl Ground {
                 let p = est.sole[leg] + est.foot[leg] * c;
                 p.z - rise * p.x
             };
-            let lowest = || self.corners.iter().map(point).fold(f64::INFINITY, f64::min);
-            if across[leg] {
-                // Across a drop: the toe lies on the lower ground.
-                lowest()
-            } else if total >= cfg.min_corner_force && total > 0.0 {
+            if total >= cfg.min_corner_force && total > 0.0 {
                 let cop = self
                     .corners
                     .iter()
@@ -442,28 +425,8 @@ impl Ground {
                     / total;
                 point(&cop)
             } else {
-                lowest()
+                self.corners.iter().map(point).fold(f64::INFINITY, f64::min)
             }
-        })
-    }
-
-    /// Whether each sole lies across a drop (see [`GroundConfig::drop_tilt`]): bearing, lying
-    /// still, pitched toe down by at least `drop_tilt` beyond the followed slope, its centre of
-    /// pressure short of the toe's band.
-    pub fn across_drops(
-        &self,
-        cfg: &GroundConfig,
-        est: &BodyEstimate,
-        s: &SensorSample,
-    ) -> [bool; 2] {
-        let contacts = self.sole_contacts(s);
-        let slope = self.expected_slope(cfg);
-        core::array::from_fn(|leg| {
-            let c = &contacts[leg];
-            c.force >= cfg.min_corner_force
-                && c.cop[0] < self.toe - cfg.edge_band
-                && est.foot_rate[leg].norm() < cfg.still_rate
-                && sole_tilt(est, leg)[1] - slope >= cfg.drop_tilt
         })
     }
 }

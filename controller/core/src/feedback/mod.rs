@@ -247,19 +247,6 @@ impl Feedback {
         self.ground.contact_heights(&self.config.ground, est, s)
     }
 
-    /// Whether each sole lies across a drop, its toe on the lower ground
-    /// ([`ground::Ground::across_drops`]), for the adaptation's
-    /// [`crate::walk::ContactInput::across_drop`].
-    pub fn across_drops(&self, est: &BodyEstimate, s: &SensorSample) -> [bool; 2] {
-        self.ground.across_drops(&self.config.ground, est, s)
-    }
-
-    /// Whether each sole carries weight: its corner loads at least `min_corner_force`.
-    pub fn bearing(&self, s: &SensorSample) -> [bool; 2] {
-        let c = self.ground.sole_contacts(s);
-        core::array::from_fn(|leg| c[leg].force >= self.config.ground.min_corner_force)
-    }
-
     /// The ground term: how much higher than its impact each foot is to be held if an early
     /// impact comes now (m), `[left, right]`: `rim_lift` while the sole's load sits at its
     /// toe (the toe met a riser or a rim), else 0.

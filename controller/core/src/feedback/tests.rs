@@ -299,7 +299,6 @@ fn the_contact_is_where_the_sole_meets_the_ground() {
         slope_dead_band: 0.03,
         slope_lean: 0.0,
         rim_lift: 0.02,
-        drop_tilt: 0.5,
     };
     let flat = sample_of(&w, &kin, UnitQuaternion::identity());
     let e = BodyEstimate::of(&flat, &kin);
@@ -321,20 +320,6 @@ fn the_contact_is_where_the_sole_meets_the_ground() {
     let heel_x = geo.foot_centre_x - 0.5 * geo.foot_length;
     let h = g.contact_heights(&cfg, &e, &heel);
     assert!((h[1] - (e.sole[1].z - heel_x * 0.1f64.sin())).abs() < 1e-9);
-    assert_eq!(g.across_drops(&cfg, &e, &heel), [false; 2]);
-    // The same sole with `drop_tilt` below its tilt lies across a drop (heel on the rim, lying
-    // still, its load short of the toe): its toe, on the lower ground, is its contact.
-    let across = GroundConfig {
-        drop_tilt: 0.05,
-        ..cfg
-    };
-    assert!(g.across_drops(&across, &e, &heel)[1]);
-    let h = g.contact_heights(&across, &e, &heel);
-    assert!((h[1] - (e.sole[1].z - toe * 0.1f64.sin())).abs() < 1e-9);
-    // Loaded at the toe it is the body tipping over the toe, not a drop.
-    let mut at_toe = tilted;
-    at_toe.foot_corner_force[4..8].copy_from_slice(&[200.0, 200.0, 0.0, 0.0]);
-    assert!(!g.across_drops(&across, &e, &at_toe)[1]);
 }
 
 #[test]
@@ -370,7 +355,6 @@ fn ground_config() -> GroundConfig {
         slope_dead_band: 0.03,
         slope_lean: 0.0,
         rim_lift: 0.025,
-        drop_tilt: 0.5,
     }
 }
 
