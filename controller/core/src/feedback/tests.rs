@@ -429,11 +429,10 @@ fn a_measured_slope_is_followed_by_shearing_the_targets_and_levelling_the_height
     assert_eq!(feet, before);
 }
 
-#[test]
-fn a_sole_whose_unloaded_end_falls_is_followed_and_a_tipping_body_is_not() {
-    let robot = robot();
-    let cfg = ground_config();
-    let estimate = |pitch_rate: f64| BodyEstimate {
+/// A level body standing on its left sole, that sole at attitude `foot` turning at `foot_rate`
+/// (the right sole level and still).
+fn on_left_sole(foot: nalgebra::Rotation3<f64>, foot_rate: Vector3<f64>) -> BodyEstimate {
+    BodyEstimate {
         tilt: nalgebra::Rotation3::identity(),
         roll: 0.0,
         pitch: 0.0,
@@ -444,55 +443,63 @@ fn a_sole_whose_unloaded_end_falls_is_followed_and_a_tipping_body_is_not() {
             Vector3::new(0.0, -0.09, -0.53),
         ],
         sole_velocity: [Vector3::zeros(); 2],
-        foot: [nalgebra::Rotation3::identity(); 2],
-        foot_rate: [Vector3::new(0.0, pitch_rate, 0.0), Vector3::zeros()],
-    };
-    let contact = |cop_x: f64| {
-        [
-            ground::SoleContact {
-                force: 480.0,
-                cop: [cop_x, 0.0],
-            },
-            ground::SoleContact::default(),
-        ]
+        foot: [foot, nalgebra::Rotation3::identity()],
+        foot_rate: [foot_rate, Vector3::zeros()],
+    }
+}
+
+/// The ankle corrections after `ticks` ms of a fresh ground term with the left sole carrying
+/// the body (480 N) at centre of pressure `cop` (sole frame, m) and the right sole unloaded.
+fn conformed(
+    robot: &RobotModel,
+    cfg: &GroundConfig,
+    e: &BodyEstimate,
+    cop: [f64; 2],
+    ticks: usize,
+) -> [[f64; 2]; 2] {
+    let contact = [
+        ground::SoleContact { force: 480.0, cop },
+        ground::SoleContact::default(),
+    ];
+    let mut g = ground::Ground::new(&robot.geometry, 0.6);
+    let mut c = [[0.0; 2]; 2];
+    for _ in 0..ticks {
+        c = g.conform_tick(cfg, e, [1.0, 0.0], &contact, 1e-3);
+    }
+    c
+}
+
+#[test]
+fn a_sole_whose_unloaded_end_falls_is_followed_and_a_tipping_body_is_not() {
+    let robot = robot();
+    let cfg = ground_config();
+    let estimate = |pitch_rate: f64| {
+        on_left_sole(
+            nalgebra::Rotation3::identity(),
+            Vector3::new(0.0, pitch_rate, 0.0),
+        )
     };
     // The load on a nosing ahead of the sole's middle (+2 cm), the heel turning down at
     // 0.5 rad/s: no ground under the heel; the ankle turns with the sole.
-    let mut g = ground::Ground::new(&robot.geometry, 0.6);
     let e = estimate(-0.5);
-    let mut c = [[0.0; 2]; 2];
-    for _ in 0..100 {
-        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.04), 1e-3);
-    }
+    let c = conformed(&robot, &cfg, &e, [0.04, 0.0], 100);
     assert!((c[0][1] - (-0.05)).abs() < 1e-9, "{c:?}");
     // The same turn with the load on the heel (the body tipping back over it, the toe
     // rising): held.
-    let mut g = ground::Ground::new(&robot.geometry, 0.6);
-    for _ in 0..100 {
-        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(-0.07), 1e-3);
-    }
+    let c = conformed(&robot, &cfg, &e, [-0.07, 0.0], 100);
     assert_eq!(c[0][1], 0.0);
     // The load on a nosing under the sole's middle (its x = +2 cm), the toe turning down:
     // no ground under the toe; followed.
-    let mut g = ground::Ground::new(&robot.geometry, 0.6);
     let e = estimate(0.5);
-    for _ in 0..100 {
-        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.02), 1e-3);
-    }
+    let c = conformed(&robot, &cfg, &e, [0.02, 0.0], 100);
     assert!((c[0][1] - 0.05).abs() < 1e-9, "{c:?}");
     // The same turn with the load at the toe's rim (the body tipping forward over it, the
     // heel rising): held.
-    let mut g = ground::Ground::new(&robot.geometry, 0.6);
-    for _ in 0..100 {
-        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.12), 1e-3);
-    }
+    let c = conformed(&robot, &cfg, &e, [0.12, 0.0], 100);
     assert_eq!(c[0][1], 0.0);
     // Slower than fall_rate from the start: not taken for a fall.
-    let mut g = ground::Ground::new(&robot.geometry, 0.6);
     let e = estimate(-0.25);
-    for _ in 0..100 {
-        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.04), 1e-3);
-    }
+    let c = conformed(&robot, &cfg, &e, [0.04, 0.0], 100);
     assert_eq!(c[0][1], 0.0);
 }
 
@@ -502,51 +509,19 @@ fn a_still_sole_lying_tilted_is_conformed_to_and_one_standing_on_its_rim_is_not(
     let cfg = ground_config();
     // The left sole still, rolled 0.05 rad (its right side down), carrying the body.
     let roll = 0.05;
-    let e = BodyEstimate {
-        tilt: nalgebra::Rotation3::identity(),
-        roll: 0.0,
-        pitch: 0.0,
-        yaw: 0.0,
-        rate: Vector3::zeros(),
-        sole: [
-            Vector3::new(0.0, 0.09, -0.53),
-            Vector3::new(0.0, -0.09, -0.53),
-        ],
-        sole_velocity: [Vector3::zeros(); 2],
-        foot: [
-            nalgebra::Rotation3::from_euler_angles(roll, 0.0, 0.0),
-            nalgebra::Rotation3::identity(),
-        ],
-        foot_rate: [Vector3::zeros(); 2],
-    };
-    let contact = |cop_y: f64| {
-        [
-            ground::SoleContact {
-                force: 480.0,
-                cop: [0.02, cop_y],
-            },
-            ground::SoleContact::default(),
-        ]
-    };
+    let e = on_left_sole(
+        nalgebra::Rotation3::from_euler_angles(roll, 0.0, 0.0),
+        Vector3::zeros(),
+    );
     // The load in the sole's middle: it lies on tilted ground; the ankle takes the tilt.
-    let mut g = ground::Ground::new(&robot.geometry, 0.6);
-    let mut c = [[0.0; 2]; 2];
-    for _ in 0..1000 {
-        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.0), 1e-3);
-    }
+    let c = conformed(&robot, &cfg, &e, [0.02, 0.0], 1000);
     assert!((c[0][0] - roll).abs() < 1e-6, "{c:?}");
     // The load at the lowered (right) rim: the sole stands on it, tipped by the body leaning
     // over it; the ankle keeps pushing it flat.
-    let mut g = ground::Ground::new(&robot.geometry, 0.6);
-    for _ in 0..1000 {
-        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(-0.05), 1e-3);
-    }
+    let c = conformed(&robot, &cfg, &e, [0.02, -0.05], 1000);
     assert_eq!(c[0][0], 0.0);
     // The load at the raised rim is no pivot of this tilt: conformed to.
-    let mut g = ground::Ground::new(&robot.geometry, 0.6);
-    for _ in 0..1000 {
-        c = g.conform_tick(&cfg, &e, [1.0, 0.0], &contact(0.05), 1e-3);
-    }
+    let c = conformed(&robot, &cfg, &e, [0.02, 0.05], 1000);
     assert!((c[0][0] - roll).abs() < 1e-6, "{c:?}");
 }
 

@@ -291,7 +291,9 @@ class Simulation:
         self.sample.applied_cmd_seq = cmd_seq
 
     def servo_damp(self, kd: float) -> None:
-        """The sim's own damping hold: torque = −kd·qd, no position term."""
+        """Pure damping, torque = −kd·qd, no position term (at reset; the last stage of the
+        hold when commands stop, :meth:`hold_step`)."""
+        self._applied_mode = wire.CommandMode.DAMP
         self._ctrl[:] = 0.0
         self._bias[:, 0] = 0.0
         self._bias[:, 1] = -kd
@@ -334,6 +336,7 @@ class Simulation:
 
     def servo_hold(self, q: np.ndarray, kp: float, kd: float) -> None:
         """A PD hold of pose q with the same gains on every joint (stand-in commands, tests)."""
+        self._applied_mode = wire.CommandMode.HOLD  # kp·q in _ctrl, as a HOLD command leaves it
         self._ctrl[:] = kp * np.asarray(q)
         self._bias[:, 0] = -kp
         self._bias[:, 1] = -kd
