@@ -210,7 +210,15 @@ fn the_training_protocol_draws_from_the_evaluation_protocols_distributions() {
 
 #[test]
 fn the_committed_feedback_is_the_chosen_candidate() {
-    // docs/feedback_gains.md: `attitude_ground` won on the training draws.
+    // docs/feedback_gains.md: the candidate `tools/feedback_gains.py` chose on the training
+    // draws, as the generated table (from the committed per-pair results) names it.
+    let table =
+        std::fs::read_to_string(repo_root().join("docs/generated/feedback_gains.md")).unwrap();
+    let chosen = table
+        .split("Chosen: `")
+        .nth(1)
+        .and_then(|rest| rest.split('`').next())
+        .expect("docs/generated/feedback_gains.md names the chosen candidate");
     let section = |file: &str| {
         let t = std::fs::read_to_string(config(file)).unwrap();
         let a = t.find("[feedback.placement]").unwrap();
@@ -219,7 +227,8 @@ fn the_committed_feedback_is_the_chosen_candidate() {
     };
     assert_eq!(
         section("walk_feedback.toml"),
-        section("feedback_gains/attitude_ground.toml")
+        section(&format!("feedback_gains/{chosen}.toml")),
+        "configs/walk_feedback.toml's [feedback] is not the chosen candidate `{chosen}`"
     );
 }
 
