@@ -34,6 +34,7 @@ use core::f64::consts::TAU;
 use core::ops::{BitOr, BitOrAssign};
 
 use ipc_schema::{JOINT_COUNT, LEG_JOINTS};
+use nalgebra::Vector3;
 
 use crate::leg::{Leg, PerLeg};
 use crate::robot::{leg_joint, RobotModel};
@@ -166,6 +167,16 @@ pub struct FootPose {
     /// The foot's orientation, row-major: column j is the foot's j-th axis in the pelvis frame
     /// (identity when the foot is flat and aligned).
     pub rotation: [[f64; 3]; 3],
+}
+
+/// A foot's motion relative to the pelvis, in the pelvis frame (the leg's own motion: the
+/// pelvis' turn is not in it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FootRates {
+    /// Velocity of the foot reference point ([`FootPose::sole`]) (m/s).
+    pub velocity: [f64; 3],
+    /// The foot's angular velocity (rad/s).
+    pub angular: [f64; 3],
 }
 
 impl FootPose {
@@ -487,7 +498,7 @@ impl LegKinematics {
                 [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]],
             )
         } else {
-            let pose = self.fk_ideal(side, &seed.q);
+            let pose = self.fk_ideal(side, &seed.q).0;
             (
                 core::array::from_fn(|i| pose.sole[i] - shift[i]),
                 pose.rotation,
@@ -639,21 +650,43 @@ impl LegKinematics {
     /// `ankle` the ankle roll anchor, where the joints above carry them.
     pub fn fk(&self, side: Leg, q: &[f64; LEG_JOINTS]) -> FootPose {
         match &self.chain {
-            None => self.fk_ideal(side, q),
-            Some(c) => {
-                let pass = numeric::forward(&c[side], q);
-                FootPose {
-                    sole: pass.sole,
-                    ankle: pass.anchor[leg_joint::ANKLE_ROLL],
-                    knee: pass.anchor[leg_joint::KNEE],
-                    rotation: pass.rotation,
-                }
-            }
+            None => self.fk_ideal(side, q).0,
+            Some(c) => Self::pose_of(&numeric::forward(&c[side], q)),
         }
     }
 
-    /// The closed form's forward kinematics (the ideal leg).
-    fn fk_ideal(&self, side: Leg, q: &[f64; LEG_JOINTS]) -> FootPose {
+    /// Forward kinematics with the foot's motion relative to the pelvis from the joint rates
+    /// `qd` (rad/s): the pose of [`fk`](Self::fk) (the same numbers) and the foot's twist, from
+    /// the joints' axes and anchors at `q` (one pass, no difference quotient).
+    pub fn fk_rates(
+        &self,
+        side: Leg,
+        q: &[f64; LEG_JOINTS],
+        qd: &[f64; LEG_JOINTS],
+    ) -> (FootPose, FootRates) {
+        let (pose, screws) = match &self.chain {
+            None => self.fk_ideal(side, q),
+            Some(c) => {
+                let pass = numeric::forward(&c[side], q);
+                (Self::pose_of(&pass), Screws::from(&pass))
+            }
+        };
+        let rates = screws.twist(&pose.sole, qd);
+        (pose, rates)
+    }
+
+    fn pose_of(pass: &numeric::Pass) -> FootPose {
+        FootPose {
+            sole: pass.sole,
+            ankle: pass.anchor[leg_joint::ANKLE_ROLL],
+            knee: pass.anchor[leg_joint::KNEE],
+            rotation: pass.rotation,
+        }
+    }
+
+    /// The closed form's forward kinematics (the ideal leg), with its joints' screws.
+    #[inline(always)]
+    fn fk_ideal(&self, side: Leg, q: &[f64; LEG_JOINTS]) -> (FootPose, Screws) {
         let (s0, c0) = q[0].sin_cos();
         let (s1, c1) = q[1].sin_cos();
         let (s2, c2) = q[2].sin_cos();
@@ -675,11 +708,54 @@ impl LegKinematics {
         let f1: [f64; 3] = core::array::from_fn(|i| c5 * t1[i] + s5 * p2[i]);
         let f2: [f64; 3] = core::array::from_fn(|i| -s5 * t1[i] + c5 * p2[i]);
         let sole = core::array::from_fn(|i| ankle[i] - self.ankle_height * f2[i]);
-        FootPose {
+        // The hip's three axes meet at the hip centre; the knee and the ankle pitch turn about
+        // the thigh's y axis (the pitch joints stay parallel), the ankle roll about the foot's x.
+        let screws = Screws {
+            axis: [[0.0, 0.0, 1.0], [c0, s0, 0.0], t1, t1, t1, p0],
+            anchor: [hip, hip, hip, knee, ankle, ankle],
+        };
+        let pose = FootPose {
             sole,
             ankle,
             knee,
             rotation: core::array::from_fn(|i| [p0[i], f1[i], f2[i]]),
+        };
+        (pose, screws)
+    }
+}
+
+/// A leg's joints at one pose, in the pelvis frame: each joint's unit axis (turning the wire's
+/// positive way) and a point on it.
+struct Screws {
+    axis: [[f64; 3]; LEG_JOINTS],
+    anchor: [[f64; 3]; LEG_JOINTS],
+}
+
+impl From<&numeric::Pass> for Screws {
+    fn from(pass: &numeric::Pass) -> Self {
+        Self {
+            axis: pass.axis,
+            anchor: pass.anchor,
+        }
+    }
+}
+
+impl Screws {
+    /// The twist of a point `p` carried by the leg at joint rates `qd`: its velocity
+    /// Σ q̇_k a_k × (p − c_k) and the foot's angular velocity Σ q̇_k a_k.
+    #[inline(always)]
+    fn twist(&self, p: &[f64; 3], qd: &[f64; LEG_JOINTS]) -> FootRates {
+        let mut velocity = Vector3::zeros();
+        let mut angular = Vector3::zeros();
+        for k in 0..LEG_JOINTS {
+            let a = Vector3::from(self.axis[k]);
+            let lever = Vector3::from(*p) - Vector3::from(self.anchor[k]);
+            velocity += a.cross(&lever) * qd[k];
+            angular += a * qd[k];
+        }
+        FootRates {
+            velocity: velocity.into(),
+            angular: angular.into(),
         }
     }
 }
@@ -687,27 +763,13 @@ impl LegKinematics {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::import::testing::Rng;
 
     const TOL: f64 = 1e-9;
 
     fn legs() -> LegKinematics {
         let text = include_str!("../../../configs/robot.toml");
         LegKinematics::new(&RobotModel::from_toml_str(text, "configs/robot.toml").unwrap())
-    }
-
-    /// A small deterministic generator (SplitMix64), uniform in [0, 1).
-    struct Rng(u64);
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        }
-        fn in_range(&mut self, lo: f64, hi: f64) -> f64 {
-            lo + (hi - lo) * self.next()
-        }
     }
 
     fn dist(a: &[f64; 3], b: &[f64; 3]) -> f64 {
@@ -738,6 +800,43 @@ mod tests {
             "rotation {:?} is not flat at yaw {yaw}",
             pose.rotation
         );
+    }
+
+    /// `fk_rates` against a central difference of `fk` (step h: error O(h²)).
+    pub(super) fn assert_rates_match_fk(kin: &LegKinematics, rng: &mut Rng, poses: usize) {
+        const H: f64 = 1e-6;
+        for side in Leg::BOTH {
+            for _ in 0..poses {
+                let q: [f64; LEG_JOINTS] = core::array::from_fn(|_| rng.in_range(-0.8, 0.8));
+                let qd: [f64; LEG_JOINTS] = core::array::from_fn(|_| rng.in_range(-6.0, 6.0));
+                let (pose, rates) = kin.fk_rates(side, &q, &qd);
+                assert_eq!(pose, kin.fk(side, &q), "the pose is fk's, bit for bit");
+                let ahead = kin.fk(side, &core::array::from_fn(|k| q[k] + 0.5 * H * qd[k]));
+                let behind = kin.fk(side, &core::array::from_fn(|k| q[k] - 0.5 * H * qd[k]));
+                for i in 0..3 {
+                    let v = (ahead.sole[i] - behind.sole[i]) / H;
+                    assert!((rates.velocity[i] - v).abs() < 1e-6, "{side:?} {q:?} {i}");
+                }
+                // Angular velocity: the skew part of Ṙ·Rᵀ.
+                let r = &pose.rotation;
+                let rd: [[f64; 3]; 3] = core::array::from_fn(|i| {
+                    core::array::from_fn(|j| (ahead.rotation[i][j] - behind.rotation[i][j]) / H)
+                });
+                let w = |a: usize, b: usize| (0..3).map(|k| rd[a][k] * r[b][k]).sum::<f64>();
+                let omega = [w(2, 1), w(0, 2), w(1, 0)];
+                for i in 0..3 {
+                    assert!(
+                        (rates.angular[i] - omega[i]).abs() < 1e-6,
+                        "{side:?} {q:?} {i}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn fk_rates_are_the_derivative_of_fk() {
+        assert_rates_match_fk(&legs(), &mut Rng(5), 500);
     }
 
     #[test]
@@ -1287,6 +1386,15 @@ mod chain_tests {
             }
         }
         e
+    }
+
+    #[test]
+    fn fk_rates_are_the_derivative_of_fk_on_offset_chains() {
+        for seed in 0..5u64 {
+            let kin = LegKinematics::new(&model(seed, 0.006, 0.01));
+            assert!(kin.is_general_chain());
+            super::tests::assert_rates_match_fk(&kin, &mut Rng(40 + seed), 200);
+        }
     }
 
     #[test]

@@ -27,7 +27,7 @@ use nalgebra::{Rotation3, Vector3};
 
 use ipc_schema::LEG_JOINTS;
 
-use super::{bounded, BodyEstimate, RangeError};
+use super::{bounded, estimate, BodyEstimate, RangeError};
 use crate::leg::Leg;
 use crate::robot::leg_joint;
 use crate::walk::FeetTargets;
@@ -165,7 +165,7 @@ impl Attitude {
             for leg in 0..2 {
                 // Stance: the foot's yaw on the ground against the walk's heading, so that the
                 // pelvis comes back to it over the planted foot; swing: land turned back.
-                let (_, _, foot_yaw) = est.foot[leg].euler_angles();
+                let foot_yaw = estimate::foot_yaw(&est.foot[leg]);
                 let stance = foot_yaw + error;
                 let swing = -error;
                 let want =

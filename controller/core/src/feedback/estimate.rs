@@ -18,10 +18,6 @@ use ipc_schema::{SensorSample, LEG_JOINTS};
 use crate::ik::LegKinematics;
 use crate::leg::Leg;
 
-/// Time step of the central difference that turns measured joint rates into sole velocities
-/// (s): small against the gait's time scale (0.7 s steps), large against rounding.
-const RATE_STEP: f64 = 1e-3;
-
 /// The body's state from the IMU and the leg kinematics of one sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodyEstimate {
@@ -44,6 +40,21 @@ pub struct BodyEstimate {
     pub foot: [Rotation3<f64>; 2],
     /// Each foot's angular velocity in the world, in H (rad/s): the pelvis' plus the leg's.
     pub foot_rate: [Vector3<f64>; 2],
+    /// Each sole's tilt in H, `[roll, pitch]` (rad): [`sole_tilt`] of `foot`.
+    pub foot_tilt: [[f64; 2]; 2],
+}
+
+/// A sole's tilt from its attitude in H, `[roll, pitch]` (rad): about x (the left side up) and
+/// about y (the toe down), from where the sole's normal points.
+pub fn sole_tilt(foot: &Rotation3<f64>) -> [f64; 2] {
+    let n = foot * Vector3::z();
+    [(-n.y).atan2(n.z), n.x.atan2(n.z)]
+}
+
+/// A foot's yaw in H (rad): the heading of its x axis about the vertical.
+pub fn foot_yaw(foot: &Rotation3<f64>) -> f64 {
+    let m = foot.matrix();
+    m[(1, 0)].atan2(m[(0, 0)])
 }
 
 /// A foot pose's rotation as a matrix.
@@ -76,25 +87,19 @@ impl BodyEstimate {
         let mut sole_velocity = [Vector3::zeros(); 2];
         let mut foot = [Rotation3::identity(); 2];
         let mut foot_rate = [Vector3::zeros(); 2];
+        let mut foot_tilt = [[0.0; 2]; 2];
         for side in Leg::BOTH {
             let o = side.joint_offset();
             let q: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.q[o + j]);
             let qd: [f64; LEG_JOINTS] = core::array::from_fn(|j| s.qd[o + j]);
-            let pose = kin.fk(side, &q);
-            let ahead: [f64; LEG_JOINTS] = core::array::from_fn(|j| q[j] + 0.5 * RATE_STEP * qd[j]);
-            let behind: [f64; LEG_JOINTS] =
-                core::array::from_fn(|j| q[j] - 0.5 * RATE_STEP * qd[j]);
-            let (fa, fb) = (kin.fk(side, &ahead), kin.fk(side, &behind));
-            let (pa, pb) = (Vector3::from(fa.sole), Vector3::from(fb.sole));
+            let (pose, own) = kin.fk_rates(side, &q, &qd);
             let p = Vector3::from(pose.sole);
-            let own = (pa - pb) / RATE_STEP;
             let i = side.index();
             sole[i] = tilt * p;
-            sole_velocity[i] = tilt * (omega_p.cross(&p) + own);
+            sole_velocity[i] = tilt * (omega_p.cross(&p) + Vector3::from(own.velocity));
             foot[i] = tilt * rotation(&pose);
-            // The leg's own turn of the foot over the difference step, as a rotation vector.
-            let turn = (rotation(&fa) * rotation(&fb).inverse()).scaled_axis() / RATE_STEP;
-            foot_rate[i] = tilt * (omega_p + turn);
+            foot_tilt[i] = sole_tilt(&foot[i]);
+            foot_rate[i] = tilt * (omega_p + Vector3::from(own.angular));
         }
         Self {
             tilt,
@@ -106,6 +111,7 @@ impl BodyEstimate {
             sole_velocity,
             foot,
             foot_rate,
+            foot_tilt,
         }
     }
 }

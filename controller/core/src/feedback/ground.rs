@@ -166,13 +166,6 @@ pub struct SoleContact {
     pub cop: [f64; 2],
 }
 
-/// A sole's tilt in the heading frame, `[roll, pitch]` (rad): about x (the left side up) and
-/// about y (the toe down).
-pub fn sole_tilt(est: &BodyEstimate, leg: usize) -> [f64; 2] {
-    let n = est.foot[leg] * Vector3::z();
-    [(-n.y).atan2(n.z), n.x.atan2(n.z)]
-}
-
 /// The term's geometry and state.
 #[derive(Debug, Clone)]
 pub struct Ground {
@@ -289,7 +282,7 @@ impl Ground {
             let still = est.foot_rate[leg].norm() < cfg.still_rate;
             if load[leg] >= 0.6 && inside && still {
                 let a = (dt / cfg.slope_time_constant).min(1.0);
-                self.slope += a * (sole_tilt(est, leg)[1] - self.slope);
+                self.slope += a * (est.foot_tilt[leg][1] - self.slope);
             }
         }
     }
@@ -343,7 +336,7 @@ impl Ground {
         for leg in 0..2 {
             // Tilts of the sole about x (roll: ankle roll) and y (pitch: ankle pitch), and their
             // rates.
-            let tilt = sole_tilt(est, leg);
+            let tilt = est.foot_tilt[leg];
             let rate = [est.foot_rate[leg].x, est.foot_rate[leg].y];
             if load[leg] < LOADED {
                 // In the air: flat, or parallel to the slope it is sent out for.

@@ -301,7 +301,7 @@ impl Feedback {
     ) -> [[f64; LEG_JOINTS]; 2] {
         let load = load_share(s, walker);
         self.contacts = self.ground.sole_contacts(s);
-        self.foot_pitch = core::array::from_fn(|leg| ground::sole_tilt(est, leg)[1]);
+        self.foot_pitch = core::array::from_fn(|leg| est.foot_tilt[leg][1]);
         if self.config.ground.enabled {
             self.ground.shear(&self.config.ground, feet);
         }

@@ -96,9 +96,14 @@ fn an_upright_pelvis_and_its_soles() {
             "{leg}: {:?} vs {p:?}",
             e.sole[leg]
         );
-        // The legs' own motion: the DMPs' velocity, to the difference quotient's accuracy.
+        // The legs' own motion: the DMPs' velocity, to the accuracy of the IK's joint rates
+        // for it (a central difference over the 1 ms period, O(dt²)).
         let v = Vector3::from(f.velocity[Leg::BOTH[leg]]);
-        assert!((e.sole_velocity[leg] - v).norm() < 1e-5, "{leg}");
+        assert!(
+            (e.sole_velocity[leg] - v).norm() < 1e-6,
+            "{leg}: {:?} vs {v:?}",
+            e.sole_velocity[leg]
+        );
         assert!((e.foot[leg] * Vector3::z() - Vector3::z()).norm() < 1e-9);
     }
 }
@@ -445,6 +450,7 @@ fn on_left_sole(foot: nalgebra::Rotation3<f64>, foot_rate: Vector3<f64>) -> Body
         sole_velocity: [Vector3::zeros(); 2],
         foot: [foot, nalgebra::Rotation3::identity()],
         foot_rate: [foot_rate, Vector3::zeros()],
+        foot_tilt: [estimate::sole_tilt(&foot), [0.0; 2]],
     }
 }
 
