@@ -624,10 +624,19 @@ impl TaskMapping {
 
     /// DMP parameters for `req` with the amplitude ramp `lambda` ∈ [0, 1]. Pure, allocation-free.
     pub fn parameters(&self, req: &TaskRequest, lambda: f64) -> DmpParameters {
+        self.parameters_with(req, lambda, self.sway_ratio(req))
+    }
+
+    /// The lateral sway of `req` against the demonstration's.
+    fn sway_ratio(&self, req: &TaskRequest) -> f64 {
+        let b = &self.base;
+        self.sway(req.step_period(), req.hip_height) / self.sway(b.step_period(), b.hip_height)
+    }
+
+    /// [`TaskMapping::parameters`] with `req`'s sway ratio already computed.
+    fn parameters_with(&self, req: &TaskRequest, lambda: f64, sway_ratio: f64) -> DmpParameters {
         let lambda = lambda.clamp(0.0, 1.0);
         let b = &self.base;
-        let sway_ratio =
-            self.sway(req.step_period(), req.hip_height) / self.sway(b.step_period(), b.hip_height);
         let mut p = DmpParameters {
             omega: core::f64::consts::PI * req.speed / req.step_length,
             ..DmpParameters::default()
@@ -649,9 +658,10 @@ impl TaskMapping {
     /// As [`TaskMapping::parameters`] with a ramp of its own per axis, `[x, y, z]` (see
     /// [`StagedRamp`]). Pure, allocation-free.
     pub fn parameters_per_axis(&self, req: &TaskRequest, lambda: [f64; 3]) -> DmpParameters {
-        let px = self.parameters(req, lambda[0]);
-        let py = self.parameters(req, lambda[1]);
-        let pz = self.parameters(req, lambda[2]);
+        let sway_ratio = self.sway_ratio(req);
+        let px = self.parameters_with(req, lambda[0], sway_ratio);
+        let py = self.parameters_with(req, lambda[1], sway_ratio);
+        let pz = self.parameters_with(req, lambda[2], sway_ratio);
         let mut p = px;
         for leg in Leg::BOTH {
             p.g[leg][1] = py.g[leg][1];
