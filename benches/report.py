@@ -40,6 +40,10 @@ PERIOD_NS = 1e6  # the 1 kHz control period
 TICK_TARGET_NS = 5000.0
 SIX_DMP_TARGET_NS = 1000.0
 IK_TARGET_NS = 300.0
+#: Issue 18: one leg's IK on an imported robot's general chain (closed form + damped Newton).
+CHAIN_IK_TARGET_NS = 2000.0
+#: Issue 15: the whole tick with all four balance feedback terms on.
+FEEDBACK_TICK_TARGET_NS = 2000.0
 ONE_WAY_TARGET_NS = 1000.0
 IOX_VS_UDS_TARGET = 0.5
 LOOP_VS_ALONE_TARGET = 0.7
@@ -189,12 +193,22 @@ def compute_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[s
         ("biped_tick_six_dmps", "six-DMP step of a biped tick", SIX_DMP_TARGET_NS),
         ("biped_tick_six_dmps_omega_ramp", "six-DMP step, ω changing every tick", None),
         ("ik/one_leg", "one leg's IK", IK_TARGET_NS),
+        (
+            "ik/one_leg_general_chain",
+            "one leg's IK on an imported robot's general chain (issue 18)",
+            CHAIN_IK_TARGET_NS,
+        ),
         ("ik/both_legs", "both legs' IK into the wire's joint array", None),
         ("ik/fk_one_leg", "one leg's FK", None),
         ("ik/joint_velocities_one_leg", "one leg's joint velocities (qd_des)", None),
         ("tick/controller", "`Controller::tick`, walking", None),
         ("tick/full", "whole tick: tick + guard + telemetry record", TICK_TARGET_NS),
-        ("tick/clock_pair", "(timer cost inside the two tick figures)", None),
+        (
+            "tick/full_feedback",
+            "whole tick with all four feedback terms on",
+            FEEDBACK_TICK_TARGET_NS,
+        ),
+        ("tick/clock_pair", "(timer cost inside the tick figures)", None),
     ]
     lines = ["## 1. Compute: DMPs, leg IK, the whole control tick", ""]
     present = [r for r in rows_spec if r[0] in est]
@@ -225,9 +239,19 @@ def compute_section(est: dict[str, Estimate], verdicts: list[Verdict]) -> list[s
         "The tick benchmarks run the walking controller of `configs/walk.toml` after stand-up "
         "and start, fed by a kinematic stand-in robot on level ground (perfect servo, contacts "
         "from the soles' height) whose update is not timed; each tick is timed on its own, so "
-        "both tick figures include one clock read pair (`tick/clock_pair`).",
+        "the tick figures include one clock read pair (`tick/clock_pair`). `tick/full_feedback` "
+        "is `tick/full` with `configs/walk_feedback.toml`'s four feedback terms all switched on "
+        "(the costliest tick); `ik/one_leg_general_chain` solves on `robots/mini`'s imported "
+        "chain.",
         "",
     ]
+    if "tick/full" in est and "tick/full_feedback" in est:
+        full, fb = est["tick/full"].median_ns, est["tick/full_feedback"].median_ns
+        lines += [
+            f"With every feedback term on the tick takes {fb / full:.2f}× the open-loop one "
+            f"({fmt_ns(fb)} against {fmt_ns(full)}, the same run).",
+            "",
+        ]
     for key, what, target in rows_spec:
         if target is None:
             continue

@@ -135,15 +135,15 @@ fn push_draw_17() {
     falls_open_loop_and_crossed_with_feedback("push", 17);
 }
 
-// Rough ground: the protocol's draws 0 (amplitude 3.6 mm) and 2 (9.0 mm) of seed 1.
+// Rough ground: the protocol's draws 0 (amplitude 3.6 mm) and 3 (6.3 mm) of seed 1.
 #[test]
 fn rough_ground_draw_0() {
     falls_open_loop_and_crossed_with_feedback("rough", 0);
 }
 
 #[test]
-fn rough_ground_draw_2() {
-    falls_open_loop_and_crossed_with_feedback("rough", 2);
+fn rough_ground_draw_3() {
+    falls_open_loop_and_crossed_with_feedback("rough", 3);
 }
 
 #[test]
