@@ -34,8 +34,8 @@ use core::f64::consts::TAU;
 use core::ops::{BitOr, BitOrAssign};
 
 use ipc_schema::{JOINT_COUNT, LEG_JOINTS};
-use nalgebra::Vector3;
 
+use crate::chain;
 use crate::leg::{Leg, PerLeg};
 use crate::robot::{leg_joint, RobotModel};
 
@@ -741,22 +741,29 @@ impl From<&numeric::Pass> for Screws {
 }
 
 impl Screws {
+    /// Joint `k`'s column of the Jacobian of a point `p` carried by the leg: the point's
+    /// velocity a_k × (p − c_k) and the angular velocity a_k per unit rate of the joint (the
+    /// IK's Newton steps on general chains and the feedback's rates share it).
+    #[inline(always)]
+    fn column(&self, k: usize, p: &[f64; 3]) -> ([f64; 3], [f64; 3]) {
+        let lever = chain::sub(p, &self.anchor[k]);
+        (chain::cross(&self.axis[k], &lever), self.axis[k])
+    }
+
     /// The twist of a point `p` carried by the leg at joint rates `qd`: its velocity
     /// Σ q̇_k a_k × (p − c_k) and the foot's angular velocity Σ q̇_k a_k.
     #[inline(always)]
     fn twist(&self, p: &[f64; 3], qd: &[f64; LEG_JOINTS]) -> FootRates {
-        let mut velocity = Vector3::zeros();
-        let mut angular = Vector3::zeros();
+        let mut velocity = [0.0; 3];
+        let mut angular = [0.0; 3];
         for k in 0..LEG_JOINTS {
-            let a = Vector3::from(self.axis[k]);
-            let lever = Vector3::from(*p) - Vector3::from(self.anchor[k]);
-            velocity += a.cross(&lever) * qd[k];
-            angular += a * qd[k];
+            let (v, w) = self.column(k, p);
+            for i in 0..3 {
+                velocity[i] += v[i] * qd[k];
+                angular[i] += w[i] * qd[k];
+            }
         }
-        FootRates {
-            velocity: velocity.into(),
-            angular: angular.into(),
-        }
+        FootRates { velocity, angular }
     }
 }
 

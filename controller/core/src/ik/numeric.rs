@@ -17,6 +17,7 @@
 
 use nalgebra::{Matrix6, Vector6};
 
+use super::Screws;
 use crate::chain::{cross, dot, LegChain};
 
 /// Newton steps at most (each ≈ 100 ns); a reachable target converges in 2–4.
@@ -162,10 +163,9 @@ pub(crate) fn refine(c: &Chain, position: &[f64; 3], target: &Mat3, q: &mut [f64
             break;
         }
         let mut jac = Matrix6::<f64>::zeros();
+        let screws = Screws::from(&pass);
         for k in 0..6 {
-            let w = pass.axis[k];
-            let lever = core::array::from_fn(|i| pass.sole[i] - pass.anchor[k][i]);
-            let v = cross(&w, &lever);
+            let (v, w) = screws.column(k, &pass.sole);
             for i in 0..3 {
                 jac[(i, k)] = v[i];
                 jac[(i + 3, k)] = w[i];
