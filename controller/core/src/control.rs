@@ -540,6 +540,10 @@ impl Controller {
             contact: PerLeg::from_array(s.foot_contact.map(|c| c == 1)),
             sole_height,
             hold_lift,
+            hold_from: match &self.feedback {
+                Some(f) if f.ground_on() => f.config().ground.hold_from,
+                _ => crate::walk::HOLD_FROM,
+            },
         };
         self.walker.observe_contacts(&contacts, dt);
         if let Some(a) = self.walker.last_adjustment() {

@@ -119,6 +119,10 @@ pub struct ContactInput {
     /// (the toe met a riser, or the rim of a step the sole barely reaches), so the foot clears
     /// it and is set down on what lies beyond; 0 without it.
     pub hold_lift: PerLeg<f64>,
+    /// An early impact meeting the partner's level (within [`JOIN_BAND`]) at least this far
+    /// above the planned stance level holds the foot (m); [`HOLD_FROM`] without the ground
+    /// feedback, and for every other impact.
+    pub hold_from: f64,
 }
 
 /// What made an adjustment.
@@ -263,7 +267,11 @@ const HOVER: f64 = 0.005;
 /// An early touchdown at least this far above the planned stance level holds the foot there
 /// (m); a nearer one lets the foot's descent go on into the ground, as on level ground where
 /// the support leg's deflection makes every touchdown come 5 to 10 mm early.
-const HOLD_FROM: f64 = 0.012;
+pub const HOLD_FROM: f64 = 0.012;
+
+/// A rise within this of the partner's ground less the foot's own meets the partner's level
+/// (m): the step the partner has climbed, where [`ContactInput::hold_from`] applies.
+const JOIN_BAND: f64 = 0.003;
 
 /// Largest difference of the feet's ground estimates (m): beyond it an estimate is a fault, not
 /// terrain. (Only differences matter to the walk: the body follows the support, so a level the
@@ -489,7 +497,14 @@ impl Walker {
                         // take the body's weight onto it before its time; a small rise the
                         // foot's own descent meets.
                         self.adapt.foot[leg].pending = delta;
-                        if delta > HOLD_FROM {
+                        // The lower threshold only where the foot meets the level its
+                        // partner already stands on (a step the partner has climbed).
+                        let joins = (delta
+                            - (self.adapt.ground[leg.other()] - self.adapt.ground[leg]))
+                            .abs()
+                            < JOIN_BAND;
+                        let hold_from = if joins { input.hold_from } else { HOLD_FROM };
+                        if delta > hold_from {
                             self.adapt.foot[leg].held = true;
                             self.adapt.foot[leg].hold_above = self.adapt.z_out[leg]
                                 - self.adapt.stance_level(leg)
@@ -929,6 +944,7 @@ mod tests {
                 // Upright body: the hip frame is gravity-aligned.
                 sole_height: z,
                 hold_lift: PerLeg::splat(0.0),
+                hold_from: HOLD_FROM,
             }
         }
     }

@@ -78,6 +78,10 @@ pub struct GroundConfig {
     /// above the rim, so that it is set down beyond it (on the higher ground, or across the rim
     /// with the heel on the level it came from) rather than hanging at the riser.
     pub rim_lift: f64,
+    /// An early impact at least this far above the planned stance level holds the foot where
+    /// its partner's level is met (a step the partner has climbed: the rise within 3 mm of the
+    /// partner's ground less the foot's own); elsewhere the adaptation's 1.2 cm stays (m).
+    pub hold_from: f64,
 }
 
 /// Share of the body's weight from which a sole counts as standing on the ground: more than a
@@ -101,6 +105,7 @@ impl GroundConfig {
         slope_dead_band: 0.03,
         slope_lean: 0.0,
         rim_lift: 0.0,
+        hold_from: crate::walk::HOLD_FROM,
     };
 
     pub(crate) fn check(&self) -> Result<(), RangeError> {
@@ -152,7 +157,8 @@ impl GroundConfig {
             1.0,
             "share of the lean",
         )?;
-        bounded("ground.rim_lift", self.rim_lift, 0.0, 0.1, "m")
+        bounded("ground.rim_lift", self.rim_lift, 0.0, 0.1, "m")?;
+        bounded("ground.hold_from", self.hold_from, 0.0, 0.05, "m")
     }
 }
 

@@ -304,6 +304,7 @@ fn the_contact_is_where_the_sole_meets_the_ground() {
         slope_dead_band: 0.03,
         slope_lean: 0.0,
         rim_lift: 0.02,
+        hold_from: 0.012,
     };
     let flat = sample_of(&w, &kin, UnitQuaternion::identity());
     let e = BodyEstimate::of(&flat, &kin);
@@ -360,6 +361,7 @@ fn ground_config() -> GroundConfig {
         slope_dead_band: 0.03,
         slope_lean: 0.0,
         rim_lift: 0.025,
+        hold_from: 0.012,
     }
 }
 
