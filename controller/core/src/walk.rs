@@ -904,6 +904,8 @@ mod tests {
         contact: PerLeg<bool>,
         touchdowns: PerLeg<u32>,
         t: f64,
+        /// What the ground feedback's `hold_from` would pass ([`HOLD_FROM`] without it).
+        hold_from: f64,
     }
 
     impl World {
@@ -914,6 +916,7 @@ mod tests {
                 contact: PerLeg::splat(true),
                 touchdowns: PerLeg::splat(0),
                 t: 0.0,
+                hold_from: HOLD_FROM,
             }
         }
 
@@ -944,7 +947,7 @@ mod tests {
                 // Upright body: the hip frame is gravity-aligned.
                 sole_height: z,
                 hold_lift: PerLeg::splat(0.0),
-                hold_from: HOLD_FROM,
+                hold_from: self.hold_from,
             }
         }
     }
@@ -961,11 +964,19 @@ mod tests {
     }
 
     fn walk_over(level: &dyn Fn(f64) -> f64, seconds: f64) -> Record {
+        walk_over_holding(level, seconds, HOLD_FROM)
+    }
+
+    /// [`walk_over`] with `hold_from` passed as the ground feedback's threshold.
+    fn walk_over_holding(level: &dyn Fn(f64) -> f64, seconds: f64, hold_from: f64) -> Record {
         let dt = 1e-3;
         let mut w = walker();
         w.set_adaptation(Some(ADAPT));
         let mut reference = walker();
-        let mut world = World::new();
+        let mut world = World {
+            hold_from,
+            ..World::new()
+        };
         let mut flat = World::new();
         w.start().unwrap();
         reference.start().unwrap();
@@ -1067,6 +1078,43 @@ mod tests {
             "{hip_start} -> {hip_end}"
         );
         assert_smooth(&rec);
+    }
+
+    #[test]
+    fn a_small_rise_is_held_only_where_the_foot_joins_its_partners_level() {
+        // 9 mm: above the dead band, below HOLD_FROM.
+        let rise = 0.009;
+        assert!(ADAPT.min_height < rise && rise < HOLD_FROM);
+        let level = |t: f64| if t >= 8.0 { rise } else { 0.0 };
+        let releases =
+            |rec: &Record| Leg::BOTH.map(|foot| count(rec, foot, AdjustmentKind::Release));
+        // With the adaptation's own threshold no foot is held: both meet the rise with their
+        // own descent, and both adopt it.
+        let plain = walk_over(&level, 16.0);
+        assert_eq!(releases(&plain), [0, 0], "{:?}", plain.adjustments);
+        // With the lower threshold the first foot on the rise is still not held (its partner
+        // stands on the old level, so the impact may be a bump), the second one is: it meets
+        // the level its partner already stands on.
+        let rec = walk_over_holding(&level, 16.0, 0.006);
+        let (first, _) = rec
+            .adjustments
+            .iter()
+            .find(|(_, a)| a.kind == AdjustmentKind::Early)
+            .map(|(_, a)| (a.foot, a))
+            .unwrap();
+        let held = releases(&rec);
+        let [l, r] = held;
+        let (first_held, second_held) = if first == Leg::Left { (l, r) } else { (r, l) };
+        assert_eq!(first_held, 0, "{:?}", rec.adjustments);
+        assert!(second_held >= 1, "{:?}", rec.adjustments);
+        // Either way the walk ends on the new level, smoothly.
+        for r in [&plain, &rec] {
+            let &(_, _, ground, _, _) = r.ticks.last().unwrap();
+            for k in Leg::BOTH {
+                assert!((ground[k] - rise).abs() < 4e-3, "ground {ground:?}");
+            }
+            assert_smooth(r);
+        }
     }
 
     #[test]

@@ -538,17 +538,38 @@ const STALL_ATTEMPTS: usize = 3;
 /// link timeout and ride-through, the sim host's command timeout), so a process stalled past
 /// them on a loaded machine makes a gap or a damping hold the same spec does not make on a
 /// quiet one; such a run's figures are not the trial's. A run without gaps, ridden-through
-/// ticks or held samples is the deterministic one (its digest says so).
+/// ticks or held samples is the deterministic one (its digest says so). So is a run whose
+/// every attempt gives the same trajectory digest: a stall falls at a different tick each time
+/// and changes the trajectory, while a gap the spec makes itself (a fallen robot whose sim
+/// sends samples the controller refuses as implausible, so that no valid sample comes within
+/// the ride-through bound) repeats bit for bit; that run is the trial's own.
 fn run_undisturbed(
     mut run: impl FnMut() -> Result<RunSummary, dmpwalk_runtime::hil::HilError>,
 ) -> Result<RunSummary, TrialError> {
     let mut attempt = 1;
+    let mut first_digest: Option<String> = None;
+    let mut repeated = true;
     loop {
         let s = run()?;
         if !s.machine_disturbed() {
             return Ok(s);
         }
+        match &first_digest {
+            None => first_digest = Some(s.trajectory_digest.clone()),
+            Some(d) => repeated &= *d == s.trajectory_digest,
+        }
         if attempt == STALL_ATTEMPTS {
+            if repeated {
+                tracing::warn!(
+                    "every one of {attempt} attempts of the lockstep run gave the same gaps and \
+                     the same trajectory (digest {}): the disturbance is the run's own, not \
+                     the machine's ({} link gaps, {} samples rejected)",
+                    s.trajectory_digest,
+                    s.link_gaps,
+                    s.samples_rejected
+                );
+                return Ok(s);
+            }
             return Err(TrialError::Stalled {
                 attempts: attempt,
                 gaps: s.link_gaps,
@@ -779,7 +800,7 @@ pub(crate) mod tests {
     use super::*;
 
     #[test]
-    fn a_run_the_machine_disturbed_is_run_again_and_after_three_becomes_an_error() {
+    fn a_disturbed_run_is_run_again_and_an_error_after_three_unless_it_repeats() {
         let quiet = RunSummary::default();
         let gap = RunSummary {
             link_gaps: 1,
@@ -797,10 +818,14 @@ pub(crate) mod tests {
         })
         .unwrap();
         assert_eq!((calls, s.link_gaps, s.peer_held_samples), (3, 0, 0));
+        // Stalls at different ticks: different trajectories, an error after three attempts.
         calls = 0;
         let e = run_undisturbed(|| {
             calls += 1;
-            Ok(held.clone())
+            Ok(RunSummary {
+                trajectory_digest: format!("{calls:016x}"),
+                ..held.clone()
+            })
         })
         .unwrap_err();
         assert_eq!(calls, STALL_ATTEMPTS);
@@ -808,6 +833,34 @@ pub(crate) mod tests {
         assert!(
             text.contains("3 attempts") && text.contains("40 samples"),
             "{text}"
+        );
+        // Two equal and one different: still the machine's.
+        calls = 0;
+        let e = run_undisturbed(|| {
+            calls += 1;
+            Ok(RunSummary {
+                trajectory_digest: if calls == 2 { "b" } else { "a" }.into(),
+                ..held.clone()
+            })
+        });
+        assert!(matches!(e, Err(TrialError::Stalled { .. })), "{e:?}");
+        // The same gap and trajectory in every attempt: the run's own, kept.
+        calls = 0;
+        let own = RunSummary {
+            link_gaps: 1,
+            samples_rejected: 65,
+            trajectory_digest: "0123456789abcdef".into(),
+            ..RunSummary::default()
+        };
+        let s = run_undisturbed(|| {
+            calls += 1;
+            Ok(own.clone())
+        })
+        .unwrap();
+        assert_eq!(calls, STALL_ATTEMPTS);
+        assert_eq!(
+            (s.link_gaps, s.trajectory_digest.as_str()),
+            (1, "0123456789abcdef")
         );
     }
 
