@@ -728,5 +728,21 @@ mod tests {
         // Out of range while switched off is refused too: the file is wrong either way.
         let e = with_feedback(|t| t.replace("window = 0.6", "window = 9.0")).unwrap_err();
         assert!(e.to_string().contains("feedback.phase.window"), "{e}");
+        // The join gate's threshold: ranged, and required.
+        let e = with_feedback(|t| t.replace("hold_from = 0.006", "hold_from = 0.2")).unwrap_err();
+        let m = e.to_string();
+        assert!(
+            m.contains("walk_feedback.toml")
+                && m.contains("feedback.ground.hold_from")
+                && m.contains("0.2"),
+            "{m}"
+        );
+        let e = with_feedback(|t| {
+            let a = t.find("\nhold_from = 0.006").unwrap();
+            let b = a + 1 + t[a + 1..].find('\n').unwrap();
+            format!("{}{}", &t[..a], &t[b..])
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("hold_from"), "{e}");
     }
 }
