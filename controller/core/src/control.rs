@@ -556,7 +556,11 @@ impl Controller {
         if let (Some(f), Some(e)) = (self.feedback.as_mut(), &estimate) {
             f.before_walk(e, s, &mut self.walker, dt);
         }
-        match self.walker.tick(dt) {
+        let walk_dt = match (&self.feedback, &estimate) {
+            (Some(f), Some(e)) => dt * f.walk_time_scale(e, s, &self.walker),
+            _ => dt,
+        };
+        match self.walker.tick(walk_dt) {
             Ok(mut f) => {
                 if let (Some(fb), Some(e)) = (self.feedback.as_mut(), &estimate) {
                     *joint_offsets = Some(fb.after_walk(e, s, &self.walker, &mut f, dt));

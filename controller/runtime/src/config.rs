@@ -744,5 +744,12 @@ mod tests {
         })
         .unwrap_err();
         assert!(e.to_string().contains("hold_from"), "{e}");
+        // The walk's time while a stance sole tips back: a share of real time, never 0.
+        let e = with_feedback(|t| t.replace("tip_time_share = 0.3", "tip_time_share = 0.0"))
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("feedback.ground.tip_time_share"),
+            "{e}"
+        );
     }
 }

@@ -82,6 +82,14 @@ pub struct GroundConfig {
     /// its partner's level is met (a step the partner has climbed: the rise within 3 mm of the
     /// partner's ground less the foot's own); elsewhere the adaptation's 1.2 cm stays (m).
     pub hold_from: f64,
+    /// A loaded stance sole lying toe up by more than this beyond the followed slope, its
+    /// centre of pressure within `edge_band` of its heel, tips back over a rim (a sole set down
+    /// across a riser's nosing, or with its heel just short of it) (rad).
+    pub tip_pitch: f64,
+    /// While a stance sole tips back, the walk's time (the shared oscillator and the DMPs) runs
+    /// at this share of real time (1: as always), so the swing foot does not carry on its step
+    /// while the body rolls back over that rim.
+    pub tip_time_share: f64,
 }
 
 /// Share of the body's weight from which a sole counts as standing on the ground: more than a
@@ -106,6 +114,8 @@ impl GroundConfig {
         slope_lean: 0.0,
         rim_lift: 0.0,
         hold_from: crate::walk::HOLD_FROM,
+        tip_pitch: 0.06,
+        tip_time_share: 1.0,
     };
 
     pub(crate) fn check(&self) -> Result<(), RangeError> {
@@ -158,7 +168,15 @@ impl GroundConfig {
             "share of the lean",
         )?;
         bounded("ground.rim_lift", self.rim_lift, 0.0, 0.1, "m")?;
-        bounded("ground.hold_from", self.hold_from, 0.0, 0.05, "m")
+        bounded("ground.hold_from", self.hold_from, 0.0, 0.05, "m")?;
+        bounded("ground.tip_pitch", self.tip_pitch, 0.0, 0.5, "rad")?;
+        bounded(
+            "ground.tip_time_share",
+            self.tip_time_share,
+            0.05,
+            1.0,
+            "share of real time",
+        )
     }
 }
 
@@ -272,6 +290,24 @@ impl Ground {
 
     /// Before the walker's tick: measures the slope under the stance sole (still, loaded, its
     /// centre of pressure inside it).
+    /// Whether a stance sole (at least half the weight) tips back over a rim: see
+    /// [`GroundConfig::tip_pitch`].
+    pub fn tipping_back(
+        &self,
+        cfg: &GroundConfig,
+        est: &BodyEstimate,
+        load: [f64; 2],
+        contacts: &[SoleContact; 2],
+    ) -> bool {
+        (0..2).any(|leg| {
+            let c = &contacts[leg];
+            load[leg] >= 0.5
+                && c.force >= cfg.min_corner_force
+                && c.cop[0] < self.heel + cfg.edge_band
+                && self.expected_slope(cfg) - est.foot_tilt[leg][1] > cfg.tip_pitch
+        })
+    }
+
     pub fn slope_tick(
         &mut self,
         cfg: &GroundConfig,

@@ -286,6 +286,22 @@ impl Feedback {
         }
     }
 
+    /// The share of real time the walk's time runs at this tick: [`GroundConfig::tip_time_share`]
+    /// while a stance sole tips back over a rim, else 1.
+    pub fn walk_time_scale(&self, est: &BodyEstimate, s: &SensorSample, walker: &Walker) -> f64 {
+        let cfg = &self.config.ground;
+        if !cfg.enabled || cfg.tip_time_share == 1.0 {
+            return 1.0;
+        }
+        let load = load_share(s, walker);
+        let contacts = self.ground.sole_contacts(s);
+        if self.ground.tipping_back(cfg, est, load, &contacts) {
+            cfg.tip_time_share
+        } else {
+            1.0
+        }
+    }
+
     /// After the walker's tick: the ground term's shear along the slope, the attitude term and
     /// the ground term's conforming ankles.
     /// `feet` (the DMPs' targets, meant in the heading frame) may be turned into the pelvis

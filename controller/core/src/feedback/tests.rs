@@ -305,6 +305,8 @@ fn the_contact_is_where_the_sole_meets_the_ground() {
         slope_lean: 0.0,
         rim_lift: 0.02,
         hold_from: 0.012,
+        tip_pitch: 0.06,
+        tip_time_share: 1.0,
     };
     let flat = sample_of(&w, &kin, UnitQuaternion::identity());
     let e = BodyEstimate::of(&flat, &kin);
@@ -362,6 +364,8 @@ fn ground_config() -> GroundConfig {
         slope_lean: 0.0,
         rim_lift: 0.025,
         hold_from: 0.012,
+        tip_pitch: 0.06,
+        tip_time_share: 1.0,
     }
 }
 
@@ -544,4 +548,37 @@ fn a_config_describes_the_terms_it_switches_on() {
     cfg.attitude.enabled = true;
     assert_eq!(cfg.enabled_terms(), ["attitude", "ground"]);
     assert_eq!(cfg.describe(), "balance feedback on: attitude, ground");
+}
+
+#[test]
+fn a_stance_sole_tipping_back_over_a_rim_is_told_apart() {
+    let robot = robot();
+    let cfg = ground_config();
+    let g = ground::Ground::new(&robot.geometry, 0.6);
+    // The left sole turned toe up by `a` (rad; negative: toe down).
+    let toe_up = |a: f64| {
+        on_left_sole(
+            nalgebra::Rotation3::from_euler_angles(0.0, -a, 0.0),
+            Vector3::zeros(),
+        )
+    };
+    // The left sole carrying the body with its centre of pressure at x (sole frame, m).
+    let at = |x: f64| {
+        [
+            ground::SoleContact {
+                force: 480.0,
+                cop: [x, 0.0],
+            },
+            ground::SoleContact::default(),
+        ]
+    };
+    let alone = [1.0, 0.0];
+    // Toe up by 0.1 rad with the load on the heel's rim (heel x -0.09, band 0.03): tipping back.
+    assert!(g.tipping_back(&cfg, &toe_up(0.1), alone, &at(-0.08)));
+    // Not: toe up by less than tip_pitch, the load under the middle, toe down, or the sole
+    // carrying less than half the weight.
+    assert!(!g.tipping_back(&cfg, &toe_up(0.04), alone, &at(-0.08)));
+    assert!(!g.tipping_back(&cfg, &toe_up(0.1), alone, &at(0.0)));
+    assert!(!g.tipping_back(&cfg, &toe_up(-0.1), alone, &at(-0.08)));
+    assert!(!g.tipping_back(&cfg, &toe_up(0.1), [0.4, 0.6], &at(-0.08)));
 }
