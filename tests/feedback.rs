@@ -102,15 +102,15 @@ fn level_change_draw_3() {
     falls_open_loop_and_crossed_with_feedback("level", 3);
 }
 
-// Stairs: the protocol's draws 0 (first edge at 1.32 m) and 1 (at 1.64 m).
-#[test]
-fn stairs_draw_0() {
-    falls_open_loop_and_crossed_with_feedback("stairs", 0);
-}
-
+// Stairs: the protocol's draws 1 (first edge at 1.64 m) and 2 (at 1.66 m).
 #[test]
 fn stairs_draw_1() {
     falls_open_loop_and_crossed_with_feedback("stairs", 1);
+}
+
+#[test]
+fn stairs_draw_2() {
+    falls_open_loop_and_crossed_with_feedback("stairs", 2);
 }
 
 // Ramps: the protocol's draws 2 (+4.7° from 1.45 m) and 5 (+4.7° from 1.42 m).
@@ -135,15 +135,15 @@ fn push_draw_17() {
     falls_open_loop_and_crossed_with_feedback("push", 17);
 }
 
-// Rough ground: the protocol's draws 0 (amplitude 3.6 mm) and 3 (6.3 mm) of seed 1.
+// Rough ground: the protocol's draws 0 (amplitude 3.6 mm) and 2 (9.0 mm) of seed 1.
 #[test]
 fn rough_ground_draw_0() {
     falls_open_loop_and_crossed_with_feedback("rough", 0);
 }
 
 #[test]
-fn rough_ground_draw_3() {
-    falls_open_loop_and_crossed_with_feedback("rough", 3);
+fn rough_ground_draw_2() {
+    falls_open_loop_and_crossed_with_feedback("rough", 2);
 }
 
 #[test]
