@@ -527,11 +527,11 @@ impl Controller {
         joint_offsets: &mut Option<[[f64; LEG_JOINTS]; 2]>,
         foot_yaw: &mut [f64; 2],
     ) -> FeetTargets {
-        let estimate = self.feedback.as_ref().map(|f| f.estimate(s, &self.kin));
+        let estimate = self.feedback.as_mut().map(|f| f.estimate(s, &self.kin));
         let (sole_height, hold_lift) = match (&self.feedback, &estimate) {
             (Some(f), Some(e)) if f.ground_on() => (
                 PerLeg::from_array(f.contact_heights(e, s)),
-                PerLeg::from_array(f.hold_lifts(s)),
+                PerLeg::from_array(f.hold_lifts()),
             ),
             _ => (self.sole_heights(s), PerLeg::splat(0.0)),
         };
@@ -553,11 +553,8 @@ impl Controller {
         if self.walker.safe_stop() && self.state.is_walking() {
             self.enter_safe_stop(SafeStopReason::NoGround, StopMotion::Ramp);
         }
-        if let (Some(f), Some(e)) = (self.feedback.as_mut(), &estimate) {
-            f.before_walk(e, s, &mut self.walker, dt);
-        }
-        let walk_dt = match (&self.feedback, &estimate) {
-            (Some(f), Some(e)) => dt * f.walk_time_scale(e, s, &self.walker),
+        let walk_dt = match (self.feedback.as_mut(), &estimate) {
+            (Some(f), Some(e)) => dt * f.before_walk(e, s, &mut self.walker, dt),
             _ => dt,
         };
         match self.walker.tick(walk_dt) {

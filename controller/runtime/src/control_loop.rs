@@ -438,7 +438,9 @@ pub struct WalkSummary {
 pub struct RunSummary {
     /// "lockstep" or "realtime".
     pub pacing: String,
-    /// Ticks run.
+    /// Ticks of the controller. Lockstep: one per fresh sample, within the run's sensor-time
+    /// duration (answers resent to a peer's duplicates are counted in `samples_duplicate`, not
+    /// here), so two runs of one config count the same.
     pub ticks: u64,
     /// Ticks missed (slots skipped after overruns; realtime only).
     pub missed_ticks: u64,
@@ -895,6 +897,9 @@ pub fn run_frames<P: LoopPort, C: Clock, F: FrameSource>(
             None if have_command && F::CLOCKED => Some((&last_good, frames.stale_dt())),
             None => None,
         };
+        // Realtime: every slot is a tick. Lockstep: a tick per fresh sample, so the count is the
+        // run's own and not how often a waiting peer resent (a resent answer is not a tick).
+        let counted = F::CLOCKED || tick_on.is_some();
         let resend = tick_on.is_none() && gaps.linked && have_command;
         if tick_on.is_some() || resend {
             let mut loan = next_cmd.take().or_else(|| port.loan_command());
@@ -958,12 +963,12 @@ pub fn run_frames<P: LoopPort, C: Clock, F: FrameSource>(
         last_compute = compute;
         if F::CLOCKED {
             stats.record(lateness, compute, missed);
-        } else {
+        } else if counted {
             stats.record_compute(compute);
         }
 
-        // 5. Operator requests and status, at a lower rate.
-        if stats.ticks.is_multiple_of(REQUESTS_EVERY) {
+        // 5. Operator requests and status, at a lower rate (once per counted tick).
+        if counted && stats.ticks.is_multiple_of(REQUESTS_EVERY) {
             port.serve_gait_requests(&mut |req| controller.handle_request(req));
             if let Some(q) = local_requests.as_deref_mut() {
                 while let Ok(req) = q.pop() {
@@ -974,7 +979,7 @@ pub fn run_frames<P: LoopPort, C: Clock, F: FrameSource>(
         shared.ticks.store(stats.ticks, Ordering::Relaxed);
         shared.rejected.store(checker.rejected, Ordering::Relaxed);
         publish_gaps(shared, &gaps, controller);
-        if stats.ticks.is_multiple_of(STATUS_EVERY) {
+        if counted && stats.ticks.is_multiple_of(STATUS_EVERY) {
             controller.fill_status(&mut status);
             status.ticks = stats.ticks;
             status.missed_ticks = stats.missed;

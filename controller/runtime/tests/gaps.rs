@@ -459,6 +459,11 @@ struct LockstepPort<'a> {
     owed: Cell<bool>,
     /// The first time a stalled sample was asked for (ns), and the shared safe-stop count then.
     seen_in_stall: RefCell<Vec<(u64, u64)>>,
+    /// Every this many samples (0: never) the peer sends the sample again before the command
+    /// comes, as a sim host that waited past its resend interval does.
+    resend_every: u64,
+    /// The sample to send again.
+    again: Cell<Option<SensorSample>>,
 }
 
 impl LoopPort for LockstepPort<'_> {
@@ -476,6 +481,9 @@ impl LoopPort for LockstepPort<'_> {
             self.seen_in_stall.borrow_mut().push((now, stops));
             return None;
         }
+        if let Some(again) = self.again.take() {
+            return Some(Received(again));
+        }
         let mut r = self.robot.borrow_mut();
         if self.owed.replace(false) {
             self.published.set(self.published.get() + 1);
@@ -484,7 +492,11 @@ impl LoopPort for LockstepPort<'_> {
             r.stand_in.step(&cmd, walking);
             r.pending = Some(r.stand_in.sample);
         }
-        r.pending.take().map(Received)
+        let sample = r.pending.take()?;
+        if self.resend_every > 0 && self.published.get().is_multiple_of(self.resend_every) {
+            self.again.set(Some(sample));
+        }
+        Some(Received(sample))
     }
 
     fn loan_command(&self) -> Option<Loaned> {
@@ -548,6 +560,8 @@ fn a_lockstep_wait_past_the_bound_is_a_safe_stop_made_while_waiting() {
         }),
         owed: Cell::new(true),
         seen_in_stall: RefCell::new(Vec::new()),
+        resend_every: 0,
+        again: Cell::new(None),
     };
     let opts = LoopOptions {
         pacing: Pacing::Lockstep,
@@ -613,5 +627,94 @@ fn a_lockstep_wait_past_the_bound_is_a_safe_stop_made_while_waiting() {
         controller.state(),
         ControllerState::Stand,
         "stood up by the end"
+    );
+}
+
+/// A lockstep run of `seconds` of sensor time on a peer that never stalls and sends every
+/// `resend_every`-th sample twice (0: none twice).
+fn lockstep_with_resends(seconds: f64, resend_every: u64) -> RunSummary {
+    use dmpwalk_runtime::frames::LockstepFrames;
+    let config = walk_config();
+    let Walking {
+        mut controller,
+        robot,
+        cmd,
+        ..
+    } = Walking::new();
+    let now = Cell::new(0u64);
+    let shared = LoopShared::default();
+    shared
+        .state
+        .store(controller.state().wire(), Ordering::Relaxed);
+    let port = LockstepPort {
+        now: &now,
+        shared: &shared,
+        stall_after: u64::MAX,
+        stall_for: 0,
+        stall: Cell::new(None),
+        published: Cell::new(0),
+        robot: RefCell::new(Robot {
+            stand_in: robot,
+            next_slot: 0,
+            pending: None,
+            last_cmd: cmd,
+            sent: Vec::new(),
+            requests: Vec::new(),
+            replies: Vec::new(),
+        }),
+        owed: Cell::new(true),
+        seen_in_stall: RefCell::new(Vec::new()),
+        resend_every,
+        again: Cell::new(None),
+    };
+    let opts = LoopOptions {
+        pacing: Pacing::Lockstep,
+        period: config.period(),
+        duration: Some(seconds),
+        link_timeout: config.loop_.link_timeout_ms * 1e-3,
+        ride_through: config.loop_.ride_through_ms * 1e-3,
+        connect_timeout: config.loop_.connect_timeout_s,
+        lockstep_wait: LockstepWait::Poll,
+    };
+    let stop = AtomicBool::new(false);
+    let links = LoopLinks {
+        stop: &stop,
+        watched: None,
+        telemetry: None,
+        shared: &shared,
+        local_requests: None,
+    };
+    let mut clock = TickingClock(&now);
+    run_frames(
+        &port,
+        &mut clock,
+        LockstepFrames::new(opts.period),
+        &mut controller,
+        &opts,
+        links,
+    )
+    .expect("the lockstep loop runs")
+}
+
+#[test]
+fn a_lockstep_run_counts_its_ticks_and_not_the_peers_resends() {
+    let plain = lockstep_with_resends(1.0, 0);
+    let resent = lockstep_with_resends(1.0, 7);
+    assert_eq!(plain.samples_duplicate, 0);
+    assert!(
+        resent.samples_duplicate >= 100,
+        "the peer resent {} samples",
+        resent.samples_duplicate
+    );
+    // Each resend is answered (a command goes out) but is not a tick of the controller.
+    assert_eq!(
+        resent.commands_sent,
+        resent.ticks + resent.samples_duplicate
+    );
+    assert_eq!(resent.ticks, resent.samples_fresh);
+    assert_eq!(
+        (resent.ticks, &resent.trajectory_digest),
+        (plain.ticks, &plain.trajectory_digest),
+        "the same run, however often the peer resent"
     );
 }

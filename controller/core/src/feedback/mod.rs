@@ -237,7 +237,8 @@ impl Feedback {
     }
 
     /// The body estimate of a sample.
-    pub fn estimate(&self, s: &SensorSample, kin: &LegKinematics) -> BodyEstimate {
+    pub fn estimate(&mut self, s: &SensorSample, kin: &LegKinematics) -> BodyEstimate {
+        self.contacts = self.ground.sole_contacts(s);
         BodyEstimate::of(s, kin)
     }
 
@@ -250,8 +251,8 @@ impl Feedback {
     /// The ground term: how much higher than its impact each foot is to be held if an early
     /// impact comes now (m), `[left, right]`: `rim_lift` while the sole's load sits at its
     /// toe (the toe met a riser or a rim), else 0.
-    pub fn hold_lifts(&self, s: &SensorSample) -> [f64; 2] {
-        let c = self.ground.sole_contacts(s);
+    pub fn hold_lifts(&self) -> [f64; 2] {
+        let c = &self.contacts;
         let g = &self.config.ground;
         core::array::from_fn(|leg| {
             if c[leg].force >= g.min_corner_force && c[leg].cop[0] >= g.toe_edge {
@@ -264,41 +265,34 @@ impl Feedback {
 
     /// Before the walker's tick: the phase term (touchdown events), the ground term's slope
     /// and the foot placement term (once per step) act on the walker's oscillator, ground
-    /// estimates and goals.
+    /// estimates and goals. Returns the share of real time the walk's time is to run at this
+    /// tick: [`GroundConfig::tip_time_share`] while a stance sole tips back over a rim, else 1.
     pub fn before_walk(
         &mut self,
         est: &BodyEstimate,
         s: &SensorSample,
         walker: &mut Walker,
         dt: f64,
-    ) {
+    ) -> f64 {
         if self.config.phase.enabled {
             self.phase.tick(&self.config.phase, s, walker);
         }
-        if self.config.ground.enabled {
-            let load = load_share(s, walker);
-            let contacts = self.ground.sole_contacts(s);
-            self.ground
-                .slope_tick(&self.config.ground, est, load, &contacts, dt);
+        let g = &self.config.ground;
+        let load = g.enabled.then(|| load_share(s, walker));
+        if let Some(load) = load {
+            self.ground.slope_tick(g, est, load, &self.contacts, dt);
         }
         if self.config.placement.enabled {
             self.placement.tick(&self.config.placement, est, walker);
         }
-    }
-
-    /// The share of real time the walk's time runs at this tick: [`GroundConfig::tip_time_share`]
-    /// while a stance sole tips back over a rim, else 1.
-    pub fn walk_time_scale(&self, est: &BodyEstimate, s: &SensorSample, walker: &Walker) -> f64 {
-        let cfg = &self.config.ground;
-        if !cfg.enabled || cfg.tip_time_share == 1.0 {
-            return 1.0;
-        }
-        let load = load_share(s, walker);
-        let contacts = self.ground.sole_contacts(s);
-        if self.ground.tipping_back(cfg, est, load, &contacts) {
-            cfg.tip_time_share
-        } else {
-            1.0
+        match load {
+            Some(load)
+                if g.tip_time_share != 1.0
+                    && self.ground.tipping_back(g, est, load, &self.contacts) =>
+            {
+                g.tip_time_share
+            }
+            _ => 1.0,
         }
     }
 
@@ -316,7 +310,6 @@ impl Feedback {
         dt: f64,
     ) -> [[f64; LEG_JOINTS]; 2] {
         let load = load_share(s, walker);
-        self.contacts = self.ground.sole_contacts(s);
         self.foot_pitch = core::array::from_fn(|leg| est.foot_tilt[leg][1]);
         if self.config.ground.enabled {
             self.ground.shear(&self.config.ground, feet);
