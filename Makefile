@@ -245,6 +245,14 @@ robustness: setup
 	$(BIN) robustness --config configs/robustness.toml --out $(OUT)/robustness \
 		$(if $(JOBS),--jobs $(JOBS),) $(if $(RESUME),--resume,)
 
+# Where the stairs falls of the last `make robustness` begin and how the soles stood on the
+# flight, beside 30 walks that crossed (docs/feedback_gains.md, "The stairs descent, read from
+# telemetry"): each trial walked again from its spec with its telemetry kept.
+.PHONY: stairs-footholds
+stairs-footholds: setup
+	$(PY) tools/stairs_footholds.py --from $(OUT)/robustness --out $(OUT)/stairs-footholds \
+		--crossed 30 $(if $(JOBS),--jobs $(JOBS),)
+
 # Trials per minute of the runner with --jobs 1 and --jobs 2 for the same BENCH_TRIALS trials
 # (the tiny protocol's level and friction draws), and the overhead per trial (the trial's wall
 # time against its simulated loop time); results in target/bench-results/sweep/. Loads both

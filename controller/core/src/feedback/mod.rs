@@ -236,7 +236,8 @@ impl Feedback {
         self.config.ground.enabled
     }
 
-    /// The body estimate of a sample.
+    /// The body estimate of a sample; each sole's contacts are read from it too, once per tick,
+    /// for the terms that follow.
     pub fn estimate(&mut self, s: &SensorSample, kin: &LegKinematics) -> BodyEstimate {
         self.contacts = self.ground.sole_contacts(s);
         BodyEstimate::of(s, kin)
