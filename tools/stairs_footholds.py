@@ -15,7 +15,8 @@ row). Then, per trial, from ``telemetry.csv`` and the draw's ``sim.toml``:
   without: a step, not a bounce), and how many of them straddle a nosing: the heel over a
   higher tread than the toe;
 - the largest toe-down pitch of a sole carrying at least half the weight while the pelvis was
-  over the descent, before the onset.
+  over the descent, before the onset, and the torso's largest roll and forward pitch there;
+  and whether the fall began in roll or in pitch.
 
 ``--crossed N`` reads the first N trials that crossed as well, for comparison: their whole
 descent.
@@ -92,6 +93,12 @@ class Reading:
     descent_touchdowns: int
     straddling: int
     toe_down_deg: float
+    #: The torso's largest roll (either way) and forward pitch over the descent before the
+    #: onset (°).
+    roll_deg: float
+    lean_deg: float
+    #: Which tilt the fall began in: "roll" or "pitch" (the larger at the onset), "" without one.
+    axis: str
 
 
 def read(
@@ -115,13 +122,16 @@ def read(
     )
     if onset is None:
         onset, t_on, part = len(rows), math.inf, "crossed" if crossed else "no onset"
+        axis = ""
     else:
         t_on = f(rows[onset], "t")
         part = flight_part(stairs, f(rows[onset], "pelvis_x"))
+        at = rows[onset]
+        axis = "roll" if abs(f(at, "roll")) > abs(f(at, "pitch")) else "pitch"
     touchdowns = straddling = 0
     # When each foot was last in contact (s): a touchdown ends a swing, not a bounce.
     in_contact = {s: -math.inf for s in SIDES}
-    pitch = 0.0
+    pitch = roll = lean = 0.0
     for r in rows[:onset]:
         t = f(r, "t")
         for s in SIDES:
@@ -134,11 +144,16 @@ def read(
                     straddling += straddles(terrain, sole, x)
             in_contact[s] = t
         if flight_part(stairs, f(r, "pelvis_x")) == "descent":
+            roll = max(roll, abs(f(r, "roll")))
+            lean = max(lean, f(r, "pitch"))
             total = f(r, "force_left") + f(r, "force_right")
             for s in SIDES:
                 if total > 0 and f(r, f"force_{s}") >= 0.5 * total:
                     pitch = max(pitch, f(r, f"fb_foot_pitch_{s}"))
-    return Reading(name, part, t_on, touchdowns, straddling, math.degrees(pitch))
+    deg = math.degrees
+    return Reading(
+        name, part, t_on, touchdowns, straddling, deg(pitch), deg(roll), deg(lean), axis
+    )
 
 
 def walk_again(src: Path, out: Path, name: str, digest: str) -> Path:
@@ -181,8 +196,8 @@ def report(readings: list[Reading], src: Path) -> str:
         "",
     ]
 
-    def pitch_range(rs: list[Reading]) -> str:
-        p = sorted(r.toe_down_deg for r in rs)
+    def spread(rs: list[Reading], of: str = "toe_down_deg") -> str:
+        p = sorted(getattr(r, of) for r in rs)
         return f"median {p[len(p) // 2]:.1f}°, {p[0]:.1f}–{p[-1]:.1f}°"
 
     if down:
@@ -191,7 +206,11 @@ def report(readings: list[Reading], src: Path) -> str:
                 f"Falls beginning on the descent or past it: {len(down)}. Their touchdowns on "
                 f"the descent before the onset: {touchdowns}, of which {straddling} straddle a "
                 f"nosing (heel over the higher tread). Largest toe-down pitch of a loaded sole "
-                f"over the descent before the onset: {pitch_range(down)}."
+                f"over the descent before the onset: {spread(down)}. The torso's largest "
+                f"roll there: {spread(down, 'roll_deg')}; its largest forward pitch: "
+                f"{spread(down, 'lean_deg')}. The fall began in roll in "
+                f"{sum(r.axis == 'roll' for r in down)} of them, in pitch in "
+                f"{sum(r.axis == 'pitch' for r in down)}."
             ),
             "",
         ]
@@ -201,17 +220,23 @@ def report(readings: list[Reading], src: Path) -> str:
                 f"Beside them, {len(crossed)} trials that crossed (`--crossed`): "
                 f"{sum(r.descent_touchdowns for r in crossed)} touchdowns on the descent, of "
                 f"which {sum(r.straddling for r in crossed)} straddle a nosing; largest toe-down "
-                f"pitch of a loaded sole over the descent: {pitch_range(crossed)}."
+                f"pitch of a loaded sole over the descent: {spread(crossed)}; the torso's "
+                f"largest roll there: {spread(crossed, 'roll_deg')}, forward pitch: "
+                f"{spread(crossed, 'lean_deg')} (over the whole descent, not stopped at an "
+                f"onset below {math.degrees(ONSET_TILT):.1f}° of tilt as in a fall)."
             ),
             "",
         ]
     lines += [
-        "| trial | onset (s) | over | descent touchdowns | straddling | toe down (°) |",
-        "|---|---|---|---|---|---|",
+        (
+            "| trial | onset (s) | over | in | descent touchdowns | straddling "
+            "| toe down (°) | roll (°) | lean (°) |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     lines += [
-        f"| {r.name} | {r.onset_t:.2f} | {r.part} | {r.descent_touchdowns} | {r.straddling} "
-        f"| {r.toe_down_deg:.1f} |"
+        f"| {r.name} | {r.onset_t:.2f} | {r.part} | {r.axis} | {r.descent_touchdowns} "
+        f"| {r.straddling} | {r.toe_down_deg:.1f} | {r.roll_deg:.1f} | {r.lean_deg:.1f} |"
         for r in readings
     ]
     return "\n".join(lines) + "\n"

@@ -37,7 +37,8 @@ def rows(
 ):
     """1 kHz telemetry rows over 4 s: the pelvis walking at 1 m/s from x = 0, each touchdown
     (t, side, foot x relative to the pelvis) a contact from then on, the left sole loaded and
-    pitched toe down by `pitch` throughout, the torso tilting past the onset from onset_t."""
+    pitched toe down by `pitch` throughout, the torso rolled 0.05 rad and leaning 0.02 rad, then
+    rolling over from onset_t."""
     out = []
     contact = {"left": "0", "right": "0"}
     for i in range(4000):
@@ -46,10 +47,13 @@ def rows(
             if abs(t - td_t) < 5e-4:
                 contact[side] = "1"
         dx = {side: x for _, side, x in touchdowns}
+        fallen = onset_t is not None and t >= onset_t
         out.append(
             {
                 "t": str(t),
-                "tilt": "0.3" if onset_t is not None and t >= onset_t else "0.0",
+                "tilt": "0.3" if fallen else "0.05",
+                "roll": "-0.3" if fallen else "-0.05",
+                "pitch": "0.1" if fallen else "0.02",
                 "pelvis_x": str(t),
                 "contact_left": contact["left"],
                 "contact_right": contact["right"],
@@ -73,6 +77,10 @@ def test_a_fall_is_read_up_to_its_onset():
     assert math.isclose(r.onset_t, 3.2, abs_tol=1e-6)
     # The loaded sole's pitch; the unloaded right sole's larger one does not count.
     assert math.isclose(r.toe_down_deg, math.degrees(0.2))
+    # The torso before the onset, and the fall begun in roll.
+    assert math.isclose(r.roll_deg, math.degrees(0.05))
+    assert math.isclose(r.lean_deg, math.degrees(0.02))
+    assert r.axis == "roll"
 
 
 def test_a_touchdown_after_the_onset_is_not_read_and_a_crossing_reads_them_all():
