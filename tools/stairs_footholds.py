@@ -65,17 +65,20 @@ class Sole:
 
 
 def flight_part(stairs: Stairs, x: float) -> str:
-    """Which part of an up-across-down flight x lies over."""
-    n, run = stairs.count, stairs.run
-    top = stairs.x + (n - 1) * run
-    top_end = top + (stairs.landing or 0.0)
+    """Which part of an up-across-down flight x lies over, from the sim host's own steps of it:
+    the climb up to the top step's edge, the landing (the top step), the descent from its end
+    to one run past the last edge (a foot set down just beyond the last nosing still steps
+    down), then past it."""
+    layers = stairs.steps(math.inf)
+    top = max(a for a, _, _ in layers)
+    top_end = min(b for _, b, _ in layers)
     if x < stairs.x:
         return "before"
     if x < top:
         return "climb"
     if x < top_end:
         return "landing"
-    if x < stairs.last_edge() + run:
+    if x < stairs.last_edge() + stairs.run:
         return "descent"
     return "past"
 

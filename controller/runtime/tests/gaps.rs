@@ -12,6 +12,7 @@ use std::cell::{Cell, RefCell};
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use dmpwalk_core::control::Controller;
 use dmpwalk_core::state::ControllerState;
 use dmpwalk_runtime::config::{Config, Pacing};
 use dmpwalk_runtime::control_loop::{
@@ -36,6 +37,30 @@ const PERIOD_NS: u64 = 1_000_000;
 fn walk_config() -> Config {
     let file = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/walk.toml");
     Config::load(&file).expect("configs/walk.toml loads")
+}
+
+/// The walk config's loop options for `duration_s` of sensor time.
+fn loop_options(config: &Config, pacing: Pacing, duration_s: f64) -> LoopOptions {
+    LoopOptions {
+        pacing,
+        period: config.period(),
+        duration: Some(duration_s),
+        link_timeout: config.loop_.link_timeout_ms * 1e-3,
+        ride_through: config.loop_.ride_through_ms * 1e-3,
+        connect_timeout: config.loop_.connect_timeout_s,
+        lockstep_wait: LockstepWait::Poll,
+    }
+}
+
+/// The loop's links for a test: no stop requested, no peer process, no telemetry.
+fn links<'a>(stop: &'a AtomicBool, shared: &'a LoopShared) -> LoopLinks<'a> {
+    LoopLinks {
+        stop,
+        watched: None,
+        telemetry: None,
+        shared,
+        local_requests: None,
+    }
 }
 
 /// A clock that moves only by sleeping: each sleep lands exactly on its deadline.
@@ -101,6 +126,20 @@ struct Robot {
     requests: Vec<(u64, u32)>,
     /// Replies to them: (at ns, accepted).
     replies: Vec<(u64, bool)>,
+}
+
+impl Robot {
+    fn new(stand_in: StandIn, last_cmd: CommandSample, next_slot: u64) -> Self {
+        Self {
+            stand_in,
+            next_slot,
+            pending: None,
+            last_cmd,
+            sent: Vec::new(),
+            requests: Vec::new(),
+            replies: Vec::new(),
+        }
+    }
 }
 
 struct ScriptedPort<'a> {
@@ -212,36 +251,23 @@ fn run(duration_s: f64, gap_at_s: f64, gap_s: f64, requests: Vec<(f64, u32)>) ->
         shared: &shared,
         withheld: (ns(gap_at_s), ns(gap_at_s + gap_s)),
         robot: RefCell::new(Robot {
-            stand_in: robot,
-            next_slot: 1,
-            pending: None,
-            last_cmd: cmd,
-            sent: Vec::new(),
             requests: requests.iter().map(|&(at, k)| (ns(at), k)).collect(),
-            replies: Vec::new(),
+            ..Robot::new(robot, cmd, 1)
         }),
     };
-    let opts = LoopOptions {
-        pacing: Pacing::Realtime,
-        period: config.period(),
-        duration: Some(duration_s),
-        link_timeout: config.loop_.link_timeout_ms * 1e-3,
-        ride_through: config.loop_.ride_through_ms * 1e-3,
-        connect_timeout: config.loop_.connect_timeout_s,
-        lockstep_wait: LockstepWait::Poll,
-    };
+    let opts = loop_options(&config, Pacing::Realtime, duration_s);
     let stop = AtomicBool::new(false);
-    let links = LoopLinks {
-        stop: &stop,
-        watched: None,
-        telemetry: None,
-        shared: &shared,
-        local_requests: None,
-    };
     let mut clock = FakeClock(&now);
     let frames = RealtimeFrames::new(opts.period, clock.now_ns());
-    let summary = run_frames(&port, &mut clock, frames, &mut controller, &opts, links)
-        .expect("the scripted loop runs");
+    let summary = run_frames(
+        &port,
+        &mut clock,
+        frames,
+        &mut controller,
+        &opts,
+        links(&stop, &shared),
+    )
+    .expect("the scripted loop runs");
     let robot = port.robot.into_inner();
     Run {
         summary,
@@ -525,9 +551,49 @@ impl LoopPort for LockstepPort<'_> {
     }
 }
 
+impl<'a> LockstepPort<'a> {
+    fn new(now: &'a Cell<u64>, shared: &'a LoopShared, robot: Robot) -> Self {
+        Self {
+            now,
+            shared,
+            stall_after: u64::MAX,
+            stall_for: 0,
+            stall: Cell::new(None),
+            published: Cell::new(0),
+            robot: RefCell::new(robot),
+            owed: Cell::new(true),
+            seen_in_stall: RefCell::new(Vec::new()),
+            resend_every: 0,
+            again: Cell::new(None),
+        }
+    }
+}
+
+/// The lockstep loop for `duration_s` of sensor time against `port`, on the clock in `now`.
+fn run_lockstep(
+    port: &LockstepPort<'_>,
+    now: &Cell<u64>,
+    controller: &mut Controller,
+    duration_s: f64,
+) -> RunSummary {
+    use dmpwalk_runtime::frames::LockstepFrames;
+    let opts = loop_options(&walk_config(), Pacing::Lockstep, duration_s);
+    let stop = AtomicBool::new(false);
+    let mut clock = TickingClock(now);
+    let frames = LockstepFrames::new(opts.period);
+    run_frames(
+        port,
+        &mut clock,
+        frames,
+        controller,
+        &opts,
+        links(&stop, port.shared),
+    )
+    .expect("the lockstep loop runs")
+}
+
 #[test]
 fn a_lockstep_wait_past_the_bound_is_a_safe_stop_made_while_waiting() {
-    use dmpwalk_runtime::frames::LockstepFrames;
     let config = walk_config();
     let Walking {
         mut controller,
@@ -543,47 +609,11 @@ fn a_lockstep_wait_past_the_bound_is_a_safe_stop_made_while_waiting() {
     // The peer stops answering after 0.5 s of samples, for 0.3 s of the clock: past the bound.
     let stall_for = 300_000_000u64;
     let port = LockstepPort {
-        now: &now,
-        shared: &shared,
         stall_after: 500,
         stall_for,
-        stall: Cell::new(None),
-        published: Cell::new(0),
-        robot: RefCell::new(Robot {
-            stand_in: robot,
-            next_slot: 0,
-            pending: None,
-            last_cmd: cmd,
-            sent: Vec::new(),
-            requests: Vec::new(),
-            replies: Vec::new(),
-        }),
-        owed: Cell::new(true),
-        seen_in_stall: RefCell::new(Vec::new()),
-        resend_every: 0,
-        again: Cell::new(None),
+        ..LockstepPort::new(&now, &shared, Robot::new(robot, cmd, 0))
     };
-    let opts = LoopOptions {
-        pacing: Pacing::Lockstep,
-        period: config.period(),
-        duration: Some(3.0),
-        link_timeout: config.loop_.link_timeout_ms * 1e-3,
-        ride_through: config.loop_.ride_through_ms * 1e-3,
-        connect_timeout: config.loop_.connect_timeout_s,
-        lockstep_wait: LockstepWait::Poll,
-    };
-    let stop = AtomicBool::new(false);
-    let links = LoopLinks {
-        stop: &stop,
-        watched: None,
-        telemetry: None,
-        shared: &shared,
-        local_requests: None,
-    };
-    let mut clock = TickingClock(&now);
-    let frames = LockstepFrames::new(opts.period);
-    let s = run_frames(&port, &mut clock, frames, &mut controller, &opts, links)
-        .expect("the lockstep loop runs");
+    let s = run_lockstep(&port, &now, &mut controller, 3.0);
 
     // One tick per sample, none while the peer was stopped: 3 s of sensor time.
     assert_eq!(s.ticks, s.samples_fresh);
@@ -633,8 +663,6 @@ fn a_lockstep_wait_past_the_bound_is_a_safe_stop_made_while_waiting() {
 /// A lockstep run of `seconds` of sensor time on a peer that never stalls and sends every
 /// `resend_every`-th sample twice (0: none twice).
 fn lockstep_with_resends(seconds: f64, resend_every: u64) -> RunSummary {
-    use dmpwalk_runtime::frames::LockstepFrames;
-    let config = walk_config();
     let Walking {
         mut controller,
         robot,
@@ -647,53 +675,10 @@ fn lockstep_with_resends(seconds: f64, resend_every: u64) -> RunSummary {
         .state
         .store(controller.state().wire(), Ordering::Relaxed);
     let port = LockstepPort {
-        now: &now,
-        shared: &shared,
-        stall_after: u64::MAX,
-        stall_for: 0,
-        stall: Cell::new(None),
-        published: Cell::new(0),
-        robot: RefCell::new(Robot {
-            stand_in: robot,
-            next_slot: 0,
-            pending: None,
-            last_cmd: cmd,
-            sent: Vec::new(),
-            requests: Vec::new(),
-            replies: Vec::new(),
-        }),
-        owed: Cell::new(true),
-        seen_in_stall: RefCell::new(Vec::new()),
         resend_every,
-        again: Cell::new(None),
+        ..LockstepPort::new(&now, &shared, Robot::new(robot, cmd, 0))
     };
-    let opts = LoopOptions {
-        pacing: Pacing::Lockstep,
-        period: config.period(),
-        duration: Some(seconds),
-        link_timeout: config.loop_.link_timeout_ms * 1e-3,
-        ride_through: config.loop_.ride_through_ms * 1e-3,
-        connect_timeout: config.loop_.connect_timeout_s,
-        lockstep_wait: LockstepWait::Poll,
-    };
-    let stop = AtomicBool::new(false);
-    let links = LoopLinks {
-        stop: &stop,
-        watched: None,
-        telemetry: None,
-        shared: &shared,
-        local_requests: None,
-    };
-    let mut clock = TickingClock(&now);
-    run_frames(
-        &port,
-        &mut clock,
-        LockstepFrames::new(opts.period),
-        &mut controller,
-        &opts,
-        links,
-    )
-    .expect("the lockstep loop runs")
+    run_lockstep(&port, &now, &mut controller, seconds)
 }
 
 #[test]

@@ -288,8 +288,6 @@ impl Ground {
         -self.expected_slope(cfg).tan()
     }
 
-    /// Before the walker's tick: measures the slope under the stance sole (still, loaded, its
-    /// centre of pressure inside it).
     /// Whether a stance sole (at least half the weight) tips back over a rim: see
     /// [`GroundConfig::tip_pitch`].
     pub fn tipping_back(
@@ -308,6 +306,8 @@ impl Ground {
         })
     }
 
+    /// Before the walker's tick: measures the slope under the stance sole (still, loaded, its
+    /// centre of pressure inside it).
     pub fn slope_tick(
         &mut self,
         cfg: &GroundConfig,
