@@ -102,10 +102,10 @@ fn level_change_draw_3() {
     falls_open_loop_and_crossed_with_feedback("level", 3);
 }
 
-// Stairs: the protocol's draws 1 (first edge at 1.64 m) and 2 (at 1.66 m).
+// Stairs: the protocol's draws 0 (first edge at 1.32 m) and 2 (at 1.66 m).
 #[test]
-fn stairs_draw_1() {
-    falls_open_loop_and_crossed_with_feedback("stairs", 1);
+fn stairs_draw_0() {
+    falls_open_loop_and_crossed_with_feedback("stairs", 0);
 }
 
 #[test]

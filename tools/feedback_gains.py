@@ -10,8 +10,12 @@ columns are then two candidates on the same draws, which halves the runs against
 beside open loop). The controller of a candidate is ``configs/walk_feedback.toml`` with its
 ``[feedback]`` section replaced; nothing else changes.
 
-The choice: the candidate with the most successful trials over all categories; a tie goes to
-the one with fewer terms on. Writes ``DIR/PAIR/`` (the robustness outputs, PAIR =
+The choice: the candidate with the most successful trials over all categories (a tie goes to
+the one with fewer terms on), unless the committed candidate (the one whose ``[feedback]`` is
+``configs/walk_feedback.toml``'s) is within the noise of it: all candidates walk the same
+draws, so the two are compared draw by draw, and the committed one is replaced only when the
+best walks significantly more of the draws on which they differ (two-sided sign test,
+p < ``SIGNIFICANCE``). Writes ``DIR/PAIR/`` (the robustness outputs, PAIR =
 ``OFF--ON``) and ``DIR/choice.md`` (successes per candidate and category, the choice), and
 prints the latter.
 
@@ -24,9 +28,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import re
 import subprocess
 import sys
+import tomllib
 from collections import defaultdict
 from pathlib import Path
 
@@ -34,6 +40,11 @@ ROOT = Path(__file__).resolve().parent.parent
 CONFIGS = ROOT / "configs"
 #: Generated configs live beside the committed ones (relative paths hold); git ignores them.
 TEMP_PREFIX = ".tune-gains-"
+#: A candidate replaces the committed one only with a sign test below this (two-sided).
+SIGNIFICANCE = 0.05
+
+#: candidate -> (category, draw) -> crossed.
+Outcomes = dict[str, dict[tuple[str, str], bool]]
 
 
 def feedback_section(text: str) -> str:
@@ -84,6 +95,38 @@ def successes(trials_csv: Path) -> dict[tuple[str, str], list[int]]:
     return out
 
 
+def draw_outcomes(trials_csv: Path) -> dict[str, dict[tuple[str, str], bool]]:
+    """setting -> (category, draw) -> crossed."""
+    out: dict[str, dict[tuple[str, str], bool]] = defaultdict(dict)
+    with open(trials_csv, newline="") as f:
+        for row in csv.DictReader(f):
+            out[row["feedback"]][(row["category"], row["draw"])] = (
+                row["crossed"] == "true"
+            )
+    return out
+
+
+def sign_test(wins: int, losses: int) -> float:
+    """Two-sided exact sign test: the chance of a split at least this uneven among
+    ``wins + losses`` draws if either side were as likely to win each."""
+    n = wins + losses
+    if n == 0:
+        return 1.0
+    k = min(wins, losses)
+    return min(1.0, 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0**n)
+
+
+def committed_candidate(candidates: list[Path]) -> str | None:
+    """The candidate whose ``[feedback]`` is ``configs/walk_feedback.toml``'s, if any."""
+    committed = tomllib.loads((CONFIGS / "walk_feedback.toml").read_text()).get(
+        "feedback"
+    )
+    for c in candidates:
+        if tomllib.loads(c.read_text()).get("feedback") == committed:
+            return c.stem
+    return None
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, required=True)
@@ -103,7 +146,8 @@ def main() -> int:
     candidates = sorted((CONFIGS / "feedback_gains").glob("*.toml"))
     if a.report is not None:
         a.out.mkdir(parents=True, exist_ok=True)
-        text = choice(pair_table(a.report), candidates)
+        table, outcomes = pair_table(a.report)
+        text = choice(table, outcomes, candidates)
         (a.out / "choice.md").write_text(text)
         print(text)
         return 0
@@ -111,6 +155,7 @@ def main() -> int:
         raise SystemExit("configs/feedback_gains/: fewer than two candidates")
     a.out.mkdir(parents=True, exist_ok=True)
     table: dict[str, dict[str, list[int]]] = {}
+    outcomes: Outcomes = {}
     written: list[Path] = []
     try:
         for c in candidates:
@@ -144,20 +189,22 @@ def main() -> int:
                 cmd += ["--trials", str(a.trials)]
             print("+", " ".join(cmd), flush=True)
             subprocess.run(cmd, check=True)
-            record(table, successes(a.out / name / "trials.csv"), off.stem, on.stem)
+            trials = a.out / name / "trials.csv"
+            record(table, outcomes, trials, off.stem, on.stem)
     finally:
         for p in written:
             p.unlink(missing_ok=True)
-    text = choice(table, candidates)
+    text = choice(table, outcomes, candidates)
     (a.out / "choice.md").write_text(text)
     print(text)
     return 0
 
 
-def pair_table(data: Path) -> dict[str, dict[str, list[int]]]:
-    """candidate -> category -> [successes, trials], from the ``DATA/OFF--ON/trials.csv``
-    files of a run."""
+def pair_table(data: Path) -> tuple[dict[str, dict[str, list[int]]], Outcomes]:
+    """candidate -> category -> [successes, trials], and each candidate's outcome per draw,
+    from the ``DATA/OFF--ON/trials.csv`` files of a run."""
     table: dict[str, dict[str, list[int]]] = {}
+    outcomes: Outcomes = {}
     pairs = sorted(p for p in data.iterdir() if p.is_dir() and "--" in p.name)
     if not pairs:
         raise SystemExit(
@@ -168,27 +215,39 @@ def pair_table(data: Path) -> dict[str, dict[str, list[int]]]:
         trials = pair / "trials.csv"
         if not trials.exists():
             raise SystemExit(f"{pair}: no trials.csv")
-        record(table, successes(trials), off, on)
-    return table
+        record(table, outcomes, trials, off, on)
+    return table, outcomes
 
 
 def record(
     table: dict[str, dict[str, list[int]]],
-    got: dict[tuple[str, str], list[int]],
+    outcomes: Outcomes,
+    trials_csv: Path,
     off: str,
     on: str,
 ) -> None:
-    """A pair's successes into ``table``: its ``off`` column is candidate ``off``'s, ``on``
-    candidate ``on``'s."""
+    """A pair's successes into ``table`` and its per-draw outcomes into ``outcomes``: its
+    ``off`` column is candidate ``off``'s, ``on`` candidate ``on``'s."""
+    got = successes(trials_csv)
+    per_draw = draw_outcomes(trials_csv)
     for setting, cand in (("off", off), ("on", on)):
         table.setdefault(cand, {})
         for (s, cat), cell in got.items():
             if s == setting:
                 table[cand][cat] = cell
+        outcomes.setdefault(cand, {}).update(per_draw.get(setting, {}))
 
 
-def choice(table: dict[str, dict[str, list[int]]], candidates: list[Path]) -> str:
-    """``choice.md``: successes per candidate and category, and the choice."""
+def choice(
+    table: dict[str, dict[str, list[int]]],
+    outcomes: Outcomes,
+    candidates: list[Path],
+    committed: str | None = None,
+) -> str:
+    """``choice.md``: successes per candidate and category, and the choice. ``committed``
+    defaults to :func:`committed_candidate`."""
+    if committed is None:
+        committed = committed_candidate(candidates)
     terms = {c.stem: terms_on(c) for c in candidates}
     unknown = sorted(set(table) - set(terms))
     if unknown:
@@ -197,7 +256,26 @@ def choice(table: dict[str, dict[str, list[int]]], candidates: list[Path]) -> st
         )
     cats = sorted({c for row in table.values() for c in row})
     total = {k: sum(v[0] for v in row.values()) for k, row in table.items()}
-    chosen = max(table, key=lambda k: (total[k], -terms[k]))
+    best = max(table, key=lambda k: (total[k], -terms[k]))
+    chosen, why = best, "most successes; a tie goes to fewer terms"
+    if committed in table and committed != best:
+        shared = outcomes[best].keys() & outcomes[committed].keys()
+        wins = sum(outcomes[best][d] and not outcomes[committed][d] for d in shared)
+        losses = sum(outcomes[committed][d] and not outcomes[best][d] for d in shared)
+        p = sign_test(wins, losses)
+        if p >= SIGNIFICANCE:
+            chosen = committed
+            why = (
+                f"the committed candidate, within the noise of the most successful, "
+                f"`{best}`: of the draws on which they differ `{best}` walks {wins}, "
+                f"`{committed}` {losses}, sign test p = {p:.2f} >= {SIGNIFICANCE}"
+            )
+        else:
+            why = (
+                f"most successes, and significantly more than the committed `{committed}`: "
+                f"of the draws on which they differ {wins} against {losses}, sign test "
+                f"p = {p:.3f} < {SIGNIFICANCE}"
+            )
     lines = [
         "# Feedback gain candidates on the training draws (configs/robustness_train.toml)",
         "",
@@ -212,7 +290,7 @@ def choice(table: dict[str, dict[str, list[int]]], candidates: list[Path]) -> st
         lines.append(
             f"| {k} | {terms[k]} | " + " | ".join(cells) + f" | {total[k]}/{n} |"
         )
-    lines += ["", f"Chosen: `{chosen}` (most successes; a tie goes to fewer terms)."]
+    lines += ["", f"Chosen: `{chosen}` ({why})."]
     return "\n".join(lines) + "\n"
 
 

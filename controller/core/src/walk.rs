@@ -430,6 +430,12 @@ impl Walker {
         self.adapt.last
     }
 
+    /// Whether a foot searches for lower ground: its planned touchdown passed without contact,
+    /// and its ground estimate descends at the adaptation's `descent_speed` until the impact.
+    pub fn searching(&self) -> bool {
+        self.adapt.foot.left.descending || self.adapt.foot.right.descending
+    }
+
     /// Whether a missed touchdown went deeper than allowed (the walk is stopping).
     pub fn safe_stop(&self) -> bool {
         self.adapt.safe_stop
@@ -960,6 +966,8 @@ mod tests {
     struct Record {
         adjustments: Vec<(f64, Adjustment)>,
         ticks: Vec<Tick>,
+        /// Ticks at which a foot searched for lower ground ([`Walker::searching`]).
+        searching: usize,
         walker: Walker,
     }
 
@@ -983,6 +991,7 @@ mod tests {
         let mut rec = Record {
             adjustments: Vec::new(),
             ticks: Vec::new(),
+            searching: 0,
             walker: w.clone(),
         };
         while world.t < seconds {
@@ -991,6 +1000,7 @@ mod tests {
             if let Some(a) = w.last_adjustment() {
                 rec.adjustments.push((world.t, a));
             }
+            rec.searching += usize::from(w.searching());
             w.tick(dt).unwrap();
             let c = flat.sense(&reference, &|_| 0.0);
             reference.observe_contacts(&c, dt);
@@ -1036,6 +1046,7 @@ mod tests {
     fn flat_ground_adapts_nothing() {
         let rec = walk_over(&|_| 0.0, 20.0);
         assert!(rec.adjustments.is_empty(), "{:?}", rec.adjustments);
+        assert_eq!(rec.searching, 0);
         for &(t, _, ground, g, g0) in &rec.ticks {
             assert_eq!(ground, PerLeg::splat(0.0), "{t}");
             assert_eq!(g, g0, "{t}");
@@ -1121,6 +1132,13 @@ mod tests {
     fn a_drop_is_found_by_a_bounded_descent_and_adopted() {
         let rec = walk_over(&|t| if t >= 8.0 { -0.02 } else { 0.0 }, 16.0);
         assert!(!rec.walker.safe_stop());
+        // Each foot searched (2 cm at the descent speed: about 0.13 s), and not for long.
+        let search = rec.searching as f64 * 1e-3;
+        assert!(
+            search > 2.0 * 0.01 / ADAPT.descent_speed && search < 2.0 * 0.04 / ADAPT.descent_speed,
+            "searched for {search} s"
+        );
+        assert!(!rec.walker.searching());
         for foot in Leg::BOTH {
             assert!(
                 count(&rec, foot, AdjustmentKind::Late) >= 1,

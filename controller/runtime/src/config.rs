@@ -751,5 +751,12 @@ mod tests {
             e.to_string().contains("feedback.ground.tip_time_share"),
             "{e}"
         );
+        // And while a foot searches for lower ground: at most 3 times real time.
+        let e = with_feedback(|t| t.replace("search_time_share = 1.5", "search_time_share = 3.5"))
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("feedback.ground.search_time_share"),
+            "{e}"
+        );
     }
 }

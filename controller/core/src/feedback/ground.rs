@@ -90,6 +90,10 @@ pub struct GroundConfig {
     /// at this share of real time (1: as always), so the swing foot does not carry on its step
     /// while the body rolls back over that rim.
     pub tip_time_share: f64,
+    /// While a foot searches for lower ground (its planned touchdown passed without contact:
+    /// the adaptation's continued descent), the walk's time runs at this share of real time
+    /// (1: as always).
+    pub search_time_share: f64,
 }
 
 /// Share of the body's weight from which a sole counts as standing on the ground: more than a
@@ -116,6 +120,7 @@ impl GroundConfig {
         hold_from: crate::walk::HOLD_FROM,
         tip_pitch: 0.06,
         tip_time_share: 1.0,
+        search_time_share: 1.0,
     };
 
     pub(crate) fn check(&self) -> Result<(), RangeError> {
@@ -175,6 +180,13 @@ impl GroundConfig {
             self.tip_time_share,
             0.05,
             1.0,
+            "share of real time",
+        )?;
+        bounded(
+            "ground.search_time_share",
+            self.search_time_share,
+            0.05,
+            3.0,
             "share of real time",
         )
     }

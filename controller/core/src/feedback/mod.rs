@@ -267,7 +267,8 @@ impl Feedback {
     /// Before the walker's tick: the phase term (touchdown events), the ground term's slope
     /// and the foot placement term (once per step) act on the walker's oscillator, ground
     /// estimates and goals. Returns the share of real time the walk's time is to run at this
-    /// tick: [`GroundConfig::tip_time_share`] while a stance sole tips back over a rim, else 1.
+    /// tick: [`GroundConfig::search_time_share`] while a foot searches for lower ground,
+    /// [`GroundConfig::tip_time_share`] while a stance sole tips back over a rim, else 1.
     pub fn before_walk(
         &mut self,
         est: &BodyEstimate,
@@ -287,6 +288,7 @@ impl Feedback {
             self.placement.tick(&self.config.placement, est, walker);
         }
         match load {
+            Some(_) if g.search_time_share != 1.0 && walker.searching() => g.search_time_share,
             Some(load)
                 if g.tip_time_share != 1.0
                     && self.ground.tipping_back(g, est, load, &self.contacts) =>

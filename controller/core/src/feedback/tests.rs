@@ -307,6 +307,7 @@ fn the_contact_is_where_the_sole_meets_the_ground() {
         hold_from: 0.012,
         tip_pitch: 0.06,
         tip_time_share: 1.0,
+        search_time_share: 1.0,
     };
     let flat = sample_of(&w, &kin, UnitQuaternion::identity());
     let e = BodyEstimate::of(&flat, &kin);
@@ -366,6 +367,7 @@ fn ground_config() -> GroundConfig {
         hold_from: 0.012,
         tip_pitch: 0.06,
         tip_time_share: 1.0,
+        search_time_share: 1.0,
     }
 }
 
@@ -581,4 +583,65 @@ fn a_stance_sole_tipping_back_over_a_rim_is_told_apart() {
     assert!(!g.tipping_back(&cfg, &toe_up(0.1), alone, &at(0.0)));
     assert!(!g.tipping_back(&cfg, &toe_up(-0.1), alone, &at(-0.08)));
     assert!(!g.tipping_back(&cfg, &toe_up(0.1), [0.4, 0.6], &at(-0.08)));
+}
+
+#[test]
+fn a_foot_searching_for_lower_ground_runs_the_walks_time_at_its_share() {
+    use crate::leg::PerLeg;
+    use crate::walk::{AdaptationConfig, ContactInput, HOLD_FROM};
+    let robot = robot();
+    let kin = LegKinematics::new(&robot);
+    // Walks until the left foot, lifted and never set down again, has searched past max_depth
+    // (a safe stop); returns the ticks it searched for.
+    let searched_at = |share: f64| {
+        let mut w = walking(&robot);
+        w.set_adaptation(Some(AdaptationConfig {
+            enabled: true,
+            early_after: 0.5,
+            min_height: 0.005,
+            descent_speed: 0.15,
+            max_depth: 0.06,
+            body_time_constant: 0.15,
+            max_lift: 0.05,
+        }));
+        let config = FeedbackConfig {
+            ground: GroundConfig {
+                search_time_share: share,
+                ..ground_config()
+            },
+            ..FeedbackConfig::OFF
+        };
+        let mut fb = Feedback::new(config, &robot, 0.56);
+        let mut searched = 0;
+        for _ in 0..3000 {
+            let s = sample_of(&w, &kin, UnitQuaternion::identity());
+            let z = w.feet().position.map(|p| p[2]);
+            let contacts = ContactInput {
+                touchdowns: PerLeg::splat(0),
+                contact: PerLeg::from_fn(|leg| {
+                    leg == Leg::Right && w.leg_phase(1) >= w.swing_span()
+                }),
+                sole_height: z,
+                hold_lift: PerLeg::splat(0.0),
+                hold_from: HOLD_FROM,
+            };
+            w.observe_contacts(&contacts, 1e-3);
+            let e = fb.estimate(&s, &kin);
+            let time_share = fb.before_walk(&e, &s, &mut w, 1e-3);
+            let searching = w.searching();
+            assert_eq!(time_share, if searching { share } else { 1.0 });
+            searched += usize::from(searching);
+            w.tick(1e-3 * time_share).unwrap();
+        }
+        assert!(w.safe_stop());
+        searched
+    };
+    // The search down to max_depth at the descent speed: 0.4 s of real time, whatever the share.
+    for share in [1.0, 1.5] {
+        let searched = searched_at(share);
+        assert!(
+            (searched as i64 - 400).abs() <= 2,
+            "{share}: {searched} ticks"
+        );
+    }
 }
