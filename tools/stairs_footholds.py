@@ -33,6 +33,7 @@ import argparse
 import csv
 import json
 import math
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -160,12 +161,20 @@ def read(
 
 
 def walk_again(src: Path, out: Path, name: str, digest: str) -> Path:
-    """The trial run again with its telemetry kept; its directory."""
+    """The trial run again with its telemetry kept; its directory. A directory kept from an
+    earlier call is reused only if it was walked from the same spec (another run of
+    ``make robustness`` since, with another controller, walks it again)."""
     trial = out / name
-    if not (trial / "telemetry.csv").exists():
-        spec = json.loads((src / "trials" / name / "spec.json").read_text())
-        spec["telemetry"] = "csv"
-        spec_path = out / f"{name}.json"
+    spec = json.loads((src / "trials" / name / "spec.json").read_text())
+    spec["telemetry"] = "csv"
+    spec_path = out / f"{name}.json"
+    kept = (
+        (trial / "telemetry.csv").exists()
+        and spec_path.exists()
+        and json.loads(spec_path.read_text()) == spec
+    )
+    if not kept:
+        shutil.rmtree(trial, ignore_errors=True)
         spec_path.write_text(json.dumps(spec))
         cmd = [str(DMPWALK), "trial", "--spec", str(spec_path), "--out", str(trial)]
         cmd += ["--service-prefix", f"footholds-{name}-", "--lockstep-wait", "block"]

@@ -102,3 +102,31 @@ def test_a_bounce_is_not_a_touchdown_and_a_step_is():
     for r in data[2620:2850]:
         r["contact_left"] = "0"
     assert fh.read("t", data, TERRAIN, SOLE).descent_touchdowns == 2
+
+
+def test_a_kept_walk_is_reused_only_for_the_same_spec(tmp_path, monkeypatch):
+    src, out, name = tmp_path / "run", tmp_path / "out", "stairs-00001-on"
+    (src / "trials" / name).mkdir(parents=True)
+    (out / name).mkdir(parents=True)
+    spec = {"name": name, "controller": {"toml": "new"}, "telemetry": "none"}
+    (src / "trials" / name / "spec.json").write_text(fh.json.dumps(spec))
+    walks = []
+
+    def walk(cmd, **_):
+        walks.append(cmd)
+        trial = Path(cmd[cmd.index("--out") + 1])
+        trial.mkdir(parents=True, exist_ok=True)
+        (trial / "telemetry.csv").write_text("t\n")
+        (trial / "summary.json").write_text('{"trajectory_digest": "d-new"}')
+
+    monkeypatch.setattr(fh.subprocess, "run", walk)
+    # Kept from a run with another controller: walked again.
+    (out / name / "telemetry.csv").write_text("t\n")
+    (out / name / "summary.json").write_text('{"trajectory_digest": "d-old"}')
+    old = dict(spec, controller={"toml": "old"}, telemetry="csv")
+    (out / f"{name}.json").write_text(fh.json.dumps(old))
+    assert fh.walk_again(src, out, name, "d-new") == out / name
+    assert len(walks) == 1
+    # Kept from the same spec: reused.
+    fh.walk_again(src, out, name, "d-new")
+    assert len(walks) == 1
