@@ -790,6 +790,19 @@ impl Walker {
     }
 }
 
+/// The adaptation of `walk.toml`'s `[gait.adaptation]`, for the tests of the walk and of the
+/// feedback on it.
+#[cfg(test)]
+pub(crate) const TEST_ADAPTATION: AdaptationConfig = AdaptationConfig {
+    enabled: true,
+    early_after: 0.5,
+    min_height: 0.005,
+    descent_speed: 0.15,
+    max_depth: 0.06,
+    body_time_constant: 0.15,
+    max_lift: 0.05,
+};
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -890,15 +903,7 @@ mod tests {
         assert!((omega - want).abs() < 1e-3 * want, "{omega} vs {want}");
     }
 
-    const ADAPT: AdaptationConfig = AdaptationConfig {
-        enabled: true,
-        early_after: 0.5,
-        min_height: 0.005,
-        descent_speed: 0.15,
-        max_depth: 0.06,
-        body_time_constant: 0.15,
-        max_lift: 0.05,
-    };
+    const ADAPT: AdaptationConfig = TEST_ADAPTATION;
 
     /// A kinematic stand-in robot: a perfect servo (the feet are where the walker puts them in
     /// the hip frame), the body resting on whichever foot holds it highest, the ground under a

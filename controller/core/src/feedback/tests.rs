@@ -588,22 +588,14 @@ fn a_stance_sole_tipping_back_over_a_rim_is_told_apart() {
 #[test]
 fn a_foot_searching_for_lower_ground_runs_the_walks_time_at_its_share() {
     use crate::leg::PerLeg;
-    use crate::walk::{AdaptationConfig, ContactInput, HOLD_FROM};
+    use crate::walk::{ContactInput, HOLD_FROM, TEST_ADAPTATION};
     let robot = robot();
     let kin = LegKinematics::new(&robot);
     // Walks until the left foot, lifted and never set down again, has searched past max_depth
     // (a safe stop); returns the ticks it searched for.
     let searched_at = |share: f64| {
         let mut w = walking(&robot);
-        w.set_adaptation(Some(AdaptationConfig {
-            enabled: true,
-            early_after: 0.5,
-            min_height: 0.005,
-            descent_speed: 0.15,
-            max_depth: 0.06,
-            body_time_constant: 0.15,
-            max_lift: 0.05,
-        }));
+        w.set_adaptation(Some(TEST_ADAPTATION));
         let config = FeedbackConfig {
             ground: GroundConfig {
                 search_time_share: share,
